@@ -1,0 +1,153 @@
+//! Bricks: `M³` voxels of one node at its level of detail, plus a 1-voxel border on every side.
+//!
+//! A brick is stored as `(M+2)³` unorm16 voxels, x fastest. Brick voxel `b ∈ [0, M+2)` per axis holds voxel
+//! `first_voxel + b − 1` of the node's level, so `b = 0` and `b = M+1` are the border: the neighbouring
+//! nodes' voxels (or, at the edge of the volume, the nearest voxel inside it). With the border, trilinear
+//! filtering anywhere in the node's region reads only this brick and agrees with the neighbour at the
+//! shared face: no seams.
+//!
+//! *Brick coordinates* are continuous: voxel `b` covers `[b, b+1)`, its centre is `b + ½`, and the node's
+//! region is `[1, M+1]`. A node-local position `u ∈ [0,1]³` is brick coordinate `1 + u·M`.
+//!
+//! Values are *normalised*: `[0,1]` spans the volume's value range ([`crate::volume::VolumeInfo`]), stored
+//! as unorm16 (`value·65535`, rounded) — the format the GPU brick pool samples with hardware filtering.
+
+/// One stored voxel: a unorm16 normalised value.
+pub type Voxel = u16;
+
+/// Converts a normalised value to its stored voxel, clamping to `[0,1]`.
+#[inline]
+pub fn quantize(value: f32) -> Voxel {
+    (value.clamp(0.0, 1.0) * 65535.0 + 0.5) as Voxel
+}
+
+/// Converts a stored voxel back to its normalised value.
+#[inline]
+pub fn dequantize(voxel: Voxel) -> f32 {
+    voxel as f32 * (1.0 / 65535.0)
+}
+
+/// The size and indexing of bricks of edge `M` (border excluded).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct BrickLayout {
+    pub brick_size: u32,
+}
+
+impl BrickLayout {
+    pub fn new(brick_size: u32) -> Self {
+        Self { brick_size }
+    }
+
+    /// Stored edge: M + 2.
+    #[inline]
+    pub fn edge(&self) -> usize {
+        self.brick_size as usize + 2
+    }
+
+    /// Stored voxels: (M + 2)³.
+    #[inline]
+    pub fn voxels(&self) -> usize {
+        self.edge().pow(3)
+    }
+
+    pub fn bytes(&self) -> usize {
+        self.voxels() * std::mem::size_of::<Voxel>()
+    }
+
+    /// Index of brick voxel `(x, y, z)`, each in `[0, M+2)`.
+    #[inline]
+    pub fn index(&self, x: usize, y: usize, z: usize) -> usize {
+        let e = self.edge();
+        debug_assert!(x < e && y < e && z < e);
+        x + e * (y + e * z)
+    }
+}
+
+/// Trilinear interpolation of a brick at brick coordinates `c` (voxel centres at `b + ½`).
+///
+/// `c` is clamped to `[½, M+1½]` per axis so the 2×2×2 neighbourhood stays inside the brick: inside the
+/// node's region `[1, M+1]` the clamp never acts, and gradients taken half a voxel beyond it stay defined.
+#[inline]
+pub fn sample_trilinear(brick: &[Voxel], edge: usize, c: [f32; 3]) -> f32 {
+    debug_assert_eq!(brick.len(), edge * edge * edge);
+    let hi = edge as f32 - 0.5;
+    let mut base = [0usize; 3];
+    let mut f = [0f32; 3];
+    for a in 0..3 {
+        let p = c[a].clamp(0.5, hi) - 0.5;
+        // p ∈ [0, edge−1]; the upper neighbour of the last voxel is itself (weight 0).
+        let i = (p as usize).min(edge - 2);
+        base[a] = i;
+        f[a] = p - i as f32;
+    }
+    let sx = 1;
+    let sy = edge;
+    let sz = edge * edge;
+    let i0 = base[0] + sy * base[1] + sz * base[2];
+    let v = |i: usize| brick[i] as f32;
+    let c00 = v(i0) + (v(i0 + sx) - v(i0)) * f[0];
+    let c10 = v(i0 + sy) + (v(i0 + sy + sx) - v(i0 + sy)) * f[0];
+    let c01 = v(i0 + sz) + (v(i0 + sz + sx) - v(i0 + sz)) * f[0];
+    let c11 = v(i0 + sz + sy) + (v(i0 + sz + sy + sx) - v(i0 + sz + sy)) * f[0];
+    let c0 = c00 + (c10 - c00) * f[1];
+    let c1 = c01 + (c11 - c01) * f[1];
+    (c0 + (c1 - c0) * f[2]) * (1.0 / 65535.0)
+}
+
+/// Minimum and maximum voxel of a brick (border included): the node's range word.
+pub fn voxel_range(brick: &[Voxel]) -> (Voxel, Voxel) {
+    brick.iter().fold((Voxel::MAX, Voxel::MIN), |(lo, hi), &v| {
+        (lo.min(v), hi.max(v))
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn quantization_round_trips_within_half_a_step() {
+        for i in 0..=1000 {
+            let v = i as f32 / 1000.0;
+            assert!((dequantize(quantize(v)) - v).abs() <= 0.5 / 65535.0 + 1e-7);
+        }
+        assert_eq!(quantize(-1.0), 0);
+        assert_eq!(quantize(2.0), 65535);
+    }
+
+    #[test]
+    fn trilinear_reproduces_a_linear_field_exactly_inside_the_region() {
+        // A field linear in brick coordinates is reproduced exactly by trilinear interpolation.
+        let layout = BrickLayout::new(6);
+        let e = layout.edge();
+        let f = |x: f32, y: f32, z: f32| (0.02 * x + 0.05 * y + 0.03 * z) * 65535.0 / 2.0;
+        let mut brick = vec![0u16; layout.voxels()];
+        for z in 0..e {
+            for y in 0..e {
+                for x in 0..e {
+                    brick[layout.index(x, y, z)] =
+                        f(x as f32 + 0.5, y as f32 + 0.5, z as f32 + 0.5).round() as u16;
+                }
+            }
+        }
+        for &(x, y, z) in &[
+            (1.0, 1.0, 1.0),
+            (3.3, 4.7, 2.2),
+            (7.0, 7.0, 7.0),
+            (1.5, 6.99, 4.0),
+        ] {
+            let got = sample_trilinear(&brick, e, [x, y, z]) * 65535.0;
+            assert!((got - f(x, y, z)).abs() < 1.0, "{got} vs {}", f(x, y, z));
+        }
+        // At a voxel centre the sample is that voxel.
+        assert_eq!(
+            sample_trilinear(&brick, e, [2.5, 3.5, 4.5]),
+            dequantize(brick[layout.index(2, 3, 4)])
+        );
+        // Far outside, the clamp keeps reads in bounds and returns the corner voxel.
+        assert_eq!(
+            sample_trilinear(&brick, e, [100.0, -5.0, 100.0]),
+            dequantize(brick[layout.index(e - 1, 0, e - 1)])
+        );
+    }
+}

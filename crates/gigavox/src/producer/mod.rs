@@ -1,0 +1,140 @@
+//! Producers: where bricks come from. The customisation point of GigaVoxels ("GigaSpace").
+//!
+//! A [`Producer`] answers two questions about any node of the full virtual tree, named by its
+//! [`NodeKey`]: *what is there* ([`Producer::classify`]: empty, constant or data, and whether the node has
+//! children in the full tree), and *the voxels* ([`Producer::produce_brick`]: the node's brick at its own
+//! level of detail, border included). The cache manager calls both on worker threads, only for nodes that
+//! rays asked for, so a producer never builds more of the tree than is seen.
+//!
+//! Contract (checked for every implementation by [`conformance::check`]):
+//! - `classify` and `produce_brick` are deterministic and thread-safe.
+//! - `Constant(v)`: every voxel of the node's brick, border included, is `v` within the producer's
+//!   tolerance; the node is a leaf for the renderer. `Empty` is `Constant(0.0)`: no material.
+//! - `Data { min, max }`: `min ≤ voxel ≤ max` for every voxel of the brick, border included (bounds may be
+//!   loose, never wrong): rays skip data nodes whose whole range is transparent.
+//! - Border voxels equal the neighbouring node's voxels at the same level, or the nearest voxel inside the
+//!   volume at its edge, so neighbouring bricks agree where they meet.
+//! - Levels form a mip pyramid: a voxel of level `l` is the box filter of the `N³` voxels of level `l+1`
+//!   it covers (exactly for sampled data; procedural producers evaluate their prefiltered function at each
+//!   level's resolution and say so in their docs).
+//! - `terminal` is true for nodes at the finest level and for nodes the producer will not refine.
+
+use std::fmt;
+
+use thiserror::Error;
+
+use crate::brick::Voxel;
+use crate::tree::NodeKey;
+use crate::volume::VolumeInfo;
+
+/// What a node's region holds.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Content {
+    /// No material (normalised value 0); costs no brick, rays skip it in one step.
+    Empty,
+    /// One normalised value throughout, border included; costs no brick, integrated analytically.
+    Constant(f32),
+    /// Varying data, every normalised voxel value (border included) within `[min, max]`.
+    Data { min: f32, max: f32 },
+}
+
+/// A producer's answer for one node.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NodeClass {
+    pub content: Content,
+    /// The node has no children in the full tree.
+    pub terminal: bool,
+}
+
+impl NodeClass {
+    pub const EMPTY: NodeClass = NodeClass {
+        content: Content::Empty,
+        terminal: true,
+    };
+
+    pub fn constant(value: f32) -> Self {
+        Self {
+            content: Content::Constant(value),
+            terminal: true,
+        }
+    }
+
+    pub fn data(min: f32, max: f32, terminal: bool) -> Self {
+        Self {
+            content: Content::Data { min, max },
+            terminal,
+        }
+    }
+
+    /// The single value of an empty or constant node.
+    pub fn constant_value(&self) -> Option<f32> {
+        match self.content {
+            Content::Empty => Some(0.0),
+            Content::Constant(v) => Some(v),
+            Content::Data { .. } => None,
+        }
+    }
+}
+
+#[derive(Debug, Error)]
+pub enum ProduceError {
+    #[error("node {key} is outside the tree ({reason})")]
+    OutOfTree { key: NodeKey, reason: String },
+    #[error("brick buffer for node {key} has {got} voxels, expected {expected}")]
+    BadBuffer {
+        key: NodeKey,
+        got: usize,
+        expected: usize,
+    },
+    #[error("cannot read brick of node {key}: {source}")]
+    Io {
+        key: NodeKey,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("brick of node {key} is corrupt: {reason}")]
+    Corrupt { key: NodeKey, reason: String },
+}
+
+/// A source of bricks for one volume. See the module documentation for the contract.
+pub trait Producer: Send + Sync + fmt::Debug {
+    /// The volume this producer describes; constant for the producer's lifetime.
+    fn info(&self) -> &VolumeInfo;
+
+    /// What the region of `key` (border included) holds.
+    fn classify(&self, key: NodeKey) -> Result<NodeClass, ProduceError>;
+
+    /// Writes the `(M+2)³` voxels of `key`'s brick, border included, x fastest. Called for data nodes;
+    /// for a constant node it must fill the constant.
+    fn produce_brick(&self, key: NodeKey, brick: &mut [Voxel]) -> Result<(), ProduceError>;
+}
+
+/// Checks `key` lies inside `info`'s tree and `brick` has the right size: the shared preamble of
+/// `produce_brick` implementations.
+pub fn check_request(
+    info: &VolumeInfo,
+    key: NodeKey,
+    brick_len: Option<usize>,
+) -> Result<(), ProduceError> {
+    let tree = info.tree;
+    if key.level >= tree.depth {
+        return Err(ProduceError::OutOfTree {
+            key,
+            reason: format!("tree has {} levels", tree.depth),
+        });
+    }
+    let per_axis = tree.nodes_per_axis(key.level);
+    if key.coords().iter().any(|&c| c as u64 >= per_axis) {
+        return Err(ProduceError::OutOfTree {
+            key,
+            reason: format!("level has {per_axis} nodes per axis"),
+        });
+    }
+    if let Some(got) = brick_len {
+        let expected = crate::brick::BrickLayout::new(tree.brick_size).voxels();
+        if got != expected {
+            return Err(ProduceError::BadBuffer { key, got, expected });
+        }
+    }
+    Ok(())
+}
