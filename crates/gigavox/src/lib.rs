@@ -6,6 +6,7 @@
 //! manager and the CPU ray caster that is both a product backend and the test oracle.
 
 pub mod brick;
+pub mod mip;
 pub mod node;
 pub mod producer;
 pub mod tree;
