@@ -1,0 +1,720 @@
+//! The ray-guided cache manager, written once for every backend.
+//!
+//! Per frame (GigaVoxels §5): rays report the tiles and slots they used and the nodes they missed
+//! ([`Feedback`]); [`CacheManager::end_frame`] stamps the LRU order, filters and prioritises the requests
+//! and hands them to producers; [`CacheManager::begin_frame`] of a later frame turns finished productions
+//! into an explicit list of pool writes ([`PoolUpdates`]) that the backend applies — the CPU backend by
+//! copying, the GPU backend by uploading.
+//!
+//! Guarantees:
+//! - *Bounded*: the pools' capacities never change; production results that find no evictable entry are
+//!   dropped (counted in [`CacheStats::failed_allocations`]) and rays keep using coarser data.
+//! - *Never evicts in use*: an entry used in the most recent frame that reported feedback is never evicted.
+//! - *No dangling pointers*: evicting a tile detaches it from its parent and frees its whole subtree
+//!   (tiles and bricks); evicting a brick detaches it from its node. A production result is applied only
+//!   if its node still exists (tile generations) and still lacks what was produced.
+//! - *No stall*: in [`ProductionMode::Async`] production runs on worker threads and a frame takes only the
+//!   results that are ready.
+//!
+//! Priority: requests are served coarse level first (the level of the data they bring: a brick of level
+//! `l`, or the children of a node of level `l` which are of level `l+1`), subdivisions before bricks of the
+//! same level. Coarse data covers more of the screen and unblocks the finer requests behind it, so under a
+//! budget this removes the largest errors first; within a level, request order is screen order.
+
+pub mod lru;
+
+use std::collections::{HashMap, HashSet, VecDeque};
+use std::sync::mpsc::{Receiver, Sender, channel};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use rayon::prelude::*;
+
+use crate::brick::{BrickLayout, Voxel, quantize};
+use crate::node::{Node, pack_range};
+use crate::pool::{Feedback, NodePatch, PoolLayout, PoolUpdates, Request, RequestKind, TileWrite};
+use crate::producer::{Content, NodeClass, ProduceError, Producer};
+use crate::tree::{NodeKey, TreeShape};
+use lru::{Allocation, LruAllocator};
+
+/// How much the cache manager may do per frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+pub struct FrameBudget {
+    /// Bricks produced (dispatched) and applied per frame.
+    pub max_bricks: usize,
+    /// Node tiles produced and applied per frame.
+    pub max_tiles: usize,
+    /// Wall time the manager may spend producing inline (deterministic mode) per frame.
+    pub max_time: Option<Duration>,
+}
+
+impl FrameBudget {
+    pub const UNLIMITED: FrameBudget = FrameBudget {
+        max_bricks: usize::MAX,
+        max_tiles: usize::MAX,
+        max_time: None,
+    };
+
+    /// A budget for interactive frames.
+    pub fn interactive() -> Self {
+        Self {
+            max_bricks: 256,
+            max_tiles: 256,
+            max_time: None,
+        }
+    }
+}
+
+/// Where and when producers run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+pub enum ProductionMode {
+    /// Everything dispatched in a frame is produced before the next frame (offline renders, tests).
+    Deterministic,
+    /// Production runs on `workers` threads; frames apply whatever has finished.
+    Async { workers: usize },
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+pub struct CacheConfig {
+    pub budget: FrameBudget,
+    pub mode: ProductionMode,
+}
+
+impl Default for CacheConfig {
+    fn default() -> Self {
+        Self {
+            budget: FrameBudget::UNLIMITED,
+            mode: ProductionMode::Deterministic,
+        }
+    }
+}
+
+/// Counters, cumulative since the manager was created; [`CacheManager::frame_stats`] gives the last
+/// frame's increments.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
+pub struct CacheStats {
+    /// Requests rays reported.
+    pub requests: u64,
+    /// Requests handed to producers.
+    pub dispatched: u64,
+    /// Requests left for later frames because the frame's budget was spent.
+    pub deferred: u64,
+    pub bricks_produced: u64,
+    pub tiles_produced: u64,
+    pub bricks_evicted: u64,
+    pub tiles_evicted: u64,
+    /// Bytes of pool writes handed to the backend.
+    pub bytes_uploaded: u64,
+    /// Results dropped because every entry of the pool was in use by the latest frame: the pool is smaller
+    /// than the frame's working set.
+    pub failed_allocations: u64,
+    /// Results dropped because their node was evicted or already served meanwhile.
+    pub stale_results: u64,
+    /// Producer errors (the node keeps showing its parent's data).
+    pub produce_errors: u64,
+    /// Used-entry reports: slots used that were resident (hits) and requests for bricks (misses).
+    pub slot_hits: u64,
+    pub brick_misses: u64,
+}
+
+impl CacheStats {
+    fn since(&self, earlier: &CacheStats) -> CacheStats {
+        CacheStats {
+            requests: self.requests - earlier.requests,
+            dispatched: self.dispatched - earlier.dispatched,
+            deferred: self.deferred - earlier.deferred,
+            bricks_produced: self.bricks_produced - earlier.bricks_produced,
+            tiles_produced: self.tiles_produced - earlier.tiles_produced,
+            bricks_evicted: self.bricks_evicted - earlier.bricks_evicted,
+            tiles_evicted: self.tiles_evicted - earlier.tiles_evicted,
+            bytes_uploaded: self.bytes_uploaded - earlier.bytes_uploaded,
+            failed_allocations: self.failed_allocations - earlier.failed_allocations,
+            stale_results: self.stale_results - earlier.stale_results,
+            produce_errors: self.produce_errors - earlier.produce_errors,
+            slot_hits: self.slot_hits - earlier.slot_hits,
+            brick_misses: self.brick_misses - earlier.brick_misses,
+        }
+    }
+
+    /// Fraction of brick uses that found their brick resident.
+    pub fn hit_rate(&self) -> f64 {
+        let total = self.slot_hits + self.brick_misses;
+        if total == 0 {
+            1.0
+        } else {
+            self.slot_hits as f64 / total as f64
+        }
+    }
+}
+
+/// A unit of production: what a request turns into on a worker.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct Job {
+    node: u32,
+    key: NodeKey,
+    kind: RequestKind,
+    /// Generation of the node's tile at dispatch: the result applies only to the same tile incarnation.
+    generation: u32,
+}
+
+#[derive(Debug)]
+enum Output {
+    Children(Vec<NodeClass>),
+    Brick(Vec<Voxel>),
+}
+
+#[derive(Debug)]
+struct Finished {
+    job: Job,
+    output: Result<Output, ProduceError>,
+}
+
+/// What the last [`CacheManager::end_frame`] decided, for the still-image loop and the streaming stats.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
+pub struct FrameDecision {
+    /// Requests that asked for something the manager can still provide.
+    pub actionable: usize,
+    pub dispatched: usize,
+    pub deferred: usize,
+}
+
+const NO_NODE: u32 = u32::MAX;
+
+#[derive(Debug)]
+pub struct CacheManager {
+    producer: Arc<dyn Producer>,
+    tree: TreeShape,
+    layout: PoolLayout,
+    brick: BrickLayout,
+    config: CacheConfig,
+    /// The manager's copy of every node word; the backend's pool equals it after each apply.
+    nodes: Vec<Node>,
+    /// Key of the node each tile's nodes are children of (tile 0: the root tile).
+    tile_parent_key: Vec<NodeKey>,
+    /// Pool index of the node pointing to each tile (`NO_NODE` when free or the root tile).
+    tile_parent: Vec<u32>,
+    tile_generation: Vec<u32>,
+    /// Node owning each brick slot (`NO_NODE` when free).
+    slot_owner: Vec<u32>,
+    tiles: LruAllocator,
+    slots: LruAllocator,
+    /// Requests dispatched and not yet applied or dropped.
+    pending: HashSet<(u32, RequestKind)>,
+    /// Nodes whose production failed: shown at their parent's level from then on.
+    failed: HashMap<NodeKey, String>,
+    ready: VecDeque<Finished>,
+    results: Receiver<Finished>,
+    sender: Sender<Finished>,
+    workers: Option<rayon::ThreadPool>,
+    /// Most recent frame whose feedback arrived: entries it used are protected from eviction.
+    latest_feedback: u32,
+    stats: CacheStats,
+    stats_at_frame_start: CacheStats,
+    initial: Option<PoolUpdates>,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum CacheError {
+    #[error("producer failed on the root node: {0}")]
+    Root(#[from] ProduceError),
+    #[error("cannot start {workers} producer threads: {reason}")]
+    Workers { workers: usize, reason: String },
+}
+
+impl CacheManager {
+    /// Creates the manager and the updates that make the pools hold the root (its tile, its node and, for
+    /// a data root, its brick, pinned: the coarsest fallback of every ray). Fetch them with
+    /// [`CacheManager::take_initial_updates`] before the first frame.
+    pub fn new(
+        producer: Arc<dyn Producer>,
+        layout: PoolLayout,
+        config: CacheConfig,
+    ) -> Result<Self, CacheError> {
+        let tree = producer.info().tree;
+        let (sender, results) = channel();
+        let workers = match config.mode {
+            ProductionMode::Deterministic => None,
+            ProductionMode::Async { workers } => Some(
+                rayon::ThreadPoolBuilder::new()
+                    .num_threads(workers.max(1))
+                    .thread_name(|i| format!("gigavox-producer-{i}"))
+                    .build()
+                    .map_err(|e| CacheError::Workers {
+                        workers,
+                        reason: e.to_string(),
+                    })?,
+            ),
+        };
+        let mut manager = Self {
+            tree,
+            brick: BrickLayout::new(tree.brick_size),
+            layout,
+            config,
+            nodes: vec![Node::constant(0.0); layout.nodes()],
+            tile_parent_key: vec![NodeKey::ROOT; layout.tiles as usize],
+            tile_parent: vec![NO_NODE; layout.tiles as usize],
+            tile_generation: vec![0; layout.tiles as usize],
+            slot_owner: vec![NO_NODE; layout.slots() as usize],
+            tiles: LruAllocator::new(layout.tiles, 1),
+            slots: LruAllocator::new(layout.slots(), 0),
+            pending: HashSet::new(),
+            failed: HashMap::new(),
+            ready: VecDeque::new(),
+            results,
+            sender,
+            workers,
+            latest_feedback: 0,
+            stats: CacheStats::default(),
+            stats_at_frame_start: CacheStats::default(),
+            initial: None,
+            producer,
+        };
+        manager.initial = Some(manager.build_root()?);
+        Ok(manager)
+    }
+
+    fn build_root(&mut self) -> Result<PoolUpdates, CacheError> {
+        let class = self.producer.classify(NodeKey::ROOT)?;
+        let mut updates = PoolUpdates::default();
+        let (root, range) = node_from_class(&class);
+        let mut nodes = vec![Node::constant(0.0); self.layout.tile_nodes as usize];
+        let mut ranges = vec![0; self.layout.tile_nodes as usize];
+        nodes[0] = root;
+        ranges[0] = range;
+        self.nodes[..nodes.len()].copy_from_slice(&nodes);
+        updates.tiles.push(TileWrite {
+            tile: 0,
+            nodes,
+            ranges,
+        });
+        if matches!(class.content, Content::Data { .. }) {
+            let mut voxels = vec![0; self.brick.voxels()];
+            self.producer.produce_brick(NodeKey::ROOT, &mut voxels)?;
+            let slot = self.slots.allocate(0, 0).map(Allocation::id).unwrap_or(0);
+            self.slots.pin(slot);
+            self.slot_owner[slot as usize] = 0;
+            let coord = self.layout.slot_coord(slot);
+            self.nodes[0] = self.nodes[0].with_brick(coord);
+            updates.bricks.push(crate::pool::BrickWrite {
+                slot: coord,
+                voxels: voxels.into(),
+            });
+            updates.patches.push(NodePatch {
+                node: 0,
+                value: self.nodes[0],
+            });
+            self.stats.bricks_produced += 1;
+        }
+        self.stats.bytes_uploaded += updates.bytes();
+        Ok(updates)
+    }
+
+    /// The writes that put the root into fresh pools; `None` after the first call.
+    pub fn take_initial_updates(&mut self) -> Option<PoolUpdates> {
+        self.initial.take()
+    }
+
+    pub fn layout(&self) -> &PoolLayout {
+        &self.layout
+    }
+
+    pub fn stats(&self) -> CacheStats {
+        self.stats
+    }
+
+    /// Increments since the last [`CacheManager::begin_frame`].
+    pub fn frame_stats(&self) -> CacheStats {
+        self.stats.since(&self.stats_at_frame_start)
+    }
+
+    /// Slots and tiles holding data now.
+    pub fn occupancy(&self) -> (u32, u32) {
+        (self.slots.in_use(), self.tiles.in_use())
+    }
+
+    pub fn pending(&self) -> usize {
+        self.pending.len()
+    }
+
+    /// Nodes whose production failed, with the producer's error.
+    pub fn failures(&self) -> &HashMap<NodeKey, String> {
+        &self.failed
+    }
+
+    /// The manager's view of the node pool (equal to the backend's after each apply).
+    pub fn nodes(&self) -> &[Node] {
+        &self.nodes
+    }
+
+    /// The tree key of the node at pool index `node`.
+    pub fn node_key(&self, node: u32) -> NodeKey {
+        let tile = node / self.layout.tile_nodes;
+        let child = node % self.layout.tile_nodes;
+        if tile == 0 {
+            NodeKey::ROOT
+        } else {
+            self.tile_parent_key[tile as usize].child(self.tree.n, child)
+        }
+    }
+
+    fn node_is_live(&self, node: u32) -> bool {
+        let tile = node / self.layout.tile_nodes;
+        (node as usize) < self.nodes.len()
+            && if tile == 0 {
+                node == 0
+            } else {
+                self.tile_parent[tile as usize] != NO_NODE
+            }
+    }
+
+    /// Takes the productions that have finished and turns them, within the frame budget, into pool
+    /// writes for `frame`. Never waits for a producer.
+    pub fn begin_frame(&mut self, frame: u32) -> PoolUpdates {
+        self.stats_at_frame_start = self.stats;
+        while let Ok(done) = self.results.try_recv() {
+            self.ready.push_back(done);
+        }
+        let mut updates = PoolUpdates::default();
+        let (mut bricks, mut tiles) = (0usize, 0usize);
+        let mut keep = VecDeque::new();
+        while let Some(done) = self.ready.pop_front() {
+            let is_brick = done.job.kind == RequestKind::Brick;
+            if (is_brick && bricks >= self.config.budget.max_bricks)
+                || (!is_brick && tiles >= self.config.budget.max_tiles)
+            {
+                keep.push_back(done);
+                continue;
+            }
+            if self.apply_result(done, frame, &mut updates) {
+                if is_brick { bricks += 1 } else { tiles += 1 }
+            }
+        }
+        self.ready = keep;
+        self.stats.bytes_uploaded += updates.bytes();
+        updates
+    }
+
+    /// Applies one production result; true when it changed the pools.
+    fn apply_result(&mut self, done: Finished, frame: u32, updates: &mut PoolUpdates) -> bool {
+        let job = done.job;
+        self.pending.remove(&(job.node, job.kind));
+        let output = match done.output {
+            Ok(output) => output,
+            Err(e) => {
+                self.stats.produce_errors += 1;
+                self.failed.insert(job.key, e.to_string());
+                return false;
+            }
+        };
+        let tile = (job.node / self.layout.tile_nodes) as usize;
+        if !self.node_is_live(job.node) || self.tile_generation[tile] != job.generation {
+            self.stats.stale_results += 1;
+            return false;
+        }
+        match output {
+            Output::Children(classes) => {
+                let parent = self.nodes[job.node as usize];
+                if parent.is_constant() || parent.child_tile() != 0 {
+                    self.stats.stale_results += 1;
+                    return false;
+                }
+                let Some(allocation) = self.tiles.allocate(frame, self.latest_feedback) else {
+                    self.stats.failed_allocations += 1;
+                    return false;
+                };
+                let new_tile = allocation.id();
+                if let Allocation::Evicted(victim) = allocation {
+                    self.evict_tile(victim, updates, false);
+                }
+                // The eviction may have removed the requesting node itself (it was unused); check again.
+                if !self.node_is_live(job.node) || self.tile_generation[tile] != job.generation {
+                    self.tiles.release(new_tile);
+                    self.stats.stale_results += 1;
+                    return false;
+                }
+                let mut nodes = Vec::with_capacity(classes.len());
+                let mut ranges = Vec::with_capacity(classes.len());
+                for class in &classes {
+                    let (node, range) = node_from_class(class);
+                    nodes.push(node);
+                    ranges.push(range);
+                }
+                let base = new_tile as usize * self.layout.tile_nodes as usize;
+                self.nodes[base..base + nodes.len()].copy_from_slice(&nodes);
+                self.tile_parent[new_tile as usize] = job.node;
+                self.tile_parent_key[new_tile as usize] = job.key;
+                self.tile_generation[new_tile as usize] =
+                    self.tile_generation[new_tile as usize].wrapping_add(1);
+                updates.tiles.push(TileWrite {
+                    tile: new_tile,
+                    nodes,
+                    ranges,
+                });
+                let patched = self.nodes[job.node as usize].with_children(new_tile);
+                self.nodes[job.node as usize] = patched;
+                updates.patches.push(NodePatch {
+                    node: job.node,
+                    value: patched,
+                });
+                self.stats.tiles_produced += 1;
+                true
+            }
+            Output::Brick(voxels) => {
+                let node = self.nodes[job.node as usize];
+                if node.is_constant() || node.has_brick() {
+                    self.stats.stale_results += 1;
+                    return false;
+                }
+                let Some(allocation) = self.slots.allocate(frame, self.latest_feedback) else {
+                    self.stats.failed_allocations += 1;
+                    return false;
+                };
+                let slot = allocation.id();
+                if let Allocation::Evicted(victim_slot) = allocation {
+                    let owner = self.slot_owner[victim_slot as usize];
+                    if owner != NO_NODE {
+                        let detached = self.nodes[owner as usize].without_brick();
+                        self.nodes[owner as usize] = detached;
+                        updates.patches.push(NodePatch {
+                            node: owner,
+                            value: detached,
+                        });
+                    }
+                    self.stats.bricks_evicted += 1;
+                }
+                let coord = self.layout.slot_coord(slot);
+                self.slot_owner[slot as usize] = job.node;
+                let patched = node.with_brick(coord);
+                self.nodes[job.node as usize] = patched;
+                updates.bricks.push(crate::pool::BrickWrite {
+                    slot: coord,
+                    voxels: voxels.into(),
+                });
+                updates.patches.push(NodePatch {
+                    node: job.node,
+                    value: patched,
+                });
+                self.stats.bricks_produced += 1;
+                true
+            }
+        }
+    }
+
+    /// Frees `tile` and everything below it, detaching it from its parent. `recursive` is true for tiles
+    /// below the evicted one, whose parents are freed too and need no patch.
+    fn evict_tile(&mut self, tile: u32, updates: &mut PoolUpdates, recursive: bool) {
+        let parent = self.tile_parent[tile as usize];
+        if !recursive && parent != NO_NODE {
+            let detached = self.nodes[parent as usize].without_children();
+            self.nodes[parent as usize] = detached;
+            updates.patches.push(NodePatch {
+                node: parent,
+                value: detached,
+            });
+        }
+        self.tile_parent[tile as usize] = NO_NODE;
+        self.tile_generation[tile as usize] = self.tile_generation[tile as usize].wrapping_add(1);
+        self.stats.tiles_evicted += 1;
+        let base = tile * self.layout.tile_nodes;
+        for node in base..base + self.layout.tile_nodes {
+            let word = self.nodes[node as usize];
+            if word.has_brick() {
+                let slot = self.layout.slot_index(word.brick().expect("has_brick"));
+                self.slot_owner[slot as usize] = NO_NODE;
+                self.slots.release(slot);
+                self.stats.bricks_evicted += 1;
+            }
+            let child = word.child_tile();
+            if !word.is_constant() && child != 0 {
+                self.evict_tile(child, updates, true);
+                self.tiles.release(child);
+            }
+            self.nodes[node as usize] = Node::constant(0.0);
+        }
+        // The caller reuses `tile` itself (or releases it), so it is not released here.
+    }
+
+    /// Takes a frame's feedback: updates the LRU order, then dispatches the requests that can be served,
+    /// by priority and within the budget. In deterministic mode the productions finish before returning.
+    pub fn end_frame(&mut self, feedback: &Feedback) -> FrameDecision {
+        let frame = feedback.frame;
+        self.latest_feedback = frame;
+        for &t in &feedback.used_tiles {
+            self.tiles.touch(t, frame);
+        }
+        for &s in &feedback.used_slots {
+            self.slots.touch(s, frame);
+        }
+        self.stats.slot_hits += feedback.used_slots.len() as u64;
+        self.stats.requests += feedback.requests.len() as u64;
+        let mut wanted: Vec<(u32, Job)> = Vec::new();
+        for &Request { node, kind } in &feedback.requests {
+            if kind == RequestKind::Brick {
+                self.stats.brick_misses += 1;
+            }
+            if !self.node_is_live(node) || self.pending.contains(&(node, kind)) {
+                continue;
+            }
+            let word = self.nodes[node as usize];
+            let useful = match kind {
+                RequestKind::Subdivide => {
+                    !word.is_constant() && !word.is_terminal() && word.child_tile() == 0
+                }
+                RequestKind::Brick => !word.is_constant() && !word.has_brick(),
+            };
+            let key = self.node_key(node);
+            if !useful || self.failed.contains_key(&key) {
+                continue;
+            }
+            let tile = node / self.layout.tile_nodes;
+            let level_brought = key.level + u32::from(kind == RequestKind::Subdivide);
+            let job = Job {
+                node,
+                key,
+                kind,
+                generation: self.tile_generation[tile as usize],
+            };
+            // Subdivisions sort before bricks of the same level (see the module docs).
+            wanted.push((
+                level_brought * 2 + u32::from(kind == RequestKind::Brick),
+                job,
+            ));
+        }
+        // Stable: within a priority, screen order as the rays reported it.
+        wanted.sort_by_key(|(priority, _)| *priority);
+        let actionable = wanted.len();
+        let (mut bricks, mut tiles) = (0usize, 0usize);
+        let mut jobs = Vec::new();
+        for (_, job) in wanted {
+            let count = if job.kind == RequestKind::Brick {
+                &mut bricks
+            } else {
+                &mut tiles
+            };
+            let limit = if job.kind == RequestKind::Brick {
+                self.config.budget.max_bricks
+            } else {
+                self.config.budget.max_tiles
+            };
+            if *count >= limit {
+                continue;
+            }
+            *count += 1;
+            self.pending.insert((job.node, job.kind));
+            jobs.push(job);
+        }
+        let dispatched = jobs.len();
+        self.stats.dispatched += dispatched as u64;
+        self.stats.deferred += (actionable - dispatched) as u64;
+        self.dispatch(jobs);
+        FrameDecision {
+            actionable,
+            dispatched,
+            deferred: actionable - dispatched,
+        }
+    }
+
+    fn dispatch(&mut self, jobs: Vec<Job>) {
+        let producer = self.producer.clone();
+        let voxels = self.brick.voxels();
+        let n = self.tree.n;
+        match &self.workers {
+            Some(pool) => {
+                for job in jobs {
+                    let producer = producer.clone();
+                    let sender = self.sender.clone();
+                    pool.spawn(move || {
+                        // The receiver lives as long as the manager; a send error means it is gone and
+                        // the result is no longer wanted.
+                        let _ = sender.send(Finished {
+                            job,
+                            output: produce(&*producer, job, n, voxels),
+                        });
+                    });
+                }
+            }
+            None => {
+                let deadline = self.config.budget.max_time.map(|t| Instant::now() + t);
+                let finished = Mutex::new(Vec::with_capacity(jobs.len()));
+                jobs.par_iter().for_each(|&job| {
+                    if deadline.is_some_and(|d| Instant::now() > d) {
+                        return;
+                    }
+                    let output = produce(&*producer, job, n, voxels);
+                    finished
+                        .lock()
+                        .unwrap_or_else(|p| p.into_inner())
+                        .push(Finished { job, output });
+                });
+                let mut finished = finished.into_inner().unwrap_or_else(|p| p.into_inner());
+                // Parallel completion order is arbitrary; apply in dispatch order so results are
+                // deterministic.
+                let order: HashMap<(u32, RequestKind), usize> = jobs
+                    .iter()
+                    .enumerate()
+                    .map(|(i, j)| ((j.node, j.kind), i))
+                    .collect();
+                finished.sort_by_key(|f| order[&(f.job.node, f.job.kind)]);
+                let produced: HashSet<(u32, RequestKind)> =
+                    finished.iter().map(|f| (f.job.node, f.job.kind)).collect();
+                for job in &jobs {
+                    if !produced.contains(&(job.node, job.kind)) {
+                        // Cut by the time budget: no longer pending, rays will ask again.
+                        self.pending.remove(&(job.node, job.kind));
+                        self.stats.deferred += 1;
+                    }
+                }
+                self.ready.extend(finished);
+            }
+        }
+    }
+
+    /// Blocks until every dispatched production has finished (async mode), so the next
+    /// [`CacheManager::begin_frame`] applies them all. Used when a camera path stops and for tests.
+    pub fn wait_for_pending(&mut self) {
+        let expected = self.pending.len().saturating_sub(self.ready.len());
+        for _ in 0..expected {
+            match self.results.recv() {
+                Ok(done) => self.ready.push_back(done),
+                Err(_) => break,
+            }
+        }
+    }
+}
+
+/// Runs one job on the calling thread.
+fn produce(
+    producer: &dyn Producer,
+    job: Job,
+    n: u32,
+    voxels: usize,
+) -> Result<Output, ProduceError> {
+    match job.kind {
+        RequestKind::Subdivide => (0..n * n * n)
+            .map(|c| producer.classify(job.key.child(n, c)))
+            .collect::<Result<Vec<_>, _>>()
+            .map(Output::Children),
+        RequestKind::Brick => {
+            let mut brick = vec![0; voxels];
+            producer.produce_brick(job.key, &mut brick)?;
+            Ok(Output::Brick(brick))
+        }
+    }
+}
+
+/// The node word and range word of a freshly classified node.
+fn node_from_class(class: &NodeClass) -> (Node, u32) {
+    match class.content {
+        Content::Empty => (Node::constant(0.0), pack_range(0, 0)),
+        Content::Constant(v) => {
+            let q = quantize(v);
+            (Node::constant(v), pack_range(q, q))
+        }
+        Content::Data { min, max } => {
+            // Round outward so the range word never excludes a stored voxel.
+            let lo = (min.clamp(0.0, 1.0) * 65535.0).floor() as u16;
+            let hi = (max.clamp(0.0, 1.0) * 65535.0).ceil() as u16;
+            (Node::data(class.terminal), pack_range(lo, hi))
+        }
+    }
+}

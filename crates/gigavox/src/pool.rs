@@ -1,0 +1,386 @@
+//! The node pool and brick pool: fixed-size caches whose capacity is set in bytes and never grows with
+//! the volume.
+//!
+//! [`PoolLayout`] turns byte budgets into a number of node tiles and a 3D grid of brick slots (the same
+//! numbers on both backends, so a node word means the same thing everywhere). [`PoolUpdates`] is the list
+//! of writes the cache manager asks a backend to apply between frames, and [`Feedback`] is what a frame's
+//! rays report back: the tiles and slots they used and the nodes they missed. [`CpuPools`] is the CPU
+//! backend's storage.
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU8, AtomicU32, Ordering};
+
+use thiserror::Error;
+
+use crate::brick::{BrickLayout, Voxel};
+use crate::node::{MAX_SLOT_COORD, MAX_TILE_INDEX, Node, SlotCoord};
+use crate::tree::TreeShape;
+
+/// Bytes one node costs in the node pool: its two words plus its range word.
+pub const NODE_BYTES: u64 = 12;
+
+/// Default node pool budget.
+pub const DEFAULT_NODE_POOL_BYTES: u64 = 16 << 20;
+/// Default brick pool budget.
+pub const DEFAULT_BRICK_POOL_BYTES: u64 = 256 << 20;
+
+#[derive(Debug, Error, PartialEq)]
+pub enum PoolError {
+    #[error(
+        "node pool of {bytes} bytes holds {tiles} tiles of {tile_bytes} bytes; at least 2 are needed (the root tile and one more)"
+    )]
+    NodePoolTooSmall {
+        bytes: u64,
+        tiles: u64,
+        tile_bytes: u64,
+    },
+    #[error(
+        "brick pool of {bytes} bytes holds {slots} bricks of {brick_bytes} bytes; at least 2 are needed"
+    )]
+    BrickPoolTooSmall {
+        bytes: u64,
+        slots: u64,
+        brick_bytes: u64,
+    },
+    #[error(
+        "brick pool of {slots} slots does not fit a {limit}-voxel 3D texture edge with bricks of {edge} voxels"
+    )]
+    BrickPoolTooLarge { slots: u64, limit: u32, edge: u32 },
+}
+
+/// Byte budgets for the two pools.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct PoolBudget {
+    pub node_pool_bytes: u64,
+    pub brick_pool_bytes: u64,
+}
+
+impl Default for PoolBudget {
+    fn default() -> Self {
+        Self {
+            node_pool_bytes: DEFAULT_NODE_POOL_BYTES,
+            brick_pool_bytes: DEFAULT_BRICK_POOL_BYTES,
+        }
+    }
+}
+
+/// Capacities derived from a [`PoolBudget`] for a given tree.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+pub struct PoolLayout {
+    /// Nodes per tile, N³.
+    pub tile_nodes: u32,
+    /// Number of node tiles (tile 0 is the root tile).
+    pub tiles: u32,
+    /// Brick edge in voxels including the border, M + 2.
+    pub brick_edge: u32,
+    /// Slots per axis of the brick pool; slot `(x,y,z)` starts at voxel `(x,y,z)·brick_edge` of the 3D pool.
+    pub slot_grid: [u32; 3],
+}
+
+impl PoolLayout {
+    /// `max_texture_edge` is the largest 3D-texture edge in voxels the backend supports (the CPU backend
+    /// passes the same limit as a typical GPU so layouts agree).
+    pub fn new(
+        tree: &TreeShape,
+        budget: PoolBudget,
+        max_texture_edge: u32,
+    ) -> Result<Self, PoolError> {
+        let tile_nodes = tree.tile_nodes();
+        let tile_bytes = tile_nodes as u64 * NODE_BYTES;
+        let tiles = (budget.node_pool_bytes / tile_bytes).min(MAX_TILE_INDEX as u64 + 1);
+        if tiles < 2 {
+            return Err(PoolError::NodePoolTooSmall {
+                bytes: budget.node_pool_bytes,
+                tiles,
+                tile_bytes,
+            });
+        }
+        let brick = BrickLayout::new(tree.brick_size);
+        let brick_bytes = brick.bytes() as u64;
+        let slots = budget.brick_pool_bytes / brick_bytes;
+        if slots < 2 {
+            return Err(PoolError::BrickPoolTooSmall {
+                bytes: budget.brick_pool_bytes,
+                slots,
+                brick_bytes,
+            });
+        }
+        let edge = brick.edge() as u32;
+        let per_axis = (max_texture_edge / edge).min(MAX_SLOT_COORD + 1) as u64;
+        if slots > per_axis.pow(3) {
+            return Err(PoolError::BrickPoolTooLarge {
+                slots,
+                limit: max_texture_edge,
+                edge,
+            });
+        }
+        // Nearly cubic grid with gx·gy·gz ≤ slots (the budget is never exceeded; the floors lose a few
+        // percent at most).
+        let gx = ((slots as f64).cbrt().ceil() as u64).clamp(1, per_axis);
+        let gy = (((slots / gx) as f64).sqrt().floor() as u64).clamp(1, per_axis);
+        let gz = (slots / (gx * gy)).clamp(1, per_axis);
+        Ok(Self {
+            tile_nodes,
+            tiles: tiles as u32,
+            brick_edge: edge,
+            slot_grid: [gx as u32, gy as u32, gz as u32],
+        })
+    }
+
+    pub fn slots(&self) -> u32 {
+        self.slot_grid.iter().product()
+    }
+
+    pub fn nodes(&self) -> usize {
+        self.tiles as usize * self.tile_nodes as usize
+    }
+
+    pub fn brick_voxels(&self) -> usize {
+        (self.brick_edge as usize).pow(3)
+    }
+
+    pub fn slot_coord(&self, slot: u32) -> SlotCoord {
+        let [gx, gy, _] = self.slot_grid;
+        SlotCoord {
+            x: slot % gx,
+            y: (slot / gx) % gy,
+            z: slot / (gx * gy),
+        }
+    }
+
+    pub fn slot_index(&self, c: SlotCoord) -> u32 {
+        let [gx, gy, _] = self.slot_grid;
+        c.x + gx * (c.y + gy * c.z)
+    }
+
+    /// Voxels per axis of the whole brick pool as a 3D texture.
+    pub fn texture_extent(&self) -> [u32; 3] {
+        self.slot_grid.map(|g| g * self.brick_edge)
+    }
+
+    pub fn node_pool_bytes(&self) -> u64 {
+        self.nodes() as u64 * NODE_BYTES
+    }
+
+    pub fn brick_pool_bytes(&self) -> u64 {
+        self.slots() as u64 * self.brick_voxels() as u64 * std::mem::size_of::<Voxel>() as u64
+    }
+}
+
+/// A request a ray makes for data it wanted but did not find.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum RequestKind {
+    /// The node's children are not resident (and the node is not terminal).
+    Subdivide,
+    /// The node's brick is not resident.
+    Brick,
+}
+
+impl RequestKind {
+    /// The bit of this request in a node's request-flag byte (the layout the GPU shares).
+    pub const fn flag(self) -> u8 {
+        match self {
+            RequestKind::Subdivide => 1,
+            RequestKind::Brick => 2,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct Request {
+    /// Node pool index of the node that wants more.
+    pub node: u32,
+    pub kind: RequestKind,
+}
+
+/// What one frame's rays report: usage and misses, each deduplicated.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct Feedback {
+    pub frame: u32,
+    pub used_tiles: Vec<u32>,
+    pub used_slots: Vec<u32>,
+    pub requests: Vec<Request>,
+    /// Bytes the backend moved from its pools to the host to report this (0 for the CPU backend).
+    pub bytes_read_back: u64,
+}
+
+/// A whole node tile to write.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TileWrite {
+    pub tile: u32,
+    pub nodes: Vec<Node>,
+    pub ranges: Vec<u32>,
+}
+
+/// A brick to write into a slot.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BrickWrite {
+    pub slot: SlotCoord,
+    pub voxels: Arc<[Voxel]>,
+}
+
+/// One node word to overwrite (a pointer attached or detached, a brick attached or detached).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct NodePatch {
+    pub node: u32,
+    pub value: Node,
+}
+
+/// The pool writes of one frame. A backend applies tiles, then bricks, then patches, so a pointer never
+/// becomes visible before what it points to.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct PoolUpdates {
+    pub tiles: Vec<TileWrite>,
+    pub bricks: Vec<BrickWrite>,
+    pub patches: Vec<NodePatch>,
+}
+
+impl PoolUpdates {
+    pub fn is_empty(&self) -> bool {
+        self.tiles.is_empty() && self.bricks.is_empty() && self.patches.is_empty()
+    }
+
+    /// Bytes these updates move into the pools.
+    pub fn bytes(&self) -> u64 {
+        let tiles: usize = self
+            .tiles
+            .iter()
+            .map(|t| t.nodes.len() * NODE_BYTES as usize)
+            .sum();
+        let bricks: usize = self
+            .bricks
+            .iter()
+            .map(|b| b.voxels.len() * std::mem::size_of::<Voxel>())
+            .sum();
+        (tiles + bricks + self.patches.len() * std::mem::size_of::<Node>()) as u64
+    }
+}
+
+/// The CPU backend's pools. Bricks are stored slot-major (each brick contiguous) for cache locality; the
+/// slot coordinates in node words still address the same 3D grid as the GPU's texture.
+#[derive(Debug)]
+pub struct CpuPools {
+    pub layout: PoolLayout,
+    pub nodes: Vec<Node>,
+    pub ranges: Vec<u32>,
+    pub bricks: Vec<Voxel>,
+    /// Frame number of each tile's and slot's last use, written by rays.
+    pub tile_used: Vec<AtomicU32>,
+    pub slot_used: Vec<AtomicU32>,
+    /// Per-node request bits ([`RequestKind::flag`]), set by rays, cleared after each frame.
+    pub request_flags: Vec<AtomicU8>,
+}
+
+impl CpuPools {
+    pub fn new(layout: PoolLayout) -> Self {
+        let nodes = layout.nodes();
+        let slots = layout.slots() as usize;
+        Self {
+            layout,
+            nodes: vec![Node::data(true); nodes],
+            ranges: vec![0; nodes],
+            bricks: vec![0; slots * layout.brick_voxels()],
+            tile_used: (0..layout.tiles)
+                .map(|_| AtomicU32::new(u32::MAX))
+                .collect(),
+            slot_used: (0..slots).map(|_| AtomicU32::new(u32::MAX)).collect(),
+            request_flags: (0..nodes).map(|_| AtomicU8::new(0)).collect(),
+        }
+    }
+
+    pub fn apply(&mut self, updates: &PoolUpdates) {
+        let tile_nodes = self.layout.tile_nodes as usize;
+        for t in &updates.tiles {
+            let base = t.tile as usize * tile_nodes;
+            self.nodes[base..base + tile_nodes].copy_from_slice(&t.nodes);
+            self.ranges[base..base + tile_nodes].copy_from_slice(&t.ranges);
+        }
+        let voxels = self.layout.brick_voxels();
+        for b in &updates.bricks {
+            let base = self.layout.slot_index(b.slot) as usize * voxels;
+            self.bricks[base..base + voxels].copy_from_slice(&b.voxels);
+        }
+        for p in &updates.patches {
+            self.nodes[p.node as usize] = p.value;
+        }
+    }
+
+    /// The voxels of the brick in slot `slot`.
+    #[inline]
+    pub fn brick(&self, slot: SlotCoord) -> &[Voxel] {
+        let voxels = self.layout.brick_voxels();
+        let base = self.layout.slot_index(slot) as usize * voxels;
+        &self.bricks[base..base + voxels]
+    }
+
+    /// Clears the request bits of the nodes a frame reported.
+    pub fn clear_requests(&self, requests: &[Request]) {
+        for r in requests {
+            self.request_flags[r.node as usize].store(0, Ordering::Relaxed);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn layouts_respect_budgets_and_limits() {
+        for (n, m) in [(2, 8), (3, 27), (2, 16), (3, 9)] {
+            let tree = TreeShape::new(n, m, 4).unwrap();
+            for brick_bytes in [1u64 << 20, 32 << 20, 256 << 20] {
+                let budget = PoolBudget {
+                    node_pool_bytes: 1 << 20,
+                    brick_pool_bytes: brick_bytes,
+                };
+                let l = PoolLayout::new(&tree, budget, 2048).unwrap();
+                assert!(l.brick_pool_bytes() <= brick_bytes, "{l:?}");
+                assert!(l.node_pool_bytes() <= 1 << 20);
+                let affordable = brick_bytes / BrickLayout::new(m).bytes() as u64;
+                assert!(
+                    l.slots() as u64 * 10 >= affordable * 7,
+                    "uses most of the budget: {l:?} vs {affordable}"
+                );
+                assert!(l.texture_extent().iter().all(|&e| e <= 2048));
+                for s in [0, 1, l.slots() - 1] {
+                    assert_eq!(l.slot_index(l.slot_coord(s)), s);
+                }
+            }
+        }
+        let tree = TreeShape::new(2, 8, 4).unwrap();
+        assert!(
+            PoolLayout::new(
+                &tree,
+                PoolBudget {
+                    node_pool_bytes: 10,
+                    brick_pool_bytes: 1 << 20
+                },
+                2048
+            )
+            .is_err()
+        );
+        assert!(
+            PoolLayout::new(
+                &tree,
+                PoolBudget {
+                    node_pool_bytes: 1 << 20,
+                    brick_pool_bytes: 10
+                },
+                2048
+            )
+            .is_err()
+        );
+        assert!(
+            PoolLayout::new(
+                &tree,
+                PoolBudget {
+                    node_pool_bytes: 1 << 20,
+                    brick_pool_bytes: 1 << 34
+                },
+                64
+            )
+            .is_err()
+        );
+    }
+}

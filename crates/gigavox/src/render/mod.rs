@@ -1,0 +1,127 @@
+//! Rendering: what a frame is asked to show ([`View`]), how ([`RenderSettings`]), and what it returns
+//! ([`Image`], [`RenderStats`]). The CPU ray caster lives in [`caster`], the brute-force dense reference in
+//! [`dense`]; both share the camera and transfer-function conventions defined here and in the submodules.
+
+pub mod camera;
+pub mod caster;
+pub mod dense;
+pub mod shading;
+pub mod transfer;
+
+use std::sync::Arc;
+
+use camera::Camera;
+use transfer::{TfTables, Window};
+
+/// `--shading`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Shading {
+    /// Pure emission–absorption (the physics tests use it).
+    None,
+    /// Phong with a headlight, normals from central differences.
+    Phong,
+}
+
+/// Knobs of the ray caster, shared by every backend.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct RenderSettings {
+    /// A level is fine enough when its voxel size ≤ `lod_bias` × the cone diameter; tiny values force the
+    /// finest level.
+    pub lod_bias: f32,
+    /// Step length as a fraction of the voxel size of the level being sampled.
+    pub step_voxels: f32,
+    pub shading: Shading,
+    /// Rays stop when their opacity reaches this.
+    pub termination_opacity: f32,
+    /// Premultiplied RGBA composited behind the volume.
+    pub background: [f32; 4],
+    /// Opacity at which the depth image records a ray's distance.
+    pub depth_opacity: f32,
+}
+
+impl Default for RenderSettings {
+    fn default() -> Self {
+        Self {
+            lod_bias: 1.0,
+            step_voxels: 0.5,
+            shading: Shading::Phong,
+            termination_opacity: 0.99,
+            background: [0.0; 4],
+            depth_opacity: 0.5,
+        }
+    }
+}
+
+/// Everything a backend needs to render one frame.
+#[derive(Debug, Clone)]
+pub struct View {
+    pub camera: Camera,
+    pub width: u32,
+    pub height: u32,
+    pub tf: Arc<TfTables>,
+    pub window: Window,
+    pub settings: RenderSettings,
+}
+
+/// A rendered frame: premultiplied linear RGBA per pixel, row 0 at the top; optional depth (world
+/// distance from the eye along the ray, `f32::INFINITY` where the ray never reached `depth_opacity`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Image {
+    pub width: u32,
+    pub height: u32,
+    pub rgba: Vec<[f32; 4]>,
+    pub depth: Vec<f32>,
+}
+
+impl Image {
+    /// 8-bit RGBA with straight (non-premultiplied) alpha, as PNG stores it.
+    pub fn to_rgba8(&self) -> Vec<u8> {
+        let mut out = Vec::with_capacity(self.rgba.len() * 4);
+        for p in &self.rgba {
+            let a = p[3].clamp(0.0, 1.0);
+            let un = |c: f32| {
+                if a > 0.0 {
+                    (c / a).clamp(0.0, 1.0)
+                } else {
+                    0.0
+                }
+            };
+            let q = |c: f32| (c * 255.0 + 0.5) as u8;
+            out.extend_from_slice(&[q(un(p[0])), q(un(p[1])), q(un(p[2])), q(a)]);
+        }
+        out
+    }
+}
+
+/// Counters of one frame.
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
+pub struct RenderStats {
+    pub rays: u64,
+    /// Samples taken from bricks (constant and empty nodes cost none).
+    pub samples: u64,
+    /// Node visits during kd-restart descents, per level.
+    pub nodes_visited: Vec<u64>,
+    /// Descents (kd-restart steps) taken.
+    pub descents: u64,
+    pub seconds: f64,
+}
+
+impl RenderStats {
+    pub fn merge(&mut self, other: &RenderStats) {
+        self.rays += other.rays;
+        self.samples += other.samples;
+        self.descents += other.descents;
+        if self.nodes_visited.len() < other.nodes_visited.len() {
+            self.nodes_visited.resize(other.nodes_visited.len(), 0);
+        }
+        for (a, b) in self.nodes_visited.iter_mut().zip(&other.nodes_visited) {
+            *a += b;
+        }
+    }
+
+    /// Deepest level any ray visited, if any.
+    pub fn finest_level_visited(&self) -> Option<usize> {
+        self.nodes_visited.iter().rposition(|&n| n > 0)
+    }
+}

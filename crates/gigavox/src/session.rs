@@ -1,0 +1,195 @@
+//! A rendering session: one producer, one backend, one cache manager, and the frame loop that joins them.
+//!
+//! A frame is: apply the cache manager's ready updates → render → hand the rays' feedback back. A still
+//! image repeats frames ("passes") until no ray asks for anything, so it converges to the full-detail
+//! image; a camera path renders one frame per camera with the per-frame budget.
+
+use std::sync::Arc;
+use std::time::Instant;
+
+use crate::backend::{Backend, BackendError};
+use crate::cache::{CacheConfig, CacheError, CacheManager, CacheStats, FrameDecision};
+use crate::producer::Producer;
+use crate::render::{Image, RenderStats, View};
+
+#[derive(Debug, thiserror::Error)]
+pub enum SessionError {
+    #[error(transparent)]
+    Cache(#[from] CacheError),
+    #[error("backend failed: {0}")]
+    Backend(#[from] BackendError),
+}
+
+/// One frame's outcome.
+#[derive(Debug, Clone)]
+pub struct FrameReport {
+    pub frame: u32,
+    pub image: Image,
+    pub render: RenderStats,
+    /// The cache manager's counters for this frame alone.
+    pub cache: CacheStats,
+    pub decision: FrameDecision,
+    /// Slots and tiles in use after the frame.
+    pub slots_in_use: u32,
+    pub tiles_in_use: u32,
+    /// Bytes written to the pools before this frame.
+    pub bytes_uploaded: u64,
+    /// Slots and tiles this frame's rays used: the frame's working set.
+    pub working_set_slots: usize,
+    pub working_set_tiles: usize,
+    pub wall_seconds: f64,
+}
+
+/// How a still render ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Convergence {
+    /// The last pass asked for nothing: the image is the full-detail image.
+    Converged,
+    /// Requests remain but the pools cannot hold more of what the view uses: the image shows coarser data
+    /// where finer data did not fit.
+    PoolTooSmall,
+    /// `max_passes` was reached with requests left.
+    PassLimit,
+}
+
+#[derive(Debug, Clone)]
+pub struct StillResult {
+    pub image: Image,
+    pub passes: u32,
+    pub convergence: Convergence,
+    /// Counters of the last pass.
+    pub last_pass: RenderStats,
+    /// Cache counters summed over all passes.
+    pub cache: CacheStats,
+    pub seconds: f64,
+}
+
+#[derive(Debug)]
+pub struct Session<B: Backend> {
+    backend: B,
+    cache: CacheManager,
+    frame: u32,
+}
+
+impl<B: Backend> Session<B> {
+    /// Starts a session; the pools receive the root before the first frame.
+    pub fn new(
+        producer: Arc<dyn Producer>,
+        mut backend: B,
+        config: CacheConfig,
+    ) -> Result<Self, SessionError> {
+        let mut cache = CacheManager::new(producer, *backend.layout(), config)?;
+        if let Some(initial) = cache.take_initial_updates() {
+            backend.apply(&initial)?;
+        }
+        Ok(Self {
+            backend,
+            cache,
+            frame: 0,
+        })
+    }
+
+    pub fn backend(&self) -> &B {
+        &self.backend
+    }
+
+    pub fn cache(&self) -> &CacheManager {
+        &self.cache
+    }
+
+    pub fn cache_mut(&mut self) -> &mut CacheManager {
+        &mut self.cache
+    }
+
+    /// Renders one frame with whatever is resident, then feeds its requests to the cache manager.
+    pub fn frame(&mut self, view: &View) -> Result<FrameReport, SessionError> {
+        let start = Instant::now();
+        self.frame += 1;
+        let updates = self.cache.begin_frame(self.frame);
+        let bytes_uploaded = updates.bytes();
+        self.backend.apply(&updates)?;
+        let frame = self.backend.render(view, self.frame)?;
+        let decision = self.cache.end_frame(&frame.feedback);
+        let (slots_in_use, tiles_in_use) = self.cache.occupancy();
+        Ok(FrameReport {
+            frame: self.frame,
+            image: frame.image,
+            render: frame.stats,
+            cache: self.cache.frame_stats(),
+            decision,
+            slots_in_use,
+            tiles_in_use,
+            bytes_uploaded,
+            working_set_slots: frame.feedback.used_slots.len(),
+            working_set_tiles: frame.feedback.used_tiles.len(),
+            wall_seconds: start.elapsed().as_secs_f64(),
+        })
+    }
+
+    /// Repeats passes until no ray asks for more (or the pools are too small, or `max_passes`), calling
+    /// `on_pass` after each. In async production mode each pass first waits for the previous pass's
+    /// productions, so the result equals the deterministic one.
+    pub fn render_still(
+        &mut self,
+        view: &View,
+        max_passes: u32,
+        mut on_pass: impl FnMut(&FrameReport),
+    ) -> Result<StillResult, SessionError> {
+        let start = Instant::now();
+        let mut cache = CacheStats::default();
+        let mut passes = 0;
+        loop {
+            self.cache.wait_for_pending();
+            let report = self.frame(view)?;
+            passes += 1;
+            on_pass(&report);
+            cache = add_stats(cache, report.cache);
+            let nothing_left = report.decision.actionable == 0 && self.cache.pending() == 0;
+            // A pass that could place nothing it had produced, and only that, will repeat itself forever.
+            let stalled =
+                report.bytes_uploaded == 0 && report.cache.failed_allocations > 0 && passes > 1;
+            let stalled = stalled
+                || (self.cache.stats().failed_allocations > 0
+                    && report.bytes_uploaded == 0
+                    && passes > 2);
+            let convergence = if nothing_left {
+                Some(Convergence::Converged)
+            } else if stalled {
+                Some(Convergence::PoolTooSmall)
+            } else if passes >= max_passes {
+                Some(Convergence::PassLimit)
+            } else {
+                None
+            };
+            if let Some(convergence) = convergence {
+                return Ok(StillResult {
+                    image: report.image,
+                    passes,
+                    convergence,
+                    last_pass: report.render,
+                    cache,
+                    seconds: start.elapsed().as_secs_f64(),
+                });
+            }
+        }
+    }
+}
+
+fn add_stats(a: CacheStats, b: CacheStats) -> CacheStats {
+    CacheStats {
+        requests: a.requests + b.requests,
+        dispatched: a.dispatched + b.dispatched,
+        deferred: a.deferred + b.deferred,
+        bricks_produced: a.bricks_produced + b.bricks_produced,
+        tiles_produced: a.tiles_produced + b.tiles_produced,
+        bricks_evicted: a.bricks_evicted + b.bricks_evicted,
+        tiles_evicted: a.tiles_evicted + b.tiles_evicted,
+        bytes_uploaded: a.bytes_uploaded + b.bytes_uploaded,
+        failed_allocations: a.failed_allocations + b.failed_allocations,
+        stale_results: a.stale_results + b.stale_results,
+        produce_errors: a.produce_errors + b.produce_errors,
+        slot_hits: a.slot_hits + b.slot_hits,
+        brick_misses: a.brick_misses + b.brick_misses,
+    }
+}
