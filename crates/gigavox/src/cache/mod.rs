@@ -718,3 +718,6 @@ fn node_from_class(class: &NodeClass) -> (Node, u32) {
         }
     }
 }
+
+#[cfg(test)]
+mod tests;

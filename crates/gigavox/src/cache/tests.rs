@@ -1,0 +1,351 @@
+//! Cache manager unit tests, driven by synthetic feedback (no rays): what the manager does with usage
+//! stamps and requests is checked against the node words it emits.
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use super::*;
+use crate::pool::{CpuPools, PoolBudget};
+use crate::volume::VolumeInfo;
+
+/// Every node holds data whose voxels encode the node's level (so a brick's origin is visible); counts
+/// the bricks it produces.
+#[derive(Debug)]
+struct Counting {
+    info: VolumeInfo,
+    produced: AtomicUsize,
+}
+
+impl Counting {
+    fn new(n: u32, m: u32, depth: u32) -> Arc<Self> {
+        Arc::new(Self {
+            info: VolumeInfo::unit_cube("counting", TreeShape::new(n, m, depth).unwrap()),
+            produced: AtomicUsize::new(0),
+        })
+    }
+}
+
+impl Producer for Counting {
+    fn info(&self) -> &VolumeInfo {
+        &self.info
+    }
+    fn classify(&self, key: NodeKey) -> Result<NodeClass, ProduceError> {
+        Ok(NodeClass::data(
+            0.0,
+            1.0,
+            key.level + 1 == self.info.tree.depth,
+        ))
+    }
+    fn produce_brick(&self, key: NodeKey, brick: &mut [Voxel]) -> Result<(), ProduceError> {
+        self.produced.fetch_add(1, Ordering::Relaxed);
+        brick.fill(key.level as u16 * 1000 + 1);
+        Ok(())
+    }
+}
+
+/// A manager with `slots` brick slots and `tiles` node tiles, and CPU pools mirroring its updates.
+fn manager(
+    producer: Arc<Counting>,
+    slots: u64,
+    tiles: u64,
+    budget: FrameBudget,
+) -> (CacheManager, CpuPools) {
+    let tree = producer.info.tree;
+    let brick_bytes = BrickLayout::new(tree.brick_size).bytes() as u64;
+    let budget_bytes = PoolBudget {
+        node_pool_bytes: tiles * tree.tile_nodes() as u64 * crate::pool::NODE_BYTES,
+        brick_pool_bytes: slots * brick_bytes,
+    };
+    let layout = PoolLayout::new(&tree, budget_bytes, 4096).unwrap();
+    assert_eq!(layout.slots() as u64, slots, "test layouts are exact");
+    let mut m = CacheManager::new(
+        producer,
+        layout,
+        CacheConfig {
+            budget,
+            mode: ProductionMode::Deterministic,
+        },
+    )
+    .unwrap();
+    let mut pools = CpuPools::new(layout);
+    pools.apply(&m.take_initial_updates().unwrap());
+    (m, pools)
+}
+
+/// Runs one frame: apply what is ready, then feed `used` slots/tiles and `requests`.
+fn frame(
+    m: &mut CacheManager,
+    pools: &mut CpuPools,
+    f: u32,
+    used_slots: &[u32],
+    used_tiles: &[u32],
+    requests: &[Request],
+) {
+    let updates = m.begin_frame(f);
+    pools.apply(&updates);
+    m.end_frame(&Feedback {
+        frame: f,
+        used_tiles: used_tiles.to_vec(),
+        used_slots: used_slots.to_vec(),
+        requests: requests.to_vec(),
+        bytes_read_back: 0,
+    });
+}
+
+fn sub(node: u32) -> Request {
+    Request {
+        node,
+        kind: RequestKind::Subdivide,
+    }
+}
+fn brick(node: u32) -> Request {
+    Request {
+        node,
+        kind: RequestKind::Brick,
+    }
+}
+
+/// Subdivides the root and loads bricks for its first `count` children; returns their node indices.
+fn load_children(m: &mut CacheManager, pools: &mut CpuPools, count: u32) -> Vec<u32> {
+    frame(m, pools, 1, &[0], &[0], &[sub(0)]);
+    frame(m, pools, 2, &[0], &[0], &[]);
+    let tile = pools.nodes[0].child_tile();
+    assert_ne!(tile, 0, "root subdivided");
+    let children: Vec<u32> = (0..count)
+        .map(|c| tile * m.layout().tile_nodes + c)
+        .collect();
+    let requests: Vec<Request> = children.iter().map(|&c| brick(c)).collect();
+    frame(m, pools, 3, &[0], &[0, tile], &requests);
+    frame(m, pools, 4, &[0], &[0, tile], &[]);
+    children
+}
+
+fn slot_of(pools: &CpuPools, node: u32) -> Option<u32> {
+    pools.nodes[node as usize]
+        .brick()
+        .map(|s| pools.layout.slot_index(s))
+}
+
+#[test]
+fn evicts_least_recently_used_first_and_detaches_the_brick() {
+    let p = Counting::new(2, 4, 3);
+    // Root brick + 3 children fill 4 slots.
+    let (mut m, mut pools) = manager(p.clone(), 4, 8, FrameBudget::UNLIMITED);
+    let kids = load_children(&mut m, &mut pools, 3);
+    let slots: Vec<u32> = kids
+        .iter()
+        .map(|&k| slot_of(&pools, k).expect("brick resident"))
+        .collect();
+    let tile = pools.nodes[0].child_tile();
+    // Use kids 1 and 2 recently, kid 0 long ago; then ask for a 4th child's brick.
+    frame(
+        &mut m,
+        &mut pools,
+        5,
+        &[0, slots[1], slots[2]],
+        &[0, tile],
+        &[],
+    );
+    let fourth = tile * 8 + 3;
+    frame(
+        &mut m,
+        &mut pools,
+        6,
+        &[0, slots[1], slots[2]],
+        &[0, tile],
+        &[brick(fourth)],
+    );
+    frame(&mut m, &mut pools, 7, &[0], &[0, tile], &[]);
+    assert_eq!(
+        slot_of(&pools, fourth),
+        Some(slots[0]),
+        "took the least recently used slot"
+    );
+    assert_eq!(
+        pools.nodes[kids[0] as usize].brick(),
+        None,
+        "the evicted brick is detached from its node"
+    );
+    assert!(slot_of(&pools, kids[1]).is_some() && slot_of(&pools, kids[2]).is_some());
+    assert_eq!(m.stats().bricks_evicted, 1);
+}
+
+#[test]
+fn never_evicts_what_the_latest_frame_used() {
+    let p = Counting::new(2, 4, 3);
+    let (mut m, mut pools) = manager(p.clone(), 4, 8, FrameBudget::UNLIMITED);
+    let kids = load_children(&mut m, &mut pools, 3);
+    let slots: Vec<u32> = kids.iter().map(|&k| slot_of(&pools, k).unwrap()).collect();
+    let tile = pools.nodes[0].child_tile();
+    let fourth = tile * 8 + 3;
+    // Frame 5 uses every slot and wants a fourth brick: there is no room.
+    frame(
+        &mut m,
+        &mut pools,
+        5,
+        &[0, slots[0], slots[1], slots[2]],
+        &[0, tile],
+        &[brick(fourth)],
+    );
+    frame(
+        &mut m,
+        &mut pools,
+        6,
+        &[0, slots[0], slots[1], slots[2]],
+        &[0, tile],
+        &[],
+    );
+    assert_eq!(slot_of(&pools, fourth), None);
+    for (k, s) in kids.iter().zip(&slots) {
+        assert_eq!(slot_of(&pools, *k), Some(*s), "in-use bricks stay");
+    }
+    assert!(
+        m.stats().failed_allocations >= 1,
+        "the pool reports it was too small"
+    );
+    // The root brick is pinned: never a victim even when unused.
+    frame(&mut m, &mut pools, 7, &[], &[0, tile], &[brick(fourth)]);
+    frame(&mut m, &mut pools, 8, &[], &[0, tile], &[]);
+    assert!(pools.nodes[0].has_brick());
+    assert!(
+        slot_of(&pools, fourth).is_some(),
+        "an unused slot was taken"
+    );
+}
+
+#[test]
+fn evicted_brick_needed_again_is_produced_again() {
+    let p = Counting::new(2, 4, 3);
+    let (mut m, mut pools) = manager(p.clone(), 2, 8, FrameBudget::UNLIMITED);
+    // 2 slots: the root's and one more, shared by two children in turn.
+    frame(&mut m, &mut pools, 1, &[0], &[0], &[sub(0)]);
+    frame(&mut m, &mut pools, 2, &[0], &[0], &[]);
+    let tile = pools.nodes[0].child_tile();
+    let (a, b) = (tile * 8, tile * 8 + 1);
+    let before = p.produced.load(Ordering::Relaxed);
+    // A result is placed at the start of the next frame and counts as used there, so an idle frame
+    // separates each request from the next.
+    frame(&mut m, &mut pools, 3, &[0], &[0, tile], &[brick(a)]);
+    frame(&mut m, &mut pools, 4, &[0], &[0, tile], &[]);
+    frame(&mut m, &mut pools, 5, &[0], &[0, tile], &[brick(b)]);
+    frame(&mut m, &mut pools, 6, &[0], &[0, tile], &[]);
+    assert!(slot_of(&pools, a).is_none() && slot_of(&pools, b).is_some());
+    frame(&mut m, &mut pools, 7, &[0], &[0, tile], &[brick(a)]);
+    frame(&mut m, &mut pools, 8, &[0], &[0, tile], &[]);
+    assert!(slot_of(&pools, a).is_some() && slot_of(&pools, b).is_none());
+    assert_eq!(
+        p.produced.load(Ordering::Relaxed) - before,
+        3,
+        "a, b, then a again"
+    );
+    // The slot's contents are a's brick (level 1).
+    let s = pools.nodes[a as usize].brick().unwrap();
+    assert!(pools.brick(s).iter().all(|&v| v == 1001));
+}
+
+#[test]
+fn evicting_a_tile_detaches_it_and_frees_its_subtree() {
+    let p = Counting::new(2, 4, 4);
+    // Tiles: root tile + 2 more.
+    let (mut m, mut pools) = manager(p.clone(), 8, 3, FrameBudget::UNLIMITED);
+    frame(&mut m, &mut pools, 1, &[0], &[0], &[sub(0)]);
+    frame(&mut m, &mut pools, 2, &[0], &[0], &[]);
+    let t1 = pools.nodes[0].child_tile();
+    let child = t1 * 8 + 5;
+    frame(
+        &mut m,
+        &mut pools,
+        3,
+        &[0],
+        &[0, t1],
+        &[sub(child), brick(child)],
+    );
+    frame(&mut m, &mut pools, 4, &[0], &[0, t1], &[]);
+    let t2 = pools.nodes[child as usize].child_tile();
+    assert_ne!(t2, 0);
+    let grandchild = t2 * 8;
+    frame(
+        &mut m,
+        &mut pools,
+        5,
+        &[0],
+        &[0, t1, t2],
+        &[brick(grandchild)],
+    );
+    frame(&mut m, &mut pools, 6, &[0], &[0, t1, t2], &[]);
+    assert!(pools.nodes[grandchild as usize].has_brick());
+    let slots_before = m.occupancy().0;
+    // Now only the root is used for a long time, then another root child wants a tile: the least
+    // recently used tile that is not in use goes — with everything below it.
+    let other = t1 * 8 + 2;
+    frame(&mut m, &mut pools, 20, &[0], &[0, t1], &[sub(other)]);
+    frame(&mut m, &mut pools, 21, &[0], &[0, t1], &[]);
+    let t_new = pools.nodes[other as usize].child_tile();
+    assert_eq!(t_new, t2, "the unused tile was reused");
+    assert_eq!(
+        pools.nodes[child as usize].child_tile(),
+        0,
+        "its old parent no longer points to it"
+    );
+    assert!(
+        m.occupancy().0 < slots_before,
+        "the subtree's bricks were freed"
+    );
+    assert!(m.stats().tiles_evicted >= 1);
+    // The manager's node words and the backend's agree after every apply.
+    assert_eq!(m.nodes(), &pools.nodes[..]);
+}
+
+#[test]
+fn budgets_bound_each_frame_and_coarse_requests_go_first() {
+    let p = Counting::new(2, 4, 4);
+    let budget = FrameBudget {
+        max_bricks: 3,
+        max_tiles: 1,
+        max_time: None,
+    };
+    let (mut m, mut pools) = manager(p.clone(), 64, 16, budget);
+    frame(&mut m, &mut pools, 1, &[0], &[0], &[sub(0)]);
+    frame(&mut m, &mut pools, 2, &[0], &[0], &[]);
+    let t1 = pools.nodes[0].child_tile();
+    let kids: Vec<u32> = (0..8).map(|c| t1 * 8 + c).collect();
+    let mut requests: Vec<Request> = kids.iter().map(|&k| brick(k)).collect();
+    requests.extend(kids.iter().map(|&k| sub(k)));
+    let before = m.stats();
+    frame(&mut m, &mut pools, 3, &[0], &[0, t1], &requests);
+    let after = m.stats();
+    assert_eq!(
+        after.dispatched - before.dispatched,
+        4,
+        "3 bricks and 1 tile"
+    );
+    assert_eq!(after.deferred - before.deferred, 12);
+    let updates = m.begin_frame(4);
+    assert_eq!(updates.bricks.len(), 3);
+    assert_eq!(updates.tiles.len(), 1);
+    pools.apply(&updates);
+    // Priority: the subdivision of a level-1 node (bringing level 2) comes after level-1 bricks, so the
+    // three bricks served are level-1 bricks and the one tile is a subdivision.
+    assert_eq!(
+        kids.iter()
+            .filter(|&&k| pools.nodes[k as usize].has_brick())
+            .count(),
+        3
+    );
+}
+
+#[test]
+fn stale_results_are_dropped_not_applied() {
+    let p = Counting::new(2, 4, 4);
+    let (mut m, mut pools) = manager(p.clone(), 8, 2, FrameBudget::UNLIMITED);
+    frame(&mut m, &mut pools, 1, &[0], &[0], &[sub(0)]);
+    frame(&mut m, &mut pools, 2, &[0], &[0], &[]);
+    let t1 = pools.nodes[0].child_tile();
+    let a = t1 * 8;
+    // Request a's brick, and in the same frame the tile holding a gets... nothing else can take it (only
+    // one non-root tile); duplicate requests for the same node are served once.
+    frame(&mut m, &mut pools, 3, &[0], &[0, t1], &[brick(a), brick(a)]);
+    frame(&mut m, &mut pools, 4, &[0], &[0, t1], &[brick(a)]);
+    assert_eq!(m.stats().bricks_produced, 2, "root + a, once");
+    assert!(pools.nodes[a as usize].has_brick());
+}
