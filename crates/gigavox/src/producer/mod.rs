@@ -19,6 +19,8 @@
 //!   level's resolution and say so in their docs).
 //! - `terminal` is true for nodes at the finest level and for nodes the producer will not refine.
 
+pub mod conformance;
+pub mod dense;
 pub mod grid;
 pub(crate) mod hash;
 
