@@ -23,6 +23,7 @@ pub mod conformance;
 pub mod dense;
 pub mod grid;
 pub(crate) mod hash;
+pub mod menger;
 
 use std::fmt;
 
