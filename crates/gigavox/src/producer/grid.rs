@@ -127,8 +127,14 @@ pub fn procedural_class(lo: f64, hi: f64, terminal: bool) -> NodeClass {
     } else if qlo == qhi {
         NodeClass::constant(dequantize(qlo))
     } else {
-        NodeClass::data(dequantize(qlo), dequantize(qhi), terminal)
+        stored_data(lo, hi, terminal)
     }
+}
+
+/// `Data` bounding the stored voxels of values in `[lo, hi]`: the bounds after quantization.
+pub fn stored_data(lo: f64, hi: f64, terminal: bool) -> NodeClass {
+    let stored = |v: f64| dequantize(quantize(v as f32));
+    NodeClass::data(stored(lo), stored(hi), terminal)
 }
 
 #[cfg(test)]

@@ -24,6 +24,7 @@ pub mod dense;
 pub mod grid;
 pub(crate) mod hash;
 pub mod menger;
+pub mod noise;
 pub mod sdf;
 
 use std::fmt;
