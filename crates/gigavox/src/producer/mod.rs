@@ -19,6 +19,14 @@
 //!   level's resolution and say so in their docs).
 //! - `terminal` is true for nodes at the finest level and for nodes the producer will not refine.
 
+pub mod conformance;
+pub mod dense;
+pub mod grid;
+pub(crate) mod hash;
+pub mod menger;
+pub mod noise;
+pub mod sdf;
+
 use std::fmt;
 
 use thiserror::Error;
