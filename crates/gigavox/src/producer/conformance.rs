@@ -407,8 +407,8 @@ impl<'a> Checker<'a> {
         }
     }
 
-    /// An `Empty`/`Constant(v)` brick holds `v`, and so does every child: the node is a leaf for the
-    /// renderer, which never looks below it.
+    /// An `Empty`/`Constant(v)` brick holds `v`, and so does every child inside the real volume: the
+    /// node is a leaf for the renderer, which never looks below it (and never sees beyond the dims).
     fn check_constant(&mut self, key: NodeKey, value: f32) {
         self.report.constant_nodes += 1;
         let edge = self.layout.edge();
@@ -430,8 +430,12 @@ impl<'a> Checker<'a> {
             }
         }
         if key.level < self.tree.finest_level() {
+            let child_dims = level_dims(&self.info, key.level + 1);
             for c in 0..self.tree.tile_nodes() {
                 let child = key.child(self.tree.n, c);
+                if beyond_dims(child, self.tree.brick_size, child_dims) {
+                    continue;
+                }
                 let content = self.class(child).content;
                 let same = NodeClass {
                     content,

@@ -664,7 +664,7 @@ mod tests {
 
     #[test]
     fn every_brick_border_included_is_the_box_filtered_source() {
-        for dtype in [DType::U16, DType::I16, DType::F32] {
+        for dtype in DTYPES {
             for (n, m) in [(2, 4), (3, 5)] {
                 let (p, values) = producer(dtype, n, m);
                 let tree = p.info().tree;
@@ -767,6 +767,25 @@ mod tests {
             p.classify(NodeKey::new(1, 1, 1, 1)).expect("in tree"),
             NodeClass::constant(0.0)
         );
+        // A uniform non-zero volume smaller than its tree: the root is constant although some of its
+        // children lie beyond the dims (Empty, never seen by rays).
+        let grey = DenseVolume::new(
+            DenseData::U8(vec![77; 9 * 3 * 3]),
+            [9, 3, 3],
+            [1.0, 2.0, 0.5],
+        )
+        .expect("valid volume");
+        let p = DenseProducer::new(grey, 2, 4).expect("valid tree");
+        let grey = dequantize(quantize(77.0 / 255.0));
+        assert_eq!(
+            p.classify(NodeKey::ROOT).expect("root"),
+            NodeClass::constant(grey)
+        );
+        assert_eq!(
+            p.classify(NodeKey::new(1, 0, 1, 0)).expect("in tree"),
+            NodeClass::EMPTY
+        );
+        conformance::check(&p, &ConformanceOptions::default());
     }
 
     #[test]
