@@ -9,11 +9,15 @@
 //! Contract (checked for every implementation by [`conformance::check`]):
 //! - `classify` and `produce_brick` are deterministic and thread-safe.
 //! - `Constant(v)`: every voxel of the node's brick, border included, is `v` within the producer's
-//!   tolerance; the node is a leaf for the renderer. `Empty` is `Constant(0.0)`: no material.
+//!   tolerance; the node is a leaf for the renderer. `Empty` is `Constant(0.0)`: no material. A producer
+//!   may decide emptiness on the node's interior only and say so in its docs (the Menger sponge).
+//! - A constant node stands for its whole subtree: its children, which the renderer never visits, are
+//!   constant with the same value. A coarse brick that merely averages to one value is `Data`.
+//! - Nodes beyond the real volume's dims (at their level) are `Empty`.
 //! - `Data { min, max }`: `min ≤ voxel ≤ max` for every voxel of the brick, border included (bounds may be
 //!   loose, never wrong): rays skip data nodes whose whole range is transparent.
 //! - Border voxels equal the neighbouring node's voxels at the same level, or the nearest voxel inside the
-//!   volume at its edge, so neighbouring bricks agree where they meet.
+//!   volume at its edge, so neighbouring bricks agree where they meet ([`grid`] holds the one mapping).
 //! - Levels form a mip pyramid: a voxel of level `l` is the box filter of the `N³` voxels of level `l+1`
 //!   it covers (exactly for sampled data; procedural producers evaluate their prefiltered function at each
 //!   level's resolution and say so in their docs).

@@ -6,7 +6,7 @@
 //! ```
 //!
 //! `noise_o` is value noise: lattice values in `[−1, 1)` hashed from the seed, the octave and the integer
-//! lattice point ([`crate::producer::hash`]), interpolated trilinearly with the quintic fade
+//! lattice point with the SplitMix64 finaliser, interpolated trilinearly with the quintic fade
 //! `6t⁵ − 15t⁴ + 10t³`. The mask is 1 inside `radius − falloff`, 0 beyond `radius`, smoothstep between.
 //!
 //! **Procedural prefilter.** Level `l` drops the octaves whose wavelength `1 / (frequency · 2^o)` is
@@ -28,7 +28,7 @@
 use thiserror::Error;
 
 use crate::brick::{BrickLayout, Voxel, quantize};
-use crate::producer::grid::{BrickAxes, NodeBall, procedural_class, stored_data};
+use crate::producer::grid::{BrickAxes, NodeBall, fill_rows, procedural_class, stored_data};
 use crate::producer::hash::mix64;
 use crate::producer::{Content, NodeClass, ProduceError, Producer, check_request};
 use crate::tree::{NodeKey, TreeError, TreeShape};
@@ -478,11 +478,14 @@ impl Producer for NoiseCloud {
                 .collect()
         });
         let edge = BrickLayout::new(tree.brick_size).edge();
-        for (i, (out, &fbm)) in brick.iter_mut().zip(&acc).enumerate() {
-            let (x, y, z) = (i % edge, (i / edge) % edge, i / (edge * edge));
-            let d = (squares[0][x] + squares[1][y] + squares[2][z]).sqrt();
-            *out = quantize(self.params.shade(self.params.mask(d), fbm) as f32);
-        }
+        fill_rows(brick, edge, |y, z, row| {
+            let fbm = &acc[edge * (y + edge * z)..][..edge];
+            let dyz = squares[1][y] + squares[2][z];
+            for ((out, &f), &dx2) in row.iter_mut().zip(fbm).zip(&squares[0]) {
+                let mask = self.params.mask((dx2 + dyz).sqrt());
+                *out = quantize(self.params.shade(mask, f) as f32);
+            }
+        });
         Ok(())
     }
 }
