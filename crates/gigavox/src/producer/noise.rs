@@ -282,6 +282,9 @@ impl NoiseCloud {
     }
 
     /// Octaves `level` keeps under the prefilter.
+    ///
+    /// # Panics
+    /// If `level ≥ depth`.
     pub fn octaves_at(&self, level: u32) -> usize {
         self.levels[level as usize].octaves
     }
