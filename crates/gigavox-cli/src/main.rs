@@ -1,1 +1,80 @@
-fn main() {}
+//! The `gigavox` command: render, and (with the store) convert and info.
+//!
+//! Errors: anything wrong with what the user gave (arguments, files, values) is a [`UserError`] and exits
+//! with code 2 after one line on stderr; other failures exit with 1. Usage errors from clap exit with 2.
+
+mod args;
+mod output;
+mod render;
+mod scene;
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+/// A problem with the user's input: one line, exit code 2.
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct UserError(pub String);
+
+#[derive(Debug, Parser)]
+#[command(
+    name = "gigavox",
+    version,
+    about = "GigaVoxels: ray-guided streaming rendering of huge voxel volumes",
+    long_about = "gigavox renders voxel volumes far larger than memory as an N³-tree of mipmapped bricks. Rays \
+                  pick the level of detail their pixel needs, report the bricks they miss, and a cache \
+                  manager produces those (from memory, files or procedures) into fixed-size pools; a still \
+                  image repeats passes until nothing is missing.\n\nWith no arguments, `gigavox` renders the \
+                  built-in Menger sponge (19683³ virtual voxels) to gigavox.png."
+)]
+#[command(args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]
+struct Cli {
+    #[command(subcommand)]
+    command: Option<Command>,
+    /// Without a subcommand, gigavox takes `render`'s arguments.
+    #[command(flatten)]
+    render: Box<render::RenderArgs>,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Render a still image (converged to full detail) or a camera path.
+    Render(Box<render::RenderArgs>),
+}
+
+fn main() -> ExitCode {
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        // Help and version go to stdout as clap formats them; a usage error is one line and exit 2.
+        Err(e) if !e.use_stderr() => {
+            let _ = e.print();
+            return ExitCode::SUCCESS;
+        }
+        Err(e) => {
+            let rendered = e.to_string();
+            let first = rendered
+                .lines()
+                .next()
+                .unwrap_or("invalid arguments")
+                .trim_start_matches("error: ");
+            eprintln!("gigavox: error: {first} (see gigavox --help)");
+            return ExitCode::from(2);
+        }
+    };
+    let result = match cli.command {
+        Some(Command::Render(args)) => render::run(*args),
+        None => render::run(*cli.render),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("gigavox: error: {e:#}");
+            if e.chain().any(|c| c.is::<UserError>()) {
+                ExitCode::from(2)
+            } else {
+                ExitCode::from(1)
+            }
+        }
+    }
+}

@@ -82,6 +82,8 @@ impl TreeShape {
     /// The shallowest tree with branching `n` and bricks of `brick_size` whose finest level has at least
     /// `max_dim` voxels per axis.
     pub fn covering(n: u32, brick_size: u32, max_dim: u64) -> Result<Self, TreeError> {
+        // Validates N and M first: with N ≤ 1 the loop below would never grow.
+        Self::new(n, brick_size, 1)?;
         let mut depth = 1;
         let mut resolution = brick_size as u64;
         while resolution < max_dim {
@@ -270,6 +272,10 @@ mod tests {
         assert_eq!(c.depth, 5); // 8·2^4 = 128 ≥ 100 > 64
         assert_eq!(TreeShape::covering(2, 8, 8).unwrap().depth, 1);
         assert!(TreeShape::new(5, 8, 2).is_err());
+        assert_eq!(
+            TreeShape::covering(1, 8, 100),
+            Err(TreeError::BadBranching(1))
+        );
         assert!(TreeShape::new(2, 3, 2).is_err());
         assert!(TreeShape::new(2, 8, 0).is_err());
         assert!(TreeShape::new(2, 8, 40).is_err());

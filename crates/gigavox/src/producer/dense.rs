@@ -291,7 +291,7 @@ impl Producer for DenseProducer {
         if lo == hi {
             return Ok(NodeClass::constant(dequantize(lo)));
         }
-        let (lo, hi) = unpack_range(ranges.own[i]);
+        // Data bounds cover the whole subtree: rays skip every level below a transparent range.
         let terminal = key.level == self.info.tree.finest_level();
         Ok(NodeClass::data(dequantize(lo), dequantize(hi), terminal))
     }
@@ -807,7 +807,8 @@ mod tests {
         let Content::Data { min, max } = p.classify(coarse).expect("in tree").content else {
             panic!("{coarse} must be Data: its children vary");
         };
-        assert_eq!((min, max), (dequantize(quantize(128.0 / 255.0)), min));
+        // The bounds cover the subtree: the finest level's 0 and 255, though this node's own brick is 128.
+        assert_eq!((min, max), (0.0, 1.0));
         assert!(!p.classify(coarse).expect("in tree").terminal);
         let report = conformance::check(
             &p,

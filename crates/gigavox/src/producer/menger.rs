@@ -22,7 +22,7 @@
 
 use thiserror::Error;
 
-use crate::brick::{BrickLayout, Voxel, dequantize, quantize};
+use crate::brick::{BrickLayout, Voxel, quantize};
 use crate::producer::grid::{BrickAxes, clamp_to_edge, fill_rows};
 use crate::producer::{NodeClass, ProduceError, Producer, check_request};
 use crate::tree::{NodeKey, TreeError, TreeShape};
@@ -125,9 +125,10 @@ impl Producer for MengerSponge {
         if removed(mx, my, mz) {
             return Ok(NodeClass::EMPTY);
         }
-        let solid = dequantize(quantize(self.densities[key.level as usize] as f32));
+        // Every kept cell holds solid finest voxels: the subtree's range is [0, 1] (the node's own brick
+        // only reaches the box-filtered density, but rays must not skip what lies below it).
         let terminal = key.level == self.info.tree.finest_level();
-        Ok(NodeClass::data(0.0, solid, terminal))
+        Ok(NodeClass::data(0.0, 1.0, terminal))
     }
 
     fn produce_brick(&self, key: NodeKey, brick: &mut [Voxel]) -> Result<(), ProduceError> {
@@ -158,6 +159,7 @@ impl Producer for MengerSponge {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::brick::dequantize;
     use crate::producer::Content;
     use crate::producer::conformance::{self, ConformanceOptions};
 

@@ -14,8 +14,9 @@
 //! - A constant node stands for its whole subtree: its children, which the renderer never visits, are
 //!   constant with the same value. A coarse brick that merely averages to one value is `Data`.
 //! - Nodes beyond the real volume's dims (at their level) are `Empty`.
-//! - `Data { min, max }`: `min ≤ voxel ≤ max` for every voxel of the brick, border included (bounds may be
-//!   loose, never wrong): rays skip data nodes whose whole range is transparent.
+//! - `Data { min, max }`: `min ≤ voxel ≤ max` for every voxel of the node's brick *and of every brick
+//!   below it* (its subtree), borders included. Bounds may be loose, never wrong: rays skip a node — and
+//!   with it every finer level — whose whole range the transfer function makes transparent.
 //! - Border voxels equal the neighbouring node's voxels at the same level, or the nearest voxel inside the
 //!   volume at its edge, so neighbouring bricks agree where they meet ([`grid`] holds the one mapping).
 //! - Levels form a mip pyramid: a voxel of level `l` is the box filter of the `N³` voxels of level `l+1`
@@ -46,7 +47,8 @@ pub enum Content {
     Empty,
     /// One normalised value throughout, border included; costs no brick, integrated analytically.
     Constant(f32),
-    /// Varying data, every normalised voxel value (border included) within `[min, max]`.
+    /// Varying data: every normalised voxel of this node's brick and of its subtree's bricks (borders
+    /// included) lies within `[min, max]`.
     Data { min: f32, max: f32 },
 }
 

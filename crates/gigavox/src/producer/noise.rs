@@ -28,9 +28,9 @@
 use thiserror::Error;
 
 use crate::brick::{BrickLayout, Voxel, quantize};
-use crate::producer::grid::{BrickAxes, NodeBall, fill_rows, procedural_class, stored_data};
+use crate::producer::grid::{BrickAxes, NodeBall, fill_rows, procedural_class};
 use crate::producer::hash::mix64;
-use crate::producer::{Content, NodeClass, ProduceError, Producer, check_request};
+use crate::producer::{NodeClass, ProduceError, Producer, check_request};
 use crate::tree::{NodeKey, TreeError, TreeShape};
 use crate::volume::VolumeInfo;
 
@@ -453,14 +453,8 @@ impl Producer for NoiseCloud {
             self.params.shade(mask_hi, hi + level.tail),
             terminal,
         );
-        Ok(match subtree.content {
-            Content::Data { .. } => stored_data(
-                self.params.shade(mask_lo, lo),
-                self.params.shade(mask_hi, hi),
-                terminal,
-            ),
-            _ => subtree,
-        })
+        // Data bounds cover the whole subtree: rays skip every level below a transparent range.
+        Ok(subtree)
     }
 
     fn produce_brick(&self, key: NodeKey, brick: &mut [Voxel]) -> Result<(), ProduceError> {

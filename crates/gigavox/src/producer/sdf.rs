@@ -188,9 +188,15 @@ impl Producer for SdfProducer {
         check_request(&self.info, key, None)?;
         let ball = NodeBall::new(&self.info.tree, key);
         let a = self.shape.distance(ball.centre).abs();
-        let (h, w) = (0.5 * self.shape.thickness(), self.voxel_size(key.level));
-        let lo = shell_density(a + ball.radius, h, w);
-        let hi = shell_density((a - ball.radius).max(0.0), h, w);
+        // Bounds over this level and every finer one (each with its own prefilter width): rays skip a
+        // whole subtree whose range is transparent.
+        let h = 0.5 * self.shape.thickness();
+        let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+        for level in key.level..self.info.tree.depth {
+            let w = self.voxel_size(level);
+            lo = lo.min(shell_density(a + ball.radius, h, w));
+            hi = hi.max(shell_density((a - ball.radius).max(0.0), h, w));
+        }
         let terminal = key.level == self.info.tree.finest_level();
         Ok(procedural_class(lo, hi, terminal))
     }

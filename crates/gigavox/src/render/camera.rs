@@ -41,11 +41,16 @@ impl Camera {
     /// The default camera: looks at the centre of a box of `extent` (origin at 0) from a three-quarter
     /// view above it, far enough that the box's bounding sphere fills the frame.
     pub fn framing(extent: Vec3) -> Self {
+        Self::framing_from(extent, Vec3::new(0.55, 0.45, 0.7))
+    }
+
+    /// Like [`Camera::framing`], looking at the box from `direction` (from the centre towards the eye).
+    pub fn framing_from(extent: Vec3, direction: Vec3) -> Self {
         let centre = extent * 0.5;
         let radius = extent.length() * 0.5;
         let fov = DEFAULT_FOV_DEGREES;
         let distance = radius / (fov.to_radians() * 0.5).sin() * 1.02;
-        let direction = Vec3::new(0.55, 0.45, 0.7).normalize();
+        let direction = direction.normalize();
         Self {
             eye: centre + direction * distance,
             target: centre,

@@ -22,7 +22,7 @@ use glam::{Vec3, Vec4};
 use rayon::prelude::*;
 
 use super::camera::{RayGenerator, intersect_box};
-use super::shading::phong;
+use super::shading::{GRADIENT_HALF_STEP, phong};
 use super::transfer::{Segment, TfTables, Window};
 use super::{Image, RenderSettings, RenderStats, Shading, View};
 use crate::brick::{BrickLayout, sample_trilinear};
@@ -80,6 +80,8 @@ impl Scratch {
 /// A brick to sample: its voxels and the tree-space box of its node.
 #[derive(Clone, Copy)]
 struct BrickRef<'a> {
+    /// Slot index, for the usage stamp.
+    slot: u32,
     voxels: &'a [u16],
     lo: Vec3,
     inv_size: f32,
@@ -88,9 +90,10 @@ struct BrickRef<'a> {
 
 /// Where a descent ended.
 enum Located<'a> {
-    /// A region of one transfer-function coordinate: constant nodes, and data nodes whose whole range is
-    /// transparent (represented by the range value nearest the previous sample).
-    Uniform { x: f32 },
+    /// A region of one transfer-function coordinate: constant nodes (`exact`: the field is `x` throughout),
+    /// and data nodes whose whole range is transparent (`x` is the range value nearest the previous
+    /// sample, standing in for values that only matter at the region's two ends).
+    Uniform { x: f32, exact: bool },
     /// A data region sampled from `fine`, blended with `coarse` (its parent) when present.
     Data {
         fine: BrickRef<'a>,
@@ -105,6 +108,24 @@ struct Descent<'a> {
     /// Tree-space box of the deepest node reached: the ray samples this result until it leaves it.
     lo: Vec3,
     size: f32,
+}
+
+/// The previous sample of a ray: position, transfer-function coordinate and its integral entry.
+#[derive(Clone, Copy)]
+struct Prev {
+    t: f32,
+    x: f32,
+    integral: Vec4,
+    /// `x` stands in for an unknown value (the end of a skipped transparent node).
+    estimated: bool,
+}
+
+/// One reconstructed value and what its gradient needs.
+struct Sample {
+    value: f32,
+    c_fine: Vec3,
+    /// Coarse brick coordinates and the fine level's weight, when the two levels are blended.
+    blend: Option<(Vec3, f32)>,
 }
 
 /// Renders `view` from `pools`, stamping usage with `frame`. Returns the image, the deduplicated
@@ -225,8 +246,9 @@ impl FrameConstants<'_> {
         let mut transmittance = 1.0f32;
         let mut depth = f32::INFINITY;
         let done_opacity = self.settings.termination_opacity;
-        // The previous sample: position, transfer-function coordinate and its integral entry.
-        let mut prev: Option<(f32, f32, Vec4)> = None;
+        let mut prev: Option<Prev> = None;
+        // The data region the ray just left, whose brick border still covers the next half voxel.
+        let mut last_data: Option<(BrickRef, Option<BrickRef>)> = None;
         let mut t = t_near;
 
         let mut composite = |seg: Segment, t: f32, colour: &mut Vec3, transmittance: &mut f32| {
@@ -242,28 +264,39 @@ impl FrameConstants<'_> {
         'ray: while t <= t_far && 1.0 - transmittance < done_opacity {
             let level_wanted = self.desired_level(t);
             let p = origin + dir * t;
-            let descent = self.descend(p, level_wanted, prev.map(|(_, x, _)| x), scratch);
+            let descent = self.descend(p, level_wanted, prev.map(|q| q.x), scratch);
             let exit = exit_distance(origin, inv_dir, descent.lo, descent.size).min(t_far);
             match descent.located {
                 Located::Nothing => {
                     prev = None;
+                    last_data = None;
                     t = self.next_sample_after(exit, t, t_near);
                 }
-                Located::Uniform { x, .. } => {
-                    let i_x = self.tf.integral_at(x);
-                    if let Some((t_prev, x_prev, i_prev)) = prev {
+                Located::Uniform { x, exact } => {
+                    // Entering a transparent data node: its first sample lies within a step of the region
+                    // just left, whose brick border holds the true value there.
+                    let x_here = match (exact, last_data) {
+                        (false, Some((fine, coarse))) => self
+                            .window
+                            .apply(self.sample(&fine, coarse.as_ref(), t, p).value),
+                        _ => x,
+                    };
+                    let i_here = self.tf.integral_at(x_here);
+                    if let Some(q) = prev {
                         composite(
-                            self.tf.segment(x_prev, i_prev, x, i_x, t - t_prev),
+                            self.tf.segment(q.x, q.integral, x_here, i_here, t - q.t),
                             t,
                             &mut colour,
                             &mut transmittance,
                         );
                     }
-                    // The field is x up to the region's exit: integrate in one segment to the last grid
-                    // point inside it, and resume on the grid of the level wanted at the exit.
+                    // Every sample inside is x (a constant node) or transparent (a skipped data node):
+                    // integrate to the last grid point inside in one segment, and resume on the grid of
+                    // the level wanted at the exit.
                     let t_next = self.next_sample_after(exit, t, t_near);
                     let t_last =
                         (t_next - self.level_step[self.target_level(exit) as usize]).max(t);
+                    let i_x = self.tf.integral_at(x);
                     if t_last > t {
                         composite(
                             self.tf.segment(x, i_x, x, i_x, t_last - t),
@@ -272,39 +305,48 @@ impl FrameConstants<'_> {
                             &mut transmittance,
                         );
                     }
-                    prev = Some((t_last, x, i_x));
+                    // A skipped node's value at its last sample is not known; the next data region
+                    // reads it from its own border (see below).
+                    prev = Some(Prev {
+                        t: t_last,
+                        x,
+                        integral: i_x,
+                        estimated: !exact,
+                    });
+                    last_data = None;
                     t = t_next;
                 }
                 Located::Data { fine, coarse } => {
                     let step = self.level_step[fine.level as usize];
+                    if let Some(q) = prev.as_mut().filter(|q| q.estimated) {
+                        let at = origin + dir * q.t;
+                        q.x = self
+                            .window
+                            .apply(self.sample(&fine, coarse.as_ref(), q.t, at).value);
+                        q.integral = self.tf.integral_at(q.x);
+                        q.estimated = false;
+                    }
                     loop {
                         let p = origin + dir * t;
-                        let c_fine = self.brick_coords(&fine, p);
-                        let mut v = sample_trilinear(fine.voxels, self.edge, c_fine.to_array());
-                        if let Some(coarse) = &coarse {
-                            let w =
-                                (self.desired_level(t) - (fine.level as f32 - 1.0)).clamp(0.0, 1.0);
-                            if w < 1.0 {
-                                let vc = sample_trilinear(
-                                    coarse.voxels,
-                                    self.edge,
-                                    self.brick_coords(coarse, p).to_array(),
-                                );
-                                v = vc + (v - vc) * w;
-                            }
-                        }
+                        let sample = self.sample(&fine, coarse.as_ref(), t, p);
                         scratch.stats.samples += 1;
-                        let x = self.window.apply(v);
+                        let x = self.window.apply(sample.value);
                         let i_x = self.tf.integral_at(x);
-                        if let Some((t_prev, x_prev, i_prev)) = prev {
-                            let mut seg = self.tf.segment(x_prev, i_prev, x, i_x, t - t_prev);
+                        if let Some(q) = prev {
+                            let mut seg = self.tf.segment(q.x, q.integral, x, i_x, t - q.t);
                             if shaded && seg.alpha > 1e-4 {
-                                let g = self.gradient(fine.voxels, c_fine) * self.gradient_scale;
+                                let g = self.sample_gradient(&fine, coarse.as_ref(), &sample)
+                                    * self.gradient_scale;
                                 seg.rgb = phong(seg.rgb, g, view_dir);
                             }
                             composite(seg, t, &mut colour, &mut transmittance);
                         }
-                        prev = Some((t, x, i_x));
+                        prev = Some(Prev {
+                            t,
+                            x,
+                            integral: i_x,
+                            estimated: false,
+                        });
                         t += step;
                         if 1.0 - transmittance >= done_opacity {
                             break 'ray;
@@ -313,6 +355,7 @@ impl FrameConstants<'_> {
                             break;
                         }
                     }
+                    last_data = Some((fine, coarse));
                 }
             }
         }
@@ -372,6 +415,9 @@ impl FrameConstants<'_> {
         let mut size = 1.0f32;
         let mut best: Option<BrickRef> = None;
         let mut parent_of_best: Option<BrickRef> = None;
+        let mut deepest_has_brick;
+        // The node above the current one, and whether it has a brick.
+        let mut parent_index: Option<(u32, bool)> = None;
         scratch.stats.descents += 1;
         self.stamp_tile(0, scratch);
         loop {
@@ -386,7 +432,7 @@ impl FrameConstants<'_> {
             if node.is_constant() {
                 let x = self.window.apply(node.constant_value());
                 return Descent {
-                    located: Located::Uniform { x },
+                    located: Located::Uniform { x, exact: true },
                     lo,
                     size,
                 };
@@ -394,31 +440,26 @@ impl FrameConstants<'_> {
             if self.tf.is_transparent(x_lo, x_hi) {
                 let x = x_prev.map_or(x_lo, |x| x.clamp(x_lo, x_hi));
                 return Descent {
-                    located: Located::Uniform { x },
+                    located: Located::Uniform { x, exact: false },
                     lo,
                     size,
                 };
             }
-            let here = node.brick().map(|slot| {
-                let slot_index = pools.layout.slot_index(slot);
-                self.stamp_slot(slot_index, scratch);
-                BrickRef {
-                    voxels: pools.brick(slot),
-                    lo,
-                    inv_size: 1.0 / size,
-                    level,
-                }
+            let here = node.brick().map(|slot| BrickRef {
+                slot: pools.layout.slot_index(slot),
+                voxels: pools.brick(slot),
+                lo,
+                inv_size: 1.0 / size,
+                level,
             });
-            match here {
-                Some(b) => {
-                    parent_of_best = if best.is_some_and(|pb| pb.level + 1 == level) {
-                        best
-                    } else {
-                        None
-                    };
-                    best = Some(b);
-                }
-                None => self.request(node_index, RequestKind::Brick, scratch),
+            deepest_has_brick = here.is_some();
+            if let Some(b) = here {
+                parent_of_best = if best.is_some_and(|pb| pb.level + 1 == level) {
+                    best
+                } else {
+                    None
+                };
+                best = Some(b);
             }
             if level >= target || node.is_terminal() {
                 break;
@@ -438,19 +479,76 @@ impl FrameConstants<'_> {
             ];
             size /= n as f32;
             lo += Vec3::new(c[0] as f32, c[1] as f32, c[2] as f32) * size;
+            parent_index = Some((node_index, deepest_has_brick));
             node_index = tile * pools.layout.tile_nodes + child_index(n, c);
             level += 1;
         }
+        // Bricks are requested only where they would be sampled: the deepest node's, and its parent's
+        // for the blend between the two levels. Ancestors higher up are never needed again once a finer
+        // brick is resident, so asking for them would only churn the pool.
+        if !deepest_has_brick {
+            self.request(node_index, RequestKind::Brick, scratch);
+        } else if let Some((parent, false)) = parent_index
+            && level_wanted < level as f32
+        {
+            self.request(parent, RequestKind::Brick, scratch);
+        }
+        // Only the bricks a ray samples count as used: ancestors passed on the way down may be evicted
+        // (the root's brick, pinned, is the last fallback).
         let located = match best {
             // Blend only when the sampled brick is the deepest node's own (not a fallback ancestor's).
-            Some(fine) if fine.level == level => Located::Data {
-                fine,
-                coarse: parent_of_best,
-            },
-            Some(fine) => Located::Data { fine, coarse: None },
+            Some(fine) => {
+                let coarse = if fine.level == level {
+                    parent_of_best
+                } else {
+                    None
+                };
+                self.stamp_slot(fine.slot, scratch);
+                if let Some(c) = &coarse {
+                    self.stamp_slot(c.slot, scratch);
+                }
+                Located::Data { fine, coarse }
+            }
             None => Located::Nothing,
         };
         Descent { located, lo, size }
+    }
+
+    /// The field at `p` (distance `t`): the fine brick, blended with its parent by the fractional level of
+    /// detail (quadrilinear filtering).
+    #[inline]
+    fn sample(&self, fine: &BrickRef, coarse: Option<&BrickRef>, t: f32, p: Vec3) -> Sample {
+        let c_fine = self.brick_coords(fine, p);
+        let mut value = sample_trilinear(fine.voxels, self.edge, c_fine.to_array());
+        let mut blend = None;
+        if let Some(coarse) = coarse {
+            let w = (self.desired_level(t) - (fine.level as f32 - 1.0)).clamp(0.0, 1.0);
+            if w < 1.0 {
+                let c_coarse = self.brick_coords(coarse, p);
+                let vc = sample_trilinear(coarse.voxels, self.edge, c_coarse.to_array());
+                value = vc + (value - vc) * w;
+                blend = Some((c_coarse, w));
+            }
+        }
+        Sample {
+            value,
+            c_fine,
+            blend,
+        }
+    }
+
+    /// The gradient of the blended field: fine and coarse gradients mixed like the values (the coarse one
+    /// per fine voxel: divided by N), so shading changes as smoothly as the level of detail does.
+    #[inline]
+    fn sample_gradient(&self, fine: &BrickRef, coarse: Option<&BrickRef>, sample: &Sample) -> Vec3 {
+        let g = self.gradient(fine.voxels, sample.c_fine);
+        match (coarse, sample.blend) {
+            (Some(coarse), Some((c_coarse, w))) => {
+                let gc = self.gradient(coarse.voxels, c_coarse) * (1.0 / self.n as f32);
+                gc + (g - gc) * w
+            }
+            _ => g,
+        }
     }
 
     /// Brick coordinates of tree-space point `p` in `brick`: the node's region maps to `[1, M+1]`.
@@ -459,15 +557,18 @@ impl FrameConstants<'_> {
         Vec3::ONE + (p - brick.lo) * (brick.inv_size * self.brick_size)
     }
 
-    /// Central differences one voxel apart, in brick coordinates.
+    /// Central differences half a voxel either side, in value per voxel. Half a voxel keeps every read
+    /// inside the brick's border for any point of the node's region (`[1, M+1]` ± ½ ⊂ `[½, M+1½]`), so
+    /// neighbouring bricks give the same gradient at their shared face.
     #[inline]
     fn gradient(&self, voxels: &[u16], c: Vec3) -> Vec3 {
         let s = |d: Vec3| sample_trilinear(voxels, self.edge, (c + d).to_array());
+        let h = GRADIENT_HALF_STEP;
         Vec3::new(
-            s(Vec3::X) - s(-Vec3::X),
-            s(Vec3::Y) - s(-Vec3::Y),
-            s(Vec3::Z) - s(-Vec3::Z),
-        ) * 0.5
+            s(Vec3::X * h) - s(-Vec3::X * h),
+            s(Vec3::Y * h) - s(-Vec3::Y * h),
+            s(Vec3::Z * h) - s(-Vec3::Z * h),
+        ) * (0.5 / h)
     }
 
     #[inline]

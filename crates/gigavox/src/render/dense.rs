@@ -10,7 +10,7 @@ use glam::{Vec3, Vec4};
 use rayon::prelude::*;
 
 use super::camera::intersect_box;
-use super::shading::phong;
+use super::shading::{GRADIENT_HALF_STEP, phong};
 use super::{Image, RenderStats, Shading, View};
 
 /// A full-resolution grid of normalised values, x fastest, voxel `(i,j,k)` centred at `(i+½)·spacing`.
@@ -85,11 +85,12 @@ pub fn render_dense(grid: &dyn VoxelGrid, view: &View) -> (Image, RenderStats) {
                 if let Some((t_prev, x_prev, i_prev)) = prev {
                     let mut seg = view.tf.segment(x_prev, i_prev, x, i_x, t - t_prev);
                     if s.shading == Shading::Phong && seg.alpha > 1e-4 {
+                        let h = GRADIENT_HALF_STEP;
                         let g = Vec3::new(
-                            sample(q + Vec3::X) - sample(q - Vec3::X),
-                            sample(q + Vec3::Y) - sample(q - Vec3::Y),
-                            sample(q + Vec3::Z) - sample(q - Vec3::Z),
-                        ) * 0.5
+                            sample(q + Vec3::X * h) - sample(q - Vec3::X * h),
+                            sample(q + Vec3::Y * h) - sample(q - Vec3::Y * h),
+                            sample(q + Vec3::Z * h) - sample(q - Vec3::Z * h),
+                        ) * (0.5 / h)
                             * gradient_scale;
                         seg.rgb = phong(seg.rgb, g, ray.direction);
                     }

@@ -8,6 +8,8 @@ pub const AMBIENT: f32 = 0.25;
 pub const DIFFUSE: f32 = 0.75;
 pub const SPECULAR: f32 = 0.25;
 pub const SHININESS: f32 = 24.0;
+/// Central differences take samples this many voxels either side of the point.
+pub const GRADIENT_HALF_STEP: f32 = 0.5;
 /// Below this squared gradient length (in normalised value per voxel, squared) the normal is undefined
 /// and the sample is left unshaded.
 pub const MIN_GRADIENT_SQUARED: f32 = 1e-10;

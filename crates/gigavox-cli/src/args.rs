@@ -1,0 +1,136 @@
+//! Parsers for the command line's value syntax: `x,y,z` triples, `WxH` sizes, `16MiB` byte sizes.
+//! Each returns a message that names what was expected, for clap to print as a one-line usage error.
+
+use glam::Vec3;
+
+/// `x,y,z` as three finite numbers.
+pub fn vec3(s: &str) -> Result<Vec3, String> {
+    let v = numbers::<f32>(s, 3, "x,y,z")?;
+    Ok(Vec3::new(v[0], v[1], v[2]))
+}
+
+/// `a,b` as two finite numbers (`--window lo,hi`).
+pub fn pair(s: &str) -> Result<[f64; 2], String> {
+    let v = numbers::<f64>(s, 2, "lo,hi")?;
+    Ok([v[0], v[1]])
+}
+
+/// `x,y,z` as three positive integers (`--dims`).
+pub fn dims(s: &str) -> Result<[u64; 3], String> {
+    let parts: Vec<&str> = s.split(',').collect();
+    if parts.len() != 3 {
+        return Err(format!(
+            "expected X,Y,Z (three positive integers), got {s:?}"
+        ));
+    }
+    let mut out = [0u64; 3];
+    for (o, p) in out.iter_mut().zip(&parts) {
+        *o = p
+            .trim()
+            .parse()
+            .ok()
+            .filter(|&v| v > 0)
+            .ok_or_else(|| format!("expected X,Y,Z (three positive integers), got {s:?}"))?;
+    }
+    Ok(out)
+}
+
+/// `x,y,z` spacing: three positive finite numbers.
+pub fn spacing(s: &str) -> Result<[f64; 3], String> {
+    let v = numbers::<f64>(s, 3, "sx,sy,sz")?;
+    if v.iter().any(|&x| x <= 0.0) {
+        return Err(format!("spacing must be positive, got {s:?}"));
+    }
+    Ok([v[0], v[1], v[2]])
+}
+
+/// `r,g,b,a` in [0,1] (`--background`), returned premultiplied.
+pub fn rgba(s: &str) -> Result<[f32; 4], String> {
+    let v = numbers::<f32>(s, 4, "r,g,b,a")?;
+    if v.iter().any(|c| !(0.0..=1.0).contains(c)) {
+        return Err(format!("colour channels must be in [0,1], got {s:?}"));
+    }
+    Ok([v[0] * v[3], v[1] * v[3], v[2] * v[3], v[3]])
+}
+
+/// `WxH` image size.
+pub fn size(s: &str) -> Result<(u32, u32), String> {
+    let err = || format!("expected WIDTHxHEIGHT such as 512x512, got {s:?}");
+    let (w, h) = s.split_once(['x', 'X']).ok_or_else(err)?;
+    let w: u32 = w.trim().parse().map_err(|_| err())?;
+    let h: u32 = h.trim().parse().map_err(|_| err())?;
+    if w == 0 || h == 0 || w > 16384 || h > 16384 {
+        return Err(format!(
+            "image size must be between 1x1 and 16384x16384, got {s:?}"
+        ));
+    }
+    Ok((w, h))
+}
+
+/// Byte sizes: `4096`, `64KiB`, `16MiB`, `2GiB` (also `KB`/`MB`/`GB`, taken as binary).
+pub fn bytes(s: &str) -> Result<u64, String> {
+    let t = s.trim();
+    let split = t
+        .find(|c: char| !c.is_ascii_digit() && c != '.')
+        .unwrap_or(t.len());
+    let (num, unit) = t.split_at(split);
+    let value: f64 = num
+        .parse()
+        .map_err(|_| format!("expected a size such as 256MiB, got {s:?}"))?;
+    let scale = match unit.trim().to_ascii_lowercase().as_str() {
+        "" | "b" => 1u64,
+        "k" | "kb" | "kib" => 1 << 10,
+        "m" | "mb" | "mib" => 1 << 20,
+        "g" | "gb" | "gib" => 1 << 30,
+        _ => {
+            return Err(format!(
+                "unknown size unit in {s:?} (use B, KiB, MiB or GiB)"
+            ));
+        }
+    };
+    Ok((value * scale as f64) as u64)
+}
+
+fn numbers<T: std::str::FromStr + Copy + Into<f64>>(
+    s: &str,
+    count: usize,
+    shape: &str,
+) -> Result<Vec<T>, String> {
+    let parts: Vec<&str> = s.split(',').collect();
+    let err = || format!("expected {shape} ({count} comma-separated numbers), got {s:?}");
+    if parts.len() != count {
+        return Err(err());
+    }
+    parts
+        .iter()
+        .map(|p| {
+            p.trim()
+                .parse::<T>()
+                .ok()
+                .filter(|v| (*v).into().is_finite())
+                .ok_or_else(err)
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn parses_and_rejects() {
+        assert_eq!(vec3("1,2.5,-3").unwrap(), Vec3::new(1.0, 2.5, -3.0));
+        assert!(vec3("1,2").is_err());
+        assert!(vec3("1,nan,2").is_err());
+        assert!(vec3("a,b,c").is_err());
+        assert_eq!(size("640x480").unwrap(), (640, 480));
+        assert!(size("0x10").is_err() && size("640").is_err());
+        assert_eq!(bytes("16MiB").unwrap(), 16 << 20);
+        assert_eq!(bytes("512").unwrap(), 512);
+        assert!(bytes("12parsecs").is_err());
+        assert_eq!(dims("100,37,64").unwrap(), [100, 37, 64]);
+        assert!(dims("100,0,64").is_err());
+        assert!(spacing("1,1,-1").is_err());
+        assert_eq!(rgba("1,0,0,0.5").unwrap(), [0.5, 0.0, 0.0, 0.5]);
+    }
+}

@@ -1,0 +1,202 @@
+//! Files the CLI writes: PNG images, depth images, statistics JSON and per-frame CSV. Every file is
+//! written under a temporary name in the same folder and renamed when complete, so an interrupted run
+//! never leaves a half-written file that looks valid.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use gigavox::cache::CacheStats;
+use gigavox::pool::PoolLayout;
+use gigavox::render::{Image, RenderStats, View};
+use gigavox::session::{Convergence, FrameReport};
+use gigavox::tree::TreeShape;
+use gigavox::volume::VolumeInfo;
+
+/// Writes `path` through `write` into a sibling temporary file, then renames it into place.
+pub fn write_atomically(
+    path: &Path,
+    write: impl FnOnce(&Path) -> anyhow::Result<()>,
+) -> anyhow::Result<()> {
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "output".into());
+    let tmp: PathBuf = path.with_file_name(format!(".{name}.partial-{}", std::process::id()));
+    let result = write(&tmp).and_then(|()| {
+        std::fs::rename(&tmp, path)
+            .with_context(|| format!("cannot move {} into place", path.display()))
+    });
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result
+}
+
+pub fn write_png(path: &Path, image: &Image) -> anyhow::Result<()> {
+    let rgba = image.to_rgba8();
+    write_atomically(path, |tmp| {
+        image::save_buffer_with_format(
+            tmp,
+            &rgba,
+            image.width,
+            image.height,
+            image::ColorType::Rgba8,
+            image::ImageFormat::Png,
+        )
+        .with_context(|| format!("cannot write {}", path.display()))
+    })
+}
+
+/// Writes the depth image scaled between the nearest and farthest points of the volume's bounding box
+/// seen from the eye; returns that range (world units) so the values can be mapped back.
+pub fn write_depth(
+    path: &Path,
+    image: &Image,
+    view: &View,
+    info: &VolumeInfo,
+) -> anyhow::Result<[f32; 2]> {
+    let extent = info.world_extent();
+    let centre = extent * 0.5;
+    let radius = extent.length() * 0.5;
+    let distance = (centre - view.camera.eye).length();
+    let (near, far) = ((distance - radius).max(0.0), distance + radius);
+    let pixels: Vec<u16> = image
+        .depth
+        .iter()
+        .map(|&t| {
+            if t.is_finite() {
+                (((t - near) / (far - near)).clamp(0.0, 1.0) * 65534.0) as u16
+            } else {
+                u16::MAX
+            }
+        })
+        .collect();
+    let buffer: image::ImageBuffer<image::Luma<u16>, Vec<u16>> =
+        image::ImageBuffer::from_raw(image.width, image.height, pixels)
+            .context("depth buffer has the image's size")?;
+    write_atomically(path, |tmp| {
+        buffer
+            .save_with_format(tmp, image::ImageFormat::Png)
+            .with_context(|| format!("cannot write {}", path.display()))
+    })?;
+    Ok([near, far])
+}
+
+pub fn write_json<T: serde::Serialize>(path: &Path, value: &T) -> anyhow::Result<()> {
+    let text = serde_json::to_string_pretty(value).context("statistics serialise")?;
+    write_atomically(path, |tmp| {
+        std::fs::write(tmp, text + "\n").with_context(|| format!("cannot write {}", path.display()))
+    })
+}
+
+/// `--stats` of a still render.
+#[derive(Debug, serde::Serialize)]
+pub struct StatsFile {
+    pub output: String,
+    pub scene: String,
+    pub width: u32,
+    pub height: u32,
+    pub tree: TreeShape,
+    pub passes: u32,
+    pub convergence: Convergence,
+    pub seconds_total: f64,
+    /// The final pass: rays, samples, nodes visited per level, descents, seconds.
+    pub last_pass: RenderStats,
+    pub rays_per_second: f64,
+    pub samples_per_second: f64,
+    pub bricks_produced: u64,
+    pub bricks_produced_per_pass: Vec<u64>,
+    pub cache: CacheStats,
+    pub hit_rate: f64,
+    pub pool: PoolLayout,
+    pub slots_in_use: u32,
+    pub tiles_in_use: u32,
+    /// World distances that depth 0 and 65534 stand for, when a depth image was written.
+    pub depth_range: Option<[f32; 2]>,
+}
+
+/// One row of a camera path's frames.csv.
+#[derive(Debug, Clone)]
+pub struct FrameRow {
+    pub frame: u32,
+    pub seconds: f64,
+    pub render_seconds: f64,
+    pub requests: u64,
+    pub bricks_produced: u64,
+    pub tiles_produced: u64,
+    pub evictions: u64,
+    pub bytes_uploaded: u64,
+    pub slots_in_use: u32,
+    pub tiles_in_use: u32,
+    pub working_set_slots: usize,
+    pub hit_rate: f64,
+    pub failed_allocations: u64,
+}
+
+impl FrameRow {
+    pub fn from_report(frame: u32, r: &FrameReport) -> Self {
+        Self {
+            frame,
+            seconds: r.wall_seconds,
+            render_seconds: r.render.seconds,
+            requests: r.cache.requests,
+            bricks_produced: r.cache.bricks_produced,
+            tiles_produced: r.cache.tiles_produced,
+            evictions: r.cache.bricks_evicted + r.cache.tiles_evicted,
+            bytes_uploaded: r.bytes_uploaded,
+            slots_in_use: r.slots_in_use,
+            tiles_in_use: r.tiles_in_use,
+            working_set_slots: r.working_set_slots,
+            hit_rate: r.cache.hit_rate(),
+            failed_allocations: r.cache.failed_allocations,
+        }
+    }
+}
+
+pub const FRAMES_CSV_HEADER: &str = "frame,seconds,render_seconds,requests,bricks_produced,tiles_produced,evictions,bytes_uploaded,slots_in_use,tiles_in_use,working_set_slots,hit_rate,failed_allocations";
+
+pub fn write_frames_csv(path: &Path, rows: &[FrameRow]) -> anyhow::Result<()> {
+    write_atomically(path, |tmp| {
+        let mut f = std::io::BufWriter::new(
+            std::fs::File::create(tmp)
+                .with_context(|| format!("cannot write {}", path.display()))?,
+        );
+        writeln!(f, "{FRAMES_CSV_HEADER}")?;
+        for r in rows {
+            writeln!(
+                f,
+                "{},{:.6},{:.6},{},{},{},{},{},{},{},{},{:.4},{}",
+                r.frame,
+                r.seconds,
+                r.render_seconds,
+                r.requests,
+                r.bricks_produced,
+                r.tiles_produced,
+                r.evictions,
+                r.bytes_uploaded,
+                r.slots_in_use,
+                r.tiles_in_use,
+                r.working_set_slots,
+                r.hit_rate,
+                r.failed_allocations
+            )?;
+        }
+        f.flush()?;
+        Ok(())
+    })
+}
+
+pub fn median(values: &[f64]) -> f64 {
+    if values.is_empty() {
+        return 0.0;
+    }
+    let mut v = values.to_vec();
+    v.sort_by(f64::total_cmp);
+    let m = v.len() / 2;
+    if v.len() % 2 == 1 {
+        v[m]
+    } else {
+        0.5 * (v[m - 1] + v[m])
+    }
+}

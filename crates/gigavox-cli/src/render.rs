@@ -1,0 +1,476 @@
+//! `gigavox render`: a still image that converges to full detail, or a camera path rendered frame by
+//! frame with a per-frame budget (an interactive session in miniature).
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use anyhow::Context;
+use clap::{Args, ValueEnum};
+use gigavox::backend::{Backend, CpuBackend};
+use gigavox::cache::{CacheConfig, FrameBudget, ProductionMode};
+use gigavox::pool::{PoolBudget, PoolLayout};
+use gigavox::render::camera::{Camera, Projection};
+use gigavox::render::transfer::{PRESETS, TfTables, TransferFunction, Window};
+use gigavox::render::{RenderSettings, Shading, View};
+use gigavox::session::{Convergence, FrameReport, Session};
+use gigavox::volume::VolumeInfo;
+use glam::Vec3;
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+
+use crate::output::{self, StatsFile};
+use crate::scene::{self, RawOptions, TreeOptions};
+use crate::{UserError, args};
+
+/// CPU texture-edge limit used for pool layouts, the same as a typical GPU's so layouts agree.
+const CPU_MAX_TEXTURE_EDGE: u32 = 4096;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum ShadingArg {
+    None,
+    Phong,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum PathArg {
+    /// Circle the target at the camera's distance and height, one turn over --frames.
+    Orbit,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum EndianArg {
+    Little,
+    Big,
+}
+
+#[derive(Debug, Args)]
+pub struct RenderArgs {
+    /// What to render: a built-in scene (sponge, noise, sphere, torus) or a raw volume file (with --dims
+    /// and --dtype).
+    #[arg(default_value = "sponge")]
+    pub source: String,
+
+    /// Output PNG (RGBA8, straight alpha). Written under a temporary name and renamed when complete.
+    #[arg(short, long, default_value = "gigavox.png")]
+    pub output: PathBuf,
+
+    /// Image size.
+    #[arg(long, value_parser = args::size, default_value = "512x512")]
+    pub size: (u32, u32),
+
+    /// Camera position in world units (default: a three-quarter view framing the whole volume).
+    #[arg(long, value_parser = args::vec3, allow_hyphen_values = true)]
+    pub eye: Option<Vec3>,
+    /// Point the camera looks at (default: the volume's centre).
+    #[arg(long, value_parser = args::vec3, allow_hyphen_values = true)]
+    pub target: Option<Vec3>,
+    /// Up direction.
+    #[arg(long, value_parser = args::vec3, default_value = "0,1,0", allow_hyphen_values = true)]
+    pub up: Vec3,
+    /// Vertical field of view in degrees (perspective).
+    #[arg(long, default_value_t = 30.0, allow_negative_numbers = true)]
+    pub fov: f32,
+    /// Orthographic projection with this frame width in world units (instead of perspective).
+    #[arg(long, value_name = "WIDTH", allow_negative_numbers = true)]
+    pub ortho: Option<f32>,
+
+    /// Transfer function: a JSON file {"points": [[value, r, g, b, extinction], ...]} (extinction per
+    /// world unit) or a preset: grayscale, sponge, cloud, bone, fire, slab (preset extinctions scale with
+    /// the volume's size). Default: the scene's own.
+    #[arg(long, value_name = "FILE|PRESET")]
+    pub tf: Option<String>,
+    /// Window lo,hi in the data's own units mapped onto the transfer function's [0,1] (default: the data's
+    /// min/max, or [0,1] for procedural scenes).
+    #[arg(long, value_parser = args::pair, value_name = "LO,HI", allow_hyphen_values = true)]
+    pub window: Option<[f64; 2]>,
+    /// Shading: none (pure emission-absorption) or phong (headlight, central-difference gradients).
+    #[arg(long, value_enum, default_value = "phong")]
+    pub shading: ShadingArg,
+    /// Level-of-detail bias: a level is fine enough when its voxel ≤ bias × the pixel's cone; smaller is
+    /// sharper and slower (0.001 forces the finest level).
+    #[arg(long, default_value_t = 1.0, allow_negative_numbers = true)]
+    pub lod_bias: f32,
+    /// Step length in voxels of the level being sampled.
+    #[arg(long, default_value_t = 0.5, allow_negative_numbers = true)]
+    pub step: f32,
+    /// Background colour r,g,b,a in [0,1] (default transparent black).
+    #[arg(long, value_parser = args::rgba, value_name = "R,G,B,A")]
+    pub background: Option<[f32; 4]>,
+    /// Rays stop once this opaque.
+    #[arg(long, default_value_t = 0.99, allow_negative_numbers = true)]
+    pub termination: f32,
+
+    /// Also write a depth image (16-bit grayscale PNG: distance of the first point reaching
+    /// --depth-opacity, scaled between the volume's nearest and farthest points; white = nothing).
+    #[arg(long, value_name = "FILE")]
+    pub depth: Option<PathBuf>,
+    /// Opacity at which the depth image records a ray's distance.
+    #[arg(long, default_value_t = 0.5, allow_negative_numbers = true)]
+    pub depth_opacity: f32,
+    /// Write statistics (time, rays, samples, nodes visited per level, bricks produced, cache counters)
+    /// as JSON.
+    #[arg(long, value_name = "FILE.json")]
+    pub stats: Option<PathBuf>,
+
+    /// Raw volume dims X,Y,Z (x fastest).
+    #[arg(long, value_parser = args::dims, value_name = "X,Y,Z")]
+    pub dims: Option<[u64; 3]>,
+    /// Raw volume element type: u8, u16, i16 or f32.
+    #[arg(long)]
+    pub dtype: Option<String>,
+    /// Raw volume voxel spacing in world units (e.g. mm).
+    #[arg(long, value_parser = args::spacing, default_value = "1,1,1", value_name = "SX,SY,SZ")]
+    pub spacing: [f64; 3],
+    /// Raw volume byte order.
+    #[arg(long, value_enum, default_value = "little")]
+    pub endian: EndianArg,
+
+    /// Tree branching factor N (2: octree, 3: 27-tree). Default: 3 for the sponge, else 2.
+    #[arg(long)]
+    pub n: Option<u32>,
+    /// Brick edge M in voxels (without border). Default: 27 for the sponge, else 16.
+    #[arg(long)]
+    pub brick: Option<u32>,
+    /// Tree depth of procedural scenes (virtual resolution M·N^(levels−1)).
+    #[arg(long)]
+    pub levels: Option<u32>,
+    /// Seed of the noise scene.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+
+    /// Node pool capacity (fixed; independent of the data size).
+    #[arg(long, value_parser = args::bytes, default_value = "16MiB")]
+    pub node_pool: u64,
+    /// Brick pool capacity (fixed; independent of the data size).
+    #[arg(long, value_parser = args::bytes, default_value = "256MiB")]
+    pub brick_pool: u64,
+    /// Most passes a still image may take to converge.
+    #[arg(long, default_value_t = 64)]
+    pub max_passes: u32,
+    /// Write every pass of a still image into this folder (pass_000.png, …).
+    #[arg(long, value_name = "DIR")]
+    pub progressive: Option<PathBuf>,
+
+    /// Render a camera path instead of a still: frames into --out-dir plus frames.csv.
+    #[arg(long, value_enum)]
+    pub path: Option<PathArg>,
+    /// Frames of the camera path.
+    #[arg(long, default_value_t = 120)]
+    pub frames: u32,
+    /// Folder for the camera path's frames and frames.csv.
+    #[arg(long, value_name = "DIR")]
+    pub out_dir: Option<PathBuf>,
+    /// Bricks produced per frame on a camera path (the per-frame budget).
+    #[arg(long, default_value_t = 256)]
+    pub budget_bricks: usize,
+    /// Node tiles produced per frame on a camera path.
+    #[arg(long, default_value_t = 256)]
+    pub budget_tiles: usize,
+    /// Producer threads on a camera path (production is asynchronous there: frames never wait).
+    #[arg(long, default_value_t = 2)]
+    pub producer_threads: usize,
+
+    /// Rendering threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+}
+
+pub fn run(a: RenderArgs) -> anyhow::Result<()> {
+    let user = |msg: String| anyhow::Error::new(UserError(msg));
+    if let Some(threads) = a.threads {
+        if threads == 0 {
+            return Err(user("--threads must be at least 1".into()));
+        }
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build_global()
+            .context("cannot start render threads")?;
+    }
+    validate_numbers(&a)?;
+    let raw = RawOptions {
+        dims: a.dims,
+        dtype: a.dtype.clone(),
+        spacing: a.spacing,
+        big_endian: a.endian == EndianArg::Big,
+    };
+    let tree = TreeOptions {
+        n: a.n,
+        brick: a.brick,
+        levels: a.levels,
+        seed: a.seed,
+    };
+    let scene = scene::load(&a.source, &raw, tree)?;
+    let info = scene.producer.info().clone();
+    let view = build_view(&a, &info, &scene)?;
+    let budget = PoolBudget {
+        node_pool_bytes: a.node_pool,
+        brick_pool_bytes: a.brick_pool,
+    };
+    let layout = PoolLayout::new(&info.tree, budget, CPU_MAX_TEXTURE_EDGE)
+        .map_err(|e| user(e.to_string()))?;
+    let backend = CpuBackend::new(info.clone(), layout);
+    eprintln!(
+        "gigavox: {} — {} voxels, {}; {} backend; pools {} tiles, {} bricks",
+        info.name,
+        info.dims.map(|d| d.to_string()).join("×"),
+        info.tree,
+        backend.description(),
+        layout.tiles,
+        layout.slots()
+    );
+    match a.path {
+        None => still(&a, scene.producer, backend, &view, &info),
+        Some(PathArg::Orbit) => orbit(&a, scene.producer, backend, &view),
+    }
+}
+
+fn validate_numbers(a: &RenderArgs) -> anyhow::Result<()> {
+    let bad = |what: &str, v: f32| {
+        Err(anyhow::Error::new(UserError(format!(
+            "{what} must be positive and finite (got {v})"
+        ))))
+    };
+    if !(a.lod_bias > 0.0 && a.lod_bias.is_finite()) {
+        return bad("--lod-bias", a.lod_bias);
+    }
+    if !(a.step > 0.0 && a.step.is_finite()) {
+        return bad("--step", a.step);
+    }
+    if !(a.termination > 0.0 && a.termination <= 1.0) {
+        return Err(anyhow::Error::new(UserError(format!(
+            "--termination must be in (0, 1] (got {})",
+            a.termination
+        ))));
+    }
+    if a.path.is_some() && a.out_dir.is_none() {
+        return Err(anyhow::Error::new(UserError(
+            "--path needs --out-dir DIR for its frames".into(),
+        )));
+    }
+    if a.frames == 0 {
+        return Err(anyhow::Error::new(UserError(
+            "--frames must be at least 1".into(),
+        )));
+    }
+    Ok(())
+}
+
+fn build_view(a: &RenderArgs, info: &VolumeInfo, scene: &scene::Scene) -> anyhow::Result<View> {
+    let user = |msg: String| anyhow::Error::new(UserError(msg));
+    let extent = info.world_extent();
+    let scene_size = extent.max_element();
+    let tf_name = a.tf.as_deref().unwrap_or(scene.default_tf);
+    let tf = if PRESETS.contains(&tf_name) {
+        TransferFunction::preset(tf_name, scene_size)
+    } else if Path::new(tf_name).exists() {
+        TransferFunction::from_file(Path::new(tf_name))
+    } else {
+        return Err(user(format!(
+            "--tf {tf_name:?} is neither a preset ({}) nor a readable file",
+            PRESETS.join(", ")
+        )));
+    }
+    .map_err(|e| user(e.to_string()))?;
+    let [lo, hi] = a.window.unwrap_or(scene.default_window);
+    let window = Window::new(info.value_range, lo, hi).map_err(|e| user(e.to_string()))?;
+    let mut camera = Camera::framing_from(extent, scene.view_direction);
+    camera.up = a.up;
+    camera.projection = Projection::Perspective {
+        fov_y_degrees: a.fov,
+    };
+    if let Some(target) = a.target {
+        let offset = camera.eye - camera.target;
+        camera.target = target;
+        camera.eye = target + offset;
+    }
+    if let Some(eye) = a.eye {
+        camera.eye = eye;
+    } else if a.fov != gigavox::render::camera::DEFAULT_FOV_DEGREES && a.fov > 0.0 && a.fov < 180.0
+    {
+        // Keep the volume framed at another field of view.
+        let radius = extent.length() * 0.5;
+        let dir = (camera.eye - camera.target).normalize();
+        camera.eye = camera.target + dir * (radius / (a.fov.to_radians() * 0.5).sin() * 1.02);
+    }
+    if let Some(width) = a.ortho {
+        camera.projection = Projection::Orthographic { width };
+    }
+    let (width, height) = a.size;
+    camera
+        .rays(width, height)
+        .map_err(|e| user(format!("bad camera: {e}")))?;
+    Ok(View {
+        camera,
+        width,
+        height,
+        tf: Arc::new(TfTables::new(&tf)),
+        window,
+        settings: RenderSettings {
+            lod_bias: a.lod_bias,
+            step_voxels: a.step,
+            shading: match a.shading {
+                ShadingArg::None => Shading::None,
+                ShadingArg::Phong => Shading::Phong,
+            },
+            termination_opacity: a.termination,
+            background: a.background.unwrap_or([0.0; 4]),
+            depth_opacity: a.depth_opacity,
+        },
+    })
+}
+
+fn progress_bar(len: u64, what: &str) -> ProgressBar {
+    let bar = ProgressBar::with_draw_target(Some(len), ProgressDrawTarget::stderr());
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{spinner} {msg} [{bar:30}] {pos}/{len} {elapsed_precise} (eta {eta})",
+        )
+        .expect("static template is valid")
+        .progress_chars("=> "),
+    );
+    bar.set_message(what.to_string());
+    bar
+}
+
+fn still(
+    a: &RenderArgs,
+    producer: Arc<dyn gigavox::producer::Producer>,
+    backend: CpuBackend,
+    view: &View,
+    info: &VolumeInfo,
+) -> anyhow::Result<()> {
+    let config = CacheConfig {
+        budget: FrameBudget::UNLIMITED,
+        mode: ProductionMode::Deterministic,
+    };
+    let mut session = Session::new(producer, backend, config)?;
+    if let Some(dir) = &a.progressive {
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    }
+    let bar = progress_bar(a.max_passes as u64, "converging");
+    let mut pass_error = None;
+    let mut bricks_per_pass = Vec::new();
+    let result = session.render_still(view, a.max_passes, |report: &FrameReport| {
+        bar.inc(1);
+        bar.set_message(format!(
+            "pass {}: {} requests",
+            report.frame, report.decision.actionable
+        ));
+        bricks_per_pass.push(report.cache.bricks_produced);
+        if let Some(dir) = &a.progressive {
+            let path = dir.join(format!("pass_{:03}.png", report.frame));
+            if let Err(e) = output::write_png(&path, &report.image) {
+                pass_error.get_or_insert(e);
+            }
+        }
+    })?;
+    bar.finish_and_clear();
+    if let Some(e) = pass_error {
+        return Err(e);
+    }
+    output::write_png(&a.output, &result.image)?;
+    let depth_range = match &a.depth {
+        Some(path) => Some(output::write_depth(path, &result.image, view, info)?),
+        None => None,
+    };
+    let s = &result.last_pass;
+    let rays_per_s = s.rays as f64 / s.seconds.max(1e-9);
+    let samples_per_s = s.samples as f64 / s.seconds.max(1e-9);
+    let verdict = match result.convergence {
+        Convergence::Converged => "converged".to_string(),
+        Convergence::PoolTooSmall => "stopped: the brick or node pool is smaller than this view's working set (coarser data shown)".to_string(),
+        Convergence::PassLimit => format!("stopped at --max-passes {} with requests left", a.max_passes),
+    };
+    eprintln!(
+        "gigavox: wrote {} ({}x{}) in {:.2} s, {} passes, {verdict}; last pass {:.1} ms, {:.2} Mrays/s, {:.1} Msamples/s; {} bricks produced",
+        a.output.display(),
+        view.width,
+        view.height,
+        result.seconds,
+        result.passes,
+        s.seconds * 1e3,
+        rays_per_s / 1e6,
+        samples_per_s / 1e6,
+        result.cache.bricks_produced
+    );
+    if let Some(path) = &a.stats {
+        let stats = StatsFile {
+            output: a.output.display().to_string(),
+            scene: info.name.clone(),
+            width: view.width,
+            height: view.height,
+            tree: info.tree,
+            passes: result.passes,
+            convergence: result.convergence,
+            seconds_total: result.seconds,
+            last_pass: s.clone(),
+            rays_per_second: rays_per_s,
+            samples_per_second: samples_per_s,
+            bricks_produced: result.cache.bricks_produced,
+            bricks_produced_per_pass: bricks_per_pass,
+            cache: result.cache,
+            hit_rate: result.cache.hit_rate(),
+            pool: *session.cache().layout(),
+            slots_in_use: session.cache().occupancy().0,
+            tiles_in_use: session.cache().occupancy().1,
+            depth_range,
+        };
+        output::write_json(path, &stats)?;
+    }
+    Ok(())
+}
+
+fn orbit(
+    a: &RenderArgs,
+    producer: Arc<dyn gigavox::producer::Producer>,
+    backend: CpuBackend,
+    view: &View,
+) -> anyhow::Result<()> {
+    let dir = a
+        .out_dir
+        .as_ref()
+        .expect("validated: --path needs --out-dir");
+    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    let config = CacheConfig {
+        budget: FrameBudget {
+            max_bricks: a.budget_bricks.max(1),
+            max_tiles: a.budget_tiles.max(1),
+            max_time: None,
+        },
+        mode: ProductionMode::Async {
+            workers: a.producer_threads.max(1),
+        },
+    };
+    let mut session = Session::new(producer, backend, config)?;
+    let bar = progress_bar(a.frames as u64, "orbit");
+    let mut rows = Vec::with_capacity(a.frames as usize);
+    for i in 0..a.frames {
+        let mut v = view.clone();
+        v.camera = orbit_camera(&view.camera, i as f32 / a.frames as f32);
+        let report = session.frame(&v)?;
+        output::write_png(&dir.join(format!("frame_{i:04}.png")), &report.image)?;
+        rows.push(output::FrameRow::from_report(i, &report));
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    output::write_frames_csv(&dir.join("frames.csv"), &rows)?;
+    let times: Vec<f64> = rows.iter().map(|r| r.seconds).collect();
+    eprintln!(
+        "gigavox: wrote {} frames and frames.csv to {}; median frame {:.1} ms",
+        a.frames,
+        dir.display(),
+        output::median(&times) * 1e3
+    );
+    // Wait for producers to finish so nothing is left running behind the process.
+    session.cache_mut().wait_for_pending();
+    Ok(())
+}
+
+/// The camera turned by `fraction` of a full circle about the vertical axis (`up`) through its target.
+pub fn orbit_camera(camera: &Camera, fraction: f32) -> Camera {
+    let angle = fraction * std::f32::consts::TAU;
+    let rotation = glam::Quat::from_axis_angle(camera.up.normalize(), angle);
+    Camera {
+        eye: camera.target + rotation * (camera.eye - camera.target),
+        ..*camera
+    }
+}

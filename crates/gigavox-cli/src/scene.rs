@@ -1,0 +1,218 @@
+//! What to render: a built-in procedural scene by name, or a raw volume file.
+
+use std::path::Path;
+use std::sync::Arc;
+
+use anyhow::Context;
+use gigavox::mip::DType;
+use gigavox::producer::Producer;
+use gigavox::producer::dense::{DenseData, DenseProducer, DenseVolume};
+use gigavox::producer::menger::MengerSponge;
+use gigavox::producer::noise::NoiseCloud;
+use gigavox::producer::sdf::{SdfProducer, SdfShape};
+
+use crate::UserError;
+
+/// Built-in scenes, each in the unit cube.
+pub const SCENES: &[(&str, &str)] = &[
+    (
+        "sponge",
+        "the Menger sponge (N=3), the paper's fractal; 19683³ virtual voxels by default",
+    ),
+    ("noise", "an fBm noise cloud, deterministic from --seed"),
+    ("sphere", "a spherical shell (signed distance field)"),
+    ("torus", "a torus shell (signed distance field)"),
+];
+
+/// Tree options for procedural scenes and raw volumes.
+#[derive(Debug, Clone, Copy)]
+pub struct TreeOptions {
+    pub n: Option<u32>,
+    pub brick: Option<u32>,
+    pub levels: Option<u32>,
+    pub seed: u64,
+}
+
+/// How to read a raw file.
+#[derive(Debug, Clone)]
+pub struct RawOptions {
+    pub dims: Option<[u64; 3]>,
+    pub dtype: Option<String>,
+    pub spacing: [f64; 3],
+    pub big_endian: bool,
+}
+
+/// A producer with the look that suits it.
+pub struct Scene {
+    pub producer: Arc<dyn Producer>,
+    pub default_tf: &'static str,
+    /// Default window in data units.
+    pub default_window: [f64; 2],
+    /// Direction from the volume's centre towards the default eye.
+    pub view_direction: glam::Vec3,
+}
+
+/// Nearly face-on, so the sponge's through-holes show the background and its depth reads.
+const SPONGE_VIEW: glam::Vec3 = glam::Vec3::new(0.42, 0.33, 1.0);
+
+/// The three-quarter view most volumes are shown from.
+const THREE_QUARTER: glam::Vec3 = glam::Vec3::new(0.55, 0.45, 0.7);
+
+pub fn load(source: &str, raw: &RawOptions, tree: TreeOptions) -> anyhow::Result<Scene> {
+    let user = |e: String| anyhow::Error::new(UserError(e));
+    let unit = [0.0, 1.0];
+    let scene = match source {
+        "sponge" => {
+            let n = tree.n.unwrap_or(3);
+            if n != 3 {
+                return Err(user(format!("the Menger sponge needs N=3 (got --n {n})")));
+            }
+            let sponge = MengerSponge::new(tree.brick.unwrap_or(27), tree.levels.unwrap_or(7))
+                .map_err(|e| user(e.to_string()))?;
+            Scene {
+                producer: Arc::new(sponge),
+                default_tf: "sponge",
+                default_window: unit,
+                view_direction: SPONGE_VIEW,
+            }
+        }
+        "noise" => {
+            let cloud = NoiseCloud::new(
+                tree.seed,
+                tree.n.unwrap_or(2),
+                tree.brick.unwrap_or(16),
+                tree.levels.unwrap_or(6),
+            )
+            .map_err(|e| user(e.to_string()))?;
+            Scene {
+                producer: Arc::new(cloud),
+                default_tf: "cloud",
+                default_window: unit,
+                view_direction: THREE_QUARTER,
+            }
+        }
+        "sphere" | "torus" => {
+            let (n, m, levels) = (
+                tree.n.unwrap_or(2),
+                tree.brick.unwrap_or(16),
+                tree.levels.unwrap_or(7),
+            );
+            let shape = if source == "sphere" {
+                SdfShape::sphere_shell([0.5; 3], 0.38, 0.04)
+            } else {
+                SdfShape::torus_shell([0.5; 3], 0.3, 0.12, 0.03)
+            }
+            .map_err(|e| user(e.to_string()))?;
+            let shape = SdfProducer::new(shape, n, m, levels).map_err(|e| user(e.to_string()))?;
+            Scene {
+                producer: Arc::new(shape),
+                default_tf: "bone",
+                default_window: unit,
+                view_direction: THREE_QUARTER,
+            }
+        }
+        path => load_raw(Path::new(path), raw, tree)?,
+    };
+    Ok(scene)
+}
+
+fn load_raw(path: &Path, raw: &RawOptions, tree: TreeOptions) -> anyhow::Result<Scene> {
+    let user = |e: String| anyhow::Error::new(UserError(e));
+    if !path.exists() {
+        let names: Vec<&str> = SCENES.iter().map(|(n, _)| *n).collect();
+        return Err(user(format!(
+            "{:?} is neither a built-in scene ({}) nor an existing file",
+            path.display().to_string(),
+            names.join(", ")
+        )));
+    }
+    let dims = raw.dims.ok_or_else(|| {
+        user(format!(
+            "{}: a raw volume needs --dims X,Y,Z",
+            path.display()
+        ))
+    })?;
+    let dtype_name = raw.dtype.as_deref().ok_or_else(|| {
+        user(format!(
+            "{}: a raw volume needs --dtype u8|u16|i16|f32",
+            path.display()
+        ))
+    })?;
+    let dtype = DType::parse(dtype_name).ok_or_else(|| {
+        user(format!(
+            "unknown --dtype {dtype_name:?} (use u8, u16, i16 or f32)"
+        ))
+    })?;
+    let expected = dims.iter().product::<u64>() * dtype.size_bytes() as u64;
+    let actual = std::fs::metadata(path)
+        .with_context(|| format!("cannot read {}", path.display()))?
+        .len();
+    if actual != expected {
+        return Err(user(format!(
+            "{}: file has {actual} bytes but --dims {}x{}x{} of {dtype} need {expected}",
+            path.display(),
+            dims[0],
+            dims[1],
+            dims[2]
+        )));
+    }
+    let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let data = decode(&bytes, dtype, raw.big_endian);
+    let (lo, hi) = data_range(&data);
+    let volume = DenseVolume::new(data, dims, raw.spacing).map_err(|e| user(e.to_string()))?;
+    let producer = DenseProducer::new(volume, tree.n.unwrap_or(2), tree.brick.unwrap_or(16))
+        .map_err(|e| user(e.to_string()))?
+        .named(path.display().to_string());
+    let default_window = if hi > lo { [lo, hi] } else { [lo, lo + 1.0] };
+    Ok(Scene {
+        producer: Arc::new(producer),
+        default_tf: "grayscale",
+        default_window,
+        view_direction: THREE_QUARTER,
+    })
+}
+
+fn decode(bytes: &[u8], dtype: DType, big_endian: bool) -> DenseData {
+    macro_rules! words {
+        ($t:ty, $n:expr) => {
+            bytes
+                .chunks_exact($n)
+                .map(|c| {
+                    let a: [u8; $n] = c.try_into().expect("chunks_exact yields exact chunks");
+                    if big_endian {
+                        <$t>::from_be_bytes(a)
+                    } else {
+                        <$t>::from_le_bytes(a)
+                    }
+                })
+                .collect()
+        };
+    }
+    match dtype {
+        DType::U8 => DenseData::U8(bytes.to_vec()),
+        DType::U16 => DenseData::U16(words!(u16, 2)),
+        DType::I16 => DenseData::I16(words!(i16, 2)),
+        DType::F32 => DenseData::F32(words!(f32, 4)),
+    }
+}
+
+fn data_range(data: &DenseData) -> (f64, f64) {
+    fn range<T: Copy + Into<f64>>(v: &[T]) -> (f64, f64) {
+        v.iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &x| {
+                let x: f64 = x.into();
+                if x.is_finite() {
+                    (lo.min(x), hi.max(x))
+                } else {
+                    (lo, hi)
+                }
+            })
+    }
+    let (lo, hi) = match data {
+        DenseData::U8(v) => range(v),
+        DenseData::U16(v) => range(v),
+        DenseData::I16(v) => range(v),
+        DenseData::F32(v) => range(v),
+    };
+    if lo.is_finite() { (lo, hi) } else { (0.0, 1.0) }
+}

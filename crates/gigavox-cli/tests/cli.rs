@@ -1,0 +1,312 @@
+//! The `gigavox` binary as a user meets it: bad input is one line on stderr and exit code 2, no output
+//! file left behind; good input writes what it says it wrote.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn gigavox(args: &[&str], dir: &Path) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_gigavox"))
+        .args(args)
+        .current_dir(dir)
+        .env("XDG_RUNTIME_DIR", std::env::temp_dir())
+        .output()
+        .expect("the binary runs")
+}
+
+/// A fresh folder per call (tests run in parallel threads of one process).
+fn scratch(name: &str) -> PathBuf {
+    static NEXT: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+    let n = NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let dir = std::env::temp_dir().join(format!("gigavox-cli-{name}-{}-{n}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// Exit code 2, exactly one line on stderr mentioning `needle`, and no output image.
+fn assert_user_error(args: &[&str], needle: &str) {
+    let dir = scratch("bad");
+    let out = gigavox(args, &dir);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{args:?}: stderr {stderr}");
+    let lines: Vec<&str> = stderr.lines().filter(|l| !l.trim().is_empty()).collect();
+    assert_eq!(lines.len(), 1, "{args:?}: one line expected, got {lines:?}");
+    assert!(
+        stderr.contains(needle),
+        "{args:?}: {stderr:?} lacks {needle:?}"
+    );
+    assert!(!stderr.contains("panicked"), "{args:?}: {stderr}");
+    let leftovers: Vec<_> = std::fs::read_dir(&dir).unwrap().collect();
+    assert!(leftovers.is_empty(), "{args:?} left {leftovers:?}");
+}
+
+#[test]
+fn bad_input_is_one_line_and_exit_code_2() {
+    assert_user_error(
+        &["render", "no-such-scene", "-o", "x.png"],
+        "neither a built-in scene",
+    );
+    assert_user_error(
+        &["render", "noise", "--size", "64xabc", "-o", "x.png"],
+        "WIDTHxHEIGHT",
+    );
+    assert_user_error(&["render", "noise", "--eye", "1,2", "-o", "x.png"], "x,y,z");
+    assert_user_error(
+        &["render", "noise", "--window", "5,1", "-o", "x.png"],
+        "window",
+    );
+    assert_user_error(
+        &["render", "noise", "--lod-bias", "-1", "-o", "x.png"],
+        "--lod-bias",
+    );
+    assert_user_error(
+        &["render", "noise", "--frobnicate", "-o", "x.png"],
+        "--frobnicate",
+    );
+    assert_user_error(
+        &["render", "noise", "--tf", "missing.json", "-o", "x.png"],
+        "neither a preset",
+    );
+    assert_user_error(&["render", "sponge", "--n", "2", "-o", "x.png"], "N=3");
+    assert_user_error(&["render", "noise", "--brick", "2", "-o", "x.png"], "brick");
+    assert_user_error(
+        &[
+            "render",
+            "noise",
+            "--brick-pool",
+            "12parsecs",
+            "-o",
+            "x.png",
+        ],
+        "size unit",
+    );
+}
+
+#[test]
+fn raw_files_are_checked_against_their_dims() {
+    let dir = scratch("raw");
+    let raw = dir.join("v.raw");
+    std::fs::write(&raw, vec![7u8; 10 * 10 * 10 * 2]).unwrap();
+    let path = raw.to_str().unwrap();
+    assert_user_error(
+        &[
+            "render", path, "--dims", "10,10,11", "--dtype", "u16", "-o", "x.png",
+        ],
+        "bytes",
+    );
+    assert_user_error(
+        &[
+            "render", path, "--dims", "10,10,10", "--dtype", "u8", "-o", "x.png",
+        ],
+        "bytes",
+    );
+    assert_user_error(&["render", path, "--dtype", "u16", "-o", "x.png"], "--dims");
+    assert_user_error(
+        &["render", path, "--dims", "10,10,10", "-o", "x.png"],
+        "--dtype",
+    );
+    assert_user_error(
+        &[
+            "render", path, "--dims", "10,10,10", "--dtype", "u7", "-o", "x.png",
+        ],
+        "dtype",
+    );
+    assert_user_error(
+        &[
+            "render", path, "--dims", "10,0,10", "--dtype", "u16", "-o", "x.png",
+        ],
+        "X,Y,Z",
+    );
+}
+
+#[test]
+fn an_unreadable_transfer_function_file_is_a_user_error() {
+    let dir = scratch("tf");
+    let tf = dir.join("tf.json");
+    std::fs::write(&tf, "{ not json").unwrap();
+    assert_user_error(
+        &[
+            "render",
+            "noise",
+            "--tf",
+            tf.to_str().unwrap(),
+            "-o",
+            "x.png",
+        ],
+        "not valid JSON",
+    );
+    std::fs::write(&tf, r#"{"points": [[0.5, 2, 0, 0, 1]]}"#).unwrap();
+    assert_user_error(
+        &[
+            "render",
+            "noise",
+            "--tf",
+            tf.to_str().unwrap(),
+            "-o",
+            "x.png",
+        ],
+        "colour",
+    );
+}
+
+#[test]
+fn renders_a_png_depth_and_stats() {
+    let dir = scratch("ok");
+    let out = gigavox(
+        &[
+            "render", "noise", "--levels", "4", "--brick", "8", "--size", "48x32", "-o", "n.png",
+            "--depth", "d.png", "--stats", "s.json",
+        ],
+        &dir,
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let img = image::open(dir.join("n.png")).unwrap();
+    assert_eq!((img.width(), img.height()), (48, 32));
+    assert!(
+        img.to_rgba8().pixels().any(|p| p[3] > 0),
+        "the cloud is visible"
+    );
+    let depth = image::open(dir.join("d.png")).unwrap().to_luma16();
+    assert!(
+        depth.pixels().any(|p| p[0] < u16::MAX),
+        "some rays reached the depth opacity"
+    );
+    let stats: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("s.json")).unwrap()).unwrap();
+    for field in [
+        "passes",
+        "convergence",
+        "last_pass",
+        "rays_per_second",
+        "samples_per_second",
+        "bricks_produced",
+        "cache",
+        "pool",
+    ] {
+        assert!(stats.get(field).is_some(), "stats lack {field}: {stats}");
+    }
+    assert_eq!(stats["last_pass"]["rays"], 48 * 32);
+    assert_eq!(stats["convergence"], "converged");
+    assert!(
+        stats["last_pass"]["nodes_visited"]
+            .as_array()
+            .is_some_and(|v| !v.is_empty())
+    );
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("wrote n.png"),
+        "says where it wrote: {stderr}"
+    );
+}
+
+#[test]
+fn renders_a_raw_volume_and_an_orbit_with_its_csv() {
+    let dir = scratch("orbit");
+    // A 20×12×9 u16 ramp, big-endian.
+    let mut bytes = Vec::new();
+    for z in 0..9u16 {
+        for y in 0..12u16 {
+            for x in 0..20u16 {
+                bytes.extend_from_slice(&(x * 100 + y * 10 + z).to_be_bytes());
+            }
+        }
+    }
+    std::fs::write(dir.join("ramp.raw"), bytes).unwrap();
+    let out = gigavox(
+        &[
+            "render",
+            "ramp.raw",
+            "--dims",
+            "20,12,9",
+            "--dtype",
+            "u16",
+            "--endian",
+            "big",
+            "--spacing",
+            "1,1,2",
+            "--size",
+            "24x24",
+            "-o",
+            "r.png",
+        ],
+        &dir,
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(dir.join("r.png").exists());
+    let out = gigavox(
+        &[
+            "render",
+            "noise",
+            "--levels",
+            "4",
+            "--brick",
+            "8",
+            "--size",
+            "24x24",
+            "--path",
+            "orbit",
+            "--frames",
+            "3",
+            "--out-dir",
+            "frames",
+        ],
+        &dir,
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let csv = std::fs::read_to_string(dir.join("frames/frames.csv")).unwrap();
+    let lines: Vec<&str> = csv.lines().collect();
+    assert_eq!(lines.len(), 4, "header + 3 frames: {csv}");
+    assert!(lines[0].starts_with("frame,seconds"));
+    for i in 0..3 {
+        assert!(dir.join(format!("frames/frame_{i:04}.png")).exists());
+    }
+}
+
+#[test]
+fn help_explains_every_option() {
+    let dir = scratch("help");
+    let out = gigavox(&["render", "--help"], &dir);
+    assert!(out.status.success());
+    let help = String::from_utf8_lossy(&out.stdout);
+    for option in [
+        "--size",
+        "--eye",
+        "--target",
+        "--up",
+        "--fov",
+        "--ortho",
+        "--tf",
+        "--window",
+        "--shading",
+        "--lod-bias",
+        "--background",
+        "--threads",
+        "--output",
+        "--stats",
+        "--dims",
+        "--dtype",
+        "--spacing",
+        "--endian",
+        "--node-pool",
+        "--brick-pool",
+        "--max-passes",
+        "--progressive",
+        "--path",
+        "--frames",
+        "--out-dir",
+    ] {
+        assert!(help.contains(option), "render --help lacks {option}");
+    }
+}

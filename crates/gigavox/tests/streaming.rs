@@ -1,0 +1,219 @@
+//! Ray-guided streaming: bounded pools, convergence to the unlimited-pool image, graceful thrashing, and
+//! asynchronous producers that never stall a frame.
+
+mod common;
+
+use std::sync::Arc;
+use std::time::Duration;
+
+use common::*;
+use gigavox::brick::Voxel;
+use gigavox::cache::{CacheConfig, FrameBudget, ProductionMode};
+use gigavox::pool::PoolBudget;
+use gigavox::producer::menger::MengerSponge;
+use gigavox::producer::noise::NoiseCloud;
+use gigavox::producer::{NodeClass, ProduceError, Producer};
+use gigavox::render::camera::Camera;
+use gigavox::render::transfer::TransferFunction;
+use gigavox::render::{Shading, View};
+use gigavox::session::Convergence;
+use gigavox::tree::NodeKey;
+use gigavox::volume::VolumeInfo;
+
+fn orbit(view: &View, fraction: f32) -> View {
+    let c = view.camera;
+    let q = glam::Quat::from_axis_angle(c.up.normalize(), fraction * std::f32::consts::TAU);
+    View {
+        camera: Camera {
+            eye: c.target + q * (c.eye - c.target),
+            ..c
+        },
+        ..view.clone()
+    }
+}
+
+fn sponge_view(p: &dyn Producer, size: u32) -> View {
+    view_of(
+        p,
+        size,
+        size,
+        &TransferFunction::preset("sponge", 1.0).unwrap(),
+        settings(1.0, Shading::Phong),
+    )
+}
+
+#[test]
+fn a_fly_through_of_a_huge_scene_stays_within_a_32_mib_brick_pool() {
+    // 27·3^6 = 19683³ virtual voxels (≥ 8192³).
+    let p: Arc<dyn Producer> = Arc::new(MengerSponge::new(27, 7).unwrap());
+    let budget = PoolBudget {
+        node_pool_bytes: 4 << 20,
+        brick_pool_bytes: 32 << 20,
+    };
+    let config = CacheConfig {
+        budget: FrameBudget::interactive(),
+        mode: ProductionMode::Deterministic,
+    };
+    let mut s = session(p.clone(), budget, config);
+    let layout = *s.cache().layout();
+    assert!(layout.brick_pool_bytes() <= 32 << 20);
+    let base = sponge_view(&*p, 48);
+    for i in 0..12 {
+        // Fly in while orbiting: the working set keeps changing.
+        let mut v = orbit(&base, i as f32 / 12.0);
+        v.camera.eye = v.camera.target + (v.camera.eye - v.camera.target) * (1.0 - 0.06 * i as f32);
+        let r = s.frame(&v).unwrap();
+        assert!(
+            r.slots_in_use <= layout.slots(),
+            "frame {i}: {} slots in use of {}",
+            r.slots_in_use,
+            layout.slots()
+        );
+        assert!(r.tiles_in_use <= layout.tiles);
+        assert!(r.working_set_slots <= layout.slots() as usize);
+    }
+    assert!(
+        s.cache().stats().bricks_evicted > 0 || s.cache().occupancy().0 < layout.slots(),
+        "pool either evicted or had room"
+    );
+}
+
+/// Renders `view` with unlimited pools; then, in a session whose brick pool holds little more than the
+/// larger of the two views' working sets, first the opposite view and then `view`: the second render has
+/// to evict the first one's bricks and must still give exactly the unlimited image, bit for bit.
+fn converged_equals_unlimited(p: Arc<dyn Producer>, view: &View) {
+    let working_set = |v: &View| {
+        let mut w = 0;
+        let r = session(p.clone(), BIG, CacheConfig::default())
+            .render_still(v, 200, |f| w = f.working_set_slots)
+            .unwrap();
+        assert_eq!(r.convergence, Convergence::Converged);
+        (r, w)
+    };
+    let other = orbit(view, 0.5);
+    let (unlimited, w_view) = working_set(view);
+    let (_, w_other) = working_set(&other);
+    let slots = (w_view.max(w_other) + 8) as u32;
+    let mut s = session_with_slots(p.clone(), slots, CacheConfig::default());
+    let first = s.render_still(&other, 200, |_| {}).unwrap();
+    assert_eq!(first.convergence, Convergence::Converged);
+    let bounded = s.render_still(view, 200, |_| {}).unwrap();
+    assert_eq!(
+        bounded.convergence,
+        Convergence::Converged,
+        "the small pool holds a frame's working set"
+    );
+    assert!(
+        bounded.cache.bricks_evicted > 0,
+        "the small pool really was small: it had to evict"
+    );
+    assert!(s.cache().occupancy().0 <= s.cache().layout().slots());
+    assert_eq!(bounded.image.rgba, unlimited.image.rgba, "bit-identical");
+}
+
+#[test]
+fn a_small_pool_converges_to_exactly_the_unlimited_image_n3() {
+    let p: Arc<dyn Producer> = Arc::new(MengerSponge::new(9, 6).unwrap());
+    let mut view = sponge_view(&*p, 64);
+    view.settings.lod_bias = 0.5;
+    converged_equals_unlimited(p, &view);
+}
+
+#[test]
+fn a_small_pool_converges_to_exactly_the_unlimited_image_n2() {
+    let p: Arc<dyn Producer> = Arc::new(NoiseCloud::new(5, 2, 8, 6).unwrap());
+    let tf = TransferFunction::preset("cloud", 1.0).unwrap();
+    let view = view_of(&*p, 64, 64, &tf, settings(0.5, Shading::Phong));
+    converged_equals_unlimited(p, &view);
+}
+
+#[test]
+fn a_pool_smaller_than_the_working_set_terminates_with_coarser_data_not_holes() {
+    let p: Arc<dyn Producer> = Arc::new(MengerSponge::new(9, 6).unwrap());
+    let view = sponge_view(&*p, 40);
+    let full = converge(p.clone(), &view, BIG);
+    let brick = gigavox::brick::BrickLayout::new(9).bytes() as u64;
+    let mut s = session(
+        p,
+        PoolBudget {
+            node_pool_bytes: 1 << 20,
+            brick_pool_bytes: 24 * brick,
+        },
+        CacheConfig::default(),
+    );
+    let r = s.render_still(&view, 200, |_| {}).unwrap();
+    assert_eq!(
+        r.convergence,
+        Convergence::PoolTooSmall,
+        "the stats say the pool was too small"
+    );
+    assert!(r.passes < 200, "stopped by itself");
+    assert!(r.cache.failed_allocations > 0);
+    for (i, (a, b)) in r.image.rgba.iter().zip(&full.image.rgba).enumerate() {
+        if b[3] > 0.05 {
+            assert!(
+                a[3] > 0.0,
+                "pixel {i}: the full image shows matter ({}) but the thrashing one has a hole",
+                b[3]
+            );
+        }
+    }
+}
+
+/// Wraps a producer and sleeps for every brick: a slow disk or network.
+#[derive(Debug)]
+struct Slow<P: Producer> {
+    inner: P,
+    delay: Duration,
+}
+
+impl<P: Producer> Producer for Slow<P> {
+    fn info(&self) -> &VolumeInfo {
+        self.inner.info()
+    }
+    fn classify(&self, key: NodeKey) -> Result<NodeClass, ProduceError> {
+        self.inner.classify(key)
+    }
+    fn produce_brick(&self, key: NodeKey, brick: &mut [Voxel]) -> Result<(), ProduceError> {
+        std::thread::sleep(self.delay);
+        self.inner.produce_brick(key, brick)
+    }
+}
+
+#[test]
+fn frames_never_wait_for_slow_producers_and_the_view_converges_when_the_camera_stops() {
+    let inner = MengerSponge::new(9, 5).unwrap();
+    let view = sponge_view(&inner, 32);
+    let p: Arc<dyn Producer> = Arc::new(Slow {
+        inner,
+        delay: Duration::from_millis(50),
+    });
+    let config = CacheConfig {
+        budget: FrameBudget::interactive(),
+        mode: ProductionMode::Async { workers: 2 },
+    };
+    let mut s = session(p.clone(), BIG, config);
+    let mut frames_with_work_in_flight = 0;
+    for i in 0..8 {
+        let r = s.frame(&orbit(&view, i as f32 / 40.0)).unwrap();
+        // Each brick takes 50 ms and two workers share them: a frame that returns while productions are
+        // still in flight did not wait for them.
+        if s.cache().pending() > 0 {
+            frames_with_work_in_flight += 1;
+        }
+        assert!(
+            r.image.rgba.iter().any(|p| p[3] > 0.0),
+            "frame {i} shows (coarse) data"
+        );
+    }
+    assert!(
+        frames_with_work_in_flight >= 4,
+        "frames went on while producers worked ({frames_with_work_in_flight})"
+    );
+    // The camera stops: the still loop converges to the deterministic image.
+    let stopped = orbit(&view, 7.0 / 40.0);
+    let still = s.render_still(&stopped, 200, |_| {}).unwrap();
+    assert_eq!(still.convergence, Convergence::Converged);
+    let reference = converge(Arc::new(MengerSponge::new(9, 5).unwrap()), &stopped, BIG);
+    assert_eq!(still.image.rgba, reference.image.rgba);
+}
