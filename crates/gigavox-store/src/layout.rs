@@ -1,0 +1,109 @@
+//! The on-disk layout of a gigavox store: an OME-Zarr 0.5 (Zarr v3) multiscale image plus gigavox's own
+//! attributes and per-brick statistics.
+//!
+//! ```text
+//! OUTPUT.zarr/
+//!   zarr.json        group; attributes "ome" (OME-Zarr 0.5 multiscales) and "gigavox" (GigavoxAttrs)
+//!   0/ … L−1/        level k: array [z, y, x] in the source dtype, reduced by N^k per axis (box filter,
+//!                    gigavox::mip::reduce); chunk (brick) M³, shards of S³ chunks, zstd per chunk
+//!   stats/k          array [bz, by, bx, 2] in the source dtype: (min, max) of brick (bx, by, bz) of level
+//!                    k over its region WITH its 1-voxel border, clamped to the level (clamp-to-edge) —
+//!                    exactly the voxels the renderer's brick holds, so it classifies nodes from it alone
+//! ```
+//!
+//! Statistics stay in the source dtype (not normalised) because normalisation of f32 data depends on the
+//! data range, which is only known once the whole volume has been read.
+//!
+//! **Coordinates.** OME-Zarr maps array index `i` of level k to `i·scale + translation` and places the
+//! voxel's centre there. With `scale = spacing·N^k` and `translation = ½·spacing·N^k`, voxel `j` of level k
+//! has its centre at `(j+½)·spacing·N^k`: the centre of the N^k level-0 voxels it covers, and for level 0
+//! exactly DESIGN.md's world convention `(i+½)·spacing`. Axes are `z, y, x` (OME order); gigavox's dims
+//! and spacing are `x, y, z`, so the two are reversed between them.
+
+use gigavox::mip::DType;
+use serde::{Deserialize, Serialize};
+
+/// Version of this layout, stored in [`GigavoxAttrs::format_version`].
+pub const FORMAT_VERSION: u32 = 1;
+
+/// Path of level `k`'s array.
+pub fn level_path(k: usize) -> String {
+    format!("/{k}")
+}
+
+/// Path of level `k`'s statistics array.
+pub fn stats_path(k: usize) -> String {
+    format!("/stats/{k}")
+}
+
+/// The `gigavox` attribute of the root group.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GigavoxAttrs {
+    pub format_version: u32,
+    /// Tree branching factor N: level k is reduced by N^k.
+    pub n: u32,
+    /// Brick edge M, also the chunk edge of every level.
+    pub brick_size: u32,
+    /// Chunks per shard edge.
+    pub shard: u32,
+    pub dtype: DType,
+    /// Level-0 dims, (x, y, z).
+    pub dims: [u64; 3],
+    /// Level-0 spacing, (x, y, z).
+    pub spacing: [f64; 3],
+    pub levels: u32,
+    /// The values normalised 0 and 1 stand for: the dtype's natural range for integers, the data's
+    /// min/max for f32 (gigavox::volume::VolumeInfo::value_range).
+    pub value_range: [f64; 2],
+    /// The data's own min and max.
+    pub data_range: [f64; 2],
+    /// Every chunk of every level was written (also those equal to the fill value), so a missing chunk
+    /// means a damaged store rather than fill.
+    pub all_chunks_written: bool,
+}
+
+/// The value range normalisation uses for `dtype` given the data's own range: the dense producer's rule.
+pub fn value_range(dtype: DType, data_range: [f64; 2]) -> [f64; 2] {
+    dtype.natural_range().unwrap_or(data_range)
+}
+
+/// The OME-Zarr 0.5 `ome` attribute for `levels` levels of a volume with `spacing` (x, y, z).
+pub fn ome_attrs(
+    name: &str,
+    spacing: [f64; 3],
+    n: u32,
+    levels: usize,
+    unit: Option<&str>,
+) -> serde_json::Value {
+    let axis = |a: &str| {
+        let mut v = serde_json::json!({"name": a, "type": "space"});
+        if let Some(u) = unit {
+            v["unit"] = serde_json::Value::String(u.to_owned());
+        }
+        v
+    };
+    let datasets: Vec<_> = (0..levels)
+        .map(|k| {
+            let f = (n as f64).powi(k as i32);
+            let scale = [spacing[2] * f, spacing[1] * f, spacing[0] * f];
+            let translation = scale.map(|s| 0.5 * s);
+            serde_json::json!({
+                "path": k.to_string(),
+                "coordinateTransformations": [
+                    {"type": "scale", "scale": scale},
+                    {"type": "translation", "translation": translation},
+                ],
+            })
+        })
+        .collect();
+    serde_json::json!({
+        "version": "0.5",
+        "multiscales": [{
+            "name": name,
+            "axes": [axis("z"), axis("y"), axis("x")],
+            "datasets": datasets,
+            "type": "mean",
+            "metadata": {"method": "gigavox::mip::reduce", "description": "box filter of N^3 voxels"},
+        }],
+    })
+}

@@ -1,0 +1,648 @@
+//! [`StoreProducer`]: a `gigavox::producer::Producer` that streams bricks out of an OME-Zarr store, local
+//! or over HTTP.
+//!
+//! Levels: the tree covering the volume has D levels; tree level `l` is store level `D−1−l` (store level
+//! 0 is the finest). A store with fewer levels than the tree (written by other tools) gets the missing
+//! coarse levels by box-filtering its coarsest level in memory at open time, when that level is small
+//! enough ([`StoreOptions::max_in_memory_voxels`]); otherwise opening fails and says why.
+//!
+//! Normalisation is the dense producer's: `quantize((v − lo)/(hi − lo))` with `[lo, hi]` the dtype's
+//! natural range for integers and the data's min/max for f32 (`VolumeInfo::value_range`), so a volume
+//! gives bit-identical bricks from memory and from its store.
+//!
+//! Classification reads only the statistics `convert` stored beside the levels (see [`crate::layout`]):
+//! a node outside the volume is `Empty`; a node whose (border-inclusive) range quantizes to one value is
+//! `Constant` (or `Empty` when that value is 0) — its brick would hold exactly that value everywhere; any
+//! other node is `Data` with its quantized range. A store without gigavox statistics has each node's
+//! range computed on first use by producing its brick (the cost of a brick read: up to 27 chunk reads,
+//! cached) and memoised.
+
+pub mod cache;
+pub mod location;
+pub mod metadata;
+
+use std::collections::{HashMap, HashSet};
+use std::sync::{Arc, Mutex};
+
+use gigavox::brick::{self, BrickLayout, Voxel};
+use gigavox::mip::{self, DType};
+use gigavox::producer::{self as gp, NodeClass, ProduceError, Producer};
+use gigavox::tree::{NodeKey, TreeShape};
+use gigavox::volume::VolumeInfo;
+use zarrs::array::{
+    Array, ArrayShardedExt, ArrayShardedReadableExt, ArrayShardedReadableExtCache, CodecOptions,
+};
+use zarrs::storage::{ReadableStorage, ReadableStorageTraits};
+
+use crate::error::{Error, Result};
+use crate::layout;
+use crate::samples::{self, StoreSample};
+use cache::ChunkCache;
+
+/// How to open a store.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StoreOptions {
+    /// Decoded chunks kept in memory (each M³ unorm16 voxels, 64 KiB for M=32).
+    pub cache_chunks: usize,
+    /// Brick size for stores without gigavox attributes; by default their chunk edge (if cubic and within
+    /// 4..=128) or 32.
+    pub brick_size: Option<u32>,
+    /// Largest coarsest level that may be loaded to synthesise missing coarser levels.
+    pub max_in_memory_voxels: usize,
+}
+
+impl Default for StoreOptions {
+    fn default() -> Self {
+        Self {
+            cache_chunks: 2048,
+            brick_size: None,
+            max_in_memory_voxels: 64 << 20,
+        }
+    }
+}
+
+type Range16 = (Voxel, Voxel);
+
+/// Brick-granular facts about one store level, from its statistics.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LevelSummary {
+    pub store_level: usize,
+    /// (x, y, z) voxels.
+    pub dims: [usize; 3],
+    pub bricks: usize,
+    /// Bricks whose range (border included) is the single value 0; `None` without statistics.
+    pub empty: Option<usize>,
+    /// Bricks holding one non-zero value.
+    pub constant: Option<usize>,
+    /// `true` when the level is read from the store, `false` when synthesised in memory.
+    pub stored: bool,
+}
+
+enum LevelData {
+    Zarr {
+        array: Array<dyn ReadableStorageTraits>,
+        shards: ArrayShardedReadableExtCache,
+        /// Inner chunks per shard `[z, y, x]`, for sharded arrays.
+        shard_chunks: Option<[u64; 3]>,
+        /// Shards already seen to exist (only tracked when missing shards mean damage).
+        present: Mutex<HashSet<[u64; 3]>>,
+    },
+    Memory(Arc<Vec<Voxel>>),
+}
+
+struct Level {
+    store_level: usize,
+    dims: [usize; 3],
+    /// Read granularity (x, y, z): the (inner) chunk shape, or the whole level in memory.
+    chunk: [usize; 3],
+    data: LevelData,
+    /// Normalised per-brick ranges `[bz][by][bx]`, when the store has statistics.
+    stats: Option<Vec<Range16>>,
+    lazy: Mutex<HashMap<[u32; 3], Range16>>,
+}
+
+impl Level {
+    fn bricks(&self, m: usize) -> [usize; 3] {
+        self.dims.map(|d| d.div_ceil(m))
+    }
+}
+
+/// See the module documentation.
+pub struct StoreProducer {
+    location: String,
+    info: VolumeInfo,
+    dtype: DType,
+    /// Indexed by tree level.
+    levels: Vec<Level>,
+    cache: ChunkCache,
+    /// A missing shard is damage (gigavox stores write every shard), not fill.
+    missing_is_damage: bool,
+    storage: ReadableStorage,
+}
+
+impl std::fmt::Debug for StoreProducer {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("StoreProducer")
+            .field("location", &self.location)
+            .field("info", &self.info)
+            .field("dtype", &self.dtype)
+            .field("cached_chunks", &self.cache.len())
+            .finish_non_exhaustive()
+    }
+}
+
+fn level_dims(dims0: [usize; 3], n: usize, level: usize) -> [usize; 3] {
+    (0..level).fold(dims0, |d, _| mip::reduced_dims(d, n))
+}
+
+fn normaliser(info: &VolumeInfo) -> impl Fn(f64) -> Voxel + '_ {
+    move |v| brick::quantize(info.normalise(v) as f32)
+}
+
+impl StoreProducer {
+    /// Opens the store at `location` (a folder or an `http(s)://` URL) with default options.
+    pub fn open(location: &str) -> Result<Self> {
+        Self::open_with(location, &StoreOptions::default())
+    }
+
+    pub fn open_with(location: &str, options: &StoreOptions) -> Result<Self> {
+        let location = location.trim_end_matches('/').to_owned();
+        let (storage, root) = location::open(&location)?;
+        let meta = metadata::parse(&location, &root)?;
+        let bad = |reason: String| Error::bad_store(location.as_str(), reason);
+
+        let mut arrays = Vec::new();
+        for d in &meta.datasets {
+            let path = format!("/{}", d.path.trim_matches('/'));
+            let array = Array::open(storage.clone(), &path)
+                .map_err(|e| bad(format!("level {path}: {e}")))?;
+            if array.dimensionality() != 3 {
+                return Err(Error::unsupported(
+                    location.as_str(),
+                    format!(
+                        "level {path} has shape {:?}; gigavox reads 3-D arrays",
+                        array.shape()
+                    ),
+                ));
+            }
+            arrays.push(array);
+        }
+        let dtype_name = location::read_json(
+            &storage,
+            &location,
+            &format!("{}/zarr.json", meta.datasets[0].path.trim_matches('/')),
+        )?
+        .and_then(|j| j["data_type"].as_str().map(str::to_owned))
+        .unwrap_or_default();
+        let dtype = samples::dtype_of_zarr(&dtype_name).ok_or_else(|| {
+            Error::unsupported(
+                location.as_str(),
+                format!("data type {dtype_name:?}; gigavox reads uint8, uint16, int16 and float32"),
+            )
+        })?;
+        let shape0 = arrays[0].shape();
+        let dims0 = [shape0[2] as usize, shape0[1] as usize, shape0[0] as usize];
+
+        let (n, m, spacing, value_range) = match &meta.gigavox {
+            Some(g) => {
+                if g.dims.map(|d| d as usize) != dims0 || g.dtype != dtype {
+                    return Err(bad(format!(
+                        "gigavox attributes say {:?} {}, level 0 is {dims0:?} {dtype}",
+                        g.dims, g.dtype
+                    )));
+                }
+                (g.n, g.brick_size, g.spacing, g.value_range)
+            }
+            None => {
+                let spacing = meta.datasets[0].scale.unwrap_or([1.0; 3]);
+                let n = infer_n(&arrays);
+                let m = options
+                    .brick_size
+                    .unwrap_or_else(|| default_brick(&arrays[0]));
+                let range = match dtype.natural_range() {
+                    Some(r) => r,
+                    None => scan_range(&arrays[0], &location)?,
+                };
+                (n, m, spacing, range)
+            }
+        };
+        let max_dim = *dims0.iter().max().unwrap_or(&1) as u64;
+        let tree = TreeShape::covering(n, m, max_dim).map_err(|e| bad(e.to_string()))?;
+        let info = VolumeInfo {
+            name: if meta.name.is_empty() {
+                location.clone()
+            } else {
+                meta.name.clone()
+            },
+            tree,
+            dims: dims0.map(|d| d as u64),
+            spacing,
+            value_range,
+        };
+
+        let depth = tree.depth as usize;
+        let stored = arrays.len().min(depth);
+        let mut by_store_level: Vec<Level> = Vec::with_capacity(depth);
+        for (s, array) in arrays.into_iter().take(stored).enumerate() {
+            let dims = level_dims(dims0, n as usize, s);
+            let shape = array.shape();
+            if [shape[2] as usize, shape[1] as usize, shape[0] as usize] != dims {
+                return Err(bad(format!(
+                    "level {s} has shape {shape:?} (z, y, x) but a pyramid reduced by N={n} needs {:?}",
+                    [dims[2], dims[1], dims[0]]
+                )));
+            }
+            let chunk_zyx: Vec<u64> = match array.effective_subchunk_shape() {
+                Some(c) => c.iter().map(|v| v.get()).collect(),
+                None => array
+                    .chunk_shape(&[0, 0, 0])
+                    .map_err(|e| bad(format!("level {s}: {e}")))?
+                    .iter()
+                    .map(|v| v.get())
+                    .collect(),
+            };
+            let chunk = [
+                chunk_zyx[2] as usize,
+                chunk_zyx[1] as usize,
+                chunk_zyx[0] as usize,
+            ];
+            let shard_chunks = match (array.is_sharded(), array.chunk_shape(&[0, 0, 0])) {
+                (true, Ok(outer)) => Some([
+                    outer[0].get() / chunk_zyx[0],
+                    outer[1].get() / chunk_zyx[1],
+                    outer[2].get() / chunk_zyx[2],
+                ]),
+                _ => None,
+            };
+            let stats = match &meta.gigavox {
+                Some(_) => crate::with_dtype!(dtype, T => load_stats::<T>(
+                    &storage, &location, s, dims, m as usize, &info
+                ))?,
+                None => None,
+            };
+            let shards = ArrayShardedReadableExtCache::new(&array);
+            by_store_level.push(Level {
+                store_level: s,
+                dims,
+                chunk,
+                data: LevelData::Zarr {
+                    array,
+                    shards,
+                    shard_chunks,
+                    present: Mutex::new(HashSet::new()),
+                },
+                stats,
+                lazy: Mutex::new(HashMap::new()),
+            });
+        }
+        if stored < depth {
+            let coarsest = &by_store_level[stored - 1];
+            let voxels: usize = coarsest.dims.iter().product();
+            if voxels > options.max_in_memory_voxels {
+                return Err(bad(format!(
+                    "has {stored} levels but the tree (N={n}, M={m}) needs {depth}; its coarsest level \
+                     ({:?} voxels) is too large to reduce in memory",
+                    coarsest.dims
+                )));
+            }
+            let synthesised = crate::with_dtype!(dtype, T => synthesise::<T>(
+                coarsest, n as usize, depth, &info, &location
+            ))?;
+            by_store_level.extend(synthesised);
+        }
+        by_store_level.reverse();
+        Ok(Self {
+            location,
+            info,
+            dtype,
+            levels: by_store_level,
+            cache: ChunkCache::new(options.cache_chunks),
+            missing_is_damage: meta.gigavox.as_ref().is_some_and(|g| g.all_chunks_written),
+            storage,
+        })
+    }
+
+    pub fn location(&self) -> &str {
+        &self.location
+    }
+
+    pub fn dtype(&self) -> DType {
+        self.dtype
+    }
+
+    /// Store levels, finest first, with their brick statistics.
+    pub fn level_summaries(&self) -> Vec<LevelSummary> {
+        let m = self.info.tree.brick_size as usize;
+        self.levels
+            .iter()
+            .rev()
+            .map(|l| {
+                let [bx, by, bz] = l.bricks(m);
+                let count = |f: &dyn Fn(&Range16) -> bool| {
+                    l.stats.as_ref().map(|s| s.iter().filter(|r| f(r)).count())
+                };
+                LevelSummary {
+                    store_level: l.store_level,
+                    dims: l.dims,
+                    bricks: bx * by * bz,
+                    empty: count(&|r| r.0 == r.1 && r.1 == 0),
+                    constant: count(&|r| r.0 == r.1 && r.1 != 0),
+                    stored: matches!(l.data, LevelData::Zarr { .. }),
+                }
+            })
+            .collect()
+    }
+
+    /// The node's range from the statistics, or computed from its brick (memoised).
+    fn range(&self, key: NodeKey) -> Result<Range16, ProduceError> {
+        let level = &self.levels[key.level as usize];
+        let m = self.info.tree.brick_size as usize;
+        if let Some(stats) = &level.stats {
+            let [bx, by, _] = level.bricks(m);
+            let i = (key.z as usize * by + key.y as usize) * bx + key.x as usize;
+            return Ok(stats[i]);
+        }
+        if let Some(r) = lock(&level.lazy).get(&key.coords()) {
+            return Ok(*r);
+        }
+        let mut brick = vec![0; BrickLayout::new(self.info.tree.brick_size).voxels()];
+        self.gather(key, &mut brick)?;
+        let r = brick::voxel_range(&brick);
+        lock(&level.lazy).insert(key.coords(), r);
+        Ok(r)
+    }
+
+    fn outside(&self, key: NodeKey) -> bool {
+        let level = &self.levels[key.level as usize];
+        let first = key.first_voxel(self.info.tree.brick_size);
+        (0..3).any(|a| first[a] as usize >= level.dims[a])
+    }
+
+    /// Fills `out` with the node's brick: level voxels `first − 1 .. first + M + 1`, clamped to the level.
+    fn gather(&self, key: NodeKey, out: &mut [Voxel]) -> Result<(), ProduceError> {
+        let level = &self.levels[key.level as usize];
+        let edge = self.info.tree.brick_size as usize + 2;
+        let first = key.first_voxel(self.info.tree.brick_size);
+        // Per axis: the chunk slot and offset within the chunk of every brick voxel.
+        let mut axis_chunks: [Vec<u64>; 3] = Default::default();
+        let mut axis_map: [Vec<(usize, usize)>; 3] = Default::default();
+        for a in 0..3 {
+            let cs = level.chunk[a];
+            for b in 0..edge {
+                let c = (first[a] + b as i64 - 1).clamp(0, level.dims[a] as i64 - 1) as usize;
+                let ci = (c / cs) as u64;
+                if axis_chunks[a].last() != Some(&ci) {
+                    axis_chunks[a].push(ci);
+                }
+                axis_map[a].push((axis_chunks[a].len() - 1, c % cs));
+            }
+        }
+        let [nx, ny] = [axis_chunks[0].len(), axis_chunks[1].len()];
+        let mut chunks = Vec::with_capacity(nx * ny * axis_chunks[2].len());
+        for &cz in &axis_chunks[2] {
+            for &cy in &axis_chunks[1] {
+                for &cx in &axis_chunks[0] {
+                    chunks.push(self.chunk(key, level, [cz, cy, cx])?);
+                }
+            }
+        }
+        let [csx, csy, _] = level.chunk;
+        let mut i = 0;
+        for &(sz, wz) in &axis_map[2] {
+            for &(sy, wy) in &axis_map[1] {
+                let row = (sz * ny + sy) * nx;
+                let within_row = (wz * csy + wy) * csx;
+                for &(sx, wx) in &axis_map[0] {
+                    out[i] = chunks[row + sx][within_row + wx];
+                    i += 1;
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Chunk `[z, y, x]` of `level`, normalised, through the cache.
+    fn chunk(
+        &self,
+        key: NodeKey,
+        level: &Level,
+        idx: [u64; 3],
+    ) -> Result<Arc<Vec<Voxel>>, ProduceError> {
+        match &level.data {
+            LevelData::Memory(v) => Ok(v.clone()),
+            LevelData::Zarr {
+                array,
+                shards,
+                shard_chunks,
+                present,
+            } => self.cache.get_or_load((key.level, idx), || {
+                if self.missing_is_damage
+                    && let Some(per) = shard_chunks
+                {
+                    let shard = [idx[0] / per[0], idx[1] / per[1], idx[2] / per[2]];
+                    if !lock(present).contains(&shard) {
+                        let store_key = array.chunk_key(&shard);
+                        match self.storage.size_key(&store_key) {
+                            Ok(Some(_)) => {
+                                lock(present).insert(shard);
+                            }
+                            Ok(None) => {
+                                return Err(ProduceError::Corrupt {
+                                    key,
+                                    reason: format!(
+                                        "{}: chunk {store_key} is missing",
+                                        self.location
+                                    ),
+                                });
+                            }
+                            Err(e) => {
+                                return Err(ProduceError::Io {
+                                    key,
+                                    source: std::io::Error::other(format!("{store_key}: {e}")),
+                                });
+                            }
+                        }
+                    }
+                }
+                let expected: usize = level.chunk.iter().product();
+                let voxels = crate::with_dtype!(self.dtype, T => {
+                    read_chunk::<T>(array, shards, idx, &self.info)
+                })
+                .map_err(|e| match e {
+                    zarrs::array::ArrayError::StorageError(s) => ProduceError::Io {
+                        key,
+                        source: std::io::Error::other(format!(
+                            "{}: chunk {:?}: {s}",
+                            self.location, idx
+                        )),
+                    },
+                    other => ProduceError::Corrupt {
+                        key,
+                        reason: format!(
+                            "{}: chunk {:?} of level {}: {other}",
+                            self.location, idx, level.store_level
+                        ),
+                    },
+                })?;
+                if voxels.len() != expected {
+                    return Err(ProduceError::Corrupt {
+                        key,
+                        reason: format!(
+                            "chunk {idx:?} decoded to {} voxels, expected {expected}",
+                            voxels.len()
+                        ),
+                    });
+                }
+                Ok(voxels)
+            }),
+        }
+    }
+}
+
+fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(|p| p.into_inner())
+}
+
+fn read_chunk<T: StoreSample>(
+    array: &Array<dyn ReadableStorageTraits>,
+    shards: &ArrayShardedReadableExtCache,
+    idx: [u64; 3],
+    info: &VolumeInfo,
+) -> Result<Vec<Voxel>, zarrs::array::ArrayError> {
+    let values: Vec<T> = array.retrieve_subchunk_opt(shards, &idx, &CodecOptions::default())?;
+    let norm = normaliser(info);
+    Ok(values.iter().map(|v| norm(v.to_f64())).collect())
+}
+
+/// Reads `stats/s` (raw `[bz, by, bx, 2]`) and normalises it; `None` when the store has none.
+fn load_stats<T: StoreSample>(
+    storage: &ReadableStorage,
+    location: &str,
+    s: usize,
+    dims: [usize; 3],
+    m: usize,
+    info: &VolumeInfo,
+) -> Result<Option<Vec<Range16>>> {
+    let path = layout::stats_path(s);
+    let Ok(array) = Array::open(storage.clone(), &path) else {
+        return Ok(None);
+    };
+    let [bx, by, bz] = dims.map(|d| d.div_ceil(m));
+    if array.shape() != [bz as u64, by as u64, bx as u64, 2] {
+        return Err(Error::bad_store(
+            location,
+            format!(
+                "{path} has shape {:?}, expected {:?}",
+                array.shape(),
+                [bz, by, bx, 2]
+            ),
+        ));
+    }
+    let raw: Vec<T> = array
+        .retrieve_array_subset(&array.subset_all())
+        .map_err(|e| Error::bad_store(location, format!("{path}: {e}")))?;
+    let norm = normaliser(info);
+    Ok(Some(
+        raw.chunks_exact(2)
+            .map(|p| (norm(p[0].to_f64()), norm(p[1].to_f64())))
+            .collect(),
+    ))
+}
+
+/// Builds store levels `coarsest.store_level + 1 .. depth` in memory by box-filtering the coarsest one.
+fn synthesise<T: StoreSample>(
+    coarsest: &Level,
+    n: usize,
+    depth: usize,
+    info: &VolumeInfo,
+    location: &str,
+) -> Result<Vec<Level>> {
+    let LevelData::Zarr { array, .. } = &coarsest.data else {
+        return Ok(Vec::new());
+    };
+    let mut values: Vec<T> = array
+        .retrieve_array_subset(&array.subset_all())
+        .map_err(|e| Error::bad_store(location, format!("level {}: {e}", coarsest.store_level)))?;
+    let mut dims = coarsest.dims;
+    let norm = normaliser(info);
+    let mut out = Vec::new();
+    for s in coarsest.store_level + 1..depth {
+        values = mip::reduce(&values, dims, n);
+        dims = mip::reduced_dims(dims, n);
+        out.push(Level {
+            store_level: s,
+            dims,
+            chunk: dims,
+            data: LevelData::Memory(Arc::new(values.iter().map(|v| norm(v.to_f64())).collect())),
+            stats: None,
+            lazy: Mutex::new(HashMap::new()),
+        });
+    }
+    Ok(out)
+}
+
+/// N of a store written by others: the ratio of level 0's extent to level 1's, if 2, 3 or 4; else 2.
+fn infer_n(arrays: &[Array<dyn ReadableStorageTraits>]) -> u32 {
+    let Some(a1) = arrays.get(1) else { return 2 };
+    let s0 = arrays[0].shape();
+    let s1 = a1.shape();
+    (2..=4u64)
+        .find(|&n| (0..3).all(|a| s0[a].div_ceil(n) == s1[a]))
+        .map_or(2, |n| n as u32)
+}
+
+/// Brick size of a store written by others: its cubic read-chunk edge when valid, else 32.
+fn default_brick(array: &Array<dyn ReadableStorageTraits>) -> u32 {
+    let chunk: Vec<u64> = match array.effective_subchunk_shape() {
+        Some(c) => c.iter().map(|v| v.get()).collect(),
+        None => array
+            .chunk_shape(&[0, 0, 0])
+            .map(|c| c.iter().map(|v| v.get()).collect())
+            .unwrap_or_default(),
+    };
+    match chunk.as_slice() {
+        [a, b, c] if a == b && b == c && (4..=128).contains(a) => *a as u32,
+        _ => 32,
+    }
+}
+
+/// Min and max of a float32 level 0 without statistics: a full read, chunk by chunk.
+fn scan_range(array: &Array<dyn ReadableStorageTraits>, location: &str) -> Result<[f64; 2]> {
+    let grid = array.chunk_grid_shape().to_vec();
+    let mut range = [f64::INFINITY, f64::NEG_INFINITY];
+    for z in 0..grid[0] {
+        for y in 0..grid[1] {
+            for x in 0..grid[2] {
+                let subset = array
+                    .chunk_subset_bounded(&[z, y, x])
+                    .map_err(|e| Error::bad_store(location, e))?;
+                let v: Vec<f32> = array
+                    .retrieve_array_subset(&subset)
+                    .map_err(|e| Error::bad_store(location, e))?;
+                for &x in &v {
+                    range = [range[0].min(x as f64), range[1].max(x as f64)];
+                }
+            }
+        }
+    }
+    if range[0] > range[1] {
+        range = [0.0, 0.0];
+    }
+    Ok(range)
+}
+
+impl Producer for StoreProducer {
+    fn info(&self) -> &VolumeInfo {
+        &self.info
+    }
+
+    fn classify(&self, key: NodeKey) -> Result<NodeClass, ProduceError> {
+        gp::check_request(&self.info, key, None)?;
+        if self.outside(key) {
+            return Ok(NodeClass::EMPTY);
+        }
+        let (lo, hi) = self.range(key)?;
+        Ok(if lo == hi {
+            if lo == 0 {
+                NodeClass::EMPTY
+            } else {
+                NodeClass::constant(brick::dequantize(lo))
+            }
+        } else {
+            NodeClass::data(
+                brick::dequantize(lo),
+                brick::dequantize(hi),
+                key.level == self.info.tree.finest_level(),
+            )
+        })
+    }
+
+    fn produce_brick(&self, key: NodeKey, brick: &mut [Voxel]) -> Result<(), ProduceError> {
+        gp::check_request(&self.info, key, Some(brick.len()))?;
+        if self.outside(key) {
+            brick.fill(0);
+            return Ok(());
+        }
+        self.gather(key, brick)
+    }
+}

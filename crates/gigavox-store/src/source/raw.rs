@@ -1,0 +1,32 @@
+//! Headerless raw files: the user states dims, sample type, byte order and spacing. Plain, `.gz` and
+//! `.zst` files are streamed.
+
+use std::path::Path;
+
+use super::decode::Decoder;
+use super::stream::{self, Compression};
+use super::{Header, RawOptions, SlabReader};
+use crate::error::{Error, Result};
+
+pub fn open(path: &Path, options: &RawOptions) -> Result<Box<dyn SlabReader>> {
+    let (Some(dims), Some(stored)) = (options.dims, options.dtype) else {
+        let missing = match (options.dims, options.dtype) {
+            (None, None) => "--dims and --dtype",
+            (None, _) => "--dims",
+            _ => "--dtype",
+        };
+        return Err(Error::BadOptions(format!(
+            "{}: a raw file needs {missing} (e.g. --dims 512,512,361 --dtype i16)",
+            path.display()
+        )));
+    };
+    let decoder = Decoder::new(path, stored, options.endian, None, None)?;
+    let header = Header {
+        dims,
+        dtype: decoder.output,
+        spacing: options.spacing.unwrap_or([1.0; 3]),
+        unit: None,
+    };
+    header.validate(path)?;
+    stream::open(path, header, decoder, Compression::from_name(path), 0, 0)
+}
