@@ -3,6 +3,8 @@
 //! against itself.
 #![allow(dead_code)]
 
+pub mod files;
+
 use std::path::Path;
 
 use gigavox::mip::DType;

@@ -1,0 +1,146 @@
+//! `gigavox convert`: any supported volume → a gigavox OME-Zarr store.
+
+use std::io::IsTerminal;
+use std::path::PathBuf;
+
+use gigavox_store::source::{self, Endian, RawOptions, StoredType};
+use gigavox_store::{ConvertOptions, Progress};
+use indicatif::{ProgressBar, ProgressStyle};
+
+/// Parses `A,B,C` (or `AxBxC`) into three values.
+fn triple<T: std::str::FromStr>(s: &str) -> Result<[T; 3], String> {
+    let parts: Vec<&str> = s.split([',', 'x']).map(str::trim).collect();
+    let values: Vec<T> = parts
+        .iter()
+        .map(|p| p.parse::<T>().map_err(|_| format!("{p:?} is not a number")))
+        .collect::<Result<_, _>>()?;
+    values
+        .try_into()
+        .map_err(|_| format!("expected three values like 512,512,361, got {s:?}"))
+}
+
+fn parse_dims(s: &str) -> Result<[usize; 3], String> {
+    triple(s)
+}
+
+fn parse_spacing(s: &str) -> Result<[f64; 3], String> {
+    triple(s)
+}
+
+fn parse_dtype(s: &str) -> Result<StoredType, String> {
+    StoredType::parse(s).ok_or_else(|| format!("unknown sample type {s:?} (u8, u16, i16, f32, …)"))
+}
+
+fn parse_endian(s: &str) -> Result<Endian, String> {
+    Endian::parse(s).ok_or_else(|| format!("endian must be little or big, got {s:?}"))
+}
+
+#[derive(Debug, clap::Args)]
+pub struct ConvertArgs {
+    /// Input volume: raw (.raw, .raw.gz, .raw.zst), .nrrd/.nhdr, .nii/.nii.gz, .npy, .tif (multipage),
+    /// or a folder (DICOM series, TIFF slices, OME-Zarr).
+    pub input: PathBuf,
+    /// Output store folder (conventionally NAME.zarr).
+    pub output: PathBuf,
+    /// Raw input only: voxels per axis, X,Y,Z (x fastest in the file).
+    #[arg(long, value_parser = parse_dims)]
+    pub dims: Option<[usize; 3]>,
+    /// Raw input only: sample type (u8, u16, i16, f32; i8 is widened to i16).
+    #[arg(long, value_parser = parse_dtype)]
+    pub dtype: Option<StoredType>,
+    /// Raw input only: byte order of multi-byte samples.
+    #[arg(long, value_parser = parse_endian, default_value = "little")]
+    pub endian: Endian,
+    /// Voxel size per axis, SX,SY,SZ (overrides the file's own spacing; raw default 1,1,1).
+    #[arg(long, value_parser = parse_spacing)]
+    pub spacing: Option<[f64; 3]>,
+    /// Tree branching factor N: each level is reduced by N per axis (2 = octree).
+    #[arg(long, default_value_t = 2)]
+    pub n: u32,
+    /// Brick edge M in voxels, also the chunk edge. 32 keeps the 1-voxel border overhead at 20%,
+    /// makes 64 KiB (u16) chunks that suit HTTP range reads, and matches the renderer's default.
+    #[arg(long, default_value_t = 32)]
+    pub brick: u32,
+    /// zstd compression level of every chunk (1 fastest … 22 smallest).
+    #[arg(long, default_value_t = 3)]
+    pub compression: i32,
+    /// Chunks per shard edge: each shard file holds SHARD³ chunks. Memory is about
+    /// BRICK·SHARD planes of the input.
+    #[arg(long, default_value_t = 4)]
+    pub shard: u32,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Replace the output if it exists.
+    #[arg(long)]
+    pub force: bool,
+}
+
+/// A progress bar with ETA on a terminal; nothing otherwise.
+struct Bar(ProgressBar);
+
+impl Progress for Bar {
+    fn start(&self, total: u64) {
+        self.0.set_length(total);
+    }
+    fn advance(&self, planes: u64) {
+        self.0.inc(planes);
+    }
+    fn finish(&self) {
+        self.0.finish_and_clear();
+    }
+}
+
+pub fn run(args: ConvertArgs) -> anyhow::Result<()> {
+    let raw = RawOptions {
+        dims: args.dims,
+        dtype: args.dtype,
+        endian: args.endian,
+        spacing: args.spacing,
+    };
+    let reader = source::open(&args.input, &raw)?;
+    let options = ConvertOptions {
+        n: args.n,
+        brick_size: args.brick,
+        shard: args.shard,
+        zstd_level: args.compression,
+        threads: args.threads,
+        force: args.force,
+        name: None,
+    };
+    let bar = if std::io::stderr().is_terminal() {
+        let bar = ProgressBar::new(0);
+        if let Ok(style) = ProgressStyle::with_template(
+            "{bar:40} {pos}/{len} slices, {elapsed} elapsed, ETA {eta}",
+        ) {
+            bar.set_style(style);
+        }
+        bar
+    } else {
+        ProgressBar::hidden()
+    };
+    let s = gigavox_store::convert(reader, &args.output, &options, &Bar(bar))?;
+    let a = &s.attrs;
+    println!(
+        "wrote {}: {}x{}x{} {} spacing {:?}, {} levels ({}), data range [{}, {}]",
+        s.output.display(),
+        a.dims[0],
+        a.dims[1],
+        a.dims[2],
+        a.dtype,
+        a.spacing,
+        a.levels,
+        s.tree,
+        a.data_range[0],
+        a.data_range[1]
+    );
+    println!(
+        "{:.1} MB on disk in {:.1} s, peak memory {}",
+        s.bytes_on_disk as f64 / 1e6,
+        s.seconds,
+        s.peak_rss_bytes
+            .map(|b| format!("{:.0} MB", b as f64 / 1e6))
+            .unwrap_or_else(|| "unknown".into())
+    );
+    Ok(())
+}
