@@ -17,8 +17,15 @@ fn fails(dir: &Path, args: &[&str], needle: &str) {
         .expect("run gigavox");
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(2), "{args:?}: {stderr}");
-    assert_eq!(stderr.trim_end().lines().count(), 1, "{args:?}: not one line: {stderr}");
-    assert!(stderr.contains(needle), "{args:?}: {stderr:?} lacks {needle:?}");
+    assert_eq!(
+        stderr.trim_end().lines().count(),
+        1,
+        "{args:?}: not one line: {stderr}"
+    );
+    assert!(
+        stderr.contains(needle),
+        "{args:?}: {stderr:?} lacks {needle:?}"
+    );
     assert_eq!(list(dir), before, "{args:?} left files behind");
 }
 
@@ -39,15 +46,43 @@ fn raw_size_and_missing_options() {
     std::fs::write(d.join("short.raw"), vec![0u8; 999]).expect("write");
     std::fs::write(d.join("long.raw"), vec![0u8; 1001]).expect("write");
     let dims = ["--dims", "10,10,10", "--dtype", "u8"];
-    fails(d, &[&["convert", "short.raw", "o.zarr"][..], &dims].concat(), "999 bytes");
-    fails(d, &[&["convert", "long.raw", "o.zarr"][..], &dims].concat(), "1001 bytes");
-    fails(d, &["convert", "short.raw", "o.zarr", "--dtype", "u8"], "--dims");
-    fails(d, &["convert", "short.raw", "o.zarr", "--dims", "10,10,10"], "--dtype");
+    fails(
+        d,
+        &[&["convert", "short.raw", "o.zarr"][..], &dims].concat(),
+        "999 bytes",
+    );
+    fails(
+        d,
+        &[&["convert", "long.raw", "o.zarr"][..], &dims].concat(),
+        "1001 bytes",
+    );
+    fails(
+        d,
+        &["convert", "short.raw", "o.zarr", "--dtype", "u8"],
+        "--dims",
+    );
+    fails(
+        d,
+        &["convert", "short.raw", "o.zarr", "--dims", "10,10,10"],
+        "--dtype",
+    );
     // Truncated gzip: the error comes mid-stream, after the partial store was started.
     let payload: Vec<u8> = (0..100_000u32).map(|i| (i * 7 % 251) as u8).collect();
     let gz = files::gzip(&payload);
     std::fs::write(d.join("cut.raw.gz"), &gz[..gz.len() / 2]).expect("write");
-    fails(d, &["convert", "cut.raw.gz", "o.zarr", "--dims", "100,100,10", "--dtype", "u8"], "cut.raw.gz");
+    fails(
+        d,
+        &[
+            "convert",
+            "cut.raw.gz",
+            "o.zarr",
+            "--dims",
+            "100,100,10",
+            "--dtype",
+            "u8",
+        ],
+        "cut.raw.gz",
+    );
 }
 
 #[test]
@@ -56,15 +91,41 @@ fn bad_headers() {
     let d = t.path();
     std::fs::write(d.join("bad.nrrd"), b"NOTNRRD\nfoo: bar\n\n").expect("write");
     fails(d, &["convert", "bad.nrrd", "o.zarr"], "not a NRRD");
-    files::nrrd(&d.join("bz.nrrd"), "type: short\ndimension: 3\nsizes: 2 2 2\nencoding: bzip2\nendian: little\n", &[0; 16]);
+    files::nrrd(
+        &d.join("bz.nrrd"),
+        "type: short\ndimension: 3\nsizes: 2 2 2\nencoding: bzip2\nendian: little\n",
+        &[0; 16],
+    );
     fails(d, &["convert", "bz.nrrd", "o.zarr"], "bzip2");
-    files::nrrd(&d.join("d4.nrrd"), "type: short\ndimension: 4\nsizes: 2 2 2 2\nencoding: raw\nendian: little\n", &[0; 32]);
+    files::nrrd(
+        &d.join("d4.nrrd"),
+        "type: short\ndimension: 4\nsizes: 2 2 2 2\nencoding: raw\nendian: little\n",
+        &[0; 32],
+    );
     fails(d, &["convert", "d4.nrrd", "o.zarr"], "dimension 4");
     std::fs::write(d.join("bad.nii"), vec![7u8; 400]).expect("write");
     fails(d, &["convert", "bad.nii", "o.zarr"], "sizeof_hdr");
-    files::nifti(&d.join("rgb.nii"), 128, 24, [2, 2, 2], [1.0; 3], 0.0, 0.0, &[0; 24]);
+    files::nifti(
+        &d.join("rgb.nii"),
+        128,
+        24,
+        [2, 2, 2],
+        [1.0; 3],
+        0.0,
+        0.0,
+        &[0; 24],
+    );
     fails(d, &["convert", "rgb.nii", "o.zarr"], "datatype code 128");
-    files::nifti(&d.join("i32.nii"), 8, 32, [2, 2, 2], [1.0; 3], 0.0, 0.0, &[0; 32]);
+    files::nifti(
+        &d.join("i32.nii"),
+        8,
+        32,
+        [2, 2, 2],
+        [1.0; 3],
+        0.0,
+        0.0,
+        &[0; 32],
+    );
     fails(d, &["convert", "i32.nii", "o.zarr"], "I32");
 }
 
@@ -72,17 +133,44 @@ fn bad_headers() {
 fn tiff_and_dicom_stacks() {
     let t = tempfile::tempdir().expect("tempdir");
     let d = t.path();
-    files::tiff_folder(&d.join("tif"), &[([4, 4], vec![1; 16]), ([5, 4], vec![1; 20])]);
+    files::tiff_folder(
+        &d.join("tif"),
+        &[([4, 4], vec![1; 16]), ([5, 4], vec![1; 20])],
+    );
     fails(d, &["convert", "tif", "o.zarr"], "5x4");
     let mixed = d.join("mixed");
     std::fs::create_dir(&mixed).expect("mkdir");
-    files::dicom_slice(&mixed.join("a.dcm"), "1.2.3", [4, 4], 0.0, 1.0, 0.0, &[0; 16]);
-    files::dicom_slice(&mixed.join("b.dcm"), "1.2.4", [4, 4], 1.0, 1.0, 0.0, &[0; 16]);
+    files::dicom_slice(
+        &mixed.join("a.dcm"),
+        "1.2.3",
+        [4, 4],
+        0.0,
+        1.0,
+        0.0,
+        &[0; 16],
+    );
+    files::dicom_slice(
+        &mixed.join("b.dcm"),
+        "1.2.4",
+        [4, 4],
+        1.0,
+        1.0,
+        0.0,
+        &[0; 16],
+    );
     fails(d, &["convert", "mixed", "o.zarr"], "mixed series");
     let gap = d.join("gap");
     std::fs::create_dir(&gap).expect("mkdir");
     for (i, z) in [0.0, 1.0, 2.0, 4.0].iter().enumerate() {
-        files::dicom_slice(&gap.join(format!("{i}.dcm")), "1.2.3", [4, 4], *z, 1.0, 0.0, &[0; 16]);
+        files::dicom_slice(
+            &gap.join(format!("{i}.dcm")),
+            "1.2.3",
+            [4, 4],
+            *z,
+            1.0,
+            0.0,
+            &[0; 16],
+        );
     }
     fails(d, &["convert", "gap", "o.zarr"], "missing slice");
 }
@@ -92,27 +180,60 @@ fn unreachable_url_and_existing_output() {
     let t = tempfile::tempdir().expect("tempdir");
     let d = t.path();
     // A port nothing listens on: bind, read the port, close.
-    let port = std::net::TcpListener::bind("127.0.0.1:0").expect("bind").local_addr().expect("addr").port();
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .expect("bind")
+        .local_addr()
+        .expect("addr")
+        .port();
     let url = format!("http://127.0.0.1:{port}/x.zarr");
     fails(d, &["info", &url], "cannot reach");
     std::fs::write(d.join("v.raw"), vec![0u8; 8]).expect("write");
     std::fs::create_dir(d.join("o.zarr")).expect("mkdir");
-    fails(d, &["convert", "v.raw", "o.zarr", "--dims", "2,2,2", "--dtype", "u8"], "already exists");
+    fails(
+        d,
+        &[
+            "convert", "v.raw", "o.zarr", "--dims", "2,2,2", "--dtype", "u8",
+        ],
+        "already exists",
+    );
 }
 
 #[test]
 fn convert_then_info_succeeds() {
     let t = tempfile::tempdir().expect("tempdir");
     let d = t.path();
-    std::fs::write(d.join("v.raw"), (0..4096u32).map(|i| (i % 256) as u8).collect::<Vec<_>>()).expect("write");
+    std::fs::write(
+        d.join("v.raw"),
+        (0..4096u32).map(|i| (i % 256) as u8).collect::<Vec<_>>(),
+    )
+    .expect("write");
     let run = |args: &[&str]| {
-        Command::new(env!("CARGO_BIN_EXE_gigavox")).current_dir(d).args(args).output().expect("run")
+        Command::new(env!("CARGO_BIN_EXE_gigavox"))
+            .current_dir(d)
+            .args(args)
+            .output()
+            .expect("run")
     };
-    let c = run(&["convert", "v.raw", "o.zarr", "--dims", "16,16,16", "--dtype", "u8", "--brick", "8", "--spacing", "1,1,2"]);
+    let c = run(&[
+        "convert",
+        "v.raw",
+        "o.zarr",
+        "--dims",
+        "16,16,16",
+        "--dtype",
+        "u8",
+        "--brick",
+        "8",
+        "--spacing",
+        "1,1,2",
+    ]);
     assert!(c.status.success(), "{}", String::from_utf8_lossy(&c.stderr));
     let i = run(&["info", "o.zarr"]);
     let text = String::from_utf8_lossy(&i.stdout);
     assert!(i.status.success());
-    assert!(text.contains("16 x 16 x 16") && text.contains("[1.0, 1.0, 2.0]"), "{text}");
+    assert!(
+        text.contains("16 x 16 x 16") && text.contains("[1.0, 1.0, 2.0]"),
+        "{text}"
+    );
     assert_eq!(list(d), vec!["o.zarr".to_owned(), "v.raw".to_owned()]);
 }

@@ -17,7 +17,10 @@ fn shared_bunny() -> Option<PathBuf> {
         return Some(file);
     }
     if std::env::var("GIGAVOX_REQUIRE_SHARED_DATA").as_deref() == Ok("1") {
-        panic!("GIGAVOX_REQUIRE_SHARED_DATA=1 but {} is missing", file.display());
+        panic!(
+            "GIGAVOX_REQUIRE_SHARED_DATA=1 but {} is missing",
+            file.display()
+        );
     }
     eprintln!("skipping: shared data {} not found", file.display());
     None
@@ -31,33 +34,68 @@ fn bunny_converts_with_exact_metadata_and_stats() {
         &std::fs::read(file.with_file_name("bunny.json")).expect("bunny.json"),
     )
     .expect("bunny.json parses");
-    let dims: Vec<usize> = json["dims_xyz"].as_array().expect("dims").iter().map(|v| v.as_u64().expect("dim") as usize).collect();
-    let spacing: Vec<f64> = json["spacing_mm_xyz"].as_array().expect("spacing").iter().map(|v| v.as_f64().expect("s")).collect();
+    let dims: Vec<usize> = json["dims_xyz"]
+        .as_array()
+        .expect("dims")
+        .iter()
+        .map(|v| v.as_u64().expect("dim") as usize)
+        .collect();
+    let spacing: Vec<f64> = json["spacing_mm_xyz"]
+        .as_array()
+        .expect("spacing")
+        .iter()
+        .map(|v| v.as_f64().expect("s"))
+        .collect();
     let dims = [dims[0], dims[1], dims[2]];
     let spacing = [spacing[0], spacing[1], spacing[2]];
-    let opts = RawOptions { dims: Some(dims), dtype: StoredType::parse("int16"), spacing: Some(spacing), ..Default::default() };
+    let opts = RawOptions {
+        dims: Some(dims),
+        dtype: StoredType::parse("int16"),
+        spacing: Some(spacing),
+        ..Default::default()
+    };
     let dir = tempfile::tempdir().expect("tempdir");
     let out = dir.path().join("bunny.zarr");
-    let co = ConvertOptions { brick_size: 32, shard: 4, zstd_level: 1, ..Default::default() };
-    let s = convert(source::open(&file, &opts).expect("open bunny"), &out, &co, &NoProgress).expect("convert bunny");
+    let co = ConvertOptions {
+        brick_size: 32,
+        shard: 4,
+        zstd_level: 1,
+        ..Default::default()
+    };
+    let s = convert(
+        source::open(&file, &opts).expect("open bunny"),
+        &out,
+        &co,
+        &NoProgress,
+    )
+    .expect("convert bunny");
     assert_eq!(s.attrs.dims, [512, 512, 361]);
     assert_eq!(s.attrs.spacing, [0.337891, 0.337891, 0.5]);
     assert_eq!(s.attrs.levels, 5); // 32·2^4 = 512
     assert_eq!(s.attrs.data_range[0], -2000.0);
-    assert!(s.attrs.data_range[1] <= 4095.0 && s.attrs.data_range[1] > 1000.0, "{:?}", s.attrs.data_range);
+    assert!(
+        s.attrs.data_range[1] <= 4095.0 && s.attrs.data_range[1] > 1000.0,
+        "{:?}",
+        s.attrs.data_range
+    );
 
     // Level 0 statistics agree with the first 32 source slices, border included (z < 33).
-    let mut dec = zstd::stream::read::Decoder::new(std::fs::File::open(&file).expect("open")).expect("zstd");
+    let mut dec =
+        zstd::stream::read::Decoder::new(std::fs::File::open(&file).expect("open")).expect("zstd");
     let mut head = vec![0u8; 512 * 512 * 33 * 2];
     dec.read_exact(&mut head).expect("read head");
-    let v: Vec<i16> = head.chunks_exact(2).map(|b| i16::from_le_bytes([b[0], b[1]])).collect();
+    let v: Vec<i16> = head
+        .chunks_exact(2)
+        .map(|b| i16::from_le_bytes([b[0], b[1]]))
+        .collect();
     let p = StoreProducer::open(&out.display().to_string()).expect("open store");
     let finest = p.info().tree.finest_level();
     for (bx, by) in [(0u32, 0u32), (7, 7), (8, 3), (15, 15)] {
         let (mut lo, mut hi) = (i16::MAX, i16::MIN);
         for z in 0..33usize {
             for y in (by as usize * 32).saturating_sub(1)..((by as usize + 1) * 32 + 1).min(512) {
-                for x in (bx as usize * 32).saturating_sub(1)..((bx as usize + 1) * 32 + 1).min(512) {
+                for x in (bx as usize * 32).saturating_sub(1)..((bx as usize + 1) * 32 + 1).min(512)
+                {
                     let s = v[(z * 512 + y) * 512 + x];
                     lo = lo.min(s);
                     hi = hi.max(s);
@@ -65,11 +103,21 @@ fn bunny_converts_with_exact_metadata_and_stats() {
             }
         }
         let norm = |s: i16| gigavox::brick::quantize(((s as f64 + 32768.0) / 65535.0) as f32);
-        let class = p.classify(NodeKey::new(finest, bx, by, 0)).expect("classify");
+        let class = p
+            .classify(NodeKey::new(finest, bx, by, 0))
+            .expect("classify");
         match class.content {
-            Content::Constant(c) => assert_eq!((norm(lo), norm(hi)), (gigavox::brick::quantize(c), gigavox::brick::quantize(c))),
-            Content::Data { min, max } => assert_eq!((norm(lo), norm(hi)), (gigavox::brick::quantize(min), gigavox::brick::quantize(max))),
-            Content::Empty => panic!("no bunny brick is empty (the -2000 surround is a non-zero constant)"),
+            Content::Constant(c) => assert_eq!(
+                (norm(lo), norm(hi)),
+                (gigavox::brick::quantize(c), gigavox::brick::quantize(c))
+            ),
+            Content::Data { min, max } => assert_eq!(
+                (norm(lo), norm(hi)),
+                (gigavox::brick::quantize(min), gigavox::brick::quantize(max))
+            ),
+            Content::Empty => {
+                panic!("no bunny brick is empty (the -2000 surround is a non-zero constant)")
+            }
         }
     }
     let summary = p.level_summaries();

@@ -26,8 +26,18 @@ fn make_store(dir: &Path) -> PathBuf {
         ..Default::default()
     };
     let out = dir.join("v.zarr");
-    let co = ConvertOptions { brick_size: 8, shard: 2, ..Default::default() };
-    convert(source::open(&raw, &opts).expect("open"), &out, &co, &NoProgress).expect("convert");
+    let co = ConvertOptions {
+        brick_size: 8,
+        shard: 2,
+        ..Default::default()
+    };
+    convert(
+        source::open(&raw, &opts).expect("open"),
+        &out,
+        &co,
+        &NoProgress,
+    )
+    .expect("convert");
     out
 }
 
@@ -41,7 +51,11 @@ fn all_bricks(p: &StoreProducer) -> Vec<Result<Vec<u16>, String>> {
                 for x in 0..k {
                     let mut b = vec![0u16; (m + 2).pow(3)];
                     let key = NodeKey::new(l, x, y, z);
-                    out.push(p.produce_brick(key, &mut b).map(|_| b).map_err(|e| e.to_string()));
+                    out.push(
+                        p.produce_brick(key, &mut b)
+                            .map(|_| b)
+                            .map_err(|e| e.to_string()),
+                    );
                 }
             }
         }
@@ -56,7 +70,11 @@ fn missing_and_corrupt_chunks_are_errors_for_their_bricks() {
     // Level 0's shard (0,0,0) holds node (0,0,0) of the finest tree level.
     let shard = store.join("0/c/0/0/0");
     assert!(shard.is_file());
-    let finest = StoreProducer::open(&store.display().to_string()).expect("open").info().tree.finest_level();
+    let finest = StoreProducer::open(&store.display().to_string())
+        .expect("open")
+        .info()
+        .tree
+        .finest_level();
     let key = NodeKey::new(finest, 0, 0, 0);
     let far = NodeKey::new(finest, 4, 2, 2); // another shard
 
@@ -67,7 +85,10 @@ fn missing_and_corrupt_chunks_are_errors_for_their_bricks() {
     match p.produce_brick(key, &mut b) {
         Err(ProduceError::Corrupt { key: k, reason }) => {
             assert_eq!(k, key);
-            assert!(reason.contains("0/c/0/0/0") && reason.contains("missing"), "{reason}");
+            assert!(
+                reason.contains("0/c/0/0/0") && reason.contains("missing"),
+                "{reason}"
+            );
         }
         other => panic!("expected a missing-chunk error, got {other:?}"),
     }
@@ -80,7 +101,9 @@ fn missing_and_corrupt_chunks_are_errors_for_their_bricks() {
     std::fs::write(&shard, &garbage).expect("write");
     let p = StoreProducer::open(&store.display().to_string()).expect("open");
     match p.produce_brick(key, &mut b) {
-        Err(ProduceError::Corrupt { key: k, .. }) | Err(ProduceError::Io { key: k, .. }) => assert_eq!(k, key),
+        Err(ProduceError::Corrupt { key: k, .. }) | Err(ProduceError::Io { key: k, .. }) => {
+            assert_eq!(k, key)
+        }
         other => panic!("expected a corrupt-chunk error, got {other:?}"),
     }
     std::fs::write(&shard, &bytes[..bytes.len() / 3]).expect("truncate");
@@ -143,8 +166,16 @@ fn answer(root: &Path, mut stream: std::net::TcpStream) -> std::io::Result<()> {
         }
     }
     let path = root.join(target.trim_start_matches('/'));
-    let Ok(mut file) = std::fs::File::open(&path).and_then(|f| if path.is_file() { Ok(f) } else { Err(std::io::ErrorKind::NotFound.into()) }) else {
-        return stream.write_all(b"HTTP/1.1 404 Not Found\r\nContent-Length: 0\r\nConnection: close\r\n\r\n");
+    let Ok(mut file) = std::fs::File::open(&path).and_then(|f| {
+        if path.is_file() {
+            Ok(f)
+        } else {
+            Err(std::io::ErrorKind::NotFound.into())
+        }
+    }) else {
+        return stream.write_all(
+            b"HTTP/1.1 404 Not Found\r\nContent-Length: 0\r\nConnection: close\r\n\r\n",
+        );
     };
     let mut body = Vec::new();
     file.read_to_end(&mut body)?;
@@ -164,7 +195,10 @@ fn answer(root: &Path, mut stream: std::net::TcpStream) -> std::io::Result<()> {
         }
         None => ("200 OK", &body[..]),
     };
-    let head = format!("HTTP/1.1 {status}\r\nContent-Length: {}\r\nAccept-Ranges: bytes\r\nConnection: close\r\n\r\n", slice.len());
+    let head = format!(
+        "HTTP/1.1 {status}\r\nContent-Length: {}\r\nAccept-Ranges: bytes\r\nConnection: close\r\n\r\n",
+        slice.len()
+    );
     stream.write_all(head.as_bytes())?;
     if method != "HEAD" {
         stream.write_all(slice)?;
@@ -184,8 +218,12 @@ fn http_store_matches_local_store() {
     assert!(a.iter().all(|r| r.is_ok()));
     assert_eq!(a, b);
     let f = local.info().tree.finest_level();
-    assert_eq!(local.classify(NodeKey::new(f, 1, 1, 1)).ok(), remote.classify(NodeKey::new(f, 1, 1, 1)).ok());
+    assert_eq!(
+        local.classify(NodeKey::new(f, 1, 1, 1)).ok(),
+        remote.classify(NodeKey::new(f, 1, 1, 1)).ok()
+    );
     // Nothing at that path: one clear error.
-    let err = StoreProducer::open(&format!("{}/nothing.zarr", server.url)).expect_err("no store there");
+    let err =
+        StoreProducer::open(&format!("{}/nothing.zarr", server.url)).expect_err("no store there");
     assert!(err.to_string().contains("zarr.json"), "{err}");
 }
