@@ -107,23 +107,19 @@ fn bad_headers() {
     fails(d, &["convert", "bad.nii", "o.zarr"], "sizeof_hdr");
     files::nifti(
         &d.join("rgb.nii"),
-        128,
-        24,
+        (128, 24),
         [2, 2, 2],
         [1.0; 3],
-        0.0,
-        0.0,
+        (0.0, 0.0),
         &[0; 24],
     );
     fails(d, &["convert", "rgb.nii", "o.zarr"], "datatype code 128");
     files::nifti(
         &d.join("i32.nii"),
-        8,
-        32,
+        (8, 32),
         [2, 2, 2],
         [1.0; 3],
-        0.0,
-        0.0,
+        (0.0, 0.0),
         &[0; 32],
     );
     fails(d, &["convert", "i32.nii", "o.zarr"], "I32");

@@ -143,7 +143,7 @@ fn nifti_plain_gzip_and_rescale() {
     let dir = tempfile::tempdir().expect("tempdir");
     let v = values();
     let p = dir.path().join("a.nii");
-    files::nifti(&p, 4, 16, [6, 5, 4], [0.5, 0.6, 0.7], 0.0, 0.0, &le(&v));
+    files::nifti(&p, (4, 16), [6, 5, 4], [0.5, 0.6, 0.7], (0.0, 0.0), &le(&v));
     let r = source::open(&p, &RawOptions::default()).expect("open");
     assert_eq!(r.header().unit.as_deref(), Some("millimeter"));
     expect(
@@ -153,7 +153,14 @@ fn nifti_plain_gzip_and_rescale() {
         &as_f64(&v),
     );
     let g = dir.path().join("b.nii.gz");
-    files::nifti(&g, 4, 16, [6, 5, 4], [1.0, 1.0, 1.0], 2.0, -100.0, &le(&v));
+    files::nifti(
+        &g,
+        (4, 16),
+        [6, 5, 4],
+        [1.0, 1.0, 1.0],
+        (2.0, -100.0),
+        &le(&v),
+    );
     let want: Vec<f64> = v.iter().map(|&x| x as f64 * 2.0 - 100.0).collect();
     // Integer slope and intercept on i16 overflow i16's range, so the output is f32.
     expect(

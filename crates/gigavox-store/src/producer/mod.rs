@@ -80,7 +80,7 @@ pub struct LevelSummary {
 
 enum LevelData {
     Zarr {
-        array: Array<dyn ReadableStorageTraits>,
+        array: Box<Array<dyn ReadableStorageTraits>>,
         shards: ArrayShardedReadableExtCache,
         /// Inner chunks per shard `[z, y, x]`, for sharded arrays.
         shard_chunks: Option<[u64; 3]>,
@@ -266,7 +266,7 @@ impl StoreProducer {
                 dims,
                 chunk,
                 data: LevelData::Zarr {
-                    array,
+                    array: Box::new(array),
                     shards,
                     shard_chunks,
                     present: Mutex::new(HashSet::new()),

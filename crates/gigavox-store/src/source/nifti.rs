@@ -98,7 +98,7 @@ pub fn open(path: &Path) -> Result<Box<dyn SlabReader>> {
     let pixdim = [f32_at(80), f32_at(84), f32_at(88)].map(|v| v.abs() as f64);
     let spacing = pixdim.map(|v| if v > 0.0 && v.is_finite() { v } else { 1.0 });
     let vox_offset = f32_at(108);
-    if !(vox_offset >= HEADER_BYTES as f32) || vox_offset.fract() != 0.0 {
+    if vox_offset.is_nan() || vox_offset < HEADER_BYTES as f32 || vox_offset.fract() != 0.0 {
         return Err(Error::bad(
             path,
             format!("vox_offset {vox_offset} is not a whole offset ≥ 348"),

@@ -70,7 +70,7 @@ fn natural_cmp(a: &str, b: &str) -> std::cmp::Ordering {
 
 enum Pages {
     Files(Vec<PathBuf>),
-    Multipage(Decoder<BufReader<File>>),
+    Multipage(Box<Decoder<BufReader<File>>>),
 }
 
 pub struct TiffReader {
@@ -190,7 +190,7 @@ impl TiffReader {
         Ok(Self {
             origin: path.to_owned(),
             header: header(size, count, samples.dtype()),
-            pages: Pages::Multipage(decoder(path)?),
+            pages: Pages::Multipage(Box::new(decoder(path)?)),
             next: 0,
         })
     }

@@ -23,15 +23,14 @@ pub fn nrrd(path: &Path, header_fields: &str, data: &[u8]) {
     std::fs::write(path, f).expect("write nrrd");
 }
 
-/// A NIfTI-1 single file (little endian) with the given datatype code, dims, pixdim, slope/intercept.
+/// A NIfTI-1 single file (little endian) with the given (datatype code, bitpix), dims, pixdim and
+/// (scl_slope, scl_inter).
 pub fn nifti(
     path: &Path,
-    datatype: i16,
-    bitpix: i16,
+    (datatype, bitpix): (i16, i16),
     dims: [i16; 3],
     pixdim: [f32; 3],
-    slope: f32,
-    inter: f32,
+    (slope, inter): (f32, f32),
     data: &[u8],
 ) {
     let mut h = vec![0u8; 352];
