@@ -1,11 +1,10 @@
 //! `convert`: any readable volume → a gigavox OME-Zarr store (layout in [`crate::layout`]).
 //!
-//! Streaming scheme: the input is read in slabs of `M·S` planes (one shard thick) and fed through a
-//! cascade of per-level buffers ([`level::LevelWriter`]): every N planes of level k reduce (with
+//! Streaming scheme: the input is read M planes at a time and fed through a cascade of per-level buffers ([`level::LevelWriter`]): every N planes of level k reduce (with
 //! `gigavox::mip::reduce`, the shared box filter) to one plane of level k+1, and each level writes a
-//! shard-thick slab as soon as it has it plus one plane beyond (the statistics' border). Memory is about
-//! `M·S + 2` planes of level 0 plus the (N^2 times smaller) coarser buffers: for a 512² i16 input with
-//! M=32, S=4 that is ~70 MB, whatever the number of slices. Shards of a slab are encoded in parallel on
+//! shard-thick slab as soon as it has it plus one plane beyond (the statistics' border). Memory is
+//! bounded by the slice size, not the slice count: about `M·S + 2` planes of level 0 in its buffer, the
+//! (N² times smaller) coarser buffers, the reader's M-plane slab, and the shards being encoded. Shards of a slab are encoded in parallel on
 //! the rayon pool (`threads`).
 
 pub mod level;
@@ -186,7 +185,7 @@ fn write_levels<T: StoreSample>(
         )?);
         dims = mip::reduced_dims(dims, n);
     }
-    let slab = chunking.brick * chunking.shard;
+    let slab = chunking.brick;
     let dz = header.dims[2];
     let mut z = 0;
     while z < dz {
