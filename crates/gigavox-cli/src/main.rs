@@ -1,9 +1,11 @@
-//! The `gigavox` command: render, and (with the store) convert and info.
+//! The `gigavox` command: render, convert, info.
 //!
 //! Errors: anything wrong with what the user gave (arguments, files, values) is a [`UserError`] and exits
 //! with code 2 after one line on stderr; other failures exit with 1. Usage errors from clap exit with 2.
 
 mod args;
+mod convert;
+mod info;
 mod output;
 mod render;
 mod scene;
@@ -41,6 +43,21 @@ struct Cli {
 enum Command {
     /// Render a still image (converged to full detail) or a camera path.
     Render(Box<render::RenderArgs>),
+    /// Convert a volume (raw, NRRD, NIfTI, DICOM series, TIFF stack, .npy, OME-Zarr) into a sharded
+    /// OME-Zarr multiscale store with per-brick statistics, streaming: the volume is never held whole.
+    Convert(convert::ConvertArgs),
+    /// Describe a store: levels, dims, dtype, spacing, bricks, empty/constant fractions, bytes on disk.
+    Info(info::InfoArgs),
+}
+
+/// 2 when the user can fix the problem by changing the input or the arguments, else 1.
+fn exit_code(e: &anyhow::Error) -> u8 {
+    let user = e.chain().any(|c| {
+        c.is::<UserError>()
+            || c.downcast_ref::<gigavox_store::Error>()
+                .is_some_and(gigavox_store::Error::is_user_error)
+    });
+    if user { 2 } else { 1 }
 }
 
 fn main() -> ExitCode {
@@ -64,17 +81,15 @@ fn main() -> ExitCode {
     };
     let result = match cli.command {
         Some(Command::Render(args)) => render::run(*args),
+        Some(Command::Convert(args)) => convert::run(args),
+        Some(Command::Info(args)) => info::run(args),
         None => render::run(*cli.render),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("gigavox: error: {e:#}");
-            if e.chain().any(|c| c.is::<UserError>()) {
-                ExitCode::from(2)
-            } else {
-                ExitCode::from(1)
-            }
+            eprintln!("gigavox: error: {}", format!("{e:#}").replace('\n', " "));
+            ExitCode::from(exit_code(&e))
         }
     }
 }

@@ -44,8 +44,9 @@ pub enum EndianArg {
 
 #[derive(Debug, Args)]
 pub struct RenderArgs {
-    /// What to render: a built-in scene (sponge, noise, sphere, torus) or a raw volume file (with --dims
-    /// and --dtype).
+    /// What to render: a built-in scene (sponge, noise, sphere, torus), an OME-Zarr store made by
+    /// `gigavox convert` (a folder, or an http:// URL: bricks stream as rays ask for them), or a raw
+    /// volume file (with --dims and --dtype).
     #[arg(default_value = "sponge")]
     pub source: String,
 

@@ -111,9 +111,32 @@ pub fn load(source: &str, raw: &RawOptions, tree: TreeOptions) -> anyhow::Result
                 view_direction: THREE_QUARTER,
             }
         }
+        store if is_store(store) => load_store(store)?,
         path => load_raw(Path::new(path), raw, tree)?,
     };
     Ok(scene)
+}
+
+/// A URL, or a folder holding an OME-Zarr root (`zarr.json`).
+fn is_store(source: &str) -> bool {
+    source.starts_with("http://")
+        || source.starts_with("https://")
+        || Path::new(source).join("zarr.json").is_file()
+}
+
+fn load_store(location: &str) -> anyhow::Result<Scene> {
+    let store = gigavox_store::StoreProducer::open(location)?;
+    let info = store.info();
+    let default_window = store
+        .data_range()
+        .filter(|[lo, hi]| hi > lo)
+        .unwrap_or(info.value_range);
+    Ok(Scene {
+        producer: Arc::new(store),
+        default_tf: "grayscale",
+        default_window,
+        view_direction: THREE_QUARTER,
+    })
 }
 
 fn load_raw(path: &Path, raw: &RawOptions, tree: TreeOptions) -> anyhow::Result<Scene> {
