@@ -1,0 +1,83 @@
+// Structs shared by the host and the shaders. Their byte layout is checked against the Rust `#[repr(C)]`
+// structs of the same names (src/uniforms.rs) by tests/layout.rs, member by member, with naga.
+// Every stage is compiled as: generated prelude (constants) + this file + the stage's own file.
+
+// Per-frame constants of the ray caster (`FrameUniforms`). Vectors are vec4 so that the WGSL uniform
+// layout (16-byte aligned vec3/vec4) and the Rust layout agree without hidden padding.
+struct FrameUniforms {
+    eye: vec4<f32>,
+    forward: vec4<f32>,
+    right: vec4<f32>,
+    up: vec4<f32>,
+    // World-space upper corner of the real volume (dims · spacing).
+    world_hi: vec4<f32>,
+    // World → tree space scale per axis.
+    tree_from_world: vec4<f32>,
+    // Brick-space gradient → world-space gradient direction.
+    gradient_scale: vec4<f32>,
+    // Premultiplied RGBA behind the volume.
+    background: vec4<f32>,
+    // 1 / brick-pool texture extent in texels, per axis.
+    inv_texture_extent: vec4<f32>,
+    half_width: f32,
+    half_height: f32,
+    cone_slope: f32,
+    cone_base: f32,
+    root_voxel: f32,
+    inv_ln_n: f32,
+    brick_size: f32,
+    lod_bias: f32,
+    window_scale: f32,
+    window_offset: f32,
+    termination_opacity: f32,
+    depth_opacity: f32,
+    width: u32,
+    height: u32,
+    frame: u32,
+    orthographic: u32,
+    n: u32,
+    finest: u32,
+    edge: u32,
+    tile_nodes: u32,
+    slot_grid_x: u32,
+    slot_grid_y: u32,
+    shaded: u32,
+    pad0: u32,
+    // World step length per level, four levels per vec4.
+    level_step: array<vec4<f32>, LEVEL_STEP_VEC4S>,
+}
+
+// Parameters of one dispatch of the compaction stages (`ScanParams`).
+struct ScanParams {
+    // Elements this dispatch covers.
+    count: u32,
+    // 1: the elements are PREDICATE(source[i]); 0: they are scratch[in_offset + i].
+    from_source: u32,
+    predicate: u32,
+    in_offset: u32,
+    out_offset: u32,
+    sums_offset: u32,
+    pad0: u32,
+    pad1: u32,
+}
+
+// The key of PREDICATE_EQUALS_KEY (the frame number), written once per frame (`CompactKey`).
+struct CompactKey {
+    key: u32,
+    pad0: u32,
+    pad1: u32,
+    pad2: u32,
+}
+
+// Linear index of a workgroup in a 2D dispatch grid: large arrays need more than the 65535 workgroups one
+// dimension allows, so the host spreads them over x and y.
+fn workgroup_linear(wid: vec3<u32>, nwg: vec3<u32>) -> u32 {
+    return wid.y * nwg.x + wid.x;
+}
+
+fn predicate_holds(predicate: u32, value: u32, key: u32) -> bool {
+    if predicate == PREDICATE_EQUALS_KEY {
+        return value == key;
+    }
+    return value != 0u;
+}

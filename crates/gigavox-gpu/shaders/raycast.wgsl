@@ -1,0 +1,452 @@
+// The ray caster: one invocation per pixel, a port of gigavox's CPU caster (render/caster.rs), which is
+// the oracle it is tested against. Per ray: clip to the volume's box; march sample positions; at each new
+// node, kd-restart from the root down to the level the pixel's cone wants (or as far as the resident tree
+// goes, requesting what is missing); integrate uniform regions in one segment; march data nodes with
+// pre-integrated segments, blending with the parent brick; stop at the termination opacity.
+//
+// Feedback: every tile and brick slot a ray uses is stamped with the frame number, and every node it missed
+// gets request bits (REQUEST_SUBDIVIDE, REQUEST_BRICK) — the inputs of the compaction stages.
+
+@group(0) @binding(0) var<uniform> frame: FrameUniforms;
+// Node words exactly as gigavox::node::Node: x = word 0 (child tile, terminal, constant), y = word 1.
+@group(0) @binding(1) var<storage, read> nodes: array<vec2<u32>>;
+// Node range words: min | max << 16, unorm16 each.
+@group(0) @binding(2) var<storage, read> ranges: array<u32>;
+@group(0) @binding(3) var bricks: texture_3d<f32>;
+@group(0) @binding(4) var brick_sampler: sampler;
+// Transfer-function tables: [0, TABLE_SIZE) point values (c, σ), [TABLE_SIZE, 2·TABLE_SIZE) integrals (K, S).
+@group(0) @binding(5) var<storage, read> tf: array<vec4<f32>>;
+@group(0) @binding(6) var<storage, read_write> tile_used: array<atomic<u32>>;
+@group(0) @binding(7) var<storage, read_write> slot_used: array<atomic<u32>>;
+@group(0) @binding(8) var<storage, read_write> request_flags: array<atomic<u32>>;
+@group(0) @binding(9) var<storage, read_write> out_rgba: array<vec4<f32>>;
+// World distance at which the ray reached depth_opacity, or NO_DEPTH.
+@group(0) @binding(10) var<storage, read_write> out_depth: array<f32>;
+@group(0) @binding(11) var<storage, read_write> stats: array<atomic<u32>>;
+
+// Counters are summed per workgroup first, so the global atomics see one add per workgroup.
+var<workgroup> wg_stats: array<atomic<u32>, STATS_LEN>;
+
+const LOCATED_NOTHING: u32 = 0u;
+const LOCATED_UNIFORM: u32 = 1u;
+const LOCATED_DATA: u32 = 2u;
+
+struct Ray {
+    origin: vec3<f32>,
+    direction: vec3<f32>,
+}
+
+struct BrickRef {
+    // Texel coordinates of the slot's first voxel in the brick-pool texture.
+    origin: vec3<f32>,
+    // Tree-space box of the brick's node.
+    lo: vec3<f32>,
+    inv_size: f32,
+    level: u32,
+    valid: bool,
+}
+
+struct Descent {
+    kind: u32,
+    // LOCATED_UNIFORM: the region's transfer-function coordinate.
+    x: f32,
+    fine: BrickRef,
+    coarse: BrickRef,
+    // Tree-space box of the deepest node reached.
+    lo: vec3<f32>,
+    size: f32,
+}
+
+struct Segment {
+    rgb: vec3<f32>,
+    alpha: f32,
+}
+
+struct Accum {
+    colour: vec3<f32>,
+    transmittance: f32,
+    depth: f32,
+    has_depth: bool,
+}
+
+fn no_brick() -> BrickRef {
+    return BrickRef(vec3<f32>(0.0), vec3<f32>(0.0), 0.0, 0u, false);
+}
+
+fn level_step(level: u32) -> f32 {
+    return frame.level_step[level / 4u][level % 4u];
+}
+
+// 1/d with zero components replaced by a huge finite value: WGSL does not guarantee IEEE infinities, and
+// a huge value never bounds an entry or exit distance, as ±∞ does on the CPU.
+fn safe_recip(d: vec3<f32>) -> vec3<f32> {
+    let big = vec3<f32>(HUGE_RECIPROCAL);
+    return select(vec3<f32>(1.0) / d, big, d == vec3<f32>(0.0));
+}
+
+fn camera_ray(px: u32, py: u32) -> Ray {
+    let sx = (2.0 * (f32(px) + 0.5) / f32(frame.width) - 1.0) * frame.half_width;
+    let sy = (1.0 - 2.0 * (f32(py) + 0.5) / f32(frame.height)) * frame.half_height;
+    if frame.orthographic != 0u {
+        return Ray(frame.eye.xyz + frame.right.xyz * sx + frame.up.xyz * sy, frame.forward.xyz);
+    }
+    return Ray(frame.eye.xyz, normalize(frame.forward.xyz + frame.right.xyz * sx + frame.up.xyz * sy));
+}
+
+fn cone(t: f32) -> f32 {
+    return frame.cone_base + frame.cone_slope * t;
+}
+
+// Continuous level of detail at distance t: where a voxel equals lod_bias × cone(t).
+fn desired_level(t: f32) -> f32 {
+    let footprint = frame.lod_bias * cone(t);
+    if footprint <= 0.0 {
+        return f32(frame.finest);
+    }
+    return min(log(frame.root_voxel / footprint) * frame.inv_ln_n, f32(frame.finest));
+}
+
+fn target_level(t: f32) -> u32 {
+    return u32(ceil(max(desired_level(t), 0.0)));
+}
+
+// The first sample after a region ending at `exit` entered at `t`, on the step grid (from the volume entry
+// t_near) of the level wanted at `exit`; see the CPU caster for why the grids nest.
+fn next_sample_after(exit: f32, t: f32, t_near: f32) -> f32 {
+    let step = level_step(target_level(exit));
+    let k = floor((exit - t_near) / step + 1e-4) + 1.0;
+    return max(t_near + k * step, t + step);
+}
+
+fn apply_window(v: f32) -> f32 {
+    return clamp(v * frame.window_scale + frame.window_offset, 0.0, 1.0);
+}
+
+fn lerp_table(base: u32, x: f32) -> vec4<f32> {
+    let p = clamp(x, 0.0, 1.0) * f32(TABLE_SIZE - 1u);
+    let i = min(u32(p), TABLE_SIZE - 2u);
+    let f = p - f32(i);
+    let a = tf[base + i];
+    let b = tf[base + i + 1u];
+    return a + (b - a) * f;
+}
+
+fn point_at(x: f32) -> vec4<f32> {
+    return lerp_table(0u, x);
+}
+
+fn integral_at(x: f32) -> vec4<f32> {
+    return lerp_table(TABLE_SIZE, x);
+}
+
+// TfTables::segment: the pre-integrated segment from x_f to x_b over `length`.
+fn segment(x_f: f32, i_f: vec4<f32>, x_b: f32, i_b: vec4<f32>, length: f32) -> Segment {
+    let dx = x_b - x_f;
+    // Below half a table cell the difference quotient is noise: use the point value at the midpoint.
+    if abs(dx) < 0.5 / f32(TABLE_SIZE - 1u) {
+        let p = point_at(0.5 * (x_f + x_b));
+        return Segment(p.xyz, 1.0 - exp(-p.w * length));
+    }
+    let d = i_b - i_f;
+    let tau = max(length * d.w / dx, 0.0);
+    let alpha = 1.0 - exp(-tau);
+    if abs(d.w) <= F32_MIN_POSITIVE {
+        return Segment(vec3<f32>(0.0), 0.0);
+    }
+    let inv = 1.0 / d.w;
+    return Segment(clamp(d.xyz * inv, vec3<f32>(0.0), vec3<f32>(1.0)), alpha);
+}
+
+// TfTables::is_transparent: σ is zero over [x_lo, x_hi] to table resolution.
+fn is_transparent(x_lo: f32, x_hi: f32) -> bool {
+    let last = f32(TABLE_SIZE - 1u);
+    let lo = min(u32(floor(clamp(x_lo, 0.0, 1.0) * last)), TABLE_SIZE - 1u);
+    let hi = min(u32(ceil(clamp(x_hi, 0.0, 1.0) * last)), TABLE_SIZE - 1u);
+    return tf[TABLE_SIZE + hi].w <= tf[TABLE_SIZE + lo].w && tf[lo].w <= 0.0 && tf[hi].w <= 0.0;
+}
+
+fn phong(rgb: vec3<f32>, gradient: vec3<f32>, view_dir: vec3<f32>) -> vec3<f32> {
+    let len2 = dot(gradient, gradient);
+    if len2 < MIN_GRADIENT_SQUARED {
+        return rgb;
+    }
+    let cos_angle = abs(dot(gradient, view_dir) / sqrt(len2));
+    let diffuse = AMBIENT + DIFFUSE * cos_angle;
+    let specular = SPECULAR * pow(cos_angle, SHININESS);
+    return min(rgb * diffuse + vec3<f32>(specular), vec3<f32>(1.0));
+}
+
+// Hardware trilinear filtering at brick coordinates c. The clamp to [½, edge − ½] keeps the 2×2×2
+// footprint inside the slot (as sample_trilinear's clamp does on the CPU): neighbouring slots are other
+// nodes' bricks.
+fn sample_brick(b: BrickRef, c: vec3<f32>) -> f32 {
+    let e = f32(frame.edge);
+    let cc = clamp(c, vec3<f32>(0.5), vec3<f32>(e - 0.5));
+    return textureSampleLevel(bricks, brick_sampler, (b.origin + cc) * frame.inv_texture_extent.xyz, 0.0).r;
+}
+
+fn brick_coords(b: BrickRef, p: vec3<f32>) -> vec3<f32> {
+    return vec3<f32>(1.0) + (p - b.lo) * (b.inv_size * frame.brick_size);
+}
+
+// Central differences one voxel apart, in brick coordinates.
+fn gradient(b: BrickRef, c: vec3<f32>) -> vec3<f32> {
+    let dx = vec3<f32>(1.0, 0.0, 0.0);
+    let dy = vec3<f32>(0.0, 1.0, 0.0);
+    let dz = vec3<f32>(0.0, 0.0, 1.0);
+    return vec3<f32>(
+        sample_brick(b, c + dx) - sample_brick(b, c - dx),
+        sample_brick(b, c + dy) - sample_brick(b, c - dy),
+        sample_brick(b, c + dz) - sample_brick(b, c - dz),
+    ) * 0.5;
+}
+
+// Stamps are written only when they change: most rays of a frame hit tiles already stamped, and a load is
+// cheaper than a store to a contended line. Concurrent writers all store the same value.
+fn stamp_tile(tile: u32) {
+    if atomicLoad(&tile_used[tile]) != frame.frame {
+        atomicStore(&tile_used[tile], frame.frame);
+    }
+}
+
+fn stamp_slot(slot: u32) {
+    if atomicLoad(&slot_used[slot]) != frame.frame {
+        atomicStore(&slot_used[slot], frame.frame);
+    }
+}
+
+fn request(node: u32, bit: u32) {
+    if (atomicLoad(&request_flags[node]) & bit) == 0u {
+        atomicOr(&request_flags[node], bit);
+    }
+}
+
+// kd-restart: from the root down to the node containing p at the wanted level, or as far as the resident
+// tree allows. x_prev is the previous sample's coordinate (for transparent skips) when has_prev.
+fn descend(p: vec3<f32>, level_wanted: f32, x_prev: f32, has_prev: bool) -> Descent {
+    let target_lvl = u32(ceil(max(level_wanted, 0.0)));
+    let n = frame.n;
+    var node_index = 0u;
+    var level = 0u;
+    var lo = vec3<f32>(0.0);
+    var size = 1.0;
+    var best = no_brick();
+    var parent_of_best = no_brick();
+    atomicAdd(&wg_stats[STAT_DESCENTS], 1u);
+    stamp_tile(0u);
+    loop {
+        // level ≤ finest < MAX_LEVELS (the host checks the tree depth).
+        atomicAdd(&wg_stats[STAT_LEVELS + level], 1u);
+        let node = nodes[node_index];
+        let range = ranges[node_index];
+        let x_lo = apply_window(f32(range & 0xFFFFu) / 65535.0);
+        let x_hi = apply_window(f32(range >> 16u) / 65535.0);
+        if (node.x & NODE_CONSTANT_BIT) != 0u {
+            return Descent(LOCATED_UNIFORM, apply_window(bitcast<f32>(node.y)), no_brick(), no_brick(), lo, size);
+        }
+        if is_transparent(x_lo, x_hi) {
+            var x = x_lo;
+            if has_prev {
+                x = clamp(x_prev, x_lo, x_hi);
+            }
+            return Descent(LOCATED_UNIFORM, x, no_brick(), no_brick(), lo, size);
+        }
+        if node.y != NODE_NO_BRICK {
+            let slot = vec3<u32>(node.y, node.y >> SLOT_COORD_BITS, node.y >> (2u * SLOT_COORD_BITS)) & vec3<u32>(SLOT_COORD_MASK);
+            stamp_slot(slot.x + frame.slot_grid_x * (slot.y + frame.slot_grid_y * slot.z));
+            if best.valid && best.level + 1u == level {
+                parent_of_best = best;
+            } else {
+                parent_of_best = no_brick();
+            }
+            best = BrickRef(vec3<f32>(slot) * f32(frame.edge), lo, 1.0 / size, level, true);
+        } else {
+            request(node_index, REQUEST_BRICK);
+        }
+        if level >= target_lvl || (node.x & NODE_TERMINAL_BIT) != 0u {
+            break;
+        }
+        let tile = node.x & NODE_CHILD_MASK;
+        if tile == 0u {
+            request(node_index, REQUEST_SUBDIVIDE);
+            break;
+        }
+        stamp_tile(tile);
+        let rel = (p - lo) * (f32(n) / size);
+        let c = min(vec3<u32>(max(rel, vec3<f32>(0.0))), vec3<u32>(n - 1u));
+        size = size / f32(n);
+        lo = lo + vec3<f32>(c) * size;
+        node_index = tile * frame.tile_nodes + c.x + n * (c.y + n * c.z);
+        level = level + 1u;
+    }
+    var d: Descent;
+    d.lo = lo;
+    d.size = size;
+    d.fine = best;
+    d.coarse = no_brick();
+    if !best.valid {
+        d.kind = LOCATED_NOTHING;
+    } else {
+        d.kind = LOCATED_DATA;
+        // Blend only when the sampled brick is the deepest node's own (not a fallback ancestor's).
+        if best.level == level {
+            d.coarse = parent_of_best;
+        }
+    }
+    return d;
+}
+
+// Distance at which the ray leaves the box [lo, lo + size] (inv_dir from safe_recip).
+fn exit_distance(origin: vec3<f32>, inv_dir: vec3<f32>, lo: vec3<f32>, size: f32) -> f32 {
+    let t0 = (lo - origin) * inv_dir;
+    let t1 = (lo + vec3<f32>(size) - origin) * inv_dir;
+    let m = max(t0, t1);
+    return min(min(m.x, m.y), m.z);
+}
+
+fn composite(acc: ptr<function, Accum>, seg: Segment, t: f32) {
+    if seg.alpha > 0.0 {
+        (*acc).colour = (*acc).colour + seg.rgb * ((*acc).transmittance * seg.alpha);
+        (*acc).transmittance = (*acc).transmittance * (1.0 - seg.alpha);
+        if !(*acc).has_depth && 1.0 - (*acc).transmittance >= frame.depth_opacity {
+            (*acc).depth = t;
+            (*acc).has_depth = true;
+        }
+    }
+}
+
+fn cast_ray(px: u32, py: u32) {
+    let pixel = py * frame.width + px;
+    let ray = camera_ray(px, py);
+    let bg = frame.background;
+    // Clip to the real volume [0, world_hi].
+    let inv_world = safe_recip(ray.direction);
+    let a = (vec3<f32>(0.0) - ray.origin) * inv_world;
+    let b = (frame.world_hi.xyz - ray.origin) * inv_world;
+    let near = min(a, b);
+    let far = max(a, b);
+    let t_near = max(max(max(near.x, near.y), near.z), 0.0);
+    let t_far = min(min(far.x, far.y), far.z);
+    if !(t_far > t_near) {
+        out_rgba[pixel] = bg;
+        out_depth[pixel] = NO_DEPTH;
+        return;
+    }
+    let origin = ray.origin * frame.tree_from_world.xyz;
+    let dir = ray.direction * frame.tree_from_world.xyz;
+    let inv_dir = safe_recip(dir);
+    let view_dir = ray.direction;
+    let shaded = frame.shaded != 0u;
+    let done_opacity = frame.termination_opacity;
+
+    var acc = Accum(vec3<f32>(0.0), 1.0, NO_DEPTH, false);
+    var has_prev = false;
+    var t_prev = 0.0;
+    var x_prev = 0.0;
+    var i_prev = vec4<f32>(0.0);
+    var t = t_near;
+    var finished = false;
+    var samples = 0u;
+    // A bound on the work of one ray: t grows by at least one step per iteration, so this never binds on
+    // sane input, but a ray that cannot advance (f32 step below t's resolution) must not hang the device.
+    var budget = MAX_RAY_ITERATIONS;
+    loop {
+        if finished || !(t <= t_far && 1.0 - acc.transmittance < done_opacity) || budget == 0u {
+            break;
+        }
+        budget = budget - 1u;
+        let descent = descend(origin + dir * t, desired_level(t), x_prev, has_prev);
+        let exit = min(exit_distance(origin, inv_dir, descent.lo, descent.size), t_far);
+        if descent.kind == LOCATED_NOTHING {
+            has_prev = false;
+            t = next_sample_after(exit, t, t_near);
+        } else if descent.kind == LOCATED_UNIFORM {
+            let x = descent.x;
+            let i_x = integral_at(x);
+            if has_prev {
+                composite(&acc, segment(x_prev, i_prev, x, i_x, t - t_prev), t);
+            }
+            // The field is x up to the region's exit: one segment to the last grid point inside it, then
+            // resume on the grid of the level wanted at the exit.
+            let t_next = next_sample_after(exit, t, t_near);
+            let t_last = max(t_next - level_step(target_level(exit)), t);
+            if t_last > t {
+                composite(&acc, segment(x, i_x, x, i_x, t_last - t), t_last);
+            }
+            has_prev = true;
+            t_prev = t_last;
+            x_prev = x;
+            i_prev = i_x;
+            t = t_next;
+        } else {
+            let fine = descent.fine;
+            let coarse = descent.coarse;
+            let step = level_step(fine.level);
+            loop {
+                let p = origin + dir * t;
+                let c_fine = brick_coords(fine, p);
+                var v = sample_brick(fine, c_fine);
+                if coarse.valid {
+                    let w = clamp(desired_level(t) - (f32(fine.level) - 1.0), 0.0, 1.0);
+                    if w < 1.0 {
+                        let vc = sample_brick(coarse, brick_coords(coarse, p));
+                        v = vc + (v - vc) * w;
+                    }
+                }
+                samples = samples + 1u;
+                let x = apply_window(v);
+                let i_x = integral_at(x);
+                if has_prev {
+                    var seg = segment(x_prev, i_prev, x, i_x, t - t_prev);
+                    if shaded && seg.alpha > 1e-4 {
+                        let g = gradient(fine, c_fine) * frame.gradient_scale.xyz;
+                        seg.rgb = phong(seg.rgb, g, view_dir);
+                    }
+                    composite(&acc, seg, t);
+                }
+                has_prev = true;
+                t_prev = t;
+                x_prev = x;
+                i_prev = i_x;
+                t = t + step;
+                if 1.0 - acc.transmittance >= done_opacity {
+                    finished = true;
+                    break;
+                }
+                if t > exit || budget == 0u {
+                    break;
+                }
+                budget = budget - 1u;
+            }
+        }
+    }
+    atomicAdd(&wg_stats[STAT_SAMPLES], samples);
+    let tr = acc.transmittance;
+    // Premultiplied "over" the background.
+    out_rgba[pixel] = vec4<f32>(acc.colour + tr * bg.xyz, (1.0 - tr) + tr * bg.w);
+    out_depth[pixel] = acc.depth;
+}
+
+@compute @workgroup_size(RAYCAST_WORKGROUP_X, RAYCAST_WORKGROUP_Y)
+fn main(
+    @builtin(global_invocation_id) gid: vec3<u32>,
+    @builtin(local_invocation_index) lid: u32,
+) {
+    for (var i = lid; i < STATS_LEN; i = i + RAYCAST_INVOCATIONS) {
+        atomicStore(&wg_stats[i], 0u);
+    }
+    workgroupBarrier();
+    // Invocations past the image edge skip the ray but not the barriers below: every invocation of the
+    // workgroup must reach them.
+    if gid.x < frame.width && gid.y < frame.height {
+        atomicAdd(&wg_stats[STAT_RAYS], 1u);
+        cast_ray(gid.x, gid.y);
+    }
+    workgroupBarrier();
+    for (var i = lid; i < STATS_LEN; i = i + RAYCAST_INVOCATIONS) {
+        let v = atomicLoad(&wg_stats[i]);
+        if v != 0u {
+            atomicAdd(&stats[i], v);
+        }
+    }
+}

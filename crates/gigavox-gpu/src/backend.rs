@@ -1,0 +1,797 @@
+//! [`GpuBackend`]: gigavox's [`Backend`] with the pools in GPU memory and the rays in WGSL.
+
+use std::sync::Arc;
+use std::time::Instant;
+
+use gigavox::backend::{Backend, BackendError, Frame};
+use gigavox::pool::{Feedback, PoolLayout, PoolUpdates, Request, RequestKind};
+use gigavox::render::transfer::{TABLE_SIZE, TfTables};
+use gigavox::render::{Image, RenderStats, Shading, View};
+use gigavox::volume::VolumeInfo;
+use glam::Vec3;
+use wgpu::util::DeviceExt;
+
+use crate::compact::{CompactionPlan, Compactor, Predicate};
+use crate::device::{BrickFormat, GpuDevice, GpuError};
+use crate::readback::read_buffers;
+use crate::shaders::{
+    LEVEL_STEP_VEC4S, MAX_LEVELS, NO_DEPTH, RAYCAST_WORKGROUP, REQUEST_FLAG_BITS, STAT_DESCENTS,
+    STAT_LEVELS, STAT_RAYS, STAT_SAMPLES, STATS_LEN, Stage,
+};
+use crate::uniforms::{CompactKey, FrameUniforms};
+
+impl From<GpuError> for BackendError {
+    fn from(e: GpuError) -> Self {
+        BackendError(e.to_string())
+    }
+}
+
+/// Buffers sized by the image: recreated when the view's size changes.
+#[derive(Debug)]
+struct ImageTargets {
+    width: u32,
+    height: u32,
+    rgba: wgpu::Buffer,
+    depth: wgpu::Buffer,
+    staging: wgpu::Buffer,
+    bind_group: wgpu::BindGroup,
+}
+
+/// The three compactions of a frame, in the order of their counts in the meta staging buffer.
+#[derive(Debug)]
+struct FeedbackLists {
+    tiles: CompactionPlan,
+    slots: CompactionPlan,
+    requests: CompactionPlan,
+}
+
+impl FeedbackLists {
+    fn plans(&self) -> [&CompactionPlan; 3] {
+        [&self.tiles, &self.slots, &self.requests]
+    }
+}
+
+/// The GPU backend. See the crate documentation for the stages of a frame.
+#[derive(Debug)]
+pub struct GpuBackend {
+    device: wgpu::Device,
+    queue: wgpu::Queue,
+    description: String,
+    info: VolumeInfo,
+    layout: PoolLayout,
+    brick_format: BrickFormat,
+    nodes: wgpu::Buffer,
+    ranges: wgpu::Buffer,
+    bricks: wgpu::Texture,
+    brick_view: wgpu::TextureView,
+    sampler: wgpu::Sampler,
+    tf: wgpu::Buffer,
+    /// The tables now in `tf`; a frame with the same `Arc` skips the upload.
+    tf_uploaded: Option<Arc<TfTables>>,
+    tile_used: wgpu::Buffer,
+    slot_used: wgpu::Buffer,
+    request_flags: wgpu::Buffer,
+    stats: wgpu::Buffer,
+    frame_uniforms: wgpu::Buffer,
+    compact_key: wgpu::Buffer,
+    raycast_layout: wgpu::BindGroupLayout,
+    raycast: wgpu::ComputePipeline,
+    compactor: Compactor,
+    lists: FeedbackLists,
+    /// Counts (3 words) then the stats counters.
+    meta_staging: wgpu::Buffer,
+    /// The three lists, back to back, at their full capacity.
+    list_staging: wgpu::Buffer,
+    targets: Option<ImageTargets>,
+    max_binding: u64,
+}
+
+fn checked_binding(what: &'static str, bytes: u64, limit: u64) -> Result<u64, GpuError> {
+    if bytes > limit {
+        Err(GpuError::BufferTooLarge { what, bytes, limit })
+    } else {
+        Ok(bytes)
+    }
+}
+
+fn entry(binding: u32, ty: wgpu::BindingType) -> wgpu::BindGroupLayoutEntry {
+    wgpu::BindGroupLayoutEntry {
+        binding,
+        visibility: wgpu::ShaderStages::COMPUTE,
+        ty,
+        count: None,
+    }
+}
+
+fn whole(binding: u32, buffer: &wgpu::Buffer) -> wgpu::BindGroupEntry<'_> {
+    wgpu::BindGroupEntry {
+        binding,
+        resource: buffer.as_entire_binding(),
+    }
+}
+
+fn storage(read_only: bool) -> wgpu::BindingType {
+    wgpu::BindingType::Buffer {
+        ty: wgpu::BufferBindingType::Storage { read_only },
+        has_dynamic_offset: false,
+        min_binding_size: None,
+    }
+}
+
+/// Converts unorm16 voxels to the texel bytes of `format`.
+fn brick_texels(format: BrickFormat, voxels: &[u16]) -> Vec<u8> {
+    match format {
+        BrickFormat::R16Unorm => bytemuck::cast_slice(voxels).to_vec(),
+        BrickFormat::R32Float => voxels
+            .iter()
+            .flat_map(|&v| gigavox::brick::dequantize(v).to_le_bytes())
+            .collect(),
+        BrickFormat::R16Float => voxels
+            .iter()
+            .flat_map(|&v| f16_bits(gigavox::brick::dequantize(v)).to_le_bytes())
+            .collect(),
+    }
+}
+
+/// IEEE half-precision bits of `x ∈ [0, 1]` (round to nearest even; no infinities or NaN can arise).
+fn f16_bits(x: f32) -> u16 {
+    let bits = x.to_bits();
+    let exponent = ((bits >> 23) & 0xFF) as i32 - 127 + 15;
+    let mantissa = bits & 0x7F_FFFF;
+    if exponent <= 0 {
+        // Subnormal half (or zero): shift the implicit 1 in.
+        if exponent < -10 {
+            return 0;
+        }
+        let m = mantissa | 0x80_0000;
+        let shift = (14 - exponent) as u32;
+        let half = m >> shift;
+        let rest = m & ((1 << shift) - 1);
+        let halfway = 1 << (shift - 1);
+        let round = u32::from(rest > halfway || (rest == halfway && half & 1 == 1));
+        return (half + round) as u16;
+    }
+    let half = ((exponent as u32) << 10) | (mantissa >> 13);
+    let rest = mantissa & 0x1FFF;
+    let round = u32::from(rest > 0x1000 || (rest == 0x1000 && half & 1 == 1));
+    (half + round) as u16
+}
+
+impl GpuBackend {
+    /// Creates the pools for `layout` on `gpu`. Fails with a typed error when the layout does not fit
+    /// the device (build it with [`GpuDevice::max_texture_edge`]) or the tree is deeper than
+    /// [`MAX_LEVELS`].
+    pub fn new(info: VolumeInfo, layout: PoolLayout, gpu: &GpuDevice) -> Result<Self, GpuError> {
+        let device = gpu.device().clone();
+        let queue = gpu.queue().clone();
+        let limits = device.limits();
+        if info.tree.depth > MAX_LEVELS {
+            return Err(GpuError::TreeTooDeep {
+                depth: info.tree.depth,
+                max: MAX_LEVELS,
+            });
+        }
+        let extent = layout.texture_extent();
+        let max_edge = limits.max_texture_dimension_3d;
+        if extent.iter().any(|&e| e > max_edge) {
+            return Err(GpuError::BrickPoolTooLarge {
+                extent,
+                limit: max_edge,
+            });
+        }
+        let max_binding = limits
+            .max_storage_buffer_binding_size
+            .min(limits.max_buffer_size);
+        let nodes_len = layout.nodes() as u64;
+        // Request entries pack the node index above REQUEST_FLAG_BITS bits.
+        if nodes_len >= 1 << (32 - REQUEST_FLAG_BITS) {
+            return Err(GpuError::BufferTooLarge {
+                what: "node pool (request entries)",
+                bytes: nodes_len * 8,
+                limit: (1 << (32 - REQUEST_FLAG_BITS)) * 8,
+            });
+        }
+        let node_bytes = checked_binding("node pool", nodes_len * 8, max_binding)?;
+        let word_bytes = checked_binding("node ranges", nodes_len * 4, max_binding)?;
+        let tiles = layout.tiles as u64;
+        let slots = layout.slots() as u64;
+
+        let usage_rw = wgpu::BufferUsages::STORAGE
+            | wgpu::BufferUsages::COPY_DST
+            | wgpu::BufferUsages::COPY_SRC;
+        let buffer = |label: &str, size: u64| {
+            device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some(label),
+                size,
+                usage: usage_rw,
+                mapped_at_creation: false,
+            })
+        };
+        let nodes = buffer("nodes", node_bytes);
+        let ranges = buffer("node ranges", word_bytes);
+        let request_flags = buffer("request flags", word_bytes);
+        // Stamps start at u32::MAX ("never used"), as on the CPU; frames are numbered from 1.
+        let stamps = |label: &str, len: u64| {
+            device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some(label),
+                contents: bytemuck::cast_slice(&vec![u32::MAX; len as usize]),
+                usage: usage_rw,
+            })
+        };
+        let tile_used = stamps("tile stamps", tiles);
+        let slot_used = stamps("slot stamps", slots);
+        let stats = buffer("stats", STATS_LEN as u64 * 4);
+        let tf = buffer("tf tables", 2 * TABLE_SIZE as u64 * 16);
+        let frame_uniforms = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("frame uniforms"),
+            size: std::mem::size_of::<FrameUniforms>() as u64,
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let compact_key = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("compact key"),
+            size: std::mem::size_of::<CompactKey>() as u64,
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+
+        let format = gpu.brick_format();
+        let bricks = device.create_texture(&wgpu::TextureDescriptor {
+            label: Some("brick pool"),
+            size: wgpu::Extent3d {
+                width: extent[0],
+                height: extent[1],
+                depth_or_array_layers: extent[2],
+            },
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D3,
+            format: format.texture_format(),
+            usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
+            view_formats: &[],
+        });
+        let brick_view = bricks.create_view(&Default::default());
+        // Hardware trilinear filtering; clamping never acts because rays clamp coordinates inside the
+        // slot, but it keeps the pool's outer faces well defined.
+        let sampler = device.create_sampler(&wgpu::SamplerDescriptor {
+            label: Some("brick sampler"),
+            address_mode_u: wgpu::AddressMode::ClampToEdge,
+            address_mode_v: wgpu::AddressMode::ClampToEdge,
+            address_mode_w: wgpu::AddressMode::ClampToEdge,
+            mag_filter: wgpu::FilterMode::Linear,
+            min_filter: wgpu::FilterMode::Linear,
+            mipmap_filter: wgpu::MipmapFilterMode::Nearest,
+            ..Default::default()
+        });
+
+        let raycast_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("raycast"),
+            entries: &[
+                entry(
+                    0,
+                    wgpu::BindingType::Buffer {
+                        ty: wgpu::BufferBindingType::Uniform,
+                        has_dynamic_offset: false,
+                        min_binding_size: None,
+                    },
+                ),
+                entry(1, storage(true)),
+                entry(2, storage(true)),
+                entry(
+                    3,
+                    wgpu::BindingType::Texture {
+                        sample_type: wgpu::TextureSampleType::Float { filterable: true },
+                        view_dimension: wgpu::TextureViewDimension::D3,
+                        multisampled: false,
+                    },
+                ),
+                entry(
+                    4,
+                    wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering),
+                ),
+                entry(5, storage(true)),
+                entry(6, storage(false)),
+                entry(7, storage(false)),
+                entry(8, storage(false)),
+                entry(9, storage(false)),
+                entry(10, storage(false)),
+                entry(11, storage(false)),
+            ],
+        });
+        let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("raycast"),
+            bind_group_layouts: &[Some(&raycast_layout)],
+            immediate_size: 0,
+        });
+        let raycast = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+            label: Some("raycast"),
+            layout: Some(&pipeline_layout),
+            module: &Stage::Raycast.module(&device),
+            entry_point: Some("main"),
+            compilation_options: Default::default(),
+            cache: None,
+        });
+
+        let compactor = Compactor::new(&device);
+        let lists = FeedbackLists {
+            tiles: CompactionPlan::new(
+                &device,
+                &compactor,
+                &tile_used,
+                layout.tiles,
+                Predicate::EqualsKey,
+                &compact_key,
+            ),
+            slots: CompactionPlan::new(
+                &device,
+                &compactor,
+                &slot_used,
+                layout.slots(),
+                Predicate::EqualsKey,
+                &compact_key,
+            ),
+            requests: CompactionPlan::new(
+                &device,
+                &compactor,
+                &request_flags,
+                nodes_len as u32,
+                Predicate::TakeNonZero,
+                &compact_key,
+            ),
+        };
+        let staging = |label: &str, size: u64| {
+            device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some(label),
+                size,
+                usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            })
+        };
+        let meta_staging = staging("meta staging", (3 + STATS_LEN as u64) * 4);
+        let list_staging = staging("list staging", (tiles + slots + nodes_len) * 4);
+        Ok(Self {
+            description: format!("gpu: {}", gpu.description()),
+            info,
+            layout,
+            brick_format: format,
+            nodes,
+            ranges,
+            bricks,
+            brick_view,
+            sampler,
+            tf,
+            tf_uploaded: None,
+            tile_used,
+            slot_used,
+            request_flags,
+            stats,
+            frame_uniforms,
+            compact_key,
+            raycast_layout,
+            raycast,
+            compactor,
+            lists,
+            meta_staging,
+            list_staging,
+            targets: None,
+            max_binding,
+            device,
+            queue,
+        })
+    }
+
+    /// The image buffers and the ray caster's bind group for a `width × height` image.
+    fn targets(&mut self, width: u32, height: u32) -> Result<&ImageTargets, GpuError> {
+        if self
+            .targets
+            .as_ref()
+            .is_some_and(|t| t.width == width && t.height == height)
+        {
+            return Ok(self.targets.as_ref().expect("checked above"));
+        }
+        let pixels = width as u64 * height as u64;
+        let rgba_bytes = checked_binding("image", pixels * 16, self.max_binding)?;
+        let depth_bytes = pixels * 4;
+        let buffer = |label: &str, size: u64| {
+            self.device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some(label),
+                size,
+                usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
+                mapped_at_creation: false,
+            })
+        };
+        let rgba = buffer("image rgba", rgba_bytes);
+        let depth = buffer("image depth", depth_bytes);
+        let staging = self.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("image staging"),
+            size: rgba_bytes + depth_bytes,
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let bind_group = self.device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("raycast"),
+            layout: &self.raycast_layout,
+            entries: &[
+                whole(0, &self.frame_uniforms),
+                whole(1, &self.nodes),
+                whole(2, &self.ranges),
+                wgpu::BindGroupEntry {
+                    binding: 3,
+                    resource: wgpu::BindingResource::TextureView(&self.brick_view),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 4,
+                    resource: wgpu::BindingResource::Sampler(&self.sampler),
+                },
+                whole(5, &self.tf),
+                whole(6, &self.tile_used),
+                whole(7, &self.slot_used),
+                whole(8, &self.request_flags),
+                whole(9, &rgba),
+                whole(10, &depth),
+                whole(11, &self.stats),
+            ],
+        });
+        Ok(self.targets.insert(ImageTargets {
+            width,
+            height,
+            rgba,
+            depth,
+            staging,
+            bind_group,
+        }))
+    }
+
+    fn frame_uniforms(&self, view: &View, frame: u32) -> Result<FrameUniforms, GpuError> {
+        let rays = view.camera.rays(view.width, view.height)?;
+        let info = &self.info;
+        let tree = info.tree;
+        let spacing = Vec3::new(
+            info.spacing[0] as f32,
+            info.spacing[1] as f32,
+            info.spacing[2] as f32,
+        );
+        let v4 = |v: Vec3| [v.x, v.y, v.z, 0.0];
+        let extent = self.layout.texture_extent();
+        let mut level_step = [[0.0f32; 4]; LEVEL_STEP_VEC4S];
+        for level in 0..tree.depth {
+            // Exactly the CPU caster's per-level step.
+            level_step[level as usize / 4][level as usize % 4] =
+                view.settings.step_voxels * info.voxel_world_size(level);
+        }
+        Ok(FrameUniforms {
+            eye: v4(rays.eye),
+            forward: v4(rays.forward),
+            right: v4(rays.right),
+            up: v4(rays.up),
+            world_hi: v4(info.world_extent()),
+            tree_from_world: v4(info.tree_extent().recip()),
+            gradient_scale: v4(spacing.recip() * spacing.max_element()),
+            background: view.settings.background,
+            inv_texture_extent: [
+                1.0 / extent[0] as f32,
+                1.0 / extent[1] as f32,
+                1.0 / extent[2] as f32,
+                0.0,
+            ],
+            half_width: rays.half_width,
+            half_height: rays.half_height,
+            cone_slope: rays.cone_slope,
+            cone_base: rays.cone_base,
+            root_voxel: info.voxel_world_size(0),
+            inv_ln_n: 1.0 / (tree.n as f32).ln(),
+            brick_size: tree.brick_size as f32,
+            lod_bias: view.settings.lod_bias,
+            window_scale: view.window.scale,
+            window_offset: view.window.offset,
+            termination_opacity: view.settings.termination_opacity,
+            depth_opacity: view.settings.depth_opacity,
+            width: view.width,
+            height: view.height,
+            frame,
+            orthographic: u32::from(rays.orthographic),
+            n: tree.n,
+            finest: tree.finest_level(),
+            edge: self.layout.brick_edge,
+            tile_nodes: self.layout.tile_nodes,
+            slot_grid_x: self.layout.slot_grid[0],
+            slot_grid_y: self.layout.slot_grid[1],
+            shaded: u32::from(view.settings.shading == Shading::Phong),
+            pad0: 0,
+            level_step,
+        })
+    }
+
+    fn upload_tf(&mut self, tf: &Arc<TfTables>) {
+        if self
+            .tf_uploaded
+            .as_ref()
+            .is_some_and(|t| Arc::ptr_eq(t, tf))
+        {
+            return;
+        }
+        let mut table: Vec<[f32; 4]> = Vec::with_capacity(2 * TABLE_SIZE);
+        table.extend(tf.point.iter().map(|v| v.to_array()));
+        table.extend(tf.integral.iter().map(|v| v.to_array()));
+        self.queue
+            .write_buffer(&self.tf, 0, bytemuck::cast_slice(&table));
+        self.tf_uploaded = Some(tf.clone());
+    }
+
+    fn check_updates(&self, updates: &PoolUpdates) -> Result<(), GpuError> {
+        let tile_nodes = self.layout.tile_nodes as usize;
+        let [gx, gy, gz] = self.layout.slot_grid;
+        let voxels = self.layout.brick_voxels();
+        for t in &updates.tiles {
+            if t.tile >= self.layout.tiles || t.nodes.len() != tile_nodes || t.ranges.len() != tile_nodes
+            {
+                return Err(GpuError::BadUpdate(format!(
+                    "tile {} with {} nodes and {} ranges (pool: {} tiles of {tile_nodes})",
+                    t.tile,
+                    t.nodes.len(),
+                    t.ranges.len(),
+                    self.layout.tiles
+                )));
+            }
+        }
+        for b in &updates.bricks {
+            if b.slot.x >= gx || b.slot.y >= gy || b.slot.z >= gz || b.voxels.len() != voxels {
+                return Err(GpuError::BadUpdate(format!(
+                    "brick of {} voxels at slot {:?} (pool: {:?} slots of {voxels})",
+                    b.voxels.len(),
+                    b.slot,
+                    self.layout.slot_grid
+                )));
+            }
+        }
+        for p in &updates.patches {
+            if p.node as usize >= self.layout.nodes() {
+                return Err(GpuError::BadUpdate(format!(
+                    "patch of node {} (pool: {} nodes)",
+                    p.node,
+                    self.layout.nodes()
+                )));
+            }
+        }
+        Ok(())
+    }
+
+    fn render_frame(&mut self, view: &View, frame: u32) -> Result<Frame, GpuError> {
+        let start = Instant::now();
+        let uniforms = self.frame_uniforms(view, frame)?;
+        self.upload_tf(&view.tf);
+        self.queue
+            .write_buffer(&self.frame_uniforms, 0, bytemuck::bytes_of(&uniforms));
+        self.queue.write_buffer(
+            &self.compact_key,
+            0,
+            bytemuck::bytes_of(&CompactKey {
+                key: frame,
+                pad0: 0,
+                pad1: 0,
+                pad2: 0,
+            }),
+        );
+        let (width, height) = (view.width, view.height);
+        self.targets(width, height)?;
+        let targets = self.targets.as_ref().expect("created by targets()");
+        let rgba_bytes = targets.rgba.size();
+        let depth_bytes = targets.depth.size();
+
+        // Submission 1: rays, compaction, and the copies of everything of known size.
+        let mut encoder = self.device.create_command_encoder(&Default::default());
+        encoder.clear_buffer(&self.stats, 0, None);
+        {
+            let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                label: Some("raycast + compaction"),
+                timestamp_writes: None,
+            });
+            pass.set_pipeline(&self.raycast);
+            pass.set_bind_group(0, &targets.bind_group, &[]);
+            pass.dispatch_workgroups(
+                width.div_ceil(RAYCAST_WORKGROUP[0]),
+                height.div_ceil(RAYCAST_WORKGROUP[1]),
+                1,
+            );
+            for plan in self.lists.plans() {
+                plan.encode(&self.compactor, &mut pass);
+            }
+        }
+        encoder.copy_buffer_to_buffer(&targets.rgba, 0, &targets.staging, 0, rgba_bytes);
+        encoder.copy_buffer_to_buffer(
+            &targets.depth,
+            0,
+            &targets.staging,
+            rgba_bytes,
+            depth_bytes,
+        );
+        for (i, plan) in self.lists.plans().into_iter().enumerate() {
+            let (buffer, offset) = plan.count();
+            encoder.copy_buffer_to_buffer(buffer, offset, &self.meta_staging, i as u64 * 4, 4);
+        }
+        encoder.copy_buffer_to_buffer(
+            &self.stats,
+            0,
+            &self.meta_staging,
+            12,
+            STATS_LEN as u64 * 4,
+        );
+        self.queue.submit([encoder.finish()]);
+        let meta_bytes = self.meta_staging.size();
+        let data = read_buffers(
+            &self.device,
+            &[
+                (&targets.staging, rgba_bytes + depth_bytes),
+                (&self.meta_staging, meta_bytes),
+            ],
+        )?;
+        let meta: Vec<u32> = bytemuck::pod_collect_to_vec(&data[1]);
+        let counts = [meta[0], meta[1], meta[2]];
+        for (plan, &count) in self.lists.plans().into_iter().zip(&counts) {
+            if count > plan.len() {
+                return Err(GpuError::Readback(format!(
+                    "a compaction counted {count} of {} elements",
+                    plan.len()
+                )));
+            }
+        }
+
+        // Submission 2: only the first `count` entries of each list travel back.
+        let mut encoder = self.device.create_command_encoder(&Default::default());
+        let mut offset = 0u64;
+        let mut spans = [(0u64, 0u64); 3];
+        for (i, (plan, &count)) in self.lists.plans().into_iter().zip(&counts).enumerate() {
+            let bytes = count as u64 * 4;
+            if bytes > 0 {
+                encoder.copy_buffer_to_buffer(plan.list(), 0, &self.list_staging, offset, bytes);
+            }
+            spans[i] = (offset, bytes);
+            offset += bytes;
+        }
+        self.queue.submit([encoder.finish()]);
+        let lists = read_buffers(&self.device, &[(&self.list_staging, offset)])?;
+        let list = |i: usize| -> Vec<u32> {
+            let (start, bytes) = spans[i];
+            bytemuck::pod_collect_to_vec(&lists[0][start as usize..(start + bytes) as usize])
+        };
+        let used_tiles = list(0);
+        let used_slots = list(1);
+        let mask = (1u32 << REQUEST_FLAG_BITS) - 1;
+        let mut requests = Vec::with_capacity(counts[2] as usize);
+        for entry in list(2) {
+            let node = entry >> REQUEST_FLAG_BITS;
+            for kind in [RequestKind::Subdivide, RequestKind::Brick] {
+                if entry & mask & kind.flag() as u32 != 0 {
+                    requests.push(Request { node, kind });
+                }
+            }
+        }
+
+        let pixels = (width * height) as usize;
+        let rgba: Vec<[f32; 4]> = bytemuck::pod_collect_to_vec(&data[0][..rgba_bytes as usize]);
+        let depth: Vec<f32> = bytemuck::pod_collect_to_vec::<u8, f32>(&data[0][rgba_bytes as usize..])
+            .into_iter()
+            .map(|d| if d == NO_DEPTH { f32::INFINITY } else { d })
+            .collect();
+        debug_assert_eq!(rgba.len(), pixels);
+        let stats_words = &meta[3..];
+        let levels = self.info.tree.depth as usize;
+        let stats = RenderStats {
+            rays: stats_words[STAT_RAYS as usize] as u64,
+            samples: stats_words[STAT_SAMPLES as usize] as u64,
+            descents: stats_words[STAT_DESCENTS as usize] as u64,
+            nodes_visited: stats_words
+                [STAT_LEVELS as usize..STAT_LEVELS as usize + levels]
+                .iter()
+                .map(|&v| v as u64)
+                .collect(),
+            seconds: start.elapsed().as_secs_f64(),
+        };
+        Ok(Frame {
+            image: Image {
+                width,
+                height,
+                rgba,
+                depth,
+            },
+            feedback: Feedback {
+                frame,
+                used_tiles,
+                used_slots,
+                requests,
+                // The feedback proper: three counts and the compacted lists.
+                bytes_read_back: 12 + offset,
+            },
+            stats,
+        })
+    }
+
+    pub fn brick_format(&self) -> BrickFormat {
+        self.brick_format
+    }
+}
+
+impl Backend for GpuBackend {
+    fn description(&self) -> String {
+        self.description.clone()
+    }
+
+    fn layout(&self) -> &PoolLayout {
+        &self.layout
+    }
+
+    /// Writes only what the updates name — whole tiles, single bricks (partial texture writes into their
+    /// slot), single node words — in the order tiles, bricks, patches, and submits them together: queue
+    /// writes execute in call order before any later submission, so no ray sees a pointer before its
+    /// target.
+    fn apply(&mut self, updates: &PoolUpdates) -> Result<(), BackendError> {
+        self.check_updates(updates)?;
+        if updates.is_empty() {
+            return Ok(());
+        }
+        let tile_nodes = self.layout.tile_nodes as u64;
+        for t in &updates.tiles {
+            let first = t.tile as u64 * tile_nodes;
+            self.queue
+                .write_buffer(&self.nodes, first * 8, bytemuck::cast_slice(&t.nodes));
+            self.queue
+                .write_buffer(&self.ranges, first * 4, bytemuck::cast_slice(&t.ranges));
+        }
+        let edge = self.layout.brick_edge;
+        let bytes_per_voxel = self.brick_format.bytes_per_voxel();
+        for b in &updates.bricks {
+            self.queue.write_texture(
+                wgpu::TexelCopyTextureInfo {
+                    texture: &self.bricks,
+                    mip_level: 0,
+                    origin: wgpu::Origin3d {
+                        x: b.slot.x * edge,
+                        y: b.slot.y * edge,
+                        z: b.slot.z * edge,
+                    },
+                    aspect: wgpu::TextureAspect::All,
+                },
+                &brick_texels(self.brick_format, &b.voxels),
+                wgpu::TexelCopyBufferLayout {
+                    offset: 0,
+                    bytes_per_row: Some(edge * bytes_per_voxel),
+                    rows_per_image: Some(edge),
+                },
+                wgpu::Extent3d {
+                    width: edge,
+                    height: edge,
+                    depth_or_array_layers: edge,
+                },
+            );
+        }
+        for p in &updates.patches {
+            self.queue.write_buffer(
+                &self.nodes,
+                p.node as u64 * 8,
+                bytemuck::bytes_of(&p.value),
+            );
+        }
+        self.queue.submit([]);
+        Ok(())
+    }
+
+    fn render(&mut self, view: &View, frame: u32) -> Result<Frame, BackendError> {
+        Ok(self.render_frame(view, frame)?)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::f16_bits;
+
+    #[test]
+    fn half_conversion_matches_known_values() {
+        assert_eq!(f16_bits(0.0), 0);
+        assert_eq!(f16_bits(1.0), 0x3C00);
+        assert_eq!(f16_bits(0.5), 0x3800);
+        assert_eq!(f16_bits(0.333_333_34), 0x3555);
+        // Smallest normal and a subnormal.
+        assert_eq!(f16_bits(6.103_515_6e-5), 0x0400);
+        assert_eq!(f16_bits(5.960_464_5e-8), 0x0001);
+    }
+}

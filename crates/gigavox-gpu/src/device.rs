@@ -1,0 +1,194 @@
+//! Finding an adapter and opening a device with the features and limits the backend needs.
+
+use crate::shaders::RAYCAST_STORAGE_BUFFERS;
+
+/// Which adapters [`GpuDevice::new`] may pick.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum AdapterPreference {
+    /// Only a real GPU (discrete, integrated or virtual); software rasterisers such as lavapipe are refused.
+    HardwareOnly,
+    /// The best adapter there is, a CPU implementation (lavapipe) included.
+    Any,
+}
+
+/// The texel format of the brick-pool texture, in order of preference. All three are filterable.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BrickFormat {
+    /// The voxels' own format (needs `TEXTURE_FORMAT_16BIT_NORM`): bricks upload unconverted.
+    R16Unorm,
+    /// Exact for every unorm16 value (needs `FLOAT32_FILTERABLE`); twice the memory.
+    R32Float,
+    /// Always available; 11-bit mantissa, so values lose precision above 1/2048.
+    R16Float,
+}
+
+impl BrickFormat {
+    pub fn texture_format(self) -> wgpu::TextureFormat {
+        match self {
+            BrickFormat::R16Unorm => wgpu::TextureFormat::R16Unorm,
+            BrickFormat::R32Float => wgpu::TextureFormat::R32Float,
+            BrickFormat::R16Float => wgpu::TextureFormat::R16Float,
+        }
+    }
+
+    pub fn bytes_per_voxel(self) -> u32 {
+        match self {
+            BrickFormat::R32Float => 4,
+            BrickFormat::R16Unorm | BrickFormat::R16Float => 2,
+        }
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum GpuError {
+    #[error("no GPU adapter matches {preference:?} (adapters found: {found:?})")]
+    NoAdapter {
+        preference: AdapterPreference,
+        found: Vec<String>,
+    },
+    #[error("adapter {adapter} refused the device: {source}")]
+    RequestDevice {
+        adapter: String,
+        #[source]
+        source: wgpu::RequestDeviceError,
+    },
+    #[error("adapter {adapter} allows {have} {what}; the ray caster needs {need}")]
+    MissingLimit {
+        adapter: String,
+        what: &'static str,
+        need: u64,
+        have: u64,
+    },
+    #[error("{what} needs {bytes} bytes but the device allows {limit} per buffer binding")]
+    BufferTooLarge {
+        what: &'static str,
+        bytes: u64,
+        limit: u64,
+    },
+    #[error(
+        "brick pool texture of {extent:?} texels exceeds the device's 3D texture edge of {limit}; build the PoolLayout with GpuDevice::max_texture_edge()"
+    )]
+    BrickPoolTooLarge { extent: [u32; 3], limit: u32 },
+    #[error("tree of depth {depth} has more levels than the GPU ray caster's {max}")]
+    TreeTooDeep { depth: u32, max: u32 },
+    #[error("{0}")]
+    BadView(#[from] gigavox::render::camera::CameraError),
+    #[error("pool update out of range: {0}")]
+    BadUpdate(String),
+    #[error("reading results back from the GPU failed: {0}")]
+    Readback(String),
+}
+
+/// An opened GPU: device, queue and what the backend learned about the adapter.
+#[derive(Debug)]
+pub struct GpuDevice {
+    device: wgpu::Device,
+    queue: wgpu::Queue,
+    info: wgpu::AdapterInfo,
+    brick_format: BrickFormat,
+}
+
+/// Best first: real GPUs, then anything else, CPU implementations last.
+fn rank(info: &wgpu::AdapterInfo) -> u32 {
+    match info.device_type {
+        wgpu::DeviceType::DiscreteGpu => 0,
+        wgpu::DeviceType::IntegratedGpu => 1,
+        wgpu::DeviceType::VirtualGpu => 2,
+        wgpu::DeviceType::Other => 3,
+        wgpu::DeviceType::Cpu => 4,
+    }
+}
+
+impl GpuDevice {
+    /// Opens the best adapter allowed by `preference` on the primary backends (Vulkan, Metal, DX12),
+    /// requesting the adapter's own limits (the defaults cap 3D textures at 2048 and storage bindings at
+    /// 128 MiB) and the best filterable brick format.
+    pub fn new(preference: AdapterPreference) -> Result<Self, GpuError> {
+        let instance =
+            wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
+        let mut adapters = pollster::block_on(instance.enumerate_adapters(wgpu::Backends::PRIMARY));
+        let found: Vec<String> = adapters.iter().map(|a| a.get_info().name).collect();
+        adapters.retain(|a| {
+            preference == AdapterPreference::Any
+                || a.get_info().device_type != wgpu::DeviceType::Cpu
+        });
+        adapters.sort_by_key(|a| rank(&a.get_info()));
+        let adapter = adapters
+            .into_iter()
+            .next()
+            .ok_or(GpuError::NoAdapter { preference, found })?;
+        let info = adapter.get_info();
+        let features = adapter.features();
+        let (brick_format, required_features) =
+            if features.contains(wgpu::Features::TEXTURE_FORMAT_16BIT_NORM) {
+                (
+                    BrickFormat::R16Unorm,
+                    wgpu::Features::TEXTURE_FORMAT_16BIT_NORM,
+                )
+            } else if features.contains(wgpu::Features::FLOAT32_FILTERABLE) {
+                (BrickFormat::R32Float, wgpu::Features::FLOAT32_FILTERABLE)
+            } else {
+                (BrickFormat::R16Float, wgpu::Features::empty())
+            };
+        let limits = adapter.limits();
+        if limits.max_storage_buffers_per_shader_stage < RAYCAST_STORAGE_BUFFERS {
+            return Err(GpuError::MissingLimit {
+                adapter: info.name.clone(),
+                what: "storage buffers per shader stage",
+                need: RAYCAST_STORAGE_BUFFERS as u64,
+                have: limits.max_storage_buffers_per_shader_stage as u64,
+            });
+        }
+        let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
+            label: Some("gigavox"),
+            required_features,
+            required_limits: limits,
+            experimental_features: wgpu::ExperimentalFeatures::disabled(),
+            memory_hints: wgpu::MemoryHints::Performance,
+            trace: wgpu::Trace::Off,
+        }))
+        .map_err(|source| GpuError::RequestDevice {
+            adapter: info.name.clone(),
+            source,
+        })?;
+        Ok(Self {
+            device,
+            queue,
+            info,
+            brick_format,
+        })
+    }
+
+    pub fn adapter_name(&self) -> &str {
+        &self.info.name
+    }
+
+    pub fn adapter_info(&self) -> &wgpu::AdapterInfo {
+        &self.info
+    }
+
+    pub fn device(&self) -> &wgpu::Device {
+        &self.device
+    }
+
+    pub fn queue(&self) -> &wgpu::Queue {
+        &self.queue
+    }
+
+    pub fn brick_format(&self) -> BrickFormat {
+        self.brick_format
+    }
+
+    /// The largest 3D texture edge in texels: pass it to `PoolLayout::new` so the brick pool fits.
+    pub fn max_texture_edge(&self) -> u32 {
+        self.device.limits().max_texture_dimension_3d
+    }
+
+    /// `name (backend, device type)`, for logs.
+    pub fn description(&self) -> String {
+        format!(
+            "{} ({:?}, {:?})",
+            self.info.name, self.info.backend, self.info.device_type
+        )
+    }
+}

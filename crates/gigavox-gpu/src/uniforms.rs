@@ -1,0 +1,90 @@
+//! Host mirrors of the structs in `shaders/common.wgsl`. Each is `#[repr(C)]` and `Pod`; the
+//! [`gpu_struct!`] macro also records every field's name and byte offset, which `tests/layout.rs` compares
+//! with the offsets naga computes for the WGSL struct of the same name.
+
+use bytemuck::{Pod, Zeroable};
+
+use crate::shaders::LEVEL_STEP_VEC4S;
+
+/// Defines a `#[repr(C)]` Pod struct and its `FIELD_OFFSETS` table from one list of fields.
+macro_rules! gpu_struct {
+    ($(#[$meta:meta])* pub struct $name:ident { $($(#[$fmeta:meta])* pub $field:ident : $ty:ty),* $(,)? }) => {
+        $(#[$meta])*
+        #[repr(C)]
+        #[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
+        pub struct $name {
+            $($(#[$fmeta])* pub $field: $ty),*
+        }
+
+        impl $name {
+            /// `(name, byte offset)` of every field, in declaration order.
+            pub const FIELD_OFFSETS: &'static [(&'static str, usize)] =
+                &[$((stringify!($field), std::mem::offset_of!($name, $field))),*];
+        }
+    };
+}
+
+gpu_struct! {
+    /// Per-frame constants of the ray caster (WGSL `FrameUniforms`); see the CPU caster's
+    /// `FrameConstants` for the meaning of each.
+    pub struct FrameUniforms {
+        pub eye: [f32; 4],
+        pub forward: [f32; 4],
+        pub right: [f32; 4],
+        pub up: [f32; 4],
+        pub world_hi: [f32; 4],
+        pub tree_from_world: [f32; 4],
+        pub gradient_scale: [f32; 4],
+        pub background: [f32; 4],
+        pub inv_texture_extent: [f32; 4],
+        pub half_width: f32,
+        pub half_height: f32,
+        pub cone_slope: f32,
+        pub cone_base: f32,
+        pub root_voxel: f32,
+        pub inv_ln_n: f32,
+        pub brick_size: f32,
+        pub lod_bias: f32,
+        pub window_scale: f32,
+        pub window_offset: f32,
+        pub termination_opacity: f32,
+        pub depth_opacity: f32,
+        pub width: u32,
+        pub height: u32,
+        pub frame: u32,
+        pub orthographic: u32,
+        pub n: u32,
+        pub finest: u32,
+        pub edge: u32,
+        pub tile_nodes: u32,
+        pub slot_grid_x: u32,
+        pub slot_grid_y: u32,
+        pub shaded: u32,
+        pub pad0: u32,
+        pub level_step: [[f32; 4]; LEVEL_STEP_VEC4S],
+    }
+}
+
+gpu_struct! {
+    /// Parameters of one compaction dispatch (WGSL `ScanParams`).
+    pub struct ScanParams {
+        pub count: u32,
+        pub from_source: u32,
+        pub predicate: u32,
+        pub in_offset: u32,
+        pub out_offset: u32,
+        pub sums_offset: u32,
+        pub pad0: u32,
+        pub pad1: u32,
+    }
+}
+
+gpu_struct! {
+    /// The key of `PREDICATE_EQUALS_KEY` (WGSL `CompactKey`).
+    pub struct CompactKey {
+        pub key: u32,
+        pub pad0: u32,
+        pub pad1: u32,
+        pub pad2: u32,
+    }
+}
