@@ -147,7 +147,7 @@ pub fn producer(scene: Scene, n: u32) -> Arc<FieldProducer> {
     let value: Box<dyn Fn(&VolumeInfo, u32, [i64; 3]) -> f32 + Send + Sync> = match scene {
         Scene::Sdf => Box::new(|info, level, idx| {
             let p = centre(info, level, idx);
-            let d = (p - Vec3::splat(0.5)).length() - 0.3;
+            let d = (p - Vec3::splat(0.5)).length() - 0.4;
             // Linear shell 0.08 thick: 1 inside, 0 outside.
             (0.5 - d / 0.08).clamp(0.0, 1.0)
         }),

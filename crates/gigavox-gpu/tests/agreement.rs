@@ -1,0 +1,64 @@
+//! The GPU image equals the CPU backend's (the oracle) for the same producer, scene, camera, transfer
+//! function and level of detail, both converged with `Session::render_still`.
+
+mod common;
+
+use common::{Scene, assert_converged, compare, layout, producer, still, transfer, view};
+use gigavox::backend::CpuBackend;
+use gigavox::render::Shading;
+use gigavox_gpu::GpuBackend;
+
+fn agree(scene: Scene, n: u32, lod_bias: f32) {
+    let Some(gpu) = common::gpu() else { return };
+    let producer = producer(scene, n);
+    let info = producer.info.clone();
+    let layout = layout(gpu, &info.tree, 16 << 20);
+    let tf = transfer(scene, info.world_extent().max_element());
+    for orthographic in [false, true] {
+        for shading in [Shading::None, Shading::Phong] {
+            let mut view = view(&info, tf.clone(), orthographic, shading);
+            view.settings.lod_bias = lod_bias;
+            let what = format!("{scene:?} N={n} lod_bias={lod_bias} ortho={orthographic} {shading:?}");
+            let cpu = still(producer.clone(), CpuBackend::new(info.clone(), layout), &view);
+            let backend = GpuBackend::new(info.clone(), layout, gpu).expect("gpu backend");
+            let gpu_result = still(producer.clone(), backend, &view);
+            assert_converged(&cpu, &what);
+            assert_converged(&gpu_result, &what);
+            let opaque = cpu.image.rgba.iter().filter(|p| p[3] > 0.05).count();
+            assert!(opaque * 20 > cpu.image.rgba.len(), "{what}: scene barely visible ({opaque} pixels)");
+            if let Err(e) = compare(&cpu.image, &gpu_result.image) {
+                panic!("{what}: {e}");
+            }
+        }
+    }
+}
+
+#[test]
+fn sdf_n2() {
+    agree(Scene::Sdf, 2, 1.0);
+}
+
+#[test]
+fn sdf_n3() {
+    agree(Scene::Sdf, 3, 1.0);
+}
+
+#[test]
+fn noise_n2() {
+    agree(Scene::Noise, 2, 1.0);
+}
+
+#[test]
+fn noise_n3_coarse_lod_blends_levels() {
+    agree(Scene::Noise, 3, 3.0);
+}
+
+#[test]
+fn dense_n2() {
+    agree(Scene::Dense, 2, 1.0);
+}
+
+#[test]
+fn dense_n3() {
+    agree(Scene::Dense, 3, 1.0);
+}
