@@ -523,7 +523,9 @@ impl GpuBackend {
         let [gx, gy, gz] = self.layout.slot_grid;
         let voxels = self.layout.brick_voxels();
         for t in &updates.tiles {
-            if t.tile >= self.layout.tiles || t.nodes.len() != tile_nodes || t.ranges.len() != tile_nodes
+            if t.tile >= self.layout.tiles
+                || t.nodes.len() != tile_nodes
+                || t.ranges.len() != tile_nodes
             {
                 return Err(GpuError::BadUpdate(format!(
                     "tile {} with {} nodes and {} ranges (pool: {} tiles of {tile_nodes})",
@@ -598,24 +600,12 @@ impl GpuBackend {
             }
         }
         encoder.copy_buffer_to_buffer(&targets.rgba, 0, &targets.staging, 0, rgba_bytes);
-        encoder.copy_buffer_to_buffer(
-            &targets.depth,
-            0,
-            &targets.staging,
-            rgba_bytes,
-            depth_bytes,
-        );
+        encoder.copy_buffer_to_buffer(&targets.depth, 0, &targets.staging, rgba_bytes, depth_bytes);
         for (i, plan) in self.lists.plans().into_iter().enumerate() {
             let (buffer, offset) = plan.count();
             encoder.copy_buffer_to_buffer(buffer, offset, &self.meta_staging, i as u64 * 4, 4);
         }
-        encoder.copy_buffer_to_buffer(
-            &self.stats,
-            0,
-            &self.meta_staging,
-            12,
-            STATS_LEN as u64 * 4,
-        );
+        encoder.copy_buffer_to_buffer(&self.stats, 0, &self.meta_staging, 12, STATS_LEN as u64 * 4);
         self.queue.submit([encoder.finish()]);
         let meta_bytes = self.meta_staging.size();
         let data = read_buffers(
@@ -669,10 +659,11 @@ impl GpuBackend {
 
         let pixels = (width * height) as usize;
         let rgba: Vec<[f32; 4]> = bytemuck::pod_collect_to_vec(&data[0][..rgba_bytes as usize]);
-        let depth: Vec<f32> = bytemuck::pod_collect_to_vec::<u8, f32>(&data[0][rgba_bytes as usize..])
-            .into_iter()
-            .map(|d| if d == NO_DEPTH { f32::INFINITY } else { d })
-            .collect();
+        let depth: Vec<f32> =
+            bytemuck::pod_collect_to_vec::<u8, f32>(&data[0][rgba_bytes as usize..])
+                .into_iter()
+                .map(|d| if d == NO_DEPTH { f32::INFINITY } else { d })
+                .collect();
         debug_assert_eq!(rgba.len(), pixels);
         let stats_words = &meta[3..];
         let levels = self.info.tree.depth as usize;
@@ -680,8 +671,7 @@ impl GpuBackend {
             rays: stats_words[STAT_RAYS as usize] as u64,
             samples: stats_words[STAT_SAMPLES as usize] as u64,
             descents: stats_words[STAT_DESCENTS as usize] as u64,
-            nodes_visited: stats_words
-                [STAT_LEVELS as usize..STAT_LEVELS as usize + levels]
+            nodes_visited: stats_words[STAT_LEVELS as usize..STAT_LEVELS as usize + levels]
                 .iter()
                 .map(|&v| v as u64)
                 .collect(),
@@ -765,11 +755,8 @@ impl Backend for GpuBackend {
             );
         }
         for p in &updates.patches {
-            self.queue.write_buffer(
-                &self.nodes,
-                p.node as u64 * 8,
-                bytemuck::bytes_of(&p.value),
-            );
+            self.queue
+                .write_buffer(&self.nodes, p.node as u64 * 8, bytemuck::bytes_of(&p.value));
         }
         self.queue.submit([]);
         Ok(())

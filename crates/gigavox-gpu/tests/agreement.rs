@@ -18,14 +18,22 @@ fn agree(scene: Scene, n: u32, lod_bias: f32) {
         for shading in [Shading::None, Shading::Phong] {
             let mut view = view(&info, tf.clone(), orthographic, shading);
             view.settings.lod_bias = lod_bias;
-            let what = format!("{scene:?} N={n} lod_bias={lod_bias} ortho={orthographic} {shading:?}");
-            let cpu = still(producer.clone(), CpuBackend::new(info.clone(), layout), &view);
+            let what =
+                format!("{scene:?} N={n} lod_bias={lod_bias} ortho={orthographic} {shading:?}");
+            let cpu = still(
+                producer.clone(),
+                CpuBackend::new(info.clone(), layout),
+                &view,
+            );
             let backend = GpuBackend::new(info.clone(), layout, gpu).expect("gpu backend");
             let gpu_result = still(producer.clone(), backend, &view);
             assert_converged(&cpu, &what);
             assert_converged(&gpu_result, &what);
             let opaque = cpu.image.rgba.iter().filter(|p| p[3] > 0.05).count();
-            assert!(opaque * 20 > cpu.image.rgba.len(), "{what}: scene barely visible ({opaque} pixels)");
+            assert!(
+                opaque * 20 > cpu.image.rgba.len(),
+                "{what}: scene barely visible ({opaque} pixels)"
+            );
             if let Err(e) = compare(&cpu.image, &gpu_result.image) {
                 panic!("{what}: {e}");
             }

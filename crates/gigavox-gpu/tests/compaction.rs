@@ -23,12 +23,26 @@ fn random_words(len: usize, seed: u64, modulo: u32) -> Vec<u32> {
 fn compaction_matches_a_cpu_prefix_sum() {
     let Some(gpu) = common::gpu() else { return };
     let b = SCAN_WORKGROUP_SIZE as usize;
-    let sizes = [0, 1, 2, 255, 256, 257, 1000, b * b - 1, b * b, b * b + 3, 70_001];
+    let sizes = [
+        0,
+        1,
+        2,
+        255,
+        256,
+        257,
+        1000,
+        b * b - 1,
+        b * b,
+        b * b + 3,
+        70_001,
+    ];
     for (i, &len) in sizes.iter().enumerate() {
         // Timestamps: frames 0..4, select frame 3.
         let stamps = random_words(len, i as u64 + 1, 5);
         let (list, after) = compact_values(gpu, &stamps, Predicate::EqualsKey, 3).unwrap();
-        let expected: Vec<u32> = (0..len as u32).filter(|&j| stamps[j as usize] == 3).collect();
+        let expected: Vec<u32> = (0..len as u32)
+            .filter(|&j| stamps[j as usize] == 3)
+            .collect();
         assert_eq!(list, expected, "stamps, len {len}");
         assert_eq!(after, stamps, "EqualsKey leaves its source alone");
 
@@ -49,8 +63,18 @@ fn compaction_of_empty_and_full_selections() {
     let Some(gpu) = common::gpu() else { return };
     for len in [1usize, 300, 66_000] {
         let none = vec![0u32; len];
-        assert!(compact_values(gpu, &none, Predicate::TakeNonZero, 0).unwrap().0.is_empty());
-        assert!(compact_values(gpu, &none, Predicate::EqualsKey, 7).unwrap().0.is_empty());
+        assert!(
+            compact_values(gpu, &none, Predicate::TakeNonZero, 0)
+                .unwrap()
+                .0
+                .is_empty()
+        );
+        assert!(
+            compact_values(gpu, &none, Predicate::EqualsKey, 7)
+                .unwrap()
+                .0
+                .is_empty()
+        );
         let all = vec![7u32; len];
         let (list, _) = compact_values(gpu, &all, Predicate::EqualsKey, 7).unwrap();
         assert_eq!(list, (0..len as u32).collect::<Vec<_>>());

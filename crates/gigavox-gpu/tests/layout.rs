@@ -37,7 +37,10 @@ fn check_struct(module: &naga::Module, name: &str, rust: &[(&str, usize)], rust_
         .map(|m| (m.name.clone().unwrap_or_default(), m.offset as usize))
         .collect();
     let rust: Vec<(String, usize)> = rust.iter().map(|&(n, o)| (n.to_string(), o)).collect();
-    assert_eq!(wgsl, rust, "{name}: WGSL (left) and Rust (right) members differ");
+    assert_eq!(
+        wgsl, rust,
+        "{name}: WGSL (left) and Rust (right) members differ"
+    );
     assert_eq!(*span as usize, rust_size, "{name}: sizes differ");
 }
 
@@ -87,7 +90,10 @@ fn prelude_states_the_node_layout_version_and_shared_constants() {
             ref other => panic!("{name}: {other:?}"),
         }
     };
-    assert_eq!(value("NODE_CONSTANT_BIT"), gigavox::node::CONSTANT_BIT as f64);
+    assert_eq!(
+        value("NODE_CONSTANT_BIT"),
+        gigavox::node::CONSTANT_BIT as f64
+    );
     assert_eq!(value("NODE_CHILD_MASK"), gigavox::node::CHILD_MASK as f64);
     assert_eq!(
         value("TABLE_SIZE"),

@@ -1,6 +1,9 @@
 //! Shared by the GPU tests: the one way to get an adapter, small analytic producers, scenes and the
 //! image comparison.
-#![allow(dead_code, reason = "each test binary uses a different part of this module")]
+#![allow(
+    dead_code,
+    reason = "each test binary uses a different part of this module"
+)]
 
 use std::sync::{Arc, OnceLock};
 
@@ -65,8 +68,7 @@ impl FieldProducer {
                     let idx: [i64; 3] = std::array::from_fn(|a| {
                         (first[a] + c[a] as i64 - 1).clamp(0, level_dims[a] - 1)
                     });
-                    out[layout.index(x, y, z)] =
-                        quantize((self.value)(&self.info, key.level, idx));
+                    out[layout.index(x, y, z)] = quantize((self.value)(&self.info, key.level, idx));
                 }
             }
         }
@@ -160,7 +162,9 @@ pub fn producer(scene: Scene, n: u32) -> Arc<FieldProducer> {
             // The finest voxel under this level voxel's first corner, hashed.
             let span = info.tree.voxel_span(level) as i64;
             let [x, y, z] = idx.map(|i| (i * span) as u64 / 4);
-            let h = (x.wrapping_mul(73_856_093) ^ y.wrapping_mul(19_349_663) ^ z.wrapping_mul(83_492_791))
+            let h = (x.wrapping_mul(73_856_093)
+                ^ y.wrapping_mul(19_349_663)
+                ^ z.wrapping_mul(83_492_791))
                 % 1000;
             h as f32 / 1000.0
         }),
@@ -235,7 +239,9 @@ pub fn layout(gpu: &GpuDevice, tree: &TreeShape, brick_pool_bytes: u64) -> PoolL
 pub fn still<B: Backend>(producer: Arc<FieldProducer>, backend: B, view: &View) -> StillResult {
     let mut session =
         Session::new(producer, backend, CacheConfig::default()).expect("session starts");
-    session.render_still(view, 64, |_| {}).expect("still render")
+    session
+        .render_still(view, 64, |_| {})
+        .expect("still render")
 }
 
 /// The agreement criterion: premultiplied channels within 2/255 on ≥ 99 % of pixels, none off by more
