@@ -37,11 +37,14 @@ pub fn gpu() -> Option<&'static GpuDevice> {
     }
 }
 
+/// A field's value at a voxel of a level: `(volume, level, voxel index at that level) → normalised value`.
+pub type FieldFn = Box<dyn Fn(&VolumeInfo, u32, [i64; 3]) -> f32 + Send + Sync>;
+
 /// A field given per level: `value(level, voxel index at that level)`, the index clamped into the
 /// level's part of the real volume (the border rule at the volume's edge).
 pub struct FieldProducer {
     pub info: VolumeInfo,
-    pub value: Box<dyn Fn(&VolumeInfo, u32, [i64; 3]) -> f32 + Send + Sync>,
+    pub value: FieldFn,
 }
 
 impl std::fmt::Debug for FieldProducer {
@@ -146,7 +149,7 @@ pub fn producer(scene: Scene, n: u32) -> Arc<FieldProducer> {
             }
         }
     };
-    let value: Box<dyn Fn(&VolumeInfo, u32, [i64; 3]) -> f32 + Send + Sync> = match scene {
+    let value: FieldFn = match scene {
         Scene::Sdf => Box::new(|info, level, idx| {
             let p = centre(info, level, idx);
             let d = (p - Vec3::splat(0.5)).length() - 0.4;
