@@ -34,8 +34,9 @@ fn agree(scene: Scene, n: u32, lod_bias: f32) {
                 opaque * 20 > cpu.image.rgba.len(),
                 "{what}: scene barely visible ({opaque} pixels)"
             );
-            if let Err(e) = compare(&cpu.image, &gpu_result.image) {
-                panic!("{what}: {e}");
+            match compare(&cpu.image, &gpu_result.image) {
+                Ok(worst) => println!("{what}: worst channel difference {worst:.3}/255"),
+                Err(e) => panic!("{what}: {e}"),
             }
         }
     }

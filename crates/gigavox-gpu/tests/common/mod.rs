@@ -248,8 +248,8 @@ pub fn still<B: Backend>(producer: Arc<FieldProducer>, backend: B, view: &View) 
 }
 
 /// The agreement criterion: premultiplied channels within 2/255 on ≥ 99 % of pixels, none off by more
-/// than 8/255. Returns a description of the failure.
-pub fn compare(cpu: &Image, gpu: &Image) -> Result<(), String> {
+/// than 8/255. Returns the worst difference in 1/255 units, or a description of the failure.
+pub fn compare(cpu: &Image, gpu: &Image) -> Result<f32, String> {
     assert_eq!((cpu.width, cpu.height), (gpu.width, gpu.height));
     let mut close = 0usize;
     let mut worst = 0.0f32;
@@ -267,7 +267,7 @@ pub fn compare(cpu: &Image, gpu: &Image) -> Result<(), String> {
     let total = cpu.rgba.len();
     let ok = close * 100 >= total * 99 && worst <= 8.0 / 255.0;
     if ok {
-        Ok(())
+        Ok(worst * 255.0)
     } else {
         Err(format!(
             "{close}/{total} pixels within 2/255; worst {:.2}/255 at pixel {worst_at}: cpu {:?} gpu {:?}",
