@@ -39,6 +39,8 @@ struct Ray {
 struct BrickRef {
     // Texel coordinates of the slot's first voxel in the brick-pool texture.
     origin: vec3<f32>,
+    // Slot index, for the usage stamp.
+    slot: u32,
     // Tree-space box of the brick's node.
     lo: vec3<f32>,
     inv_size: f32,
@@ -48,8 +50,10 @@ struct BrickRef {
 
 struct Descent {
     kind: u32,
-    // LOCATED_UNIFORM: the region's transfer-function coordinate.
+    // LOCATED_UNIFORM: the region's transfer-function coordinate, and whether the field is x throughout
+    // (a constant node) or x stands in for a transparent data node's values (exact = false).
     x: f32,
+    exact: bool,
     fine: BrickRef,
     coarse: BrickRef,
     // Tree-space box of the deepest node reached.
@@ -70,7 +74,7 @@ struct Accum {
 }
 
 fn no_brick() -> BrickRef {
-    return BrickRef(vec3<f32>(0.0), vec3<f32>(0.0), 0.0, 0u, false);
+    return BrickRef(vec3<f32>(0.0), 0u, vec3<f32>(0.0), 0.0, 0u, false);
 }
 
 fn level_step(level: u32) -> f32 {
@@ -189,16 +193,51 @@ fn brick_coords(b: BrickRef, p: vec3<f32>) -> vec3<f32> {
     return vec3<f32>(1.0) + (p - b.lo) * (b.inv_size * frame.brick_size);
 }
 
-// Central differences one voxel apart, in brick coordinates.
+// Central differences half a voxel either side, in value per voxel: every read stays inside the brick's
+// border for any point of the node's region, as on the CPU.
 fn gradient(b: BrickRef, c: vec3<f32>) -> vec3<f32> {
-    let dx = vec3<f32>(1.0, 0.0, 0.0);
-    let dy = vec3<f32>(0.0, 1.0, 0.0);
-    let dz = vec3<f32>(0.0, 0.0, 1.0);
+    let h = GRADIENT_HALF_STEP;
+    let dx = vec3<f32>(h, 0.0, 0.0);
+    let dy = vec3<f32>(0.0, h, 0.0);
+    let dz = vec3<f32>(0.0, 0.0, h);
     return vec3<f32>(
         sample_brick(b, c + dx) - sample_brick(b, c - dx),
         sample_brick(b, c + dy) - sample_brick(b, c - dy),
         sample_brick(b, c + dz) - sample_brick(b, c - dz),
-    ) * 0.5;
+    ) * (0.5 / h);
+}
+
+// One reconstructed value: the fine brick blended with its parent by the fractional level of detail.
+struct Sample {
+    value: f32,
+    c_fine: vec3<f32>,
+    c_coarse: vec3<f32>,
+    // Weight of the fine level; 1 when not blending.
+    w: f32,
+}
+
+fn sample_field(fine: BrickRef, coarse: BrickRef, t: f32, p: vec3<f32>) -> Sample {
+    let c_fine = brick_coords(fine, p);
+    var s = Sample(sample_brick(fine, c_fine), c_fine, vec3<f32>(0.0), 1.0);
+    if coarse.valid {
+        let w = clamp(desired_level(t) - (f32(fine.level) - 1.0), 0.0, 1.0);
+        if w < 1.0 {
+            let c_coarse = brick_coords(coarse, p);
+            let vc = sample_brick(coarse, c_coarse);
+            s = Sample(vc + (s.value - vc) * w, c_fine, c_coarse, w);
+        }
+    }
+    return s;
+}
+
+// The gradient of the blended field (the coarse one per fine voxel: divided by N).
+fn sample_gradient(fine: BrickRef, coarse: BrickRef, s: Sample) -> vec3<f32> {
+    let g = gradient(fine, s.c_fine);
+    if coarse.valid && s.w < 1.0 {
+        let gc = gradient(coarse, s.c_coarse) * (1.0 / f32(frame.n));
+        return gc + (g - gc) * s.w;
+    }
+    return g;
 }
 
 // Stamps are written only when they change: most rays of a frame hit tiles already stamped, and a load is
@@ -232,6 +271,11 @@ fn descend(p: vec3<f32>, level_wanted: f32, x_prev: f32, has_prev: bool) -> Desc
     var size = 1.0;
     var best = no_brick();
     var parent_of_best = no_brick();
+    var deepest_has_brick = false;
+    // The node above the current one, and whether it has a brick.
+    var has_parent = false;
+    var parent_index = 0u;
+    var parent_has_brick = false;
     atomicAdd(&wg_stats[STAT_DESCENTS], 1u);
     stamp_tile(0u);
     loop {
@@ -242,26 +286,25 @@ fn descend(p: vec3<f32>, level_wanted: f32, x_prev: f32, has_prev: bool) -> Desc
         let x_lo = apply_window(f32(range & 0xFFFFu) / 65535.0);
         let x_hi = apply_window(f32(range >> 16u) / 65535.0);
         if (node.x & NODE_CONSTANT_BIT) != 0u {
-            return Descent(LOCATED_UNIFORM, apply_window(bitcast<f32>(node.y)), no_brick(), no_brick(), lo, size);
+            return Descent(LOCATED_UNIFORM, apply_window(bitcast<f32>(node.y)), true, no_brick(), no_brick(), lo, size);
         }
         if is_transparent(x_lo, x_hi) {
             var x = x_lo;
             if has_prev {
                 x = clamp(x_prev, x_lo, x_hi);
             }
-            return Descent(LOCATED_UNIFORM, x, no_brick(), no_brick(), lo, size);
+            return Descent(LOCATED_UNIFORM, x, false, no_brick(), no_brick(), lo, size);
         }
-        if node.y != NODE_NO_BRICK {
+        deepest_has_brick = node.y != NODE_NO_BRICK;
+        if deepest_has_brick {
             let slot = vec3<u32>(node.y, node.y >> SLOT_COORD_BITS, node.y >> (2u * SLOT_COORD_BITS)) & vec3<u32>(SLOT_COORD_MASK);
-            stamp_slot(slot.x + frame.slot_grid_x * (slot.y + frame.slot_grid_y * slot.z));
+            let slot_index = slot.x + frame.slot_grid_x * (slot.y + frame.slot_grid_y * slot.z);
             if best.valid && best.level + 1u == level {
                 parent_of_best = best;
             } else {
                 parent_of_best = no_brick();
             }
-            best = BrickRef(vec3<f32>(slot) * f32(frame.edge), lo, 1.0 / size, level, true);
-        } else {
-            request(node_index, REQUEST_BRICK);
+            best = BrickRef(vec3<f32>(slot) * f32(frame.edge), slot_index, lo, 1.0 / size, level, true);
         }
         if level >= target_lvl || (node.x & NODE_TERMINAL_BIT) != 0u {
             break;
@@ -276,8 +319,18 @@ fn descend(p: vec3<f32>, level_wanted: f32, x_prev: f32, has_prev: bool) -> Desc
         let c = min(vec3<u32>(max(rel, vec3<f32>(0.0))), vec3<u32>(n - 1u));
         size = size / f32(n);
         lo = lo + vec3<f32>(c) * size;
+        has_parent = true;
+        parent_index = node_index;
+        parent_has_brick = deepest_has_brick;
         node_index = tile * frame.tile_nodes + c.x + n * (c.y + n * c.z);
         level = level + 1u;
+    }
+    // Bricks are requested only where they would be sampled: the deepest node's, and its parent's for the
+    // blend between the two levels (as on the CPU: asking for ancestors would churn the pool).
+    if !deepest_has_brick {
+        request(node_index, REQUEST_BRICK);
+    } else if has_parent && !parent_has_brick && level_wanted < f32(level) {
+        request(parent_index, REQUEST_BRICK);
     }
     var d: Descent;
     d.lo = lo;
@@ -288,9 +341,14 @@ fn descend(p: vec3<f32>, level_wanted: f32, x_prev: f32, has_prev: bool) -> Desc
         d.kind = LOCATED_NOTHING;
     } else {
         d.kind = LOCATED_DATA;
-        // Blend only when the sampled brick is the deepest node's own (not a fallback ancestor's).
+        // Blend only when the sampled brick is the deepest node's own (not a fallback ancestor's). Only
+        // the bricks sampled count as used.
         if best.level == level {
             d.coarse = parent_of_best;
+        }
+        stamp_slot(best.slot);
+        if d.coarse.valid {
+            stamp_slot(d.coarse.slot);
         }
     }
     return d;
@@ -344,6 +402,11 @@ fn cast_ray(px: u32, py: u32) {
     var t_prev = 0.0;
     var x_prev = 0.0;
     var i_prev = vec4<f32>(0.0);
+    // x_prev stands in for an unknown value (the end of a skipped transparent node).
+    var prev_estimated = false;
+    // The data region the ray just left, whose brick border still covers the next half voxel.
+    var last_fine = no_brick();
+    var last_coarse = no_brick();
     var t = t_near;
     var finished = false;
     var samples = 0u;
@@ -359,13 +422,21 @@ fn cast_ray(px: u32, py: u32) {
         let exit = min(exit_distance(origin, inv_dir, descent.lo, descent.size), t_far);
         if descent.kind == LOCATED_NOTHING {
             has_prev = false;
+            last_fine = no_brick();
             t = next_sample_after(exit, t, t_near);
         } else if descent.kind == LOCATED_UNIFORM {
             let x = descent.x;
-            let i_x = integral_at(x);
-            if has_prev {
-                composite(&acc, segment(x_prev, i_prev, x, i_x, t - t_prev), t);
+            // Entering a transparent data node: its first sample lies within a step of the region just
+            // left, whose brick border holds the true value there.
+            var x_here = x;
+            if !descent.exact && last_fine.valid {
+                x_here = apply_window(sample_field(last_fine, last_coarse, t, origin + dir * t).value);
             }
+            let i_here = integral_at(x_here);
+            if has_prev {
+                composite(&acc, segment(x_prev, i_prev, x_here, i_here, t - t_prev), t);
+            }
+            let i_x = integral_at(x);
             // The field is x up to the region's exit: one segment to the last grid point inside it, then
             // resume on the grid of the level wanted at the exit.
             let t_next = next_sample_after(exit, t, t_near);
@@ -377,29 +448,29 @@ fn cast_ray(px: u32, py: u32) {
             t_prev = t_last;
             x_prev = x;
             i_prev = i_x;
+            prev_estimated = !descent.exact;
+            last_fine = no_brick();
             t = t_next;
         } else {
             let fine = descent.fine;
             let coarse = descent.coarse;
             let step = level_step(fine.level);
+            // The previous sample ended a skipped node: read its true value from this brick's border.
+            if has_prev && prev_estimated {
+                x_prev = apply_window(sample_field(fine, coarse, t_prev, origin + dir * t_prev).value);
+                i_prev = integral_at(x_prev);
+                prev_estimated = false;
+            }
             loop {
                 let p = origin + dir * t;
-                let c_fine = brick_coords(fine, p);
-                var v = sample_brick(fine, c_fine);
-                if coarse.valid {
-                    let w = clamp(desired_level(t) - (f32(fine.level) - 1.0), 0.0, 1.0);
-                    if w < 1.0 {
-                        let vc = sample_brick(coarse, brick_coords(coarse, p));
-                        v = vc + (v - vc) * w;
-                    }
-                }
+                let s = sample_field(fine, coarse, t, p);
                 samples = samples + 1u;
-                let x = apply_window(v);
+                let x = apply_window(s.value);
                 let i_x = integral_at(x);
                 if has_prev {
                     var seg = segment(x_prev, i_prev, x, i_x, t - t_prev);
                     if shaded && seg.alpha > 1e-4 {
-                        let g = gradient(fine, c_fine) * frame.gradient_scale.xyz;
+                        let g = sample_gradient(fine, coarse, s) * frame.gradient_scale.xyz;
                         seg.rgb = phong(seg.rgb, g, view_dir);
                     }
                     composite(&acc, seg, t);
@@ -418,6 +489,8 @@ fn cast_ray(px: u32, py: u32) {
                 }
                 budget = budget - 1u;
             }
+            last_fine = fine;
+            last_coarse = coarse;
         }
     }
     atomicAdd(&wg_stats[STAT_SAMPLES], samples);

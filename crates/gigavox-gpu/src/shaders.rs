@@ -9,7 +9,9 @@ use gigavox::node::{
     CHILD_MASK, CONSTANT_BIT, MAX_SLOT_COORD, NO_BRICK, NODE_LAYOUT_VERSION, TERMINAL_BIT,
 };
 use gigavox::pool::RequestKind;
-use gigavox::render::shading::{AMBIENT, DIFFUSE, MIN_GRADIENT_SQUARED, SHININESS, SPECULAR};
+use gigavox::render::shading::{
+    AMBIENT, DIFFUSE, GRADIENT_HALF_STEP, MIN_GRADIENT_SQUARED, SHININESS, SPECULAR,
+};
 use gigavox::render::transfer::TABLE_SIZE;
 
 /// Ray-caster workgroup: 8×8 pixels.
@@ -110,6 +112,7 @@ const DIFFUSE: f32 = {DIFFUSE:?};
 const SPECULAR: f32 = {SPECULAR:?};
 const SHININESS: f32 = {SHININESS:?};
 const MIN_GRADIENT_SQUARED: f32 = {MIN_GRADIENT_SQUARED:?};
+const GRADIENT_HALF_STEP: f32 = {GRADIENT_HALF_STEP:?};
 const F32_MIN_POSITIVE: f32 = {min_positive:?};
 const HUGE_RECIPROCAL: f32 = {HUGE_RECIPROCAL:?};
 const NO_DEPTH: f32 = {NO_DEPTH:?};
