@@ -9,11 +9,13 @@ use clap::{Args, ValueEnum};
 use gigavox::backend::{Backend, CpuBackend};
 use gigavox::cache::{CacheConfig, FrameBudget, ProductionMode};
 use gigavox::pool::{PoolBudget, PoolLayout};
+use gigavox::producer::Producer;
 use gigavox::render::camera::{Camera, Projection};
 use gigavox::render::transfer::{PRESETS, TfTables, TransferFunction, Window};
 use gigavox::render::{RenderSettings, Shading, View};
 use gigavox::session::{Convergence, FrameReport, Session};
 use gigavox::volume::VolumeInfo;
+use gigavox_gpu::{AdapterPreference, GpuBackend, GpuDevice};
 use glam::Vec3;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
@@ -34,6 +36,16 @@ pub enum ShadingArg {
 pub enum PathArg {
     /// Circle the target at the camera's distance and height, one turn over --frames.
     Orbit,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum BackendArg {
+    /// A hardware GPU if there is one, else the CPU.
+    Auto,
+    /// Any GPU adapter, software ones (lavapipe) included; an error if there is none.
+    Gpu,
+    /// The multithreaded CPU ray caster.
+    Cpu,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -170,6 +182,11 @@ pub struct RenderArgs {
     #[arg(long, default_value_t = 2)]
     pub producer_threads: usize,
 
+    /// Where rays are cast: auto (a hardware GPU if present, else the CPU), gpu (any adapter, lavapipe
+    /// included) or cpu. The chosen device is printed.
+    #[arg(long, value_enum, default_value = "auto")]
+    pub backend: BackendArg,
+
     /// Rendering threads (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,
@@ -206,9 +223,43 @@ pub fn run(a: RenderArgs) -> anyhow::Result<()> {
         node_pool_bytes: a.node_pool,
         brick_pool_bytes: a.brick_pool,
     };
-    let layout = PoolLayout::new(&info.tree, budget, CPU_MAX_TEXTURE_EDGE)
-        .map_err(|e| user(e.to_string()))?;
-    let backend = CpuBackend::new(info.clone(), layout);
+    let gpu = match a.backend {
+        BackendArg::Cpu => None,
+        BackendArg::Auto => GpuDevice::new(AdapterPreference::HardwareOnly).ok(),
+        BackendArg::Gpu => Some(
+            GpuDevice::new(AdapterPreference::Any)
+                .map_err(|e| user(format!("--backend gpu: {e}")))?,
+        ),
+    };
+    let max_edge = gpu
+        .as_ref()
+        .map_or(CPU_MAX_TEXTURE_EDGE, GpuDevice::max_texture_edge);
+    let layout = PoolLayout::new(&info.tree, budget, max_edge).map_err(|e| user(e.to_string()))?;
+    match gpu {
+        Some(device) => {
+            let backend =
+                GpuBackend::new(info.clone(), layout, &device).map_err(|e| user(e.to_string()))?;
+            drive(&a, scene.producer, backend, &view, &info)
+        }
+        None => drive(
+            &a,
+            scene.producer,
+            CpuBackend::new(info.clone(), layout),
+            &view,
+            &info,
+        ),
+    }
+}
+
+/// Renders what `a` asks for with `backend`.
+fn drive<B: Backend>(
+    a: &RenderArgs,
+    producer: Arc<dyn Producer>,
+    backend: B,
+    view: &View,
+    info: &VolumeInfo,
+) -> anyhow::Result<()> {
+    let layout = *backend.layout();
     eprintln!(
         "gigavox: {} — {} voxels, {}; {} backend; pools {} tiles, {} bricks",
         info.name,
@@ -219,8 +270,8 @@ pub fn run(a: RenderArgs) -> anyhow::Result<()> {
         layout.slots()
     );
     match a.path {
-        None => still(&a, scene.producer, backend, &view, &info),
-        Some(PathArg::Orbit) => orbit(&a, scene.producer, backend, &view),
+        None => still(a, producer, backend, view, info),
+        Some(PathArg::Orbit) => orbit(a, producer, backend, view),
     }
 }
 
@@ -332,10 +383,10 @@ fn progress_bar(len: u64, what: &str) -> ProgressBar {
     bar
 }
 
-fn still(
+fn still<B: Backend>(
     a: &RenderArgs,
-    producer: Arc<dyn gigavox::producer::Producer>,
-    backend: CpuBackend,
+    producer: Arc<dyn Producer>,
+    backend: B,
     view: &View,
     info: &VolumeInfo,
 ) -> anyhow::Result<()> {
@@ -420,10 +471,10 @@ fn still(
     Ok(())
 }
 
-fn orbit(
+fn orbit<B: Backend>(
     a: &RenderArgs,
-    producer: Arc<dyn gigavox::producer::Producer>,
-    backend: CpuBackend,
+    producer: Arc<dyn Producer>,
+    backend: B,
     view: &View,
 ) -> anyhow::Result<()> {
     let dir = a

@@ -5,7 +5,14 @@
 use std::io::Read;
 use std::path::PathBuf;
 
+use gigavox::backend::CpuBackend;
+use gigavox::cache::CacheConfig;
+use gigavox::pool::{PoolBudget, PoolLayout};
 use gigavox::producer::{Content, Producer};
+use gigavox::render::camera::Camera;
+use gigavox::render::transfer::{TfTables, TransferFunction, Window};
+use gigavox::render::{RenderSettings, View};
+use gigavox::session::{Convergence, Session};
 use gigavox::tree::NodeKey;
 use gigavox_store::source::{self, RawOptions, StoredType};
 use gigavox_store::{ConvertOptions, NoProgress, StoreProducer, convert};
@@ -124,6 +131,33 @@ fn bunny_converts_with_exact_metadata_and_stats() {
     assert_eq!(summary.len(), 5);
     assert_eq!(summary[0].bricks, 16 * 16 * 12);
     assert!(summary[0].constant.expect("stats") > 0);
+    // Rendered from the store with a brick pool an eighth of the raw volume: it streams and converges.
+    let p: std::sync::Arc<dyn Producer> = std::sync::Arc::new(p);
+    let info = p.info().clone();
+    let raw_bytes = 512u64 * 512 * 361 * 2;
+    let budget = PoolBudget {
+        node_pool_bytes: 1 << 20,
+        brick_pool_bytes: raw_bytes / 8,
+    };
+    let layout = PoolLayout::new(&info.tree, budget, 4096).expect("layout");
+    let tf = TransferFunction::preset("bone", info.world_extent().max_element()).expect("preset");
+    let view = View {
+        camera: Camera::framing(info.world_extent()),
+        width: 64,
+        height: 64,
+        tf: std::sync::Arc::new(TfTables::new(&tf)),
+        window: Window::new(info.value_range, 0.0, 4095.0).expect("window"),
+        settings: RenderSettings::default(),
+    };
+    let mut session =
+        Session::new(p, CpuBackend::new(info, layout), CacheConfig::default()).expect("session");
+    let still = session.render_still(&view, 100, |_| {}).expect("render");
+    assert_eq!(still.convergence, Convergence::Converged);
+    let covered = still.image.rgba.iter().filter(|px| px[3] > 0.5).count();
+    assert!(
+        covered > 200,
+        "the bunny is visible: {covered} opaque pixels"
+    );
     eprintln!(
         "bunny: {:.1} s, {:.1} MB on disk, peak RSS {:?} MB, level 0 constant bricks {:?}/{}",
         t0.elapsed().as_secs_f64(),

@@ -1,0 +1,128 @@
+//! Rendering from a store: a converted volume renders bit-identically to the same volume held in memory
+//! (both converged), and the same store served over HTTP renders the same image as from disk.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use gigavox::backend::CpuBackend;
+use gigavox::cache::CacheConfig;
+use gigavox::mip::DType;
+use gigavox::pool::{PoolBudget, PoolLayout};
+use gigavox::producer::Producer;
+use gigavox::producer::dense::{DenseData, DenseProducer, DenseVolume};
+use gigavox::render::camera::Camera;
+use gigavox::render::transfer::{TfTables, TransferFunction, Window};
+use gigavox::render::{Image, RenderSettings, Shading, View};
+use gigavox::session::{Convergence, Session};
+use gigavox_store::source::{self, RawOptions, StoredType};
+use gigavox_store::{ConvertOptions, NoProgress, StoreProducer, convert};
+
+const DIMS: [usize; 3] = [100, 37, 64];
+const SPACING: [f64; 3] = [0.5, 1.25, 0.8];
+
+fn store_of(dir: &Path, vol: &common::Vol, dtype: DType, n: u32) -> PathBuf {
+    let raw = dir.join(format!("v{n}.raw"));
+    common::write_raw(&raw, vol, dtype);
+    let opts = RawOptions {
+        dims: Some(vol.dims),
+        dtype: StoredType::parse(dtype.name()),
+        spacing: Some(SPACING),
+        ..Default::default()
+    };
+    let out = dir.join(format!("v{n}.zarr"));
+    let co = ConvertOptions {
+        n,
+        brick_size: 8,
+        shard: 2,
+        ..Default::default()
+    };
+    convert(
+        source::open(&raw, &opts).expect("open raw"),
+        &out,
+        &co,
+        &NoProgress,
+    )
+    .expect("convert");
+    out
+}
+
+fn render(producer: Arc<dyn Producer>) -> Image {
+    let info = producer.info().clone();
+    let tf = TransferFunction::preset("bone", info.world_extent().max_element()).expect("preset");
+    let view = View {
+        camera: Camera::framing(info.world_extent()),
+        width: 48,
+        height: 40,
+        tf: Arc::new(TfTables::new(&tf)),
+        window: Window::IDENTITY,
+        settings: RenderSettings {
+            shading: Shading::Phong,
+            ..Default::default()
+        },
+    };
+    // A brick pool far smaller than the volume: bricks stream in as rays ask for them.
+    let budget = PoolBudget {
+        node_pool_bytes: 1 << 20,
+        brick_pool_bytes: 4 << 20,
+    };
+    let layout = PoolLayout::new(&info.tree, budget, 4096).expect("layout");
+    let mut session = Session::new(
+        producer,
+        CpuBackend::new(info, layout),
+        CacheConfig::default(),
+    )
+    .expect("session");
+    let still = session.render_still(&view, 100, |_| {}).expect("render");
+    assert_eq!(still.convergence, Convergence::Converged);
+    still.image
+}
+
+#[test]
+fn a_store_renders_exactly_like_the_volume_in_memory() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let vol = common::synthetic(DIMS, DType::U16);
+    let data: Vec<u16> = vol.v.iter().map(|&v| v as u16).collect();
+    for n in [2, 3] {
+        let store = store_of(dir.path(), &vol, DType::U16, n);
+        let from_store = render(Arc::new(
+            StoreProducer::open(&store.display().to_string()).expect("open"),
+        ));
+        let volume = DenseVolume::new(
+            DenseData::U16(data.clone()),
+            DIMS.map(|d| d as u64),
+            SPACING,
+        )
+        .expect("volume");
+        let from_memory = render(Arc::new(DenseProducer::new(volume, n, 8).expect("dense")));
+        assert!(
+            from_memory.rgba.iter().any(|p| p[3] > 0.05),
+            "N={n}: the view shows the volume"
+        );
+        assert_eq!(
+            from_store.rgba, from_memory.rgba,
+            "N={n}: store and memory renders differ"
+        );
+    }
+}
+
+#[test]
+fn a_store_over_http_renders_like_the_local_store() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let vol = common::synthetic(DIMS, DType::U16);
+    let store = store_of(dir.path(), &vol, DType::U16, 2);
+    let local = render(Arc::new(
+        StoreProducer::open(&store.display().to_string()).expect("open"),
+    ));
+    let server = common::http::serve(dir.path().to_owned());
+    let name = store
+        .file_name()
+        .expect("name")
+        .to_string_lossy()
+        .into_owned();
+    let remote = render(Arc::new(
+        StoreProducer::open(&format!("{}/{name}", server.url)).expect("open over http"),
+    ));
+    assert_eq!(local.rgba, remote.rgba);
+}
