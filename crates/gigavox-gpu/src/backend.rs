@@ -4,6 +4,7 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use gigavox::backend::{Backend, BackendError, Frame};
+use gigavox::node::Node;
 use gigavox::pool::{Feedback, PoolLayout, PoolUpdates, Request, RequestKind};
 use gigavox::render::transfer::{TABLE_SIZE, TfTables};
 use gigavox::render::{Image, RenderStats, Shading, View};
@@ -12,7 +13,7 @@ use glam::Vec3;
 use wgpu::util::DeviceExt;
 
 use crate::compact::{CompactionPlan, Compactor, Predicate};
-use crate::device::{BrickFormat, GpuDevice, GpuError};
+use crate::device::{BrickFormat, GpuDevice, GpuError, catch_device_errors};
 use crate::readback::read_buffers;
 use crate::shaders::{
     LEVEL_STEP_VEC4S, MAX_LEVELS, NO_DEPTH, RAYCAST_WORKGROUP, REQUEST_FLAG_BITS, STAT_DESCENTS,
@@ -51,6 +52,59 @@ impl FeedbackLists {
     }
 }
 
+/// What [`Backend::apply`] has written to the device since the backend was created: one count per
+/// queue write it made, so a caller can check that only the listed tiles, bricks and patches moved.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct UploadCounters {
+    /// Whole node tiles written (node words and range words).
+    pub tiles: u64,
+    /// Bricks written into their slot of the brick texture.
+    pub bricks: u64,
+    /// Single node words written.
+    pub patches: u64,
+    /// Bytes handed to the queue: 12 per tile node (8 node, 4 range), the brick's texels in the texture's
+    /// format, 8 per patch.
+    pub bytes: u64,
+    /// Queue submissions made by `apply` (one per non-empty update).
+    pub submissions: u64,
+}
+
+/// The largest buffer binding the device allows, and which limit sets it.
+#[derive(Debug, Clone, Copy)]
+struct BindingLimit {
+    bytes: u64,
+    name: &'static str,
+}
+
+impl BindingLimit {
+    fn of(limits: &wgpu::Limits) -> Self {
+        if limits.max_storage_buffer_binding_size <= limits.max_buffer_size {
+            Self {
+                bytes: limits.max_storage_buffer_binding_size,
+                name: "max_storage_buffer_binding_size",
+            }
+        } else {
+            Self {
+                bytes: limits.max_buffer_size,
+                name: "max_buffer_size",
+            }
+        }
+    }
+
+    fn check(self, what: &'static str, bytes: u64) -> Result<u64, GpuError> {
+        if bytes > self.bytes {
+            Err(GpuError::BufferTooLarge {
+                what,
+                bytes,
+                limit_name: self.name,
+                limit: self.bytes,
+            })
+        } else {
+            Ok(bytes)
+        }
+    }
+}
+
 /// The GPU backend. See the crate documentation for the stages of a frame.
 #[derive(Debug)]
 pub struct GpuBackend {
@@ -83,15 +137,9 @@ pub struct GpuBackend {
     /// The three lists, back to back, at their full capacity.
     list_staging: wgpu::Buffer,
     targets: Option<ImageTargets>,
-    max_binding: u64,
-}
-
-fn checked_binding(what: &'static str, bytes: u64, limit: u64) -> Result<u64, GpuError> {
-    if bytes > limit {
-        Err(GpuError::BufferTooLarge { what, bytes, limit })
-    } else {
-        Ok(bytes)
-    }
+    max_binding: BindingLimit,
+    max_workgroups: u32,
+    uploads: UploadCounters,
 }
 
 fn entry(binding: u32, ty: wgpu::BindingType) -> wgpu::BindGroupLayoutEntry {
@@ -163,7 +211,6 @@ impl GpuBackend {
     /// [`MAX_LEVELS`].
     pub fn new(info: VolumeInfo, layout: PoolLayout, gpu: &GpuDevice) -> Result<Self, GpuError> {
         let device = gpu.device().clone();
-        let queue = gpu.queue().clone();
         let limits = device.limits();
         if info.tree.depth > MAX_LEVELS {
             return Err(GpuError::TreeTooDeep {
@@ -179,20 +226,59 @@ impl GpuBackend {
                 limit: max_edge,
             });
         }
-        let max_binding = limits
-            .max_storage_buffer_binding_size
-            .min(limits.max_buffer_size);
+        let max_binding = BindingLimit::of(&limits);
         let nodes_len = layout.nodes() as u64;
+        let node_bytes = max_binding.check("node pool", nodes_len * 8)?;
         // Request entries pack the node index above REQUEST_FLAG_BITS bits.
-        if nodes_len >= 1 << (32 - REQUEST_FLAG_BITS) {
+        let request_nodes = 1u64 << (32 - REQUEST_FLAG_BITS);
+        if nodes_len >= request_nodes {
             return Err(GpuError::BufferTooLarge {
-                what: "node pool (request entries)",
-                bytes: nodes_len * 8,
-                limit: (1 << (32 - REQUEST_FLAG_BITS)) * 8,
+                what: "node pool",
+                bytes: node_bytes,
+                limit_name: "node index of a packed request entry",
+                limit: (request_nodes - 1) * 8,
             });
         }
-        let node_bytes = checked_binding("node pool", nodes_len * 8, max_binding)?;
-        let word_bytes = checked_binding("node ranges", nodes_len * 4, max_binding)?;
+        let tiles = layout.tiles as u64;
+        let slots = layout.slots() as u64;
+        max_binding.check("brick slot stamps", slots * 4)?;
+        let list_staging_bytes = (tiles + slots + nodes_len) * 4;
+        if list_staging_bytes > limits.max_buffer_size {
+            return Err(GpuError::BufferTooLarge {
+                what: "feedback list staging",
+                bytes: list_staging_bytes,
+                limit_name: "max_buffer_size",
+                limit: limits.max_buffer_size,
+            });
+        }
+        // Every limit is checked: what fails from here on (out of memory, a driver refusing a
+        // pipeline) is the device's to report, through the error scopes.
+        catch_device_errors(&device, "creating the GPU pools", || {
+            Self::create(
+                info,
+                layout,
+                gpu,
+                max_binding,
+                node_bytes,
+                list_staging_bytes,
+            )
+        })
+    }
+
+    /// Allocates the pools and pipelines of a layout [`GpuBackend::new`] has checked against the limits.
+    fn create(
+        info: VolumeInfo,
+        layout: PoolLayout,
+        gpu: &GpuDevice,
+        max_binding: BindingLimit,
+        node_bytes: u64,
+        list_staging_bytes: u64,
+    ) -> Result<Self, GpuError> {
+        let device = gpu.device().clone();
+        let queue = gpu.queue().clone();
+        let extent = layout.texture_extent();
+        let nodes_len = layout.nodes() as u64;
+        let word_bytes = nodes_len * 4;
         let tiles = layout.tiles as u64;
         let slots = layout.slots() as u64;
 
@@ -348,7 +434,7 @@ impl GpuBackend {
             })
         };
         let meta_staging = staging("meta staging", (3 + STATS_LEN as u64) * 4);
-        let list_staging = staging("list staging", (tiles + slots + nodes_len) * 4);
+        let list_staging = staging("list staging", list_staging_bytes);
         Ok(Self {
             description: format!("gpu: {}", gpu.description()),
             info,
@@ -375,6 +461,8 @@ impl GpuBackend {
             list_staging,
             targets: None,
             max_binding,
+            max_workgroups: device.limits().max_compute_workgroups_per_dimension,
+            uploads: UploadCounters::default(),
             device,
             queue,
         })
@@ -389,9 +477,29 @@ impl GpuBackend {
         {
             return Ok(self.targets.as_ref().expect("checked above"));
         }
+        let workgroups = width
+            .div_ceil(RAYCAST_WORKGROUP[0])
+            .max(height.div_ceil(RAYCAST_WORKGROUP[1]));
+        if workgroups > self.max_workgroups {
+            return Err(GpuError::ImageTooLarge {
+                width,
+                height,
+                workgroups,
+                limit: self.max_workgroups,
+            });
+        }
         let pixels = width as u64 * height as u64;
-        let rgba_bytes = checked_binding("image", pixels * 16, self.max_binding)?;
+        let rgba_bytes = self.max_binding.check("image", pixels * 16)?;
         let depth_bytes = pixels * 4;
+        let max_buffer = self.device.limits().max_buffer_size;
+        if rgba_bytes + depth_bytes > max_buffer {
+            return Err(GpuError::BufferTooLarge {
+                what: "image staging",
+                bytes: rgba_bytes + depth_bytes,
+                limit_name: "max_buffer_size",
+                limit: max_buffer,
+            });
+        }
         let buffer = |label: &str, size: u64| {
             self.device.create_buffer(&wgpu::BufferDescriptor {
                 label: Some(label),
@@ -696,8 +804,84 @@ impl GpuBackend {
         })
     }
 
+    /// The queue writes of checked updates, counted in [`UploadCounters`], then one submission.
+    fn write_updates(&mut self, updates: &PoolUpdates) {
+        let tile_nodes = self.layout.tile_nodes as u64;
+        for t in &updates.tiles {
+            let first = t.tile as u64 * tile_nodes;
+            let nodes: &[u8] = bytemuck::cast_slice(&t.nodes);
+            let ranges: &[u8] = bytemuck::cast_slice(&t.ranges);
+            self.queue.write_buffer(&self.nodes, first * 8, nodes);
+            self.queue.write_buffer(&self.ranges, first * 4, ranges);
+            self.uploads.tiles += 1;
+            self.uploads.bytes += (nodes.len() + ranges.len()) as u64;
+        }
+        let edge = self.layout.brick_edge;
+        let bytes_per_voxel = self.brick_format.bytes_per_voxel();
+        for b in &updates.bricks {
+            let texels = brick_texels(self.brick_format, &b.voxels);
+            self.queue.write_texture(
+                wgpu::TexelCopyTextureInfo {
+                    texture: &self.bricks,
+                    mip_level: 0,
+                    origin: wgpu::Origin3d {
+                        x: b.slot.x * edge,
+                        y: b.slot.y * edge,
+                        z: b.slot.z * edge,
+                    },
+                    aspect: wgpu::TextureAspect::All,
+                },
+                &texels,
+                wgpu::TexelCopyBufferLayout {
+                    offset: 0,
+                    bytes_per_row: Some(edge * bytes_per_voxel),
+                    rows_per_image: Some(edge),
+                },
+                wgpu::Extent3d {
+                    width: edge,
+                    height: edge,
+                    depth_or_array_layers: edge,
+                },
+            );
+            self.uploads.bricks += 1;
+            self.uploads.bytes += texels.len() as u64;
+        }
+        for p in &updates.patches {
+            let word = bytemuck::bytes_of(&p.value);
+            self.queue
+                .write_buffer(&self.nodes, p.node as u64 * 8, word);
+            self.uploads.patches += 1;
+            self.uploads.bytes += word.len() as u64;
+        }
+        self.queue.submit([]);
+        self.uploads.submissions += 1;
+    }
+
     pub fn brick_format(&self) -> BrickFormat {
         self.brick_format
+    }
+
+    /// Everything `apply` has written so far.
+    pub fn uploads(&self) -> UploadCounters {
+        self.uploads
+    }
+
+    /// The node pool as the device holds it (a copy and a wait: for tests and diagnostics, not frames).
+    pub fn read_nodes(&self) -> Result<Vec<Node>, GpuError> {
+        catch_device_errors(&self.device, "reading the node pool", || {
+            let bytes = self.nodes.size();
+            let staging = self.device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("node pool staging"),
+                size: bytes,
+                usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            });
+            let mut encoder = self.device.create_command_encoder(&Default::default());
+            encoder.copy_buffer_to_buffer(&self.nodes, 0, &staging, 0, bytes);
+            self.queue.submit([encoder.finish()]);
+            let data = read_buffers(&self.device, &[(&staging, bytes)])?;
+            Ok(bytemuck::pod_collect_to_vec(&data[0]))
+        })
     }
 }
 
@@ -719,51 +903,19 @@ impl Backend for GpuBackend {
         if updates.is_empty() {
             return Ok(());
         }
-        let tile_nodes = self.layout.tile_nodes as u64;
-        for t in &updates.tiles {
-            let first = t.tile as u64 * tile_nodes;
-            self.queue
-                .write_buffer(&self.nodes, first * 8, bytemuck::cast_slice(&t.nodes));
-            self.queue
-                .write_buffer(&self.ranges, first * 4, bytemuck::cast_slice(&t.ranges));
-        }
-        let edge = self.layout.brick_edge;
-        let bytes_per_voxel = self.brick_format.bytes_per_voxel();
-        for b in &updates.bricks {
-            self.queue.write_texture(
-                wgpu::TexelCopyTextureInfo {
-                    texture: &self.bricks,
-                    mip_level: 0,
-                    origin: wgpu::Origin3d {
-                        x: b.slot.x * edge,
-                        y: b.slot.y * edge,
-                        z: b.slot.z * edge,
-                    },
-                    aspect: wgpu::TextureAspect::All,
-                },
-                &brick_texels(self.brick_format, &b.voxels),
-                wgpu::TexelCopyBufferLayout {
-                    offset: 0,
-                    bytes_per_row: Some(edge * bytes_per_voxel),
-                    rows_per_image: Some(edge),
-                },
-                wgpu::Extent3d {
-                    width: edge,
-                    height: edge,
-                    depth_or_array_layers: edge,
-                },
-            );
-        }
-        for p in &updates.patches {
-            self.queue
-                .write_buffer(&self.nodes, p.node as u64 * 8, bytemuck::bytes_of(&p.value));
-        }
-        self.queue.submit([]);
+        let device = self.device.clone();
+        catch_device_errors(&device, "apply", || {
+            self.write_updates(updates);
+            Ok(())
+        })?;
         Ok(())
     }
 
     fn render(&mut self, view: &View, frame: u32) -> Result<Frame, BackendError> {
-        Ok(self.render_frame(view, frame)?)
+        let device = self.device.clone();
+        Ok(catch_device_errors(&device, "render", || {
+            self.render_frame(view, frame)
+        })?)
     }
 }
 

@@ -13,7 +13,7 @@
 
 use wgpu::util::DeviceExt;
 
-use crate::device::{GpuDevice, GpuError};
+use crate::device::{GpuDevice, GpuError, catch_device_errors};
 use crate::readback::read_buffers;
 use crate::shaders::{PREDICATE_EQUALS_KEY, PREDICATE_TAKE_NONZERO, SCAN_WORKGROUP_SIZE, Stage};
 use crate::uniforms::{CompactKey, ScanParams};
@@ -327,12 +327,24 @@ pub fn compact_values(
     predicate: Predicate,
     key: u32,
 ) -> Result<(Vec<u32>, Vec<u32>), GpuError> {
+    catch_device_errors(gpu.device(), "compaction", || {
+        compact_in_scope(gpu, values, predicate, key)
+    })
+}
+
+fn compact_in_scope(
+    gpu: &GpuDevice,
+    values: &[u32],
+    predicate: Predicate,
+    key: u32,
+) -> Result<(Vec<u32>, Vec<u32>), GpuError> {
     let device = gpu.device();
     let queue = gpu.queue();
     let len = u32::try_from(values.len()).map_err(|_| GpuError::BufferTooLarge {
         what: "compaction input",
         bytes: values.len() as u64 * 4,
-        limit: u32::MAX as u64,
+        limit_name: "u32 element count",
+        limit: u32::MAX as u64 * 4,
     })?;
     let padded: Vec<u32> = if values.is_empty() {
         vec![0]

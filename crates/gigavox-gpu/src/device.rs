@@ -59,16 +59,27 @@ pub enum GpuError {
         need: u64,
         have: u64,
     },
-    #[error("{what} needs {bytes} bytes but the device allows {limit} per buffer binding")]
+    #[error("{what} needs {bytes} bytes but the device's {limit_name} is {limit}")]
     BufferTooLarge {
         what: &'static str,
         bytes: u64,
+        /// The `wgpu::Limits` field (or format limit) that the size exceeds.
+        limit_name: &'static str,
         limit: u64,
     },
     #[error(
-        "brick pool texture of {extent:?} texels exceeds the device's 3D texture edge of {limit}; build the PoolLayout with GpuDevice::max_texture_edge()"
+        "brick pool texture of {extent:?} texels exceeds the device's max_texture_dimension_3d of {limit}; build the PoolLayout with GpuDevice::max_texture_edge()"
     )]
     BrickPoolTooLarge { extent: [u32; 3], limit: u32 },
+    #[error(
+        "a {width}x{height} image needs {workgroups} workgroups along one axis but the device's max_compute_workgroups_per_dimension is {limit}"
+    )]
+    ImageTooLarge {
+        width: u32,
+        height: u32,
+        workgroups: u32,
+        limit: u32,
+    },
     #[error("tree of depth {depth} has more levels than the GPU ray caster's {max}")]
     TreeTooDeep { depth: u32, max: u32 },
     #[error("{0}")]
@@ -77,6 +88,67 @@ pub enum GpuError {
     BadUpdate(String),
     #[error("reading results back from the GPU failed: {0}")]
     Readback(String),
+    #[error("GPU {kind} error during {during}: {description}")]
+    Device {
+        /// What the backend was doing (`apply`, `render`, …).
+        during: &'static str,
+        /// `validation`, `out-of-memory` or `internal`.
+        kind: &'static str,
+        description: String,
+    },
+}
+
+impl GpuError {
+    fn device(during: &'static str, error: wgpu::Error) -> Self {
+        let (kind, description) = match &error {
+            wgpu::Error::OutOfMemory { .. } => ("out-of-memory", error.to_string()),
+            wgpu::Error::Validation { description, .. } => ("validation", description.clone()),
+            wgpu::Error::Internal { description, .. } => ("internal", description.clone()),
+        };
+        // wgpu's descriptions span several indented lines ("Caused by: …"): one line reads better in a
+        // log and in a CLI's single error line.
+        let description = description
+            .lines()
+            .map(str::trim)
+            .filter(|l| !l.is_empty())
+            .collect::<Vec<_>>()
+            .join(" ");
+        GpuError::Device {
+            during,
+            kind,
+            description,
+        }
+    }
+}
+
+/// Runs `work` inside validation, out-of-memory and internal error scopes and turns the first error the
+/// device reports into [`GpuError::Device`]. Without the scopes wgpu hands such errors to the device's
+/// uncaptured-error handler, which panics by default; with them a failed frame is an ordinary `Err`.
+///
+/// A device error takes precedence over `work`'s own result: work that touches an invalid resource
+/// tends to fail later for a secondary reason (a map callback error, say), and the device's error is the
+/// cause. Scopes are per thread in wgpu, so `work` must record and submit on the calling thread.
+pub fn catch_device_errors<T>(
+    device: &wgpu::Device,
+    during: &'static str,
+    work: impl FnOnce() -> Result<T, GpuError>,
+) -> Result<T, GpuError> {
+    let internal = device.push_error_scope(wgpu::ErrorFilter::Internal);
+    let out_of_memory = device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
+    let validation = device.push_error_scope(wgpu::ErrorFilter::Validation);
+    let result = work();
+    // Scopes pop innermost first; each pop takes effect at once, so the futures may resolve afterwards.
+    let pending = [validation.pop(), out_of_memory.pop(), internal.pop()];
+    let mut first = None;
+    for future in pending {
+        if let Some(error) = pollster::block_on(future) {
+            first.get_or_insert(error);
+        }
+    }
+    match first {
+        Some(error) => Err(GpuError::device(during, error)),
+        None => result,
+    }
 }
 
 /// An opened GPU: device, queue and what the backend learned about the adapter.

@@ -25,5 +25,5 @@ mod readback;
 pub mod shaders;
 pub mod uniforms;
 
-pub use backend::GpuBackend;
-pub use device::{AdapterPreference, BrickFormat, GpuDevice, GpuError};
+pub use backend::{GpuBackend, UploadCounters};
+pub use device::{AdapterPreference, BrickFormat, GpuDevice, GpuError, catch_device_errors};
