@@ -1,60 +1,185 @@
-//! `cargo run --release -p gigavox-gpu --example gpu_vs_cpu [size]`: milliseconds per converged frame
-//! of the GPU and CPU backends on the same scene (the tests' N=3 noise field, Phong shading).
+//! `cargo run --release -p gigavox-gpu --example gpu_vs_cpu [sponge|noise|sdf|all] [size]`
+//!
+//! Milliseconds per converged, warm frame of the GPU and CPU backends on the same scene, camera and
+//! transfer function (the CLI's defaults for the scene; Phong shading), as the median of 5 frames after
+//! `Session::render_still` has converged, printed as a table with the GPU/CPU ratio. `frame` is the
+//! whole `Session::frame` (cache bookkeeping included), `render` the backend's `render` alone (rays,
+//! compaction and read-back on the GPU). Defaults: `all` at 512×512.
 
-#[path = "../tests/common/mod.rs"]
-mod common;
-
+use std::error::Error;
+use std::process::ExitCode;
+use std::sync::Arc;
 use std::time::Instant;
 
-use common::{Scene, layout, producer, transfer, view};
 use gigavox::backend::{Backend, CpuBackend};
 use gigavox::cache::CacheConfig;
-use gigavox::render::Shading;
-use gigavox::session::Session;
-use gigavox_gpu::GpuBackend;
+use gigavox::pool::{PoolBudget, PoolLayout};
+use gigavox::producer::Producer;
+use gigavox::producer::menger::MengerSponge;
+use gigavox::producer::noise::NoiseCloud;
+use gigavox::producer::sdf::{SdfProducer, SdfShape};
+use gigavox::render::camera::Camera;
+use gigavox::render::transfer::{TfTables, TransferFunction, Window};
+use gigavox::render::{RenderSettings, Shading, View};
+use gigavox::session::{Convergence, Session};
+use gigavox_gpu::{AdapterPreference, GpuBackend, GpuDevice};
+use glam::Vec3;
 
-const FRAMES: u32 = 10;
+const TIMED_FRAMES: usize = 5;
+const MAX_PASSES: u32 = 200;
+const SCENES: [&str; 3] = ["sponge", "noise", "sdf"];
 
-fn ms_per_frame<B: Backend>(backend: B, view: &gigavox::render::View) -> (String, f64) {
-    let producer = producer(Scene::Noise, 3);
-    let description = backend.description();
-    let mut session =
-        Session::new(producer, backend, CacheConfig::default()).expect("session starts");
-    session.render_still(view, 64, |_| {}).expect("converges");
-    let start = Instant::now();
-    for _ in 0..FRAMES {
-        session.frame(view).expect("frame");
-    }
-    (
-        description,
-        start.elapsed().as_secs_f64() * 1e3 / FRAMES as f64,
-    )
+/// A scene as the CLI shows it by default: producer, transfer function preset, view direction.
+struct Scene {
+    name: &'static str,
+    producer: Arc<dyn Producer>,
+    preset: &'static str,
+    direction: Vec3,
 }
 
-fn main() {
-    let size: u32 = std::env::args()
-        .nth(1)
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(256);
-    let Some(gpu) = common::gpu() else { return };
-    let info = producer(Scene::Noise, 3).info.clone();
-    let layout = layout(gpu, &info.tree, 64 << 20);
-    let mut view = view(
-        &info,
-        transfer(Scene::Noise, info.world_extent().max_element()),
-        false,
-        Shading::Phong,
+fn scene(name: &'static str) -> Result<Scene, Box<dyn Error>> {
+    let three_quarter = Vec3::new(0.55, 0.45, 0.7);
+    Ok(match name {
+        "sponge" => Scene {
+            name,
+            producer: Arc::new(MengerSponge::new(27, 7)?),
+            preset: "sponge",
+            direction: Vec3::new(0.42, 0.33, 1.0),
+        },
+        "noise" => Scene {
+            name,
+            producer: Arc::new(NoiseCloud::new(0, 2, 16, 6)?),
+            preset: "cloud",
+            direction: three_quarter,
+        },
+        "sdf" => Scene {
+            name,
+            producer: Arc::new(SdfProducer::new(
+                SdfShape::sphere_shell([0.5; 3], 0.38, 0.04)?,
+                2,
+                16,
+                7,
+            )?),
+            preset: "bone",
+            direction: three_quarter,
+        },
+        other => return Err(format!("unknown scene {other:?} (scenes: {SCENES:?} or all)").into()),
+    })
+}
+
+/// Median milliseconds of [`TIMED_FRAMES`] frames once `render_still` has converged — whole frames and
+/// the backend's render alone — and the backend's description.
+fn converged_ms<B: Backend>(
+    producer: Arc<dyn Producer>,
+    backend: B,
+    view: &View,
+) -> Result<([f64; 2], String), Box<dyn Error>> {
+    let description = backend.description();
+    let mut session = Session::new(producer, backend, CacheConfig::default())?;
+    let still = session.render_still(view, MAX_PASSES, |_| {})?;
+    if still.convergence != Convergence::Converged {
+        return Err(format!(
+            "{description}: no convergence ({:?} after {} passes)",
+            still.convergence, still.passes
+        )
+        .into());
+    }
+    let (mut frame_ms, mut render_ms) = (Vec::new(), Vec::new());
+    for _ in 0..TIMED_FRAMES {
+        let start = Instant::now();
+        let report = session.frame(view)?;
+        frame_ms.push(start.elapsed().as_secs_f64() * 1e3);
+        render_ms.push(report.render.seconds * 1e3);
+    }
+    let median = |mut ms: Vec<f64>| {
+        ms.sort_by(f64::total_cmp);
+        ms[TIMED_FRAMES / 2]
+    };
+    Ok(([median(frame_ms), median(render_ms)], description))
+}
+
+fn run(names: &[&'static str], size: u32) -> Result<(), Box<dyn Error>> {
+    let gpu = GpuDevice::new(AdapterPreference::Any)?;
+    println!("{size}x{size}, Phong, median of {TIMED_FRAMES} converged frames");
+    println!(
+        "{:<7} {:<36} {:>10} {:>10} {:>8} {:>11} {:>11} {:>8}",
+        "scene", "tree", "gpu frame", "cpu frame", "gpu/cpu", "gpu render", "cpu render", "gpu/cpu"
     );
-    view.width = size;
-    view.height = size;
-    let backend = GpuBackend::new(info.clone(), layout, gpu).expect("gpu backend");
-    for (description, ms) in [
-        ms_per_frame(backend, &view),
-        ms_per_frame(CpuBackend::new(info.clone(), layout), &view),
-    ] {
+    let mut backends = None;
+    for &name in names {
+        let scene = scene(name)?;
+        let info = scene.producer.info().clone();
+        let extent = info.world_extent();
+        let tf = TransferFunction::preset(scene.preset, extent.max_element())?;
+        let view = View {
+            camera: Camera::framing_from(extent, scene.direction),
+            width: size,
+            height: size,
+            tf: Arc::new(TfTables::new(&tf)),
+            window: Window::IDENTITY,
+            settings: RenderSettings {
+                shading: Shading::Phong,
+                ..Default::default()
+            },
+        };
+        let layout = PoolLayout::new(
+            &info.tree,
+            PoolBudget {
+                node_pool_bytes: 32 << 20,
+                brick_pool_bytes: 256 << 20,
+            },
+            gpu.max_texture_edge(),
+        )?;
+        let ([gpu_frame, gpu_render], gpu_name) = converged_ms(
+            scene.producer.clone(),
+            GpuBackend::new(info.clone(), layout, &gpu)?,
+            &view,
+        )?;
+        let ([cpu_frame, cpu_render], cpu_name) = converged_ms(
+            scene.producer.clone(),
+            CpuBackend::new(info.clone(), layout),
+            &view,
+        )?;
+        backends.get_or_insert((gpu_name, cpu_name));
         println!(
-            "{size}x{size} {}: {ms:.1} ms/frame ({description})",
-            info.tree
+            "{:<7} {:<36} {gpu_frame:>10.1} {cpu_frame:>10.1} {:>8.2} {gpu_render:>11.1} {cpu_render:>11.1} {:>8.2}",
+            scene.name,
+            info.tree.to_string(),
+            gpu_frame / cpu_frame,
+            gpu_render / cpu_render
         );
+    }
+    if let Some((gpu_name, cpu_name)) = backends {
+        println!("ms per frame; backends: {gpu_name} / {cpu_name}");
+    }
+    Ok(())
+}
+
+fn main() -> ExitCode {
+    let mut args = std::env::args().skip(1);
+    let names: Vec<&'static str> = match args.next().as_deref() {
+        None | Some("all") => SCENES.to_vec(),
+        Some(name) => match SCENES.iter().find(|&&s| s == name) {
+            Some(&s) => vec![s],
+            None => {
+                eprintln!("gpu_vs_cpu: unknown scene {name:?} (scenes: {SCENES:?} or all)");
+                return ExitCode::from(2);
+            }
+        },
+    };
+    let size = match args.next().map(|s| s.parse::<u32>()) {
+        None => 512,
+        Some(Ok(size)) if size > 0 => size,
+        Some(_) => {
+            eprintln!("gpu_vs_cpu: the size must be a positive integer");
+            return ExitCode::from(2);
+        }
+    };
+    match run(&names, size) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("gpu_vs_cpu: {e}");
+            ExitCode::FAILURE
+        }
     }
 }
