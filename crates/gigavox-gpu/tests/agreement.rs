@@ -1,9 +1,11 @@
 //! The GPU image equals the CPU backend's (the oracle) for the same producer, scene, camera, transfer
-//! function and level of detail, both converged with `Session::render_still`.
+//! function and level of detail, both converged with `Session::render_still`: gigavox's sponge, noise
+//! cloud, SDF shells and a raw integer volume, N=2 and N=3, perspective and orthographic, shading on and
+//! off.
 
 mod common;
 
-use common::{Scene, assert_converged, compare, layout, producer, still, transfer, view};
+use common::{Scene, assert_converged, compare, layout, producer, still, view};
 use gigavox::backend::CpuBackend;
 use gigavox::render::Shading;
 use gigavox_gpu::GpuBackend;
@@ -11,12 +13,11 @@ use gigavox_gpu::GpuBackend;
 fn agree(scene: Scene, n: u32, lod_bias: f32) {
     let Some(gpu) = common::gpu() else { return };
     let producer = producer(scene, n);
-    let info = producer.info.clone();
+    let info = producer.info().clone();
     let layout = layout(gpu, &info.tree, 16 << 20);
-    let tf = transfer(scene, info.world_extent().max_element());
     for orthographic in [false, true] {
         for shading in [Shading::None, Shading::Phong] {
-            let mut view = view(&info, tf.clone(), orthographic, shading);
+            let mut view = view(scene, &info, orthographic, shading);
             view.settings.lod_bias = lod_bias;
             let what =
                 format!("{scene:?} N={n} lod_bias={lod_bias} ortho={orthographic} {shading:?}");
@@ -35,7 +36,10 @@ fn agree(scene: Scene, n: u32, lod_bias: f32) {
                 "{what}: scene barely visible ({opaque} pixels)"
             );
             match compare(&cpu.image, &gpu_result.image) {
-                Ok(worst) => println!("{what}: worst channel difference {worst:.3}/255"),
+                Ok(worst) => println!(
+                    "{what}: {} passes, worst channel difference {worst:.3}/255",
+                    gpu_result.passes
+                ),
                 Err(e) => panic!("{what}: {e}"),
             }
         }
@@ -43,13 +47,8 @@ fn agree(scene: Scene, n: u32, lod_bias: f32) {
 }
 
 #[test]
-fn sdf_n2() {
-    agree(Scene::Sdf, 2, 1.0);
-}
-
-#[test]
-fn sdf_n3() {
-    agree(Scene::Sdf, 3, 1.0);
+fn sponge_n3() {
+    agree(Scene::Sponge, 3, 1.0);
 }
 
 #[test]
@@ -63,11 +62,21 @@ fn noise_n3_coarse_lod_blends_levels() {
 }
 
 #[test]
-fn dense_n2() {
-    agree(Scene::Dense, 2, 1.0);
+fn sdf_torus_n2() {
+    agree(Scene::Sdf, 2, 1.0);
 }
 
 #[test]
-fn dense_n3() {
-    agree(Scene::Dense, 3, 1.0);
+fn sdf_sphere_n3() {
+    agree(Scene::Sdf, 3, 1.0);
+}
+
+#[test]
+fn raw_u16_n2() {
+    agree(Scene::Raw, 2, 1.0);
+}
+
+#[test]
+fn raw_i16_n3() {
+    agree(Scene::Raw, 3, 1.0);
 }

@@ -1,5 +1,5 @@
-//! Shared by the GPU tests: the one way to get an adapter, small analytic producers, scenes and the
-//! image comparison.
+//! Shared by the GPU tests: the one way to get an adapter, the scenes (gigavox's own producers at test
+//! sizes, with their transfer function presets), views, sessions and the image comparison.
 #![allow(
     dead_code,
     reason = "each test binary uses a different part of this module"
@@ -8,18 +8,26 @@
 use std::sync::{Arc, OnceLock};
 
 use gigavox::backend::Backend;
-use gigavox::brick::{BrickLayout, Voxel, quantize};
 use gigavox::cache::CacheConfig;
 use gigavox::pool::{PoolBudget, PoolLayout};
-use gigavox::producer::{NodeClass, ProduceError, Producer, check_request};
+use gigavox::producer::Producer;
+use gigavox::producer::dense::{DenseData, DenseProducer, DenseVolume};
+use gigavox::producer::menger::MengerSponge;
+use gigavox::producer::noise::NoiseCloud;
+use gigavox::producer::sdf::{SdfProducer, SdfShape};
 use gigavox::render::camera::{Camera, Projection};
-use gigavox::render::transfer::{ControlPoint, TfTables, TransferFunction, Window};
+use gigavox::render::transfer::{TfTables, TransferFunction, Window};
 use gigavox::render::{Image, RenderSettings, Shading, View};
 use gigavox::session::{Convergence, Session, StillResult};
-use gigavox::tree::{NodeKey, TreeShape};
+use gigavox::tree::TreeShape;
 use gigavox::volume::VolumeInfo;
 use gigavox_gpu::{AdapterPreference, GpuDevice};
 use glam::Vec3;
+
+/// Whether a missing adapter fails the test instead of skipping it.
+fn gpu_required() -> bool {
+    std::env::var("GIGAVOX_REQUIRE_GPU").as_deref() == Ok("1")
+}
 
 /// The shared device of this test binary, or `None` (after printing why) when there is no adapter and
 /// `GIGAVOX_REQUIRE_GPU=1` is not set. With it set, a missing adapter fails the test.
@@ -28,7 +36,7 @@ pub fn gpu() -> Option<&'static GpuDevice> {
     match GPU.get_or_init(|| GpuDevice::new(AdapterPreference::Any).map_err(|e| e.to_string())) {
         Ok(gpu) => Some(gpu),
         Err(e) => {
-            if std::env::var("GIGAVOX_REQUIRE_GPU").as_deref() == Ok("1") {
+            if gpu_required() {
                 panic!("GIGAVOX_REQUIRE_GPU=1 but no GPU adapter: {e}");
             }
             println!("skipping: no GPU adapter");
@@ -37,178 +45,157 @@ pub fn gpu() -> Option<&'static GpuDevice> {
     }
 }
 
-/// A field's value at a voxel of a level: `(volume, level, voxel index at that level) → normalised value`.
-pub type FieldFn = Box<dyn Fn(&VolumeInfo, u32, [i64; 3]) -> f32 + Send + Sync>;
-
-/// A field given per level: `value(level, voxel index at that level)`, the index clamped into the
-/// level's part of the real volume (the border rule at the volume's edge).
-pub struct FieldProducer {
-    pub info: VolumeInfo,
-    pub value: FieldFn,
-}
-
-impl std::fmt::Debug for FieldProducer {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("FieldProducer")
-            .field("info", &self.info)
-            .finish()
-    }
-}
-
-impl FieldProducer {
-    fn brick(&self, key: NodeKey) -> Vec<Voxel> {
-        let tree = self.info.tree;
-        let layout = BrickLayout::new(tree.brick_size);
-        let e = layout.edge();
-        let span = tree.voxel_span(key.level) as i64;
-        let level_dims = self.info.dims.map(|d| (d as i64 + span - 1) / span);
-        let first = key.first_voxel(tree.brick_size);
-        let mut out = vec![0; layout.voxels()];
-        for z in 0..e {
-            for y in 0..e {
-                for x in 0..e {
-                    let c = [x, y, z];
-                    let idx: [i64; 3] = std::array::from_fn(|a| {
-                        (first[a] + c[a] as i64 - 1).clamp(0, level_dims[a] - 1)
-                    });
-                    out[layout.index(x, y, z)] = quantize((self.value)(&self.info, key.level, idx));
-                }
+/// A device of its own, for a test that breaks it (the shared one must stay usable by the others);
+/// `None` under the same rule as [`gpu`].
+pub fn own_gpu() -> Option<GpuDevice> {
+    match GpuDevice::new(AdapterPreference::Any) {
+        Ok(gpu) => Some(gpu),
+        Err(e) => {
+            if gpu_required() {
+                panic!("GIGAVOX_REQUIRE_GPU=1 but no GPU adapter: {e}");
             }
+            println!("skipping: no GPU adapter");
+            None
         }
-        out
     }
-}
-
-impl Producer for FieldProducer {
-    fn info(&self) -> &VolumeInfo {
-        &self.info
-    }
-
-    fn classify(&self, key: NodeKey) -> Result<NodeClass, ProduceError> {
-        check_request(&self.info, key, None)?;
-        let brick = self.brick(key);
-        let lo = brick.iter().copied().min().unwrap_or(0);
-        let hi = brick.iter().copied().max().unwrap_or(0);
-        let terminal = key.level == self.info.tree.finest_level();
-        Ok(if lo == hi {
-            if lo == 0 {
-                NodeClass::EMPTY
-            } else {
-                NodeClass::constant(gigavox::brick::dequantize(lo))
-            }
-        } else {
-            NodeClass::data(
-                gigavox::brick::dequantize(lo),
-                gigavox::brick::dequantize(hi),
-                terminal,
-            )
-        })
-    }
-
-    fn produce_brick(&self, key: NodeKey, brick: &mut [Voxel]) -> Result<(), ProduceError> {
-        check_request(&self.info, key, Some(brick.len()))?;
-        brick.copy_from_slice(&self.brick(key));
-        Ok(())
-    }
-}
-
-/// Tree-space centre of voxel `idx` of `level`.
-fn centre(info: &VolumeInfo, level: u32, idx: [i64; 3]) -> Vec3 {
-    let res = info.tree.level_resolution(level) as f32;
-    Vec3::new(
-        (idx[0] as f32 + 0.5) / res,
-        (idx[1] as f32 + 0.5) / res,
-        (idx[2] as f32 + 0.5) / res,
-    )
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Scene {
-    /// A solid sphere with a soft shell: constant interior and empty outside (constant and empty
-    /// nodes), data only near the surface.
-    Sdf,
-    /// A smooth sum of sines filling the cube (data everywhere).
+    /// The Menger sponge (N=3 only): exact box-filtered levels, empty nodes everywhere.
+    Sponge,
+    /// The fBm noise cloud: data nearly everywhere inside a soft sphere, band-limited coarse levels.
     Noise,
-    /// A small hashed dense grid, non-cubic dims and anisotropic spacing.
-    Dense,
+    /// A shell around a signed-distance shape (a torus for N=2, a sphere for N=3): empty and
+    /// constant nodes, data near the surface only.
+    Sdf,
+    /// A raw-like integer volume (u16 for N=2, i16 for N=3) with non-cubic dims and anisotropic
+    /// spacing: the dense producer's pyramid, padding beyond the dims, node ranges from data.
+    Raw,
 }
 
-pub fn producer(scene: Scene, n: u32) -> Arc<FieldProducer> {
-    let (m, depth) = if n == 2 { (8, 3) } else { (6, 3) };
-    let tree = TreeShape::new(n, m, depth).expect("valid test tree");
-    let info = match scene {
-        Scene::Sdf | Scene::Noise => VolumeInfo::unit_cube(format!("{scene:?}"), tree),
-        Scene::Dense => {
-            let res = tree.virtual_resolution();
-            VolumeInfo {
-                name: "dense".into(),
-                tree,
-                dims: [res * 3 / 4, res, res * 5 / 8],
-                spacing: [1.0, 0.8, 1.5],
-                value_range: [0.0, 1.0],
+impl Scene {
+    /// The transfer function preset the CLI shows the scene with.
+    pub fn preset(self) -> &'static str {
+        match self {
+            Scene::Sponge => "sponge",
+            Scene::Noise => "cloud",
+            Scene::Sdf | Scene::Raw => "bone",
+        }
+    }
+
+    /// The direction the CLI looks at the scene from (the sponge face-on hides its tunnels).
+    pub fn view_direction(self) -> Vec3 {
+        match self {
+            Scene::Sponge => Vec3::new(0.42, 0.33, 1.0),
+            _ => Vec3::new(0.55, 0.45, 0.7),
+        }
+    }
+}
+
+/// xorshift: deterministic pseudo-random words without a dependency.
+pub fn xorshift(state: &mut u64) -> u64 {
+    *state ^= *state << 13;
+    *state ^= *state >> 7;
+    *state ^= *state << 17;
+    *state
+}
+
+/// A CT-like phantom in Hounsfield-style units: air outside an ellipsoidal body of soft tissue holding
+/// two bone rods along z, with per-voxel noise so bricks are never smooth.
+fn phantom(dims: [u64; 3], x: u64, y: u64, z: u64, noise: f64) -> f64 {
+    let c = |i: u64, d: u64| (i as f64 + 0.5) / d as f64 * 2.0 - 1.0;
+    let (px, py, pz) = (c(x, dims[0]), c(y, dims[1]), c(z, dims[2]));
+    let body = px * px / 0.8 + py * py / 0.6 + pz * pz / 0.9;
+    let rod = |cx: f64, cy: f64| ((px - cx).powi(2) + (py - cy).powi(2)).sqrt() < 0.16;
+    if body > 1.0 {
+        -1000.0 + 20.0 * noise
+    } else if (rod(-0.35, 0.0) || rod(0.3, 0.15)) && pz.abs() < 0.75 {
+        900.0 + 250.0 * noise
+    } else {
+        40.0 + 60.0 * noise
+    }
+}
+
+fn raw_volume(n: u32) -> DenseProducer {
+    let mut state = 0x2545_F491_4F6C_DD1Du64;
+    let mut noise = || (xorshift(&mut state) >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0;
+    let (data, dims, spacing, m) = if n == 2 {
+        let dims = [37u64, 29, 22];
+        let mut v = Vec::new();
+        for z in 0..dims[2] {
+            for y in 0..dims[1] {
+                for x in 0..dims[0] {
+                    // CT scanners store HU + 1024 as u16.
+                    v.push((phantom(dims, x, y, z, noise()) + 1024.0).round() as u16);
+                }
             }
         }
+        (DenseData::U16(v), dims, [0.9, 0.9, 1.6], 8)
+    } else {
+        let dims = [41u64, 30, 19];
+        let mut v = Vec::new();
+        for z in 0..dims[2] {
+            for y in 0..dims[1] {
+                for x in 0..dims[0] {
+                    v.push(phantom(dims, x, y, z, noise()).round() as i16);
+                }
+            }
+        }
+        (DenseData::I16(v), dims, [0.7, 1.0, 1.3], 9)
     };
-    let value: FieldFn = match scene {
-        Scene::Sdf => Box::new(|info, level, idx| {
-            let p = centre(info, level, idx);
-            let d = (p - Vec3::splat(0.5)).length() - 0.4;
-            // Linear shell 0.08 thick: 1 inside, 0 outside.
-            (0.5 - d / 0.08).clamp(0.0, 1.0)
-        }),
-        Scene::Noise => Box::new(|info, level, idx| {
-            let p = centre(info, level, idx) * std::f32::consts::TAU;
-            let v = (2.0 * p.x).sin() * (3.0 * p.y).cos() + 0.5 * (5.0 * p.z + p.x).sin();
-            (0.5 + 0.35 * v).clamp(0.0, 1.0)
-        }),
-        Scene::Dense => Box::new(|info, level, idx| {
-            // The finest voxel under this level voxel's first corner, hashed.
-            let span = info.tree.voxel_span(level) as i64;
-            let [x, y, z] = idx.map(|i| (i * span) as u64 / 4);
-            let h = (x.wrapping_mul(73_856_093)
-                ^ y.wrapping_mul(19_349_663)
-                ^ z.wrapping_mul(83_492_791))
-                % 1000;
-            h as f32 / 1000.0
-        }),
-    };
-    Arc::new(FieldProducer { info, value })
+    let volume = DenseVolume::new(data, dims, spacing).expect("valid raw test volume");
+    DenseProducer::new(volume, n, m).expect("raw test tree")
 }
 
-pub fn transfer(scene: Scene, scene_size: f32) -> Arc<TfTables> {
-    let k = 1.0 / scene_size;
-    let p = |value: f32, rgb: [f32; 3], e: f32| ControlPoint {
-        value,
-        rgb,
-        extinction: e * k,
-    };
-    let points = match scene {
-        // Transparent below 0.2: empty space and low shells are skipped through the range words.
-        Scene::Sdf => vec![
-            p(0.0, [0.0; 3], 0.0),
-            p(0.2, [0.9, 0.5, 0.2], 0.0),
-            p(0.6, [0.9, 0.7, 0.3], 12.0),
-            p(1.0, [1.0, 1.0, 0.9], 6.0),
-        ],
-        Scene::Noise => vec![
-            p(0.0, [0.1, 0.2, 0.8], 0.0),
-            p(0.5, [0.2, 0.8, 0.3], 2.0),
-            p(1.0, [1.0, 0.9, 0.2], 8.0),
-        ],
-        Scene::Dense => vec![
-            p(0.0, [0.0; 3], 0.0),
-            p(0.5, [0.6, 0.3, 0.9], 0.0),
-            p(1.0, [1.0, 0.6, 0.2], 6.0),
-        ],
-    };
-    Arc::new(TfTables::new(
-        &TransferFunction::new(points).expect("valid test transfer function"),
-    ))
+/// The scene's producer at test size: trees of 3 or 4 levels, a few hundred voxels across at most.
+pub fn producer(scene: Scene, n: u32) -> Arc<dyn Producer> {
+    let (m, depth) = if n == 2 { (8, 4) } else { (9, 3) };
+    match scene {
+        Scene::Sponge => {
+            assert_eq!(n, 3, "the Menger sponge is a 27-tree");
+            Arc::new(MengerSponge::new(9, 4).expect("sponge"))
+        }
+        Scene::Noise => Arc::new(NoiseCloud::new(11, n, m, depth).expect("noise cloud")),
+        Scene::Sdf => {
+            let shape = if n == 2 {
+                SdfShape::torus_shell([0.5; 3], 0.3, 0.12, 0.05)
+            } else {
+                SdfShape::sphere_shell([0.5; 3], 0.38, 0.06)
+            }
+            .expect("sdf shape");
+            Arc::new(SdfProducer::new(shape, n, m, depth).expect("sdf producer"))
+        }
+        Scene::Raw => Arc::new(raw_volume(n)),
+    }
 }
 
-pub fn view(info: &VolumeInfo, tf: Arc<TfTables>, orthographic: bool, shading: Shading) -> View {
+/// The scene's preset, scaled to the volume's largest world extent as the CLI scales it.
+pub fn transfer(scene: Scene, info: &VolumeInfo) -> Arc<TfTables> {
+    let tf = TransferFunction::preset(scene.preset(), info.world_extent().max_element())
+        .expect("preset exists");
+    Arc::new(TfTables::new(&tf))
+}
+
+/// The identity, except for the raw volume: a CT-style window from air to beyond bone, in data units
+/// (HU for i16, HU + 1024 for u16), so soft tissue sits at the bone preset's first ramp.
+pub fn window(scene: Scene, info: &VolumeInfo) -> Window {
+    if scene != Scene::Raw {
+        return Window::IDENTITY;
+    }
+    let signed = info.value_range[0] < 0.0;
+    let (lo, hi) = if signed {
+        (-1000.0, 1300.0)
+    } else {
+        (24.0, 2324.0)
+    };
+    Window::new(info.value_range, lo, hi).expect("non-empty window")
+}
+
+/// A 48×40 view of the whole volume from the scene's direction.
+pub fn view(scene: Scene, info: &VolumeInfo, orthographic: bool, shading: Shading) -> View {
     let extent = info.world_extent();
-    let mut camera = Camera::framing(extent);
+    let mut camera = Camera::framing_from(extent, scene.view_direction());
     if orthographic {
         camera.projection = Projection::Orthographic {
             width: extent.length() * 1.05,
@@ -216,10 +203,10 @@ pub fn view(info: &VolumeInfo, tf: Arc<TfTables>, orthographic: bool, shading: S
     }
     View {
         camera,
-        width: 40,
-        height: 32,
-        tf,
-        window: Window::IDENTITY,
+        width: 48,
+        height: 40,
+        tf: transfer(scene, info),
+        window: window(scene, info),
         settings: RenderSettings {
             shading,
             ..Default::default()
@@ -239,7 +226,7 @@ pub fn layout(gpu: &GpuDevice, tree: &TreeShape, brick_pool_bytes: u64) -> PoolL
     .expect("test pools fit")
 }
 
-pub fn still<B: Backend>(producer: Arc<FieldProducer>, backend: B, view: &View) -> StillResult {
+pub fn still<B: Backend>(producer: Arc<dyn Producer>, backend: B, view: &View) -> StillResult {
     let mut session =
         Session::new(producer, backend, CacheConfig::default()).expect("session starts");
     session
