@@ -1,0 +1,149 @@
+//! Nothing the device does panics: pool sizes beyond the adapter's limits are typed errors before any
+//! allocation, and validation or out-of-memory errors during device work come back as `GpuError` (and
+//! through the backend trait as `BackendError`) instead of reaching wgpu's panicking default handler.
+
+mod common;
+
+use common::{Scene, layout, producer, view};
+use gigavox::backend::Backend;
+use gigavox::cache::CacheConfig;
+use gigavox::render::Shading;
+use gigavox::session::Session;
+use gigavox_gpu::{GpuBackend, GpuError, catch_device_errors};
+
+#[test]
+fn a_brick_pool_beyond_max_texture_dimension_3d_is_refused_up_front() {
+    let Some(gpu) = common::gpu() else { return };
+    let info = producer(Scene::Noise, 2).info().clone();
+    let mut layout = layout(gpu, &info.tree, 1 << 20);
+    let limit = gpu.device().limits().max_texture_dimension_3d;
+    layout.slot_grid = [limit / layout.brick_edge + 1, 1, 1];
+    let error = GpuBackend::new(info, layout, gpu).expect_err("pool too large");
+    assert!(
+        matches!(error, GpuError::BrickPoolTooLarge { limit: l, .. } if l == limit),
+        "{error:?}"
+    );
+    let message = error.to_string();
+    assert!(
+        message.contains("max_texture_dimension_3d") && message.contains(&limit.to_string()),
+        "{message}"
+    );
+}
+
+#[test]
+fn a_node_pool_beyond_the_storage_binding_limit_is_refused_up_front() {
+    let Some(gpu) = common::gpu() else { return };
+    let info = producer(Scene::Sponge, 3).info().clone();
+    let mut layout = layout(gpu, &info.tree, 1 << 20);
+    let limits = gpu.device().limits();
+    let (limit, name) = if limits.max_storage_buffer_binding_size <= limits.max_buffer_size {
+        (
+            limits.max_storage_buffer_binding_size,
+            "max_storage_buffer_binding_size",
+        )
+    } else {
+        (limits.max_buffer_size, "max_buffer_size")
+    };
+    let tile_bytes = layout.tile_nodes as u64 * 8;
+    let Ok(tiles) = u32::try_from(limit / tile_bytes + 1) else {
+        println!("skipping: {name} {limit} is beyond any node pool a PoolLayout can describe");
+        return;
+    };
+    layout.tiles = tiles;
+    let error = GpuBackend::new(info, layout, gpu).expect_err("node pool too large");
+    assert!(
+        matches!(
+            error,
+            GpuError::BufferTooLarge { what: "node pool", limit_name, limit: l, .. }
+                if limit_name == name && l == limit
+        ),
+        "{error:?}"
+    );
+    assert!(error.to_string().contains(name), "{error}");
+}
+
+#[test]
+fn an_image_beyond_the_dispatch_limit_is_a_backend_error() {
+    let Some(gpu) = common::gpu() else { return };
+    let scene = Scene::Noise;
+    let producer = producer(scene, 2);
+    let info = producer.info().clone();
+    let layout = layout(gpu, &info.tree, 1 << 20);
+    let mut session = Session::new(
+        producer,
+        GpuBackend::new(info.clone(), layout, gpu).unwrap(),
+        CacheConfig::default(),
+    )
+    .unwrap();
+    let mut wide = view(scene, &info, false, Shading::None);
+    // One row, so the image itself stays small: only the workgroup count is out of range.
+    wide.width = gpu.device().limits().max_compute_workgroups_per_dimension * 8 + 1;
+    wide.height = 1;
+    let error = session.frame(&wide).expect_err("too many workgroups");
+    let message = error.to_string();
+    assert!(
+        message.contains("max_compute_workgroups_per_dimension"),
+        "{message}"
+    );
+    // The backend is still usable afterwards.
+    let small = view(scene, &info, false, Shading::None);
+    session
+        .frame(&small)
+        .expect("a normal frame after the refused one");
+}
+
+#[test]
+fn validation_errors_in_device_work_are_gpu_errors() {
+    let Some(gpu) = common::gpu() else { return };
+    let device = gpu.device();
+    let result = catch_device_errors(device, "a misaligned copy", || {
+        let buffer = |usage| {
+            device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("test"),
+                size: 64,
+                usage,
+                mapped_at_creation: false,
+            })
+        };
+        let (a, b) = (
+            buffer(wgpu::BufferUsages::COPY_SRC),
+            buffer(wgpu::BufferUsages::COPY_DST),
+        );
+        let mut encoder = device.create_command_encoder(&Default::default());
+        // Copy offsets and sizes must be multiples of 4.
+        encoder.copy_buffer_to_buffer(&a, 1, &b, 0, 6);
+        gpu.queue().submit([encoder.finish()]);
+        Ok(())
+    });
+    match result {
+        Err(GpuError::Device {
+            during,
+            kind,
+            description,
+        }) => {
+            assert_eq!(during, "a misaligned copy");
+            assert_eq!(kind, "validation");
+            assert!(!description.contains('\n'), "{description}");
+            println!("{description}");
+        }
+        other => panic!("expected a device validation error, got {other:?}"),
+    }
+    // The scope is gone: the next work on the device is unaffected.
+    catch_device_errors(device, "nothing", || Ok(())).expect("no error left behind");
+}
+
+#[test]
+fn a_lost_device_fails_frames_without_panicking() {
+    let Some(gpu) = common::own_gpu() else { return };
+    let scene = Scene::Noise;
+    let producer = producer(scene, 2);
+    let info = producer.info().clone();
+    let layout = layout(&gpu, &info.tree, 1 << 20);
+    let mut backend = GpuBackend::new(info.clone(), layout, &gpu).unwrap();
+    let view = view(scene, &info, false, Shading::None);
+    backend.render(&view, 1).expect("a frame before the loss");
+    gpu.device().destroy();
+    let error = backend.render(&view, 2).expect_err("the device is gone");
+    assert!(!error.to_string().is_empty());
+    println!("{error}");
+}
