@@ -52,8 +52,8 @@ impl FeedbackLists {
     }
 }
 
-/// What [`Backend::apply`] has written to the device since the backend was created: one count per
-/// queue write it made, so a caller can check that only the listed tiles, bricks and patches moved.
+/// What [`Backend::apply`] has written to the device since the backend was created, counted where the
+/// queue writes are issued, so a caller can check that only the listed tiles, bricks and patches moved.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct UploadCounters {
     /// Whole node tiles written (node words and range words).

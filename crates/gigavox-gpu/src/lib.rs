@@ -16,7 +16,9 @@
 //! ```
 //!
 //! Device acquisition ([`GpuDevice`]) is apart from GPU work: every function that records GPU work takes
-//! `&wgpu::Device` and `&wgpu::Queue`.
+//! `&wgpu::Device` and `&wgpu::Queue`. Sizes are checked against the adapter's limits before anything is
+//! allocated, and device work runs inside error scopes ([`catch_device_errors`]), so a validation or
+//! out-of-memory error is a [`GpuError`] rather than a panic in wgpu's default error handler.
 
 pub mod backend;
 pub mod compact;

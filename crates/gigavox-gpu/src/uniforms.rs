@@ -1,5 +1,5 @@
 //! Host mirrors of the structs in `shaders/common.wgsl`. Each is `#[repr(C)]` and `Pod`; the
-//! [`gpu_struct!`] macro also records every field's name and byte offset, which `tests/layout.rs` compares
+//! `gpu_struct!` macro also records every field's name and byte offset, which `tests/layout.rs` compares
 //! with the offsets naga computes for the WGSL struct of the same name.
 
 use bytemuck::{Pod, Zeroable};
