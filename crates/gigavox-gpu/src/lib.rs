@@ -16,7 +16,9 @@
 //! ```
 //!
 //! Device acquisition ([`GpuDevice`]) is apart from GPU work: every function that records GPU work takes
-//! `&wgpu::Device` and `&wgpu::Queue`.
+//! `&wgpu::Device` and `&wgpu::Queue`. Sizes are checked against the adapter's limits before anything is
+//! allocated, and device work runs inside error scopes ([`catch_device_errors`]), so a validation or
+//! out-of-memory error is a [`GpuError`] rather than a panic in wgpu's default error handler.
 
 pub mod backend;
 pub mod compact;
@@ -25,5 +27,5 @@ mod readback;
 pub mod shaders;
 pub mod uniforms;
 
-pub use backend::GpuBackend;
-pub use device::{AdapterPreference, BrickFormat, GpuDevice, GpuError};
+pub use backend::{GpuBackend, UploadCounters};
+pub use device::{AdapterPreference, BrickFormat, GpuDevice, GpuError, catch_device_errors};
