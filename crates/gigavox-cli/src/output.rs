@@ -114,6 +114,19 @@ pub struct StatsFile {
     pub tiles_in_use: u32,
     /// World distances that depth 0 and 65534 stand for, when a depth image was written.
     pub depth_range: Option<[f32; 2]>,
+    /// Bytes the process read through the kernel while rendering (`rchar` of /proc/self/io): for a store,
+    /// the compressed chunks it fetched. `None` where the platform does not say.
+    pub bytes_read: Option<u64>,
+    /// Peak resident memory of the process (VmHWM), when the platform says.
+    pub peak_rss_bytes: Option<u64>,
+}
+
+/// Bytes this process has read so far through read-like system calls (Linux `rchar`).
+pub fn bytes_read_so_far() -> Option<u64> {
+    let io = std::fs::read_to_string("/proc/self/io").ok()?;
+    io.lines()
+        .find_map(|l| l.strip_prefix("rchar:"))
+        .and_then(|v| v.trim().parse().ok())
 }
 
 /// One row of a camera path's frames.csv.

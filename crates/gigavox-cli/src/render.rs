@@ -398,6 +398,7 @@ fn still<B: Backend>(
     if let Some(dir) = &a.progressive {
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     }
+    let read_before = output::bytes_read_so_far();
     let bar = progress_bar(a.max_passes as u64, "converging");
     let mut pass_error = None;
     let mut bricks_per_pass = Vec::new();
@@ -465,6 +466,10 @@ fn still<B: Backend>(
             slots_in_use: session.cache().occupancy().0,
             tiles_in_use: session.cache().occupancy().1,
             depth_range,
+            bytes_read: read_before
+                .zip(output::bytes_read_so_far())
+                .map(|(a, b)| b.saturating_sub(a)),
+            peak_rss_bytes: gigavox_store::writer::peak_rss_bytes(),
         };
         output::write_json(path, &stats)?;
     }
