@@ -4,6 +4,7 @@
 //! with code 2 after one line on stderr; other failures exit with 1. Usage errors from clap exit with 2.
 
 mod args;
+mod bench;
 mod convert;
 mod info;
 mod output;
@@ -48,6 +49,9 @@ enum Command {
     Convert(convert::ConvertArgs),
     /// Describe a store: levels, dims, dtype, spacing, bricks, empty/constant fractions, bytes on disk.
     Info(info::InfoArgs),
+    /// Run the fixed benchmark suite (gigavox cold/warm, the dense baseline, VTK and vdb_render when
+    /// installed) and write bench.json, a Markdown table and side-by-side images.
+    Bench(bench::BenchArgs),
 }
 
 /// 2 when the user can fix the problem by changing the input or the arguments, else 1.
@@ -83,6 +87,7 @@ fn main() -> ExitCode {
         Some(Command::Render(args)) => render::run(*args),
         Some(Command::Convert(args)) => convert::run(args),
         Some(Command::Info(args)) => info::run(args),
+        Some(Command::Bench(args)) => bench::run(args),
         None => render::run(*cli.render),
     };
     match result {
