@@ -34,12 +34,16 @@ fn tiny_suite_writes_every_field_and_agrees_with_dense() {
     let dir = tempfile::tempdir().expect("tempdir");
     let out = dir.path().join("results");
     let md = dir.path().join("BENCHMARKS.md");
-    let table = run_ok(gigavox().args(["bench", "--quick", "--tiny", "--no-peers"]).args([
-        "--out".as_ref(),
-        out.as_os_str(),
-        "--write-benchmarks".as_ref(),
-        md.as_os_str(),
-    ]));
+    let table = run_ok(
+        gigavox()
+            .args(["bench", "--quick", "--tiny", "--no-peers"])
+            .args([
+                "--out".as_ref(),
+                out.as_os_str(),
+                "--write-benchmarks".as_ref(),
+                md.as_os_str(),
+            ]),
+    );
     assert!(table.contains("| scene |"), "{table}");
 
     let json: serde_json::Value =
@@ -62,7 +66,14 @@ fn tiny_suite_writes_every_field_and_agrees_with_dense() {
     }
     assert_eq!(json["mode"], "tiny");
     let machine = &json["machine"];
-    for key in ["cpu", "cores", "threads", "memory_bytes", "os", "gpu_adapter"] {
+    for key in [
+        "cpu",
+        "cores",
+        "threads",
+        "memory_bytes",
+        "os",
+        "gpu_adapter",
+    ] {
         assert!(machine.get(key).is_some(), "machine lacks {key}");
     }
     let cases = json["cases"].as_array().expect("cases");
@@ -110,9 +121,9 @@ fn tiny_suite_writes_every_field_and_agrees_with_dense() {
     for scene in ["sponge", "noise"] {
         for (backend, cache) in [("cpu", "cold"), ("cpu", "warm"), ("dense", "none")] {
             assert!(
-                cases.iter().any(|c| c["scene"] == scene
-                    && c["backend"] == backend
-                    && c["cache"] == cache),
+                cases
+                    .iter()
+                    .any(|c| c["scene"] == scene && c["backend"] == backend && c["cache"] == cache),
                 "no {scene} {backend} {cache} case"
             );
         }
@@ -159,7 +170,13 @@ fn bad_bench_input_is_one_line_and_exit_2() {
     let dir = tempfile::tempdir().expect("tempdir");
     for args in [
         vec!["bench", "--tiny", "--scenes", "teapot"],
-        vec!["bench", "--from", "/nonexistent/bench.json", "--write-benchmarks", "x.md"],
+        vec![
+            "bench",
+            "--from",
+            "/nonexistent/bench.json",
+            "--write-benchmarks",
+            "x.md",
+        ],
     ] {
         let out = gigavox()
             .current_dir(dir.path())

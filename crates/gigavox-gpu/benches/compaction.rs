@@ -23,9 +23,15 @@ fn compaction(c: &mut Criterion) {
     let mut g = c.benchmark_group("compact");
     g.throughput(Throughput::Elements(len as u64));
     g.sample_size(20);
-    g.bench_function(format!("take_nonzero_1M_1pct ({})", gpu.adapter_name()), |b| {
-        b.iter(|| compact_values(&gpu, black_box(&values), Predicate::TakeNonZero, 0).expect("compacts"))
-    });
+    g.bench_function(
+        format!("take_nonzero_1M_1pct ({})", gpu.adapter_name()),
+        |b| {
+            b.iter(|| {
+                compact_values(&gpu, black_box(&values), Predicate::TakeNonZero, 0)
+                    .expect("compacts")
+            })
+        },
+    );
     g.finish();
 }
 

@@ -41,8 +41,12 @@ fn converged(producer: Arc<dyn Producer>, preset: &str, size: u32) -> (Session<C
         settings: RenderSettings::default(),
     };
     let layout = PoolLayout::new(&info.tree, POOLS, 4096).expect("layout");
-    let mut session = Session::new(producer, CpuBackend::new(info, layout), CacheConfig::default())
-        .expect("session");
+    let mut session = Session::new(
+        producer,
+        CpuBackend::new(info, layout),
+        CacheConfig::default(),
+    )
+    .expect("session");
     session.render_still(&view, 64, |_| {}).expect("converges");
     (session, view)
 }
@@ -129,27 +133,30 @@ fn cache_frame(c: &mut Criterion) {
     let mut frame = 1_000u32;
     let mut g = c.benchmark_group("cache");
     g.throughput(Throughput::Elements((slots + tiles) as u64));
-    g.bench_function(format!("end_begin_frame_{slots}_slots_{tiles}_tiles"), |b| {
-        b.iter_batched(
-            || {
-                frame += 1;
-                Feedback {
-                    frame,
-                    used_tiles: (0..tiles).collect(),
-                    used_slots: (0..slots).collect(),
-                    requests: Vec::new(),
-                    bytes_read_back: 0,
-                }
-            },
-            |feedback| {
-                let cache = session.cache_mut();
-                let decision = cache.end_frame(&feedback);
-                let updates = cache.begin_frame(feedback.frame + 1);
-                black_box((decision, updates))
-            },
-            BatchSize::SmallInput,
-        )
-    });
+    g.bench_function(
+        format!("end_begin_frame_{slots}_slots_{tiles}_tiles"),
+        |b| {
+            b.iter_batched(
+                || {
+                    frame += 1;
+                    Feedback {
+                        frame,
+                        used_tiles: (0..tiles).collect(),
+                        used_slots: (0..slots).collect(),
+                        requests: Vec::new(),
+                        bytes_read_back: 0,
+                    }
+                },
+                |feedback| {
+                    let cache = session.cache_mut();
+                    let decision = cache.end_frame(&feedback);
+                    let updates = cache.begin_frame(feedback.frame + 1);
+                    black_box((decision, updates))
+                },
+                BatchSize::SmallInput,
+            )
+        },
+    );
     g.finish();
 }
 
