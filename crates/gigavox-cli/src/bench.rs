@@ -3,8 +3,8 @@
 //! For every scene and image size it times, in the same process and run:
 //! - gigavox *cold*: a converged still from a fresh session (and a fresh producer: a store is reopened, so
 //!   its chunk cache is empty; the OS page cache is not dropped), `runs` times;
-//! - gigavox *warm*: converged stills along an orbit (one turn in 120 frames) with the pools already
-//!   populated by the cold run;
+//! - gigavox *warm*: single interactive frames along an orbit (one turn in 120 frames) with the pools
+//!   already populated by the cold run, one pass each as a session renders them;
 //! - the *dense* baseline: `render_dense` over the full-resolution grid (built once, not timed);
 //! - the *peers* (VTK, `vdb_render`), when installed, on the same grid, camera, size and transfer function.
 //!
@@ -340,7 +340,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         );
     }
     notes.push(format!(
-        "gigavox cold = fresh session and producer per run; warm = converged stills along an orbit \
+        "gigavox cold = fresh session and producer per run; warm = single interactive frames along an orbit \
          ({} of a turn apart) with the pools populated; dense = render_dense over the full-resolution \
          grid (building the grid is not timed); whole suite took {:.0} s",
         fraction_text(suite::ORBIT_FRACTION),
@@ -549,17 +549,17 @@ fn gigavox_cases<B: Backend>(
         v.camera = crate::render::orbit_camera(&view.camera, k as f32 * suite::ORBIT_FRACTION);
         let read0 = measure::bytes_read();
         let start = Instant::now();
-        let mut rays = RenderStats::default();
-        let still = session.render_still(&v, MAX_PASSES, |r| rays.merge(&r.render))?;
-        warm.push(
-            start.elapsed().as_secs_f64(),
-            &rays,
-            still.passes,
-            &still.cache,
-        );
+        // One frame per orbit step, as an interactive session renders it: the pools are warm, and what
+        // the small camera move asks for is produced for the next frame.
+        let frame = session.frame(&v)?;
+        warm.push(start.elapsed().as_secs_f64(), &frame.render, 1, &frame.cache);
         warm.bytes_read
             .push(measure::bytes_read().saturating_sub(read0) as f64);
-        warm.convergence.push(still.convergence);
+        warm.convergence.push(if frame.decision.actionable == 0 {
+            Convergence::Converged
+        } else {
+            Convergence::PassLimit
+        });
     }
     let warm = warm.case(scene, &scene.label, view, "warm");
     Ok((Measured(cold), Measured(warm), image))

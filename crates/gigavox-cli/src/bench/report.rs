@@ -291,8 +291,9 @@ pub fn write_benchmarks(file: &BenchFile, path: &Path) -> anyhow::Result<()> {
     s.push_str(
         "\n## How to read this\n\n\
          - *cold*: a fresh session and producer per run, timed from creating them to the converged still \
-         (all passes; producers and, for the store, file reads included). *warm*: converged stills along an \
-         orbit with the pools already populated (usually one or two passes). *dense*: the brute-force \
+         (all passes; producers and, for the store, file reads included). *warm*: single frames along an \
+         orbit with the pools already populated, as an interactive session renders them (one pass each; \
+         what the camera move asks for arrives in the next frame). *dense*: the brute-force \
          marcher over the full-resolution grid, same step, same transfer function, no level of detail.\n\
          - gigavox's level of detail is its default (lod bias 1): it samples the level whose voxel matches \
          the pixel; the dense baseline and the peers always sample the full-resolution grid.\n\
