@@ -552,7 +552,12 @@ fn gigavox_cases<B: Backend>(
         // One frame per orbit step, as an interactive session renders it: the pools are warm, and what
         // the small camera move asks for is produced for the next frame.
         let frame = session.frame(&v)?;
-        warm.push(start.elapsed().as_secs_f64(), &frame.render, 1, &frame.cache);
+        warm.push(
+            start.elapsed().as_secs_f64(),
+            &frame.render,
+            1,
+            &frame.cache,
+        );
         warm.bytes_read
             .push(measure::bytes_read().saturating_sub(read0) as f64);
         warm.convergence.push(if frame.decision.actionable == 0 {

@@ -94,6 +94,44 @@ pub fn sample_trilinear(brick: &[Voxel], edge: usize, c: [f32; 3]) -> f32 {
     (c0 + (c1 - c0) * f[2]) * (1.0 / 65535.0)
 }
 
+/// Edge, in voxels, of the *macro cells* a brick is divided into for empty-space skipping inside it.
+pub const CELL_VOXELS: usize = 4;
+
+/// Macro cells per brick axis: `ceil(M / CELL_VOXELS)`.
+pub fn cells_per_axis(brick_size: u32) -> usize {
+    (brick_size as usize).div_ceil(CELL_VOXELS)
+}
+
+/// The value range of every macro cell of a brick (x fastest), packed like node ranges
+/// ([`crate::node::pack_range`]). Cell `k` covers brick coordinates `[1 + 4k, 1 + 4k + 4]` (clamped to the
+/// node's region `[1, M+1]`); its range spans every voxel trilinear filtering reads there — voxels
+/// `4k ..= 4k + 4` — so any sample inside the cell lies within it.
+pub fn cell_ranges(brick: &[Voxel], layout: BrickLayout, out: &mut Vec<u32>) {
+    let cells = cells_per_axis(layout.brick_size);
+    let e = layout.edge();
+    out.clear();
+    for cz in 0..cells {
+        for cy in 0..cells {
+            for cx in 0..cells {
+                let span = |c: usize| CELL_VOXELS * c..=(CELL_VOXELS * c + CELL_VOXELS).min(e - 1);
+                let (mut lo, mut hi) = (Voxel::MAX, Voxel::MIN);
+                for z in span(cz) {
+                    for y in span(cy) {
+                        let row = layout.index(0, y, z);
+                        for &v in &brick[row + CELL_VOXELS * cx
+                            ..=row + (CELL_VOXELS * cx + CELL_VOXELS).min(e - 1)]
+                        {
+                            lo = lo.min(v);
+                            hi = hi.max(v);
+                        }
+                    }
+                }
+                out.push(crate::node::pack_range(lo, hi));
+            }
+        }
+    }
+}
+
 /// Minimum and maximum voxel of a brick (border included): the node's range word.
 pub fn voxel_range(brick: &[Voxel]) -> (Voxel, Voxel) {
     brick.iter().fold((Voxel::MAX, Voxel::MIN), |(lo, hi), &v| {
@@ -104,6 +142,33 @@ pub fn voxel_range(brick: &[Voxel]) -> (Voxel, Voxel) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn cell_ranges_bound_every_sample_in_their_cell() {
+        let layout = BrickLayout::new(9);
+        let e = layout.edge();
+        let brick: Vec<u16> = (0..layout.voxels())
+            .map(|i| ((i * 7919) % 65536) as u16)
+            .collect();
+        let mut cells = Vec::new();
+        cell_ranges(&brick, layout, &mut cells);
+        let per = cells_per_axis(9);
+        assert_eq!(cells.len(), per * per * per);
+        // Sample densely inside the node region; each value lies in its cell's range.
+        let steps = 37;
+        for iz in 0..=steps {
+            for iy in 0..=steps {
+                for ix in 0..=steps {
+                    let c = [ix, iy, iz].map(|i| 1.0 + 9.0 * i as f32 / steps as f32);
+                    let v = (sample_trilinear(&brick, e, c) * 65535.0).round() as u16;
+                    let k = c.map(|x| (((x - 1.0) / CELL_VOXELS as f32) as usize).min(per - 1));
+                    let (lo, hi) =
+                        crate::node::unpack_range(cells[k[0] + per * (k[1] + per * k[2])]);
+                    assert!(lo <= v && v <= hi, "{c:?}: {v} outside [{lo}, {hi}]");
+                }
+            }
+        }
+    }
 
     #[test]
     fn quantization_round_trips_within_half_a_step() {

@@ -135,6 +135,11 @@ impl PoolLayout {
         self.tiles as usize * self.tile_nodes as usize
     }
 
+    /// Macro cells per brick ([`crate::brick::cells_per_axis`] cubed).
+    pub fn cells_per_brick(&self) -> usize {
+        crate::brick::cells_per_axis(self.brick_edge - 2).pow(3)
+    }
+
     pub fn brick_voxels(&self) -> usize {
         (self.brick_edge as usize).pow(3)
     }
@@ -264,6 +269,9 @@ pub struct CpuPools {
     pub nodes: Vec<Node>,
     pub ranges: Vec<u32>,
     pub bricks: Vec<Voxel>,
+    /// Macro-cell ranges of each slot's brick ([`crate::brick::cell_ranges`]), computed when the brick
+    /// is written: rays skip transparent cells inside a brick without sampling them.
+    pub cell_ranges: Vec<u32>,
     /// Frame number of each tile's and slot's last use, written by rays.
     pub tile_used: Vec<AtomicU32>,
     pub slot_used: Vec<AtomicU32>,
@@ -280,6 +288,7 @@ impl CpuPools {
             nodes: vec![Node::data(true); nodes],
             ranges: vec![0; nodes],
             bricks: vec![0; slots * layout.brick_voxels()],
+            cell_ranges: vec![0; slots * layout.cells_per_brick()],
             tile_used: (0..layout.tiles)
                 .map(|_| AtomicU32::new(u32::MAX))
                 .collect(),
@@ -296,13 +305,25 @@ impl CpuPools {
             self.ranges[base..base + tile_nodes].copy_from_slice(&t.ranges);
         }
         let voxels = self.layout.brick_voxels();
+        let cells = self.layout.cells_per_brick();
+        let brick_layout = BrickLayout::new(self.layout.brick_edge - 2);
+        let mut ranges = Vec::with_capacity(cells);
         for b in &updates.bricks {
-            let base = self.layout.slot_index(b.slot) as usize * voxels;
-            self.bricks[base..base + voxels].copy_from_slice(&b.voxels);
+            let slot = self.layout.slot_index(b.slot) as usize;
+            self.bricks[slot * voxels..(slot + 1) * voxels].copy_from_slice(&b.voxels);
+            crate::brick::cell_ranges(&b.voxels, brick_layout, &mut ranges);
+            self.cell_ranges[slot * cells..(slot + 1) * cells].copy_from_slice(&ranges);
         }
         for p in &updates.patches {
             self.nodes[p.node as usize] = p.value;
         }
+    }
+
+    /// The macro-cell ranges of the brick in slot index `slot`.
+    #[inline]
+    pub fn cells(&self, slot: u32) -> &[u32] {
+        let cells = self.layout.cells_per_brick();
+        &self.cell_ranges[slot as usize * cells..(slot as usize + 1) * cells]
     }
 
     /// The voxels of the brick in slot `slot`.

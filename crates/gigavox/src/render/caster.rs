@@ -25,14 +25,15 @@ use super::camera::{RayGenerator, intersect_box};
 use super::shading::{GRADIENT_HALF_STEP, phong};
 use super::transfer::{Segment, TfTables, Window};
 use super::{Image, RenderSettings, RenderStats, Shading, View};
-use crate::brick::{BrickLayout, sample_trilinear};
+use crate::brick::{BrickLayout, CELL_VOXELS, sample_trilinear};
 use crate::node::unpack_range;
 use crate::pool::{CpuPools, Feedback, Request, RequestKind};
 use crate::tree::child_index;
 use crate::volume::VolumeInfo;
 
-/// Rows per parallel work item: small enough to balance load across threads, large enough to amortise.
-const BAND_ROWS: usize = 4;
+/// Edge of the square pixel tiles rays are cast in, and the height of the bands of rows that are the
+/// parallel work items: small enough to balance load across threads, large enough for cache reuse.
+const TILE: usize = 16;
 
 /// What every ray of one frame shares.
 struct FrameConstants<'a> {
@@ -54,6 +55,8 @@ struct FrameConstants<'a> {
     edge: usize,
     /// World step length per level.
     level_step: Vec<f32>,
+    /// Macro cells per brick axis.
+    cells_per_axis: usize,
     /// Brick-space gradient → world-space gradient direction (1/spacing, up to a common factor).
     gradient_scale: Vec3,
 }
@@ -83,6 +86,8 @@ struct BrickRef<'a> {
     /// Slot index, for the usage stamp.
     slot: u32,
     voxels: &'a [u16],
+    /// Macro-cell ranges of the brick, for skipping transparent cells inside it.
+    cells: &'a [u32],
     lo: Vec3,
     inv_size: f32,
     level: u32,
@@ -163,6 +168,7 @@ pub fn render(
         finest: tree.finest_level(),
         brick_size: tree.brick_size as f32,
         edge: BrickLayout::new(tree.brick_size).edge(),
+        cells_per_axis: crate::brick::cells_per_axis(tree.brick_size),
         level_step: (0..tree.depth)
             .map(|l| view.settings.step_voxels * info.voxel_world_size(l))
             .collect(),
@@ -173,22 +179,25 @@ pub fn render(
     let mut rgba = vec![[0.0f32; 4]; pixels];
     let mut depth = vec![f32::INFINITY; pixels];
     let scratch = rgba
-        .par_chunks_mut(width * BAND_ROWS)
-        .zip(depth.par_chunks_mut(width * BAND_ROWS))
+        .par_chunks_mut(width * TILE)
+        .zip(depth.par_chunks_mut(width * TILE))
         .enumerate()
         .fold(
             Scratch::default,
             |mut scratch, (band, (colour_rows, depth_rows))| {
-                for (i, (colour, d)) in colour_rows
-                    .iter_mut()
-                    .zip(depth_rows.iter_mut())
-                    .enumerate()
-                {
-                    let px = (i % width) as u32;
-                    let py = (band * BAND_ROWS + i / width) as u32;
-                    let (c, t) = constants.cast(px, py, &mut scratch);
-                    *colour = c;
-                    *d = t;
+                // Pixels in square tiles: neighbouring rays walk the same nodes and bricks, so a tile's rays
+                // find them in cache.
+                let rows = colour_rows.len() / width;
+                for x0 in (0..width).step_by(TILE) {
+                    for y in 0..rows {
+                        for x in x0..(x0 + TILE).min(width) {
+                            let i = y * width + x;
+                            let (c, t) =
+                                constants.cast(x as u32, (band * TILE + y) as u32, &mut scratch);
+                            colour_rows[i] = c;
+                            depth_rows[i] = t;
+                        }
+                    }
                 }
                 scratch
             },
@@ -318,6 +327,12 @@ impl FrameConstants<'_> {
                 }
                 Located::Data { fine, coarse } => {
                     let step = self.level_step[fine.level as usize];
+                    // The level of detail only coarsens along a ray: if the fine level's weight is still 1
+                    // where the ray leaves the node, no sample here blends, and the coarse brick is idle.
+                    let coarse = coarse
+                        .filter(|_| self.desired_level(exit) - (fine.level as f32 - 1.0) < 1.0);
+                    // The macro cell last found to hold visible values: no need to check it again.
+                    let mut visible_cell = usize::MAX;
                     if let Some(q) = prev.as_mut().filter(|q| q.estimated) {
                         let at = origin + dir * q.t;
                         q.x = self
@@ -327,6 +342,16 @@ impl FrameConstants<'_> {
                         q.estimated = false;
                     }
                     loop {
+                        if let Some(t_skip) = self.skip_transparent_cell(
+                            &fine,
+                            coarse.is_some(),
+                            prev.as_ref(),
+                            (origin, dir),
+                            (t, exit, step),
+                            &mut visible_cell,
+                        ) {
+                            t = t_skip;
+                        }
                         let p = origin + dir * t;
                         let sample = self.sample(&fine, coarse.as_ref(), t, p);
                         scratch.stats.samples += 1;
@@ -448,6 +473,7 @@ impl FrameConstants<'_> {
             let here = node.brick().map(|slot| BrickRef {
                 slot: pools.layout.slot_index(slot),
                 voxels: pools.brick(slot),
+                cells: pools.cells(pools.layout.slot_index(slot)),
                 lo,
                 inv_size: 1.0 / size,
                 level,
@@ -512,6 +538,75 @@ impl FrameConstants<'_> {
             None => Located::Nothing,
         };
         Descent { located, lo, size }
+    }
+
+    /// Empty-space skipping inside a brick: when the macro cell at `t` holds only values the transfer
+    /// function makes transparent, and the previous sample is transparent too, every segment until the
+    /// last grid point inside the cell contributes nothing — returns that point, so the march resumes there
+    /// without sampling in between. The image is the same as without skipping. Only where the level of
+    /// detail does not blend (a blend would mix in the coarser brick, whose cells are not checked).
+    #[inline]
+    fn skip_transparent_cell(
+        &self,
+        fine: &BrickRef,
+        may_blend: bool,
+        prev: Option<&Prev>,
+        (origin, dir): (Vec3, Vec3),
+        (t, exit, step): (f32, f32, f32),
+        visible_cell: &mut usize,
+    ) -> Option<f32> {
+        if prev.is_some_and(|q| self.tf.point_at(q.x).w > 0.0) {
+            return None;
+        }
+        let c = self.brick_coords(fine, origin + dir * t);
+        let per = self.cells_per_axis;
+        let cell_of =
+            |v: f32| ((((v - 1.0) * (1.0 / CELL_VOXELS as f32)).max(0.0)) as usize).min(per - 1);
+        let k = [cell_of(c.x), cell_of(c.y), cell_of(c.z)];
+        let cell = k[0] + per * (k[1] + per * k[2]);
+        if cell == *visible_cell {
+            return None;
+        }
+        let (lo, hi) = unpack_range(fine.cells[cell]);
+        let (mut x_lo, mut x_hi) = (
+            self.window.apply(lo as f32 / 65535.0),
+            self.window.apply(hi as f32 / 65535.0),
+        );
+        if !self.tf.is_transparent(x_lo, x_hi) {
+            *visible_cell = cell;
+            return None;
+        }
+        if let Some(q) = prev {
+            x_lo = x_lo.min(q.x);
+            x_hi = x_hi.max(q.x);
+            if !self.tf.is_transparent(x_lo, x_hi) {
+                return None;
+            }
+        }
+        // Where the ray leaves the cell, in brick coordinates (`c` moves by `dc` per unit of t).
+        let dc = dir * (fine.inv_size * self.brick_size);
+        let region_hi = self.brick_size + 1.0;
+        let mut t_cell = exit;
+        for a in 0..3 {
+            let cell_lo = 1.0 + (k[a] * CELL_VOXELS) as f32;
+            let cell_hi = (cell_lo + CELL_VOXELS as f32).min(region_hi);
+            let d = dc[a];
+            if d > 0.0 {
+                t_cell = t_cell.min(t + (cell_hi - c[a]) / d);
+            } else if d < 0.0 {
+                t_cell = t_cell.min(t + (cell_lo - c[a]) / d);
+            }
+        }
+        let steps = ((t_cell - t) / step).floor();
+        if steps < 1.0 {
+            return None;
+        }
+        let t_last = t + steps * step;
+        // The level of detail coarsens along the ray: no blend at the far end means none in between.
+        if may_blend && self.desired_level(t_last) - (fine.level as f32 - 1.0) < 1.0 {
+            return None;
+        }
+        Some(t_last)
     }
 
     /// The field at `p` (distance `t`): the fine brick, blended with its parent by the fractional level of

@@ -251,6 +251,9 @@ pub struct TfTables {
     pub point: Vec<Vec4>,
     /// `(K_r, K_g, K_b, S)` at `x_i`: cumulative integrals of `σ·c` and `σ` from 0.
     pub integral: Vec<Vec4>,
+    /// For each entry `i`, the first entry `j ≥ i` with `σ_j > 0` (`TABLE_SIZE` if none): transparency
+    /// of a range of entries in one lookup.
+    next_opaque: Vec<u32>,
 }
 
 /// Result of integrating one segment.
@@ -285,7 +288,20 @@ impl TfTables {
             acc += (weighted(point[i - 1]) + weighted(point[i])) * (0.5 * dx);
             integral.push(acc.as_vec4());
         }
-        Self { point, integral }
+        let mut next_opaque = vec![TABLE_SIZE as u32; TABLE_SIZE + 1];
+        for i in (0..TABLE_SIZE).rev() {
+            next_opaque[i] = if point[i].w > 0.0 {
+                i as u32
+            } else {
+                next_opaque[i + 1]
+            };
+        }
+        next_opaque.truncate(TABLE_SIZE);
+        Self {
+            point,
+            integral,
+            next_opaque,
+        }
     }
 
     #[inline]
@@ -348,10 +364,9 @@ impl TfTables {
         let last = (TABLE_SIZE - 1) as f32;
         let lo = ((x_lo.clamp(0.0, 1.0) * last).floor() as usize).min(TABLE_SIZE - 1);
         let hi = ((x_hi.clamp(0.0, 1.0) * last).ceil() as usize).min(TABLE_SIZE - 1);
-        // S is non-decreasing; flat over [lo, hi] exactly when every σ sample there is 0.
-        self.integral[hi].w <= self.integral[lo].w
-            && self.point[lo].w <= 0.0
-            && self.point[hi].w <= 0.0
+        // Every σ sample in [lo, hi] is 0 (equivalently: S is flat there and σ vanishes at both ends, the
+        // form the GPU evaluates from the integral table).
+        self.next_opaque[lo] as usize > hi
     }
 }
 
