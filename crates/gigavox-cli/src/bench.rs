@@ -71,6 +71,10 @@ pub struct BenchArgs {
     /// Do not run the peers (VTK, vdb_render) even where installed.
     #[arg(long)]
     pub no_peers: bool,
+    /// Do not time the GPU backend even where an adapter exists (it runs at the peers' image size, with
+    /// shading; on lavapipe it shares the CPU's cores).
+    #[arg(long)]
+    pub no_gpu: bool,
     /// Only these scenes (comma-separated: sponge, noise, bunny).
     #[arg(long, value_delimiter = ',')]
     pub scenes: Option<Vec<String>>,
@@ -230,6 +234,18 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     bar.inc(1);
 
     let runs = mode.runs();
+    let gpu = if args.no_gpu {
+        notes.push("GPU backend: not run (--no-gpu)".into());
+        None
+    } else {
+        match gigavox_gpu::GpuDevice::new(gigavox_gpu::AdapterPreference::Any) {
+            Ok(device) => Some(device),
+            Err(e) => {
+                notes.push(format!("GPU backend: not run ({e})"));
+                None
+            }
+        }
+    };
     let mut cases = Vec::new();
     let mut peer_results = Vec::new();
     for scene in &scenes {
@@ -262,6 +278,21 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
             output::write_png(&image_path(&args.out, scene, view, "cpu", *shading), &image)?;
             cases.push(cold.with("cpu"));
             cases.push(warm.with("cpu"));
+            if let Some(device) = gpu.as_ref().filter(|_| {
+                (view.width, view.height) == mode.peer_size() && *shading == Shading::Phong
+            }) {
+                bar.set_message(format!(
+                    "{} {}x{} gpu cold+warm",
+                    scene.name, view.width, view.height
+                ));
+                let (cold, warm, image) =
+                    gigavox_cases(scene, &info, view, runs, |info, layout| {
+                        Ok(gigavox_gpu::GpuBackend::new(info, layout, device)?)
+                    })?;
+                output::write_png(&image_path(&args.out, scene, view, "gpu", *shading), &image)?;
+                cases.push(cold.with("gpu"));
+                cases.push(warm.with("gpu"));
+            }
             if *shading == Shading::Phong {
                 bar.inc(2);
             }
@@ -352,7 +383,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         mode: mode.name().into(),
         command: command_line(),
         date: measure::utc_now(),
-        machine: Machine::describe(None),
+        machine: Machine::describe(gpu.as_ref().map(|d| d.description())),
         runs_per_case: runs,
         cases,
         peers: peer_results,

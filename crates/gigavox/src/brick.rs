@@ -105,7 +105,8 @@ pub fn cells_per_axis(brick_size: u32) -> usize {
 /// The value range of every macro cell of a brick (x fastest), packed like node ranges
 /// ([`crate::node::pack_range`]). Cell `k` covers brick coordinates `[1 + 4k, 1 + 4k + 4]` (clamped to the
 /// node's region `[1, M+1]`); its range spans every voxel trilinear filtering reads there — voxels
-/// `4k ..= 4k + 4` — so any sample inside the cell lies within it.
+/// `4k ..= 4k + 5` (a sample at `c` reads voxels `⌊c − ½⌋` and the next) — so any sample inside the cell
+/// lies within it.
 pub fn cell_ranges(brick: &[Voxel], layout: BrickLayout, out: &mut Vec<u32>) {
     let cells = cells_per_axis(layout.brick_size);
     let e = layout.edge();
@@ -113,14 +114,14 @@ pub fn cell_ranges(brick: &[Voxel], layout: BrickLayout, out: &mut Vec<u32>) {
     for cz in 0..cells {
         for cy in 0..cells {
             for cx in 0..cells {
-                let span = |c: usize| CELL_VOXELS * c..=(CELL_VOXELS * c + CELL_VOXELS).min(e - 1);
+                let span =
+                    |c: usize| CELL_VOXELS * c..=(CELL_VOXELS * c + CELL_VOXELS + 1).min(e - 1);
                 let (mut lo, mut hi) = (Voxel::MAX, Voxel::MIN);
+                let xs = span(cx);
                 for z in span(cz) {
                     for y in span(cy) {
                         let row = layout.index(0, y, z);
-                        for &v in &brick[row + CELL_VOXELS * cx
-                            ..=row + (CELL_VOXELS * cx + CELL_VOXELS).min(e - 1)]
-                        {
+                        for &v in &brick[row + xs.start()..=row + xs.end()] {
                             lo = lo.min(v);
                             hi = hi.max(v);
                         }
@@ -147,8 +148,13 @@ mod tests {
     fn cell_ranges_bound_every_sample_in_their_cell() {
         let layout = BrickLayout::new(9);
         let e = layout.edge();
+        // Distinct values in every voxel, increasing along each axis: every cell's range is tight, so a
+        // cell that misses a voxel its samples read shows at once.
         let brick: Vec<u16> = (0..layout.voxels())
-            .map(|i| ((i * 7919) % 65536) as u16)
+            .map(|i| {
+                let (x, y, z) = (i % e, (i / e) % e, i / (e * e));
+                (x * 3 + y * 3 * e + z * 3 * e * e) as u16
+            })
             .collect();
         let mut cells = Vec::new();
         cell_ranges(&brick, layout, &mut cells);
