@@ -106,7 +106,11 @@ fn tiny_suite_writes_every_field_and_agrees_with_dense() {
             number(t, "max_ms"),
         );
         assert!(min > 0.0 && min <= med && med <= max, "{t}");
-        assert_eq!(c["convergence"], "converged", "{c}");
+        // Cold cases are converged stills; a warm case is one interactive frame, which may still be
+        // refining what the camera move asked for.
+        if c["cache"] != "warm" {
+            assert_eq!(c["convergence"], "converged", "{c}");
+        }
         match c["backend"].as_str().expect("backend") {
             "dense" => assert!(c["speedup_vs_dense"].is_null()),
             "cpu" | "gpu" => {
