@@ -5,70 +5,16 @@ mod common;
 
 use std::sync::Arc;
 
-use gigavox::brick::{BrickLayout, Voxel, quantize};
 use gigavox::cache::CacheConfig;
-use gigavox::producer::{NodeClass, ProduceError, Producer, check_request};
+use gigavox::producer::Producer;
+use gigavox::producer::slab::SlabProducer;
 use gigavox::render::camera::{Camera, Projection};
 use gigavox::render::transfer::{ControlPoint, TfTables, TransferFunction, Window};
 use gigavox::render::{RenderSettings, Shading, View};
 use gigavox::session::{Convergence, Session};
-use gigavox::tree::{NodeKey, TreeShape};
-use gigavox::volume::VolumeInfo;
+use gigavox::tree::TreeShape;
 use gigavox_gpu::{GpuBackend, GpuDevice};
 use glam::Vec3;
-
-/// Value 1 for finest voxels with `z0 ≤ z < z1`, 0 elsewhere; coarser levels hold the covered fraction
-/// (an exact box filter, so every level carries the same optical depth).
-#[derive(Debug)]
-struct Slab {
-    info: VolumeInfo,
-    z0: u64,
-    z1: u64,
-}
-
-impl Slab {
-    fn value(&self, level: u32, z: i64) -> f32 {
-        let span = self.info.tree.voxel_span(level) as i64;
-        let dims_z = self.info.dims[2] as i64;
-        let z = z.clamp(0, (dims_z + span - 1) / span - 1);
-        let (a, b) = (z * span, ((z + 1) * span).min(dims_z));
-        let covered = (b.min(self.z1 as i64) - a.max(self.z0 as i64)).max(0);
-        covered as f32 / (b - a) as f32
-    }
-}
-
-impl Producer for Slab {
-    fn info(&self) -> &VolumeInfo {
-        &self.info
-    }
-
-    fn classify(&self, key: NodeKey) -> Result<NodeClass, ProduceError> {
-        check_request(&self.info, key, None)?;
-        let m = self.info.tree.brick_size as i64;
-        let first = key.z as i64 * m - 1;
-        let values: Vec<f32> = (first..first + m + 2)
-            .map(|z| self.value(key.level, z))
-            .collect();
-        let lo = values.iter().cloned().fold(1.0, f32::min);
-        let hi = values.iter().cloned().fold(0.0, f32::max);
-        let terminal = key.level == self.info.tree.finest_level();
-        Ok(if lo == hi {
-            NodeClass::constant(lo)
-        } else {
-            NodeClass::data(lo, hi, terminal)
-        })
-    }
-
-    fn produce_brick(&self, key: NodeKey, brick: &mut [Voxel]) -> Result<(), ProduceError> {
-        check_request(&self.info, key, Some(brick.len()))?;
-        let e = BrickLayout::new(self.info.tree.brick_size).edge();
-        for bz in 0..e {
-            let z = key.z as i64 * self.info.tree.brick_size as i64 + bz as i64 - 1;
-            brick[bz * e * e..(bz + 1) * e * e].fill(quantize(self.value(key.level, z)));
-        }
-        Ok(())
-    }
-}
 
 fn slab_opacity(
     gpu: &GpuDevice,
@@ -79,7 +25,6 @@ fn slab_opacity(
     step: f32,
 ) -> (f32, f32) {
     let tree = TreeShape::new(n, m, depth).unwrap();
-    let res = tree.virtual_resolution();
     let span = tree.voxel_span(0);
     let root_voxels = tree.brick_size as u64;
     let (z0, z1) = (
@@ -87,20 +32,11 @@ fn slab_opacity(
         span * (root_voxels * 5 / 8 + 1),
     );
     let spacing = [0.5, 0.5, 0.25];
-    let info = VolumeInfo {
-        name: "slab".into(),
-        tree,
-        dims: [res, res, res],
-        spacing,
-        value_range: [0.0, 1.0],
-    };
-    let thickness = (z1 - z0) as f32 * spacing[2] as f32;
+    let slab = SlabProducer::new(tree, spacing, z0, z1);
+    let info = slab.info().clone();
+    let thickness = slab.thickness() as f32;
     let sigma = 1.2 / thickness;
-    let producer = Arc::new(Slab {
-        info: info.clone(),
-        z0,
-        z1,
-    });
+    let producer = Arc::new(slab);
     let layout = common::layout(gpu, &tree, 16 << 20);
     let backend = GpuBackend::new(info.clone(), layout, gpu).unwrap();
     let mut session = Session::new(producer, backend, CacheConfig::default()).unwrap();

@@ -87,7 +87,7 @@ fn orbit(name: &str, p: Arc<dyn Producer>, preset: &str, frames: u32) {
     loop {
         after_jump += 1;
         let r = s.frame(&jumped).expect("frame");
-        if (r.decision.actionable == 0 && s.cache().pending() == 0) || after_jump >= 500 {
+        if (r.decision.actionable == 0 && s.cache().pending() == 0) || after_jump >= 200 {
             break;
         }
     }

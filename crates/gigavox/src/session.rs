@@ -144,7 +144,7 @@ impl<B: Backend> Session<B> {
             let report = self.frame(view)?;
             passes += 1;
             on_pass(&report);
-            cache = add_stats(cache, report.cache);
+            cache = cache + report.cache;
             let nothing_left = report.decision.actionable == 0 && self.cache.pending() == 0;
             // A pass that could place nothing it had produced, and only that, will repeat itself forever.
             let stalled =
@@ -173,23 +173,5 @@ impl<B: Backend> Session<B> {
                 });
             }
         }
-    }
-}
-
-fn add_stats(a: CacheStats, b: CacheStats) -> CacheStats {
-    CacheStats {
-        requests: a.requests + b.requests,
-        dispatched: a.dispatched + b.dispatched,
-        deferred: a.deferred + b.deferred,
-        bricks_produced: a.bricks_produced + b.bricks_produced,
-        tiles_produced: a.tiles_produced + b.tiles_produced,
-        bricks_evicted: a.bricks_evicted + b.bricks_evicted,
-        tiles_evicted: a.tiles_evicted + b.tiles_evicted,
-        bytes_uploaded: a.bytes_uploaded + b.bytes_uploaded,
-        failed_allocations: a.failed_allocations + b.failed_allocations,
-        stale_results: a.stale_results + b.stale_results,
-        produce_errors: a.produce_errors + b.produce_errors,
-        slot_hits: a.slot_hits + b.slot_hits,
-        brick_misses: a.brick_misses + b.brick_misses,
     }
 }

@@ -1,83 +1,24 @@
 //! Physics: a homogeneous slab of extinction σ and thickness L, seen head-on through an orthographic
 //! camera with `--shading none`, has opacity 1 − exp(−σL) — for any step size, any level of detail, N=2
-//! and N=3. The slab is produced analytically (an exact box filter at every level), so every level carries
+//! and N=3. The slab ([`SlabProducer`]) is analytic (an exact box filter at every level), so every level carries
 //! the same optical depth and any deviation is the renderer's.
 
 use std::sync::Arc;
 
 use gigavox::backend::CpuBackend;
-use gigavox::brick::{BrickLayout, Voxel, quantize};
 use gigavox::cache::CacheConfig;
 use gigavox::pool::{PoolBudget, PoolLayout};
-use gigavox::producer::{NodeClass, ProduceError, Producer, check_request};
+use gigavox::producer::Producer;
+use gigavox::producer::slab::SlabProducer;
 use gigavox::render::camera::{Camera, Projection};
 use gigavox::render::transfer::{ControlPoint, TfTables, TransferFunction, Window};
 use gigavox::render::{RenderSettings, Shading, View};
 use gigavox::session::{Convergence, Session};
-use gigavox::tree::{NodeKey, TreeShape};
-use gigavox::volume::VolumeInfo;
+use gigavox::tree::TreeShape;
 use glam::Vec3;
-
-/// Value 1 for finest voxels with `z0 ≤ z < z1`, 0 elsewhere; coarser levels hold the covered fraction.
-#[derive(Debug)]
-struct Slab {
-    info: VolumeInfo,
-    z0: u64,
-    z1: u64,
-}
-
-impl Slab {
-    fn value(&self, level: u32, z: i64) -> f32 {
-        let span = self.info.tree.voxel_span(level) as i64;
-        let dims_z = self.info.dims[2] as i64;
-        let level_dims = (dims_z + span - 1) / span;
-        let z = z.clamp(0, level_dims - 1);
-        let (a, b) = (z * span, ((z + 1) * span).min(dims_z));
-        let covered = (b.min(self.z1 as i64) - a.max(self.z0 as i64)).max(0);
-        covered as f32 / (b - a) as f32
-    }
-}
-
-impl Producer for Slab {
-    fn info(&self) -> &VolumeInfo {
-        &self.info
-    }
-
-    fn classify(&self, key: NodeKey) -> Result<NodeClass, ProduceError> {
-        check_request(&self.info, key, None)?;
-        let m = self.info.tree.brick_size as i64;
-        let first = key.z as i64 * m - 1;
-        let values: Vec<f32> = (first..first + m + 2)
-            .map(|z| self.value(key.level, z))
-            .collect();
-        let lo = values.iter().cloned().fold(1.0, f32::min);
-        let hi = values.iter().cloned().fold(0.0, f32::max);
-        let terminal = key.level == self.info.tree.finest_level();
-        Ok(if lo == hi {
-            NodeClass::constant(lo)
-        } else {
-            NodeClass::data(lo, hi, terminal)
-        })
-    }
-
-    fn produce_brick(&self, key: NodeKey, brick: &mut [Voxel]) -> Result<(), ProduceError> {
-        check_request(&self.info, key, Some(brick.len()))?;
-        let layout = BrickLayout::new(self.info.tree.brick_size);
-        let e = layout.edge();
-        for bz in 0..e {
-            let v = quantize(self.value(
-                key.level,
-                key.z as i64 * self.info.tree.brick_size as i64 + bz as i64 - 1,
-            ));
-            brick[bz * e * e..(bz + 1) * e * e].fill(v);
-        }
-        Ok(())
-    }
-}
 
 fn slab_opacity(n: u32, m: u32, depth: u32, lod_bias: f32, step_voxels: f32) -> (f32, f32) {
     let tree = TreeShape::new(n, m, depth).unwrap();
-    let res = tree.virtual_resolution();
     // Faces on root-voxel boundaries: every level then holds the same step function at its own resolution
     // (box-filter values exactly 0 or 1), whose trilinear reconstruction has its kinks half a voxel from
     // the faces — on the sample grid for steps dividing the voxel, so what remains is the renderer's own
@@ -89,20 +30,11 @@ fn slab_opacity(n: u32, m: u32, depth: u32, lod_bias: f32, step_voxels: f32) -> 
         span * (root_voxels * 5 / 8 + 1),
     );
     let spacing = [0.5, 0.5, 0.25];
-    let info = VolumeInfo {
-        name: "slab".into(),
-        tree,
-        dims: [res, res, res],
-        spacing,
-        value_range: [0.0, 1.0],
-    };
-    let thickness = (z1 - z0) as f32 * spacing[2] as f32;
+    let slab = SlabProducer::new(tree, spacing, z0, z1);
+    let info = slab.info().clone();
+    let thickness = slab.thickness() as f32;
     let sigma = 1.2 / thickness;
-    let producer = Arc::new(Slab {
-        info: info.clone(),
-        z0,
-        z1,
-    });
+    let producer = Arc::new(slab);
     let layout = PoolLayout::new(
         &tree,
         PoolBudget {

@@ -118,21 +118,22 @@ pub struct CacheStats {
 }
 
 impl CacheStats {
-    fn since(&self, earlier: &CacheStats) -> CacheStats {
+    /// Applies `op` to every counter of `self` and `other`: one list of fields for both directions.
+    fn zip_with(self, other: CacheStats, op: impl Fn(u64, u64) -> u64) -> CacheStats {
         CacheStats {
-            requests: self.requests - earlier.requests,
-            dispatched: self.dispatched - earlier.dispatched,
-            deferred: self.deferred - earlier.deferred,
-            bricks_produced: self.bricks_produced - earlier.bricks_produced,
-            tiles_produced: self.tiles_produced - earlier.tiles_produced,
-            bricks_evicted: self.bricks_evicted - earlier.bricks_evicted,
-            tiles_evicted: self.tiles_evicted - earlier.tiles_evicted,
-            bytes_uploaded: self.bytes_uploaded - earlier.bytes_uploaded,
-            failed_allocations: self.failed_allocations - earlier.failed_allocations,
-            stale_results: self.stale_results - earlier.stale_results,
-            produce_errors: self.produce_errors - earlier.produce_errors,
-            slot_hits: self.slot_hits - earlier.slot_hits,
-            brick_misses: self.brick_misses - earlier.brick_misses,
+            requests: op(self.requests, other.requests),
+            dispatched: op(self.dispatched, other.dispatched),
+            deferred: op(self.deferred, other.deferred),
+            bricks_produced: op(self.bricks_produced, other.bricks_produced),
+            tiles_produced: op(self.tiles_produced, other.tiles_produced),
+            bricks_evicted: op(self.bricks_evicted, other.bricks_evicted),
+            tiles_evicted: op(self.tiles_evicted, other.tiles_evicted),
+            bytes_uploaded: op(self.bytes_uploaded, other.bytes_uploaded),
+            failed_allocations: op(self.failed_allocations, other.failed_allocations),
+            stale_results: op(self.stale_results, other.stale_results),
+            produce_errors: op(self.produce_errors, other.produce_errors),
+            slot_hits: op(self.slot_hits, other.slot_hits),
+            brick_misses: op(self.brick_misses, other.brick_misses),
         }
     }
 
@@ -144,6 +145,21 @@ impl CacheStats {
         } else {
             self.slot_hits as f64 / total as f64
         }
+    }
+}
+
+impl std::ops::Add for CacheStats {
+    type Output = CacheStats;
+    fn add(self, other: CacheStats) -> CacheStats {
+        self.zip_with(other, |a, b| a + b)
+    }
+}
+
+/// Counters are cumulative, so a later snapshot minus an earlier one is what happened in between.
+impl std::ops::Sub for CacheStats {
+    type Output = CacheStats;
+    fn sub(self, earlier: CacheStats) -> CacheStats {
+        self.zip_with(earlier, |a, b| a - b)
     }
 }
 
@@ -324,7 +340,7 @@ impl CacheManager {
 
     /// Increments since the last [`CacheManager::begin_frame`].
     pub fn frame_stats(&self) -> CacheStats {
-        self.stats.since(&self.stats_at_frame_start)
+        self.stats - self.stats_at_frame_start
     }
 
     /// Slots and tiles holding data now.

@@ -31,6 +31,7 @@ pub(crate) mod hash;
 pub mod menger;
 pub mod noise;
 pub mod sdf;
+pub mod slab;
 
 use std::fmt;
 
