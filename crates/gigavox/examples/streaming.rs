@@ -22,6 +22,8 @@ use gigavox::tree::NodeKey;
 use rayon::prelude::*;
 
 const SIZE: u32 = 512;
+/// Frames allowed for the view to complete after the jump (reported as "> N" when not enough).
+const JUMP_FRAMES: u32 = 40;
 
 fn view(p: &dyn Producer, preset: &str) -> View {
     let extent = p.info().world_extent();
@@ -87,15 +89,12 @@ fn orbit(name: &str, p: Arc<dyn Producer>, preset: &str, frames: u32) {
     loop {
         after_jump += 1;
         let r = s.frame(&jumped).expect("frame");
-        if (r.decision.actionable == 0 && s.cache().pending() == 0) || after_jump >= 200 {
+        if (r.decision.actionable == 0 && s.cache().pending() == 0) || after_jump >= JUMP_FRAMES {
             break;
         }
     }
-    println!(
-        "| {name} orbit | {frames} | {:.1} | {:.0} | {after_jump} |",
-        median(&mut times),
-        bricks as f64 / elapsed
-    );
+    let complete = if after_jump >= JUMP_FRAMES { format!("> {JUMP_FRAMES}") } else { after_jump.to_string() };
+    println!("| {name} orbit | {frames} | {:.1} | {:.0} | {complete} |", median(&mut times), bricks as f64 / elapsed);
 }
 
 /// Every data node of the full tree, produced up front (what a renderer without ray guidance loads).
