@@ -93,8 +93,16 @@ fn orbit(name: &str, p: Arc<dyn Producer>, preset: &str, frames: u32) {
             break;
         }
     }
-    let complete = if after_jump >= JUMP_FRAMES { format!("> {JUMP_FRAMES}") } else { after_jump.to_string() };
-    println!("| {name} orbit | {frames} | {:.1} | {:.0} | {complete} |", median(&mut times), bricks as f64 / elapsed);
+    let complete = if after_jump >= JUMP_FRAMES {
+        format!("> {JUMP_FRAMES}")
+    } else {
+        after_jump.to_string()
+    };
+    println!(
+        "| {name} orbit | {frames} | {:.1} | {:.0} | {complete} |",
+        median(&mut times),
+        bricks as f64 / elapsed
+    );
 }
 
 /// Every data node of the full tree, produced up front (what a renderer without ray guidance loads).
