@@ -1,6 +1,6 @@
 //! Physics: a homogeneous slab of extinction σ and thickness L, seen head-on through an orthographic
 //! camera with `--shading none`, has opacity 1 − exp(−σL) — for any step size, any level of detail, N=2
-//! and N=3. The slab ([`SlabProducer`]) is analytic (an exact box filter at every level), so every level carries
+//! and N=3. The slab ([`SlabProducer::aligned`]) is analytic (an exact box filter at every level), so every level carries
 //! the same optical depth and any deviation is the renderer's.
 
 use std::sync::Arc;
@@ -10,31 +10,25 @@ use gigavox::cache::CacheConfig;
 use gigavox::pool::{PoolBudget, PoolLayout};
 use gigavox::producer::Producer;
 use gigavox::producer::slab::SlabProducer;
-use gigavox::render::camera::{Camera, Projection};
-use gigavox::render::transfer::{ControlPoint, TfTables, TransferFunction, Window};
-use gigavox::render::{RenderSettings, Shading, View};
+use gigavox::render::{RenderSettings, Shading};
 use gigavox::session::{Convergence, Session};
 use gigavox::tree::TreeShape;
-use glam::Vec3;
 
 fn slab_opacity(n: u32, m: u32, depth: u32, lod_bias: f32, step_voxels: f32) -> (f32, f32) {
     let tree = TreeShape::new(n, m, depth).unwrap();
-    // Faces on root-voxel boundaries: every level then holds the same step function at its own resolution
-    // (box-filter values exactly 0 or 1), whose trilinear reconstruction has its kinks half a voxel from
-    // the faces — on the sample grid for steps dividing the voxel, so what remains is the renderer's own
-    // error, not the trapezoid rule's. Empty margins of ≥ 2 root voxels keep clamp-to-edge out of it.
-    let span = tree.voxel_span(0);
-    let root_voxels = tree.brick_size as u64;
-    let (z0, z1) = (
-        span * (root_voxels * 3 / 8),
-        span * (root_voxels * 5 / 8 + 1),
-    );
-    let spacing = [0.5, 0.5, 0.25];
-    let slab = SlabProducer::new(tree, spacing, z0, z1);
+    let slab = SlabProducer::aligned(tree, [0.5, 0.5, 0.25]);
     let info = slab.info().clone();
-    let thickness = slab.thickness() as f32;
-    let sigma = 1.2 / thickness;
-    let producer = Arc::new(slab);
+    let optical_depth: f32 = 1.2;
+    let view = slab.head_on_view(
+        optical_depth,
+        RenderSettings {
+            lod_bias,
+            step_voxels,
+            shading: Shading::None,
+            termination_opacity: 1.0,
+            ..Default::default()
+        },
+    );
     let layout = PoolLayout::new(
         &tree,
         PoolBudget {
@@ -45,46 +39,11 @@ fn slab_opacity(n: u32, m: u32, depth: u32, lod_bias: f32, step_voxels: f32) -> 
     )
     .unwrap();
     let backend = CpuBackend::new(info.clone(), layout);
-    let mut session = Session::new(producer, backend, CacheConfig::default()).unwrap();
-    let extent = info.world_extent();
-    let tf = TransferFunction::new(vec![
-        ControlPoint {
-            value: 0.0,
-            rgb: [1.0; 3],
-            extinction: 0.0,
-        },
-        ControlPoint {
-            value: 1.0,
-            rgb: [1.0; 3],
-            extinction: sigma,
-        },
-    ])
-    .unwrap();
-    let view = View {
-        camera: Camera {
-            eye: Vec3::new(extent.x * 0.5, extent.y * 0.5, -1.0),
-            target: Vec3::new(extent.x * 0.5, extent.y * 0.5, 0.0),
-            up: Vec3::Y,
-            projection: Projection::Orthographic {
-                width: extent.x * 0.8,
-            },
-        },
-        width: 8,
-        height: 8,
-        tf: Arc::new(TfTables::new(&tf)),
-        window: Window::IDENTITY,
-        settings: RenderSettings {
-            lod_bias,
-            step_voxels,
-            shading: Shading::None,
-            termination_opacity: 1.0,
-            ..Default::default()
-        },
-    };
+    let mut session = Session::new(Arc::new(slab), backend, CacheConfig::default()).unwrap();
     let still = session.render_still(&view, 64, |_| {}).unwrap();
     assert_eq!(still.convergence, Convergence::Converged);
     let alpha: Vec<f32> = still.image.rgba.iter().map(|p| p[3]).collect();
-    let expected = 1.0 - (-sigma * thickness).exp();
+    let expected = 1.0 - (-optical_depth).exp();
     let worst = alpha
         .iter()
         .map(|a| (a - expected).abs())

@@ -4,8 +4,15 @@
 //! Every level is the exact box filter of the finest: a voxel holds the fraction of its z extent inside
 //! the slab, so every level carries the same optical depth under a transfer function linear in the value.
 
+use std::sync::Arc;
+
+use glam::Vec3;
+
 use crate::brick::{BrickLayout, Voxel, quantize};
 use crate::producer::{NodeClass, ProduceError, Producer, check_request};
+use crate::render::camera::{Camera, Projection};
+use crate::render::transfer::{ControlPoint, TfTables, TransferFunction, Window};
+use crate::render::{RenderSettings, View};
 use crate::tree::{NodeKey, TreeShape};
 use crate::volume::VolumeInfo;
 
@@ -32,6 +39,52 @@ impl SlabProducer {
             info,
             z0: z0.min(res),
             z1: z1.min(res),
+        }
+    }
+
+    /// The physics tests' slab: faces on root-voxel boundaries, so every level holds the same step
+    /// function at its own resolution (box-filter values exactly 0 or 1), whose trilinear reconstruction
+    /// has its kinks half a voxel from the faces — on the sample grid for steps dividing the voxel, so
+    /// what remains is the renderer's own error, not the trapezoid rule's. Empty margins of ≥ 2 root
+    /// voxels keep clamp-to-edge out of it.
+    pub fn aligned(tree: TreeShape, spacing: [f64; 3]) -> Self {
+        let span = tree.voxel_span(0);
+        let root_voxels = tree.brick_size as u64;
+        Self::new(
+            tree,
+            spacing,
+            span * (root_voxels * 3 / 8),
+            span * (root_voxels * 5 / 8 + 1),
+        )
+    }
+
+    /// An 8×8 orthographic view looking along +z through the slab's middle, with a white transfer
+    /// function `σ(x) = x·σ₁` scaled so the slab's optical depth is `optical_depth`: every pixel should
+    /// then have opacity `1 − exp(−optical_depth)`. `settings` are used as given.
+    pub fn head_on_view(&self, optical_depth: f32, settings: RenderSettings) -> View {
+        let extent = self.info.world_extent();
+        let sigma = optical_depth / self.thickness() as f32;
+        let point = |value: f32, extinction: f32| ControlPoint {
+            value,
+            rgb: [1.0; 3],
+            extinction,
+        };
+        let tf = TransferFunction::new(vec![point(0.0, 0.0), point(1.0, sigma)])
+            .expect("two valid control points");
+        View {
+            camera: Camera {
+                eye: Vec3::new(extent.x * 0.5, extent.y * 0.5, -1.0),
+                target: Vec3::new(extent.x * 0.5, extent.y * 0.5, 0.0),
+                up: Vec3::Y,
+                projection: Projection::Orthographic {
+                    width: extent.x * 0.8,
+                },
+            },
+            width: 8,
+            height: 8,
+            tf: Arc::new(TfTables::new(&tf)),
+            window: Window::IDENTITY,
+            settings,
         }
     }
 
