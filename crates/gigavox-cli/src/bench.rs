@@ -41,9 +41,6 @@ use grid::DenseGrid;
 use measure::{Machine, Timing};
 use suite::{Mode, SceneSpec};
 
-/// Texture-edge limit of CPU pool layouts, as `gigavox render` uses.
-const CPU_MAX_TEXTURE_EDGE: u32 = 4096;
-
 /// Most passes a still may take; every case of the suite converges well within it.
 const MAX_PASSES: u32 = 128;
 
@@ -548,7 +545,11 @@ fn gigavox_cases<B: Backend>(
     runs: usize,
     make: impl Fn(VolumeInfo, PoolLayout) -> anyhow::Result<B>,
 ) -> anyhow::Result<(Measured, Measured, Image)> {
-    let layout = PoolLayout::new(&info.tree, suite::POOLS, CPU_MAX_TEXTURE_EDGE)?;
+    let layout = PoolLayout::new(
+        &info.tree,
+        suite::POOLS,
+        gigavox::pool::CPU_MAX_TEXTURE_EDGE,
+    )?;
     measure::reset_peak_memory();
     let mut cold = RunCounters::default();
     let mut last = None;
@@ -657,7 +658,11 @@ fn agreement_check() -> anyhow::Result<Agreement> {
     let mut view = scene_view(&scene, &info, (64, 56), Shading::Phong)?;
     let lod_bias = 1e-4;
     view.settings.lod_bias = lod_bias;
-    let layout = PoolLayout::new(&info.tree, suite::POOLS, CPU_MAX_TEXTURE_EDGE)?;
+    let layout = PoolLayout::new(
+        &info.tree,
+        suite::POOLS,
+        gigavox::pool::CPU_MAX_TEXTURE_EDGE,
+    )?;
     let grid = DenseGrid::of(&*producer)?;
     let mut session = Session::new(
         producer,

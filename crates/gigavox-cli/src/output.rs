@@ -99,6 +99,8 @@ pub struct StatsFile {
     pub height: u32,
     pub tree: TreeShape,
     pub passes: u32,
+    /// Sub-pixel rays per pixel averaged into the image.
+    pub spp: u32,
     pub convergence: Convergence,
     pub seconds_total: f64,
     /// The final pass: rays, samples, nodes visited per level, descents, seconds.

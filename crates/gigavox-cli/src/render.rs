@@ -23,8 +23,8 @@ use crate::output::{self, StatsFile};
 use crate::scene::{self, RawOptions, TreeOptions};
 use crate::{UserError, args};
 
-/// CPU texture-edge limit used for pool layouts, the same as a typical GPU's so layouts agree.
-const CPU_MAX_TEXTURE_EDGE: u32 = 4096;
+/// More sub-pixel rays than this add nothing an 8-bit image can show.
+const MAX_SPP: u32 = 1024;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum ShadingArg {
@@ -95,13 +95,20 @@ pub struct RenderArgs {
     /// min/max, or [0,1] for procedural scenes).
     #[arg(long, value_parser = args::pair, value_name = "LO,HI", allow_hyphen_values = true)]
     pub window: Option<[f64; 2]>,
-    /// Shading: none (pure emission-absorption) or phong (headlight, central-difference gradients).
+    /// Shading: none (pure emission-absorption) or phong (headlight; normals precomputed per brick and
+    /// filtered across levels like the values).
     #[arg(long, value_enum, default_value = "phong")]
     pub shading: ShadingArg,
-    /// Level-of-detail bias: a level is fine enough when its voxel ≤ bias × the pixel's cone; smaller is
-    /// sharper and slower (0.001 forces the finest level).
+    /// Level-of-detail bias: scales the pixel's cone, whose width sets the level sampled (voxels of
+    /// about √N × bias × cone, blended continuously between levels); smaller is sharper and slower (0.001
+    /// forces the finest level).
     #[arg(long, default_value_t = 1.0, allow_negative_numbers = true)]
     pub lod_bias: f32,
+    /// Rays per pixel of a still: after the data has converged, the still is refined with this many
+    /// jittered sub-pixel rays per pixel (a fixed low-discrepancy pattern; the image stays
+    /// deterministic) and averaged. 1 is a plain one-ray-per-pixel image. Camera paths use 1.
+    #[arg(long, default_value_t = gigavox::render::subpixel::DEFAULT_STILL_SPP)]
+    pub spp: u32,
     /// Step length in voxels of the level being sampled.
     #[arg(long, default_value_t = 0.5, allow_negative_numbers = true)]
     pub step: f32,
@@ -231,9 +238,10 @@ pub fn run(a: RenderArgs) -> anyhow::Result<()> {
                 .map_err(|e| user(format!("--backend gpu: {e}")))?,
         ),
     };
-    let max_edge = gpu
-        .as_ref()
-        .map_or(CPU_MAX_TEXTURE_EDGE, GpuDevice::max_texture_edge);
+    let max_edge = gpu.as_ref().map_or(
+        gigavox::pool::CPU_MAX_TEXTURE_EDGE,
+        GpuDevice::max_texture_edge,
+    );
     let layout = PoolLayout::new(&info.tree, budget, max_edge).map_err(|e| user(e.to_string()))?;
     match gpu {
         Some(device) => {
@@ -303,6 +311,12 @@ fn validate_numbers(a: &RenderArgs) -> anyhow::Result<()> {
             "--frames must be at least 1".into(),
         )));
     }
+    if !(1..=MAX_SPP).contains(&a.spp) {
+        return Err(anyhow::Error::new(UserError(format!(
+            "--spp must be between 1 and {MAX_SPP} (got {})",
+            a.spp
+        ))));
+    }
     Ok(())
 }
 
@@ -366,6 +380,8 @@ fn build_view(a: &RenderArgs, info: &VolumeInfo, scene: &scene::Scene) -> anyhow
             termination_opacity: a.termination,
             background: a.background.unwrap_or([0.0; 4]),
             depth_opacity: a.depth_opacity,
+            subpixel: [0.5, 0.5],
+            spp: a.spp,
         },
     })
 }
@@ -434,12 +450,13 @@ fn still<B: Backend>(
         Convergence::PassLimit => format!("stopped at --max-passes {} with requests left", a.max_passes),
     };
     eprintln!(
-        "gigavox: wrote {} ({}x{}) in {:.2} s, {} passes, {verdict}; last pass {:.1} ms, {:.2} Mrays/s, {:.1} Msamples/s; {} bricks produced",
+        "gigavox: wrote {} ({}x{}) in {:.2} s, {} passes, {} spp, {verdict}; last pass {:.1} ms, {:.2} Mrays/s, {:.1} Msamples/s; {} bricks produced",
         a.output.display(),
         view.width,
         view.height,
         result.seconds,
         result.passes,
+        result.spp,
         s.seconds * 1e3,
         rays_per_s / 1e6,
         samples_per_s / 1e6,
@@ -453,6 +470,7 @@ fn still<B: Backend>(
             height: view.height,
             tree: info.tree,
             passes: result.passes,
+            spp: result.spp,
             convergence: result.convergence,
             seconds_total: result.seconds,
             last_pass: s.clone(),

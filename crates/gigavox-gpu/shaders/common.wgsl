@@ -23,10 +23,13 @@ struct FrameUniforms {
     half_height: f32,
     cone_slope: f32,
     cone_base: f32,
-    root_voxel: f32,
+    // Lod::level_offset and 1/ln N: lod_level(t) = level_offset − ln(cone(t))·inv_ln_n.
+    level_offset: f32,
     inv_ln_n: f32,
     brick_size: f32,
-    lod_bias: f32,
+    // Where in its pixel each ray starts (RenderSettings::subpixel).
+    subpixel_x: f32,
+    subpixel_y: f32,
     window_scale: f32,
     window_offset: f32,
     termination_opacity: f32,
@@ -42,7 +45,6 @@ struct FrameUniforms {
     slot_grid_x: u32,
     slot_grid_y: u32,
     shaded: u32,
-    pad0: u32,
     // World step length per level, four levels per vec4.
     level_step: array<vec4<f32>, LEVEL_STEP_VEC4S>,
 }

@@ -23,6 +23,9 @@
 // World distance at which the ray reached depth_opacity, or NO_DEPTH.
 @group(0) @binding(10) var<storage, read_write> out_depth: array<f32>;
 @group(0) @binding(11) var<storage, read_write> stats: array<atomic<u32>>;
+// The bricks' normals (gigavox::brick::normals), Rgba8Snorm, at the same texel addresses as the values:
+// normal i of a slot sits at brick coordinate i + 1 (the dual grid of voxel corners).
+@group(0) @binding(12) var normals: texture_3d<f32>;
 
 // Counters are summed per workgroup first, so the global atomics see one add per workgroup.
 var<workgroup> wg_stats: array<atomic<u32>, STATS_LEN>;
@@ -89,8 +92,8 @@ fn safe_recip(d: vec3<f32>) -> vec3<f32> {
 }
 
 fn camera_ray(px: u32, py: u32) -> Ray {
-    let sx = (2.0 * (f32(px) + 0.5) / f32(frame.width) - 1.0) * frame.half_width;
-    let sy = (1.0 - 2.0 * (f32(py) + 0.5) / f32(frame.height)) * frame.half_height;
+    let sx = (2.0 * (f32(px) + frame.subpixel_x) / f32(frame.width) - 1.0) * frame.half_width;
+    let sy = (1.0 - 2.0 * (f32(py) + frame.subpixel_y) / f32(frame.height)) * frame.half_height;
     if frame.orthographic != 0u {
         return Ray(frame.eye.xyz + frame.right.xyz * sx + frame.up.xyz * sy, frame.forward.xyz);
     }
@@ -101,23 +104,58 @@ fn cone(t: f32) -> f32 {
     return frame.cone_base + frame.cone_slope * t;
 }
 
-// Continuous level of detail at distance t: where a voxel equals lod_bias × cone(t).
-fn desired_level(t: f32) -> f32 {
-    let footprint = frame.lod_bias * cone(t);
-    if footprint <= 0.0 {
+// The level-of-detail rule of gigavox::render::lod, function for function.
+
+// lod::Lod::level: the continuous level at distance t.
+fn lod_level(t: f32) -> f32 {
+    let c = cone(t);
+    if c <= 0.0 {
         return f32(frame.finest);
     }
-    return min(log(frame.root_voxel / footprint) * frame.inv_ln_n, f32(frame.finest));
+    return min(frame.level_offset - log(c) * frame.inv_ln_n, f32(frame.finest));
 }
 
-fn target_level(t: f32) -> u32 {
-    return u32(ceil(max(desired_level(t), 0.0)));
+// lod::target_of.
+fn lod_target_of(level: f32) -> u32 {
+    return u32(ceil(max(level, 0.0)));
+}
+
+// lod::Lod::target_level.
+fn lod_target_level(t: f32) -> u32 {
+    return lod_target_of(lod_level(t));
+}
+
+// lod::LodLine: the level along a ray inside one node, a + b·t.
+struct LodLine {
+    a: f32,
+    b: f32,
+}
+
+// lod::Lod::line: the chord of lod_level over [t_entry, t_exit].
+fn lod_line(t_entry: f32, t_exit: f32) -> LodLine {
+    let l0 = lod_level(t_entry);
+    let l1 = lod_level(t_exit);
+    let span = t_exit - t_entry;
+    if span > 0.0 && span < HUGE_RECIPROCAL {
+        let b = (l1 - l0) / span;
+        return LodLine(l0 - b * t_entry, b);
+    }
+    return LodLine(l0, 0.0);
+}
+
+fn lod_line_level(line: LodLine, t: f32) -> f32 {
+    return line.a + line.b * t;
+}
+
+// lod::fine_weight.
+fn lod_fine_weight(level: f32, fine_level: u32) -> f32 {
+    return clamp(level - (f32(fine_level) - 1.0), 0.0, 1.0);
 }
 
 // The first sample after a region ending at `exit` entered at `t`, on the step grid (from the volume entry
 // t_near) of the level wanted at `exit`; see the CPU caster for why the grids nest.
 fn next_sample_after(exit: f32, t: f32, t_near: f32) -> f32 {
-    let step = level_step(target_level(exit));
+    let step = level_step(lod_target_level(exit));
     let k = floor((exit - t_near) / step + 1e-4) + 1.0;
     return max(t_near + k * step, t + step);
 }
@@ -176,7 +214,7 @@ fn phong(rgb: vec3<f32>, gradient: vec3<f32>, view_dir: vec3<f32>) -> vec3<f32> 
     }
     let cos_angle = abs(dot(gradient, view_dir) / sqrt(len2));
     let diffuse = AMBIENT + DIFFUSE * cos_angle;
-    let specular = SPECULAR * pow(cos_angle, SHININESS);
+    let specular = SPECULAR * pow(cos_angle, f32(SHININESS));
     return min(rgb * diffuse + vec3<f32>(specular), vec3<f32>(1.0));
 }
 
@@ -193,51 +231,40 @@ fn brick_coords(b: BrickRef, p: vec3<f32>) -> vec3<f32> {
     return vec3<f32>(1.0) + (p - b.lo) * (b.inv_size * frame.brick_size);
 }
 
-// Central differences half a voxel either side, in value per voxel: every read stays inside the brick's
-// border for any point of the node's region, as on the CPU.
-fn gradient(b: BrickRef, c: vec3<f32>) -> vec3<f32> {
-    let h = GRADIENT_HALF_STEP;
-    let dx = vec3<f32>(h, 0.0, 0.0);
-    let dy = vec3<f32>(0.0, h, 0.0);
-    let dz = vec3<f32>(0.0, 0.0, h);
-    return vec3<f32>(
-        sample_brick(b, c + dx) - sample_brick(b, c - dx),
-        sample_brick(b, c + dy) - sample_brick(b, c - dy),
-        sample_brick(b, c + dz) - sample_brick(b, c - dz),
-    ) * (0.5 / h);
+// brick::sample_normal: the normal grid at brick coordinates c, clamped to the node's region [1, M+1]
+// (normal i at coordinate i + 1, so texel i's centre i + ½ is at c − ½).
+fn sample_normal(b: BrickRef, c: vec3<f32>) -> vec3<f32> {
+    let cc = clamp(c, vec3<f32>(1.0), vec3<f32>(frame.brick_size + 1.0)) - vec3<f32>(0.5);
+    return textureSampleLevel(normals, brick_sampler, (b.origin + cc) * frame.inv_texture_extent.xyz, 0.0).xyz;
 }
 
-// One reconstructed value: the fine brick blended with its parent by the fractional level of detail.
-struct Sample {
-    value: f32,
-    c_fine: vec3<f32>,
-    c_coarse: vec3<f32>,
-    // Weight of the fine level; 1 when not blending.
-    w: f32,
+// Brick coordinates along a ray inside one node: c(t) = c0 + dc·t.
+struct BrickLine {
+    c0: vec3<f32>,
+    dc: vec3<f32>,
 }
 
-fn sample_field(fine: BrickRef, coarse: BrickRef, t: f32, p: vec3<f32>) -> Sample {
-    let c_fine = brick_coords(fine, p);
-    var s = Sample(sample_brick(fine, c_fine), c_fine, vec3<f32>(0.0), 1.0);
+fn brick_line(b: BrickRef, origin: vec3<f32>, dir: vec3<f32>) -> BrickLine {
+    let scale = b.inv_size * frame.brick_size;
+    return BrickLine(vec3<f32>(1.0) + (origin - b.lo) * scale, dir * scale);
+}
+
+fn brick_line_at(l: BrickLine, t: f32) -> vec3<f32> {
+    return l.c0 + l.dc * t;
+}
+
+// The field at p at continuous level `level`: the fine brick blended with its parent. For the odd sample
+// outside a node's march (the ends of skipped regions).
+fn value_at(fine: BrickRef, coarse: BrickRef, p: vec3<f32>, level: f32) -> f32 {
+    let v = sample_brick(fine, brick_coords(fine, p));
     if coarse.valid {
-        let w = clamp(desired_level(t) - (f32(fine.level) - 1.0), 0.0, 1.0);
+        let w = lod_fine_weight(level, fine.level);
         if w < 1.0 {
-            let c_coarse = brick_coords(coarse, p);
-            let vc = sample_brick(coarse, c_coarse);
-            s = Sample(vc + (s.value - vc) * w, c_fine, c_coarse, w);
+            let vc = sample_brick(coarse, brick_coords(coarse, p));
+            return vc + (v - vc) * w;
         }
     }
-    return s;
-}
-
-// The gradient of the blended field (the coarse one per fine voxel: divided by N).
-fn sample_gradient(fine: BrickRef, coarse: BrickRef, s: Sample) -> vec3<f32> {
-    let g = gradient(fine, s.c_fine);
-    if coarse.valid && s.w < 1.0 {
-        let gc = gradient(coarse, s.c_coarse) * (1.0 / f32(frame.n));
-        return gc + (g - gc) * s.w;
-    }
-    return g;
+    return v;
 }
 
 // Stamps are written only when they change: most rays of a frame hit tiles already stamped, and a load is
@@ -263,7 +290,7 @@ fn request(node: u32, bit: u32) {
 // kd-restart: from the root down to the node containing p at the wanted level, or as far as the resident
 // tree allows. x_prev is the previous sample's coordinate (for transparent skips) when has_prev.
 fn descend(p: vec3<f32>, level_wanted: f32, x_prev: f32, has_prev: bool) -> Descent {
-    let target_lvl = u32(ceil(max(level_wanted, 0.0)));
+    let target_lvl = lod_target_of(level_wanted);
     let n = frame.n;
     var node_index = 0u;
     var level = 0u;
@@ -418,7 +445,7 @@ fn cast_ray(px: u32, py: u32) {
             break;
         }
         budget = budget - 1u;
-        let descent = descend(origin + dir * t, desired_level(t), x_prev, has_prev);
+        let descent = descend(origin + dir * t, lod_level(t), x_prev, has_prev);
         let exit = min(exit_distance(origin, inv_dir, descent.lo, descent.size), t_far);
         if descent.kind == LOCATED_NOTHING {
             has_prev = false;
@@ -430,7 +457,7 @@ fn cast_ray(px: u32, py: u32) {
             // left, whose brick border holds the true value there.
             var x_here = x;
             if !descent.exact && last_fine.valid {
-                x_here = apply_window(sample_field(last_fine, last_coarse, t, origin + dir * t).value);
+                x_here = apply_window(value_at(last_fine, last_coarse, origin + dir * t, lod_level(t)));
             }
             let i_here = integral_at(x_here);
             if has_prev {
@@ -440,7 +467,7 @@ fn cast_ray(px: u32, py: u32) {
             // The field is x up to the region's exit: one segment to the last grid point inside it, then
             // resume on the grid of the level wanted at the exit.
             let t_next = next_sample_after(exit, t, t_near);
-            let t_last = max(t_next - level_step(target_level(exit)), t);
+            let t_last = max(t_next - level_step(lod_target_level(exit)), t);
             if t_last > t {
                 composite(&acc, segment(x, i_x, x, i_x, t_last - t), t_last);
             }
@@ -453,25 +480,47 @@ fn cast_ray(px: u32, py: u32) {
             t = t_next;
         } else {
             let fine = descent.fine;
-            let coarse = descent.coarse;
             let step = level_step(fine.level);
+            // The level along the ray inside this node: its chord, exact at entry and exit.
+            let line = lod_line(t, exit);
+            // No blend at the exit means none inside (the level only coarsens along a ray).
+            var coarse = descent.coarse;
+            if lod_fine_weight(lod_line_level(line, exit), fine.level) >= 1.0 {
+                coarse = no_brick();
+            }
+            let fine_line = brick_line(fine, origin, dir);
+            let coarse_line = brick_line(coarse, origin, dir);
             // The previous sample ended a skipped node: read its true value from this brick's border.
             if has_prev && prev_estimated {
-                x_prev = apply_window(sample_field(fine, coarse, t_prev, origin + dir * t_prev).value);
+                x_prev = apply_window(value_at(fine, coarse, origin + dir * t_prev, lod_level(t_prev)));
                 i_prev = integral_at(x_prev);
                 prev_estimated = false;
             }
             loop {
-                let p = origin + dir * t;
-                let s = sample_field(fine, coarse, t, p);
+                let c_fine = brick_line_at(fine_line, t);
+                var value = sample_brick(fine, c_fine);
+                var w = 1.0;
+                var c_coarse = vec3<f32>(0.0);
+                if coarse.valid {
+                    w = lod_fine_weight(lod_line_level(line, t), fine.level);
+                    if w < 1.0 {
+                        c_coarse = brick_line_at(coarse_line, t);
+                        let vc = sample_brick(coarse, c_coarse);
+                        value = vc + (value - vc) * w;
+                    }
+                }
                 samples = samples + 1u;
-                let x = apply_window(s.value);
+                let x = apply_window(value);
                 let i_x = integral_at(x);
                 if has_prev {
                     var seg = segment(x_prev, i_prev, x, i_x, t - t_prev);
                     if shaded && seg.alpha > 1e-4 {
-                        let g = sample_gradient(fine, coarse, s) * frame.gradient_scale.xyz;
-                        seg.rgb = phong(seg.rgb, g, view_dir);
+                        var nrm = sample_normal(fine, c_fine);
+                        if w < 1.0 {
+                            let nc = sample_normal(coarse, c_coarse);
+                            nrm = nc + (nrm - nc) * w;
+                        }
+                        seg.rgb = phong(seg.rgb, nrm * frame.gradient_scale.xyz, view_dir);
                     }
                     composite(&acc, seg, t);
                 }

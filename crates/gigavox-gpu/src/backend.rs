@@ -6,6 +6,7 @@ use std::time::Instant;
 use gigavox::backend::{Backend, BackendError, Frame};
 use gigavox::node::Node;
 use gigavox::pool::{Feedback, PoolLayout, PoolUpdates, Request, RequestKind};
+use gigavox::render::lod::Lod;
 use gigavox::render::transfer::{TABLE_SIZE, TfTables};
 use gigavox::render::{Image, RenderStats, Shading, View};
 use gigavox::volume::VolumeInfo;
@@ -63,7 +64,7 @@ pub struct UploadCounters {
     /// Single node words written.
     pub patches: u64,
     /// Bytes handed to the queue: 12 per tile node (8 node, 4 range), the brick's texels in the texture's
-    /// format, 8 per patch.
+    /// format plus 4 per voxel of normals, 8 per patch.
     pub bytes: u64,
     /// Queue submissions made by `apply` (one per non-empty update).
     pub submissions: u64,
@@ -118,6 +119,9 @@ pub struct GpuBackend {
     ranges: wgpu::Buffer,
     bricks: wgpu::Texture,
     brick_view: wgpu::TextureView,
+    /// The bricks' normals ([`gigavox::brick::normals`]), `Rgba8Snorm`, at the same texel addresses.
+    normals: wgpu::Texture,
+    normal_view: wgpu::TextureView,
     sampler: wgpu::Sampler,
     tf: wgpu::Buffer,
     /// The tables now in `tf`; a frame with the same `Arc` skips the upload.
@@ -337,6 +341,21 @@ impl GpuBackend {
             view_formats: &[],
         });
         let brick_view = bricks.create_view(&Default::default());
+        let normals = device.create_texture(&wgpu::TextureDescriptor {
+            label: Some("brick normals"),
+            size: wgpu::Extent3d {
+                width: extent[0],
+                height: extent[1],
+                depth_or_array_layers: extent[2],
+            },
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D3,
+            format: wgpu::TextureFormat::Rgba8Snorm,
+            usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
+            view_formats: &[],
+        });
+        let normal_view = normals.create_view(&Default::default());
         // Hardware trilinear filtering; clamping never acts because rays clamp coordinates inside the
         // slot, but it keeps the pool's outer faces well defined.
         let sampler = device.create_sampler(&wgpu::SamplerDescriptor {
@@ -382,6 +401,14 @@ impl GpuBackend {
                 entry(9, storage(false)),
                 entry(10, storage(false)),
                 entry(11, storage(false)),
+                entry(
+                    12,
+                    wgpu::BindingType::Texture {
+                        sample_type: wgpu::TextureSampleType::Float { filterable: true },
+                        view_dimension: wgpu::TextureViewDimension::D3,
+                        multisampled: false,
+                    },
+                ),
             ],
         });
         let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
@@ -444,6 +471,8 @@ impl GpuBackend {
             ranges,
             bricks,
             brick_view,
+            normals,
+            normal_view,
             sampler,
             tf,
             tf_uploaded: None,
@@ -538,6 +567,10 @@ impl GpuBackend {
                 whole(9, &rgba),
                 whole(10, &depth),
                 whole(11, &self.stats),
+                wgpu::BindGroupEntry {
+                    binding: 12,
+                    resource: wgpu::BindingResource::TextureView(&self.normal_view),
+                },
             ],
         });
         Ok(self.targets.insert(ImageTargets {
@@ -554,18 +587,13 @@ impl GpuBackend {
         let rays = view.camera.rays(view.width, view.height)?;
         let info = &self.info;
         let tree = info.tree;
-        let spacing = Vec3::new(
-            info.spacing[0] as f32,
-            info.spacing[1] as f32,
-            info.spacing[2] as f32,
-        );
+        // The one level-of-detail rule, as the CPU caster uses it.
+        let lod = Lod::new(info, &view.settings, &rays);
         let v4 = |v: Vec3| [v.x, v.y, v.z, 0.0];
         let extent = self.layout.texture_extent();
         let mut level_step = [[0.0f32; 4]; LEVEL_STEP_VEC4S];
-        for level in 0..tree.depth {
-            // Exactly the CPU caster's per-level step.
-            level_step[level as usize / 4][level as usize % 4] =
-                view.settings.step_voxels * info.voxel_world_size(level);
+        for (level, step) in lod.level_step.iter().enumerate() {
+            level_step[level / 4][level % 4] = *step;
         }
         Ok(FrameUniforms {
             eye: v4(rays.eye),
@@ -574,7 +602,7 @@ impl GpuBackend {
             up: v4(rays.up),
             world_hi: v4(info.world_extent()),
             tree_from_world: v4(info.tree_extent().recip()),
-            gradient_scale: v4(spacing.recip() * spacing.max_element()),
+            gradient_scale: v4(lod.gradient_scale),
             background: view.settings.background,
             inv_texture_extent: [
                 1.0 / extent[0] as f32,
@@ -584,12 +612,13 @@ impl GpuBackend {
             ],
             half_width: rays.half_width,
             half_height: rays.half_height,
-            cone_slope: rays.cone_slope,
-            cone_base: rays.cone_base,
-            root_voxel: info.voxel_world_size(0),
-            inv_ln_n: 1.0 / (tree.n as f32).ln(),
+            cone_slope: lod.cone_slope,
+            cone_base: lod.cone_base,
+            level_offset: lod.level_offset,
+            inv_ln_n: lod.inv_ln_n,
             brick_size: tree.brick_size as f32,
-            lod_bias: view.settings.lod_bias,
+            subpixel_x: view.settings.subpixel[0],
+            subpixel_y: view.settings.subpixel[1],
             window_scale: view.window.scale,
             window_offset: view.window.offset,
             termination_opacity: view.settings.termination_opacity,
@@ -599,13 +628,12 @@ impl GpuBackend {
             frame,
             orthographic: u32::from(rays.orthographic),
             n: tree.n,
-            finest: tree.finest_level(),
+            finest: lod.finest,
             edge: self.layout.brick_edge,
             tile_nodes: self.layout.tile_nodes,
             slot_grid_x: self.layout.slot_grid[0],
             slot_grid_y: self.layout.slot_grid[1],
             shaded: u32::from(view.settings.shading == Shading::Phong),
-            pad0: 0,
             level_step,
         })
     }
@@ -843,8 +871,32 @@ impl GpuBackend {
                     depth_or_array_layers: edge,
                 },
             );
+            let normals: &[u8] = bytemuck::cast_slice(&b.normals);
+            self.queue.write_texture(
+                wgpu::TexelCopyTextureInfo {
+                    texture: &self.normals,
+                    mip_level: 0,
+                    origin: wgpu::Origin3d {
+                        x: b.slot.x * edge,
+                        y: b.slot.y * edge,
+                        z: b.slot.z * edge,
+                    },
+                    aspect: wgpu::TextureAspect::All,
+                },
+                normals,
+                wgpu::TexelCopyBufferLayout {
+                    offset: 0,
+                    bytes_per_row: Some(edge * 4),
+                    rows_per_image: Some(edge),
+                },
+                wgpu::Extent3d {
+                    width: edge,
+                    height: edge,
+                    depth_or_array_layers: edge,
+                },
+            );
             self.uploads.bricks += 1;
-            self.uploads.bytes += texels.len() as u64;
+            self.uploads.bytes += (texels.len() + normals.len()) as u64;
         }
         for p in &updates.patches {
             let word = bytemuck::bytes_of(&p.value);

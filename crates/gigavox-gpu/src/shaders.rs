@@ -9,18 +9,16 @@ use gigavox::node::{
     CHILD_MASK, CONSTANT_BIT, MAX_SLOT_COORD, NO_BRICK, NODE_LAYOUT_VERSION, TERMINAL_BIT,
 };
 use gigavox::pool::RequestKind;
-use gigavox::render::shading::{
-    AMBIENT, DIFFUSE, GRADIENT_HALF_STEP, MIN_GRADIENT_SQUARED, SHININESS, SPECULAR,
-};
+use gigavox::render::shading::{AMBIENT, DIFFUSE, MIN_GRADIENT_SQUARED, SHININESS, SPECULAR};
 use gigavox::render::transfer::TABLE_SIZE;
 
 /// Ray-caster workgroup: 8×8 pixels.
 pub const RAYCAST_WORKGROUP: [u32; 2] = [8, 8];
 /// Invocations per compaction workgroup, and so the block size of each scan level.
 pub const SCAN_WORKGROUP_SIZE: u32 = 256;
-/// Levels the ray caster supports (per-level step lengths and visit counters). gigavox's deepest legal
-/// tree (virtual resolution 2²², M ≥ 4, N = 2) has 21.
-pub const MAX_LEVELS: u32 = 24;
+/// Levels the ray caster supports (per-level step lengths and visit counters): the core's
+/// [`gigavox::render::lod::MAX_LEVELS`].
+pub const MAX_LEVELS: u32 = gigavox::render::lod::MAX_LEVELS as u32;
 pub const LEVEL_STEP_VEC4S: usize = MAX_LEVELS as usize / 4;
 /// Bits per node in the request-flag array (RequestKind::flag values); compacted request entries are
 /// `node << REQUEST_FLAG_BITS | flags`.
@@ -110,9 +108,8 @@ const TABLE_SIZE: u32 = {TABLE_SIZE}u;
 const AMBIENT: f32 = {AMBIENT:?};
 const DIFFUSE: f32 = {DIFFUSE:?};
 const SPECULAR: f32 = {SPECULAR:?};
-const SHININESS: f32 = {SHININESS:?};
+const SHININESS: i32 = {SHININESS}i;
 const MIN_GRADIENT_SQUARED: f32 = {MIN_GRADIENT_SQUARED:?};
-const GRADIENT_HALF_STEP: f32 = {GRADIENT_HALF_STEP:?};
 const F32_MIN_POSITIVE: f32 = {min_positive:?};
 const HUGE_RECIPROCAL: f32 = {HUGE_RECIPROCAL:?};
 const NO_DEPTH: f32 = {NO_DEPTH:?};

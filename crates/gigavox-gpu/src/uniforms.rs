@@ -25,8 +25,8 @@ macro_rules! gpu_struct {
 }
 
 gpu_struct! {
-    /// Per-frame constants of the ray caster (WGSL `FrameUniforms`); see the CPU caster's
-    /// `FrameConstants` for the meaning of each.
+    /// Per-frame constants of the ray caster (WGSL `FrameUniforms`); the level-of-detail ones are
+    /// `gigavox::render::lod::Lod`'s, the rest as in the CPU caster's `FrameConstants`.
     pub struct FrameUniforms {
         pub eye: [f32; 4],
         pub forward: [f32; 4],
@@ -41,10 +41,11 @@ gpu_struct! {
         pub half_height: f32,
         pub cone_slope: f32,
         pub cone_base: f32,
-        pub root_voxel: f32,
+        pub level_offset: f32,
         pub inv_ln_n: f32,
         pub brick_size: f32,
-        pub lod_bias: f32,
+        pub subpixel_x: f32,
+        pub subpixel_y: f32,
         pub window_scale: f32,
         pub window_offset: f32,
         pub termination_opacity: f32,
@@ -60,7 +61,6 @@ gpu_struct! {
         pub slot_grid_x: u32,
         pub slot_grid_y: u32,
         pub shaded: u32,
-        pub pad0: u32,
         pub level_step: [[f32; 4]; LEVEL_STEP_VEC4S],
     }
 }

@@ -87,6 +87,7 @@ fn prelude_states_the_node_layout_version_and_shared_constants() {
         match module.global_expressions[c.init] {
             naga::Expression::Literal(naga::Literal::U32(v)) => v as f64,
             naga::Expression::Literal(naga::Literal::F32(v)) => v as f64,
+            naga::Expression::Literal(naga::Literal::I32(v)) => v as f64,
             ref other => panic!("{name}: {other:?}"),
         }
     };

@@ -160,12 +160,13 @@ fn bytes_read_back_are_the_three_counts_and_the_compacted_lists() {
 }
 
 /// What `apply(updates)` must write: 12 bytes per tile node, each brick's texels in the texture's
-/// format, 8 bytes per patch, and one submission when there is anything at all.
+/// format and its normals (4 bytes each, Rgba8Snorm), 8 bytes per patch, and one submission when there
+/// is anything at all.
 fn expected_uploads(updates: &PoolUpdates, tile_nodes: u32, texel_bytes: u32) -> UploadCounters {
     let brick_bytes: usize = updates
         .bricks
         .iter()
-        .map(|b| b.voxels.len() * texel_bytes as usize)
+        .map(|b| b.voxels.len() * texel_bytes as usize + b.normals.len() * 4)
         .sum();
     UploadCounters {
         tiles: updates.tiles.len() as u64,

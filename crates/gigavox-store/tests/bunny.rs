@@ -139,7 +139,8 @@ fn bunny_converts_with_exact_metadata_and_stats() {
         node_pool_bytes: 1 << 20,
         brick_pool_bytes: raw_bytes / 8,
     };
-    let layout = PoolLayout::new(&info.tree, budget, 4096).expect("layout");
+    let layout =
+        PoolLayout::new(&info.tree, budget, gigavox::pool::CPU_MAX_TEXTURE_EDGE).expect("layout");
     let tf = TransferFunction::preset("bone", info.world_extent().max_element()).expect("preset");
     let view = View {
         camera: Camera::framing(info.world_extent()),

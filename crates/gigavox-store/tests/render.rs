@@ -67,7 +67,8 @@ fn render(producer: Arc<dyn Producer>) -> Image {
         node_pool_bytes: 1 << 20,
         brick_pool_bytes: 4 << 20,
     };
-    let layout = PoolLayout::new(&info.tree, budget, 4096).expect("layout");
+    let layout =
+        PoolLayout::new(&info.tree, budget, gigavox::pool::CPU_MAX_TEXTURE_EDGE).expect("layout");
     let mut session = Session::new(
         producer,
         CpuBackend::new(info, layout),

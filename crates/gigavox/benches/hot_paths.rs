@@ -40,7 +40,8 @@ fn converged(producer: Arc<dyn Producer>, preset: &str, size: u32) -> (Session<C
         window: Window::IDENTITY,
         settings: RenderSettings::default(),
     };
-    let layout = PoolLayout::new(&info.tree, POOLS, 4096).expect("layout");
+    let layout =
+        PoolLayout::new(&info.tree, POOLS, gigavox::pool::CPU_MAX_TEXTURE_EDGE).expect("layout");
     let mut session = Session::new(
         producer,
         CpuBackend::new(info, layout),

@@ -54,7 +54,12 @@ fn median(v: &mut [f64]) -> f64 {
 
 fn session(p: Arc<dyn Producer>, mode: ProductionMode, budget: FrameBudget) -> Session<CpuBackend> {
     let info = p.info().clone();
-    let layout = PoolLayout::new(&info.tree, PoolBudget::default(), 4096).expect("layout");
+    let layout = PoolLayout::new(
+        &info.tree,
+        PoolBudget::default(),
+        gigavox::pool::CPU_MAX_TEXTURE_EDGE,
+    )
+    .expect("layout");
     Session::new(
         p,
         CpuBackend::new(info, layout),

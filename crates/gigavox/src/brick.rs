@@ -11,6 +11,14 @@
 //!
 //! Values are *normalised*: `[0,1]` spans the volume's value range ([`crate::volume::VolumeInfo`]), stored
 //! as unorm16 (`value·65535`, rounded) — the format the GPU brick pool samples with hardware filtering.
+//!
+//! Beside the values, every brick stores *normals* ([`Normal`], [`normals`]): the direction of the level's
+//! gradient on the grid of voxel corners, computed once when the brick is made from the level's own
+//! (mip-filtered) data, border included. Shading interpolates normals trilinearly like the values, so one fetch per level
+//! gives value and normal, the normals are as smooth as the field is (no terraces at voxel boundaries), and
+//! coarse levels shade with the filtered field's normals instead of differentiating detail that the level
+//! of detail has averaged away. Cost: 4 bytes per voxel beside the 2 of the value, so a brick pool of a
+//! given byte budget holds a third as many bricks ([`BrickLayout::bytes`]).
 
 /// One stored voxel: a unorm16 normalised value.
 pub type Voxel = u16;
@@ -50,8 +58,9 @@ impl BrickLayout {
         self.edge().pow(3)
     }
 
+    /// Bytes one brick costs in a brick pool: its values and its normals.
     pub fn bytes(&self) -> usize {
-        self.voxels() * std::mem::size_of::<Voxel>()
+        self.voxels() * (std::mem::size_of::<Voxel>() + std::mem::size_of::<Normal>())
     }
 
     /// Index of brick voxel `(x, y, z)`, each in `[0, M+2)`.
@@ -70,6 +79,111 @@ impl BrickLayout {
 #[inline]
 pub fn sample_trilinear(brick: &[Voxel], edge: usize, c: [f32; 3]) -> f32 {
     debug_assert_eq!(brick.len(), edge * edge * edge);
+    let (i0, f) = trilinear_cell(edge, c);
+    let sx = 1;
+    let sy = edge;
+    let sz = edge * edge;
+    let v = |i: usize| brick[i] as f32;
+    let c00 = v(i0) + (v(i0 + sx) - v(i0)) * f[0];
+    let c10 = v(i0 + sy) + (v(i0 + sy + sx) - v(i0 + sy)) * f[0];
+    let c01 = v(i0 + sz) + (v(i0 + sz + sx) - v(i0 + sz)) * f[0];
+    let c11 = v(i0 + sz + sy) + (v(i0 + sz + sy + sx) - v(i0 + sz + sy)) * f[0];
+    let c0 = c00 + (c10 - c00) * f[1];
+    let c1 = c01 + (c11 - c01) * f[1];
+    (c0 + (c1 - c0) * f[2]) * (1.0 / 65535.0)
+}
+
+/// A normal of a brick's normal grid: the unit gradient direction in brick space as snorm8 `x, y, z`
+/// (`v/127`), `w = 0`; all zero where the gradient vanishes. The GPU stores it as an `Rgba8Snorm` texel.
+pub type Normal = [i8; 4];
+
+/// The normals of a brick, on the *dual grid*: normal `(i, j, k)`, for `i, j, k ∈ [0, M]`, sits at brick
+/// coordinates `(i+1, j+1, k+1)` — the corner shared by voxels `i..=i+1 × j..=j+1 × k..=k+1` — and is the
+/// gradient there of the trilinear field those 8 voxels span (per axis, the mean of the 4 differences
+/// along it). The `(M+1)³` corners cover the node's region `[1, M+1]` exactly, so interpolating them needs
+/// nothing beyond the brick's 1-voxel border, and two bricks compute the same normals on their shared
+/// face from the same voxels: the normal field is continuous across voxels and bricks alike. Stored in an
+/// `(M+2)³` array indexed like the voxels (the last layer on each axis is unused and zero), so values and
+/// normals share slot addressing. Gradients are in brick space (per voxel); the casters scale them by the
+/// inverse spacing to get world directions.
+pub fn normals(brick: &[Voxel], layout: BrickLayout, out: &mut Vec<Normal>) {
+    let e = layout.edge();
+    debug_assert_eq!(brick.len(), e * e * e);
+    out.clear();
+    out.resize(e * e * e, [0; 4]);
+    let (sy, sz) = (e, e * e);
+    for k in 0..e - 1 {
+        for j in 0..e - 1 {
+            for i in 0..e - 1 {
+                let at = layout.index(i, j, k);
+                let v = |d: usize| brick[at + d] as f32;
+                let (v000, v100, v010, v110) = (v(0), v(1), v(sy), v(sy + 1));
+                let (v001, v101, v011, v111) = (v(sz), v(sz + 1), v(sz + sy), v(sz + sy + 1));
+                let g = [
+                    (v100 - v000) + (v110 - v010) + (v101 - v001) + (v111 - v011),
+                    (v010 - v000) + (v110 - v100) + (v011 - v001) + (v111 - v101),
+                    (v001 - v000) + (v101 - v100) + (v011 - v010) + (v111 - v110),
+                ]
+                .map(|d| d * (0.25 / 65535.0));
+                out[at] = encode_normal(g);
+            }
+        }
+    }
+}
+
+/// The snorm8 encoding of the direction of `g` (zero when `g` vanishes).
+#[inline]
+pub fn encode_normal(g: [f32; 3]) -> Normal {
+    let len2 = g[0] * g[0] + g[1] * g[1] + g[2] * g[2];
+    if len2 < crate::render::shading::MIN_GRADIENT_SQUARED {
+        return [0; 4];
+    }
+    let inv = 127.0 / len2.sqrt();
+    let q = |v: f32| (v * inv).round().clamp(-127.0, 127.0) as i8;
+    [q(g[0]), q(g[1]), q(g[2]), 0]
+}
+
+/// Trilinear interpolation of a brick's normal grid ([`normals`]) at brick coordinates `c`, clamped to the
+/// node's region `[1, M+1]`; in snorm units (length about 1 for agreeing unit normals; not renormalised).
+#[inline]
+pub fn sample_normal(normals: &[Normal], edge: usize, c: [f32; 3]) -> [f32; 3] {
+    debug_assert_eq!(normals.len(), edge * edge * edge);
+    // Normal i sits at brick coordinate i + 1; M + 1 of them per axis.
+    let last = edge as f32 - 2.0;
+    let mut base = [0usize; 3];
+    let mut f = [0f32; 3];
+    for a in 0..3 {
+        let p = (c[a] - 1.0).clamp(0.0, last);
+        let i = (p as usize).min(edge - 3);
+        base[a] = i;
+        f[a] = p - i as f32;
+    }
+    let i0 = base[0] + edge * (base[1] + edge * base[2]);
+    let (sy, sz) = (edge, edge * edge);
+    let v = |i: usize| {
+        let n = normals[i];
+        [n[0] as f32, n[1] as f32, n[2] as f32]
+    };
+    let lerp = |a: [f32; 3], b: [f32; 3], t: f32| {
+        [
+            a[0] + (b[0] - a[0]) * t,
+            a[1] + (b[1] - a[1]) * t,
+            a[2] + (b[2] - a[2]) * t,
+        ]
+    };
+    let c00 = lerp(v(i0), v(i0 + 1), f[0]);
+    let c10 = lerp(v(i0 + sy), v(i0 + sy + 1), f[0]);
+    let c01 = lerp(v(i0 + sz), v(i0 + sz + 1), f[0]);
+    let c11 = lerp(v(i0 + sz + sy), v(i0 + sz + sy + 1), f[0]);
+    let c0 = lerp(c00, c10, f[1]);
+    let c1 = lerp(c01, c11, f[1]);
+    lerp(c0, c1, f[2]).map(|x| x * (1.0 / 127.0))
+}
+
+/// The first voxel of the 2×2×2 neighbourhood trilinear filtering reads at `c`, and the weights
+/// (clamped as [`sample_trilinear`] documents).
+#[inline]
+fn trilinear_cell(edge: usize, c: [f32; 3]) -> (usize, [f32; 3]) {
     let hi = edge as f32 - 0.5;
     let mut base = [0usize; 3];
     let mut f = [0f32; 3];
@@ -80,18 +194,7 @@ pub fn sample_trilinear(brick: &[Voxel], edge: usize, c: [f32; 3]) -> f32 {
         base[a] = i;
         f[a] = p - i as f32;
     }
-    let sx = 1;
-    let sy = edge;
-    let sz = edge * edge;
-    let i0 = base[0] + sy * base[1] + sz * base[2];
-    let v = |i: usize| brick[i] as f32;
-    let c00 = v(i0) + (v(i0 + sx) - v(i0)) * f[0];
-    let c10 = v(i0 + sy) + (v(i0 + sy + sx) - v(i0 + sy)) * f[0];
-    let c01 = v(i0 + sz) + (v(i0 + sz + sx) - v(i0 + sz)) * f[0];
-    let c11 = v(i0 + sz + sy) + (v(i0 + sz + sy + sx) - v(i0 + sz + sy)) * f[0];
-    let c0 = c00 + (c10 - c00) * f[1];
-    let c1 = c01 + (c11 - c01) * f[1];
-    (c0 + (c1 - c0) * f[2]) * (1.0 / 65535.0)
+    (base[0] + edge * (base[1] + edge * base[2]), f)
 }
 
 /// Edge, in voxels, of the *macro cells* a brick is divided into for empty-space skipping inside it.

@@ -12,12 +12,16 @@ use std::sync::atomic::{AtomicU8, AtomicU32, Ordering};
 
 use thiserror::Error;
 
-use crate::brick::{BrickLayout, Voxel};
+use crate::brick::{BrickLayout, Normal, Voxel};
 use crate::node::{MAX_SLOT_COORD, MAX_TILE_INDEX, Node, SlotCoord};
 use crate::tree::TreeShape;
 
 /// Bytes one node costs in the node pool: its two words plus its range word.
 pub const NODE_BYTES: u64 = 12;
+
+/// The 3D-texture edge limit the CPU backend lays its brick pool out for: that of a typical GPU, so that a
+/// layout (and so every node word) is the same on both backends.
+pub const CPU_MAX_TEXTURE_EDGE: u32 = 4096;
 
 /// Default node pool budget.
 pub const DEFAULT_NODE_POOL_BYTES: u64 = 16 << 20;
@@ -167,8 +171,9 @@ impl PoolLayout {
         self.nodes() as u64 * NODE_BYTES
     }
 
+    /// Bytes of the brick pool: values and normals ([`BrickLayout::bytes`]).
     pub fn brick_pool_bytes(&self) -> u64 {
-        self.slots() as u64 * self.brick_voxels() as u64 * std::mem::size_of::<Voxel>() as u64
+        self.slots() as u64 * BrickLayout::new(self.brick_edge - 2).bytes() as u64
     }
 }
 
@@ -217,11 +222,12 @@ pub struct TileWrite {
     pub ranges: Vec<u32>,
 }
 
-/// A brick to write into a slot.
+/// A brick to write into a slot: its values and their normals ([`crate::brick::normals`]).
 #[derive(Debug, Clone, PartialEq)]
 pub struct BrickWrite {
     pub slot: SlotCoord,
     pub voxels: Arc<[Voxel]>,
+    pub normals: Arc<[Normal]>,
 }
 
 /// One node word to overwrite (a pointer attached or detached, a brick attached or detached).
@@ -255,7 +261,10 @@ impl PoolUpdates {
         let bricks: usize = self
             .bricks
             .iter()
-            .map(|b| b.voxels.len() * std::mem::size_of::<Voxel>())
+            .map(|b| {
+                b.voxels.len() * std::mem::size_of::<Voxel>()
+                    + b.normals.len() * std::mem::size_of::<Normal>()
+            })
             .sum();
         (tiles + bricks + self.patches.len() * std::mem::size_of::<Node>()) as u64
     }
@@ -269,6 +278,8 @@ pub struct CpuPools {
     pub nodes: Vec<Node>,
     pub ranges: Vec<u32>,
     pub bricks: Vec<Voxel>,
+    /// Each slot's normals, laid out like `bricks`.
+    pub normals: Vec<Normal>,
     /// Macro-cell ranges of each slot's brick ([`crate::brick::cell_ranges`]), computed when the brick
     /// is written: rays skip transparent cells inside a brick without sampling them.
     pub cell_ranges: Vec<u32>,
@@ -288,6 +299,7 @@ impl CpuPools {
             nodes: vec![Node::data(true); nodes],
             ranges: vec![0; nodes],
             bricks: vec![0; slots * layout.brick_voxels()],
+            normals: vec![[0; 4]; slots * layout.brick_voxels()],
             cell_ranges: vec![0; slots * layout.cells_per_brick()],
             tile_used: (0..layout.tiles)
                 .map(|_| AtomicU32::new(u32::MAX))
@@ -311,6 +323,7 @@ impl CpuPools {
         for b in &updates.bricks {
             let slot = self.layout.slot_index(b.slot) as usize;
             self.bricks[slot * voxels..(slot + 1) * voxels].copy_from_slice(&b.voxels);
+            self.normals[slot * voxels..(slot + 1) * voxels].copy_from_slice(&b.normals);
             crate::brick::cell_ranges(&b.voxels, brick_layout, &mut ranges);
             self.cell_ranges[slot * cells..(slot + 1) * cells].copy_from_slice(&ranges);
         }
@@ -332,6 +345,14 @@ impl CpuPools {
         let voxels = self.layout.brick_voxels();
         let base = self.layout.slot_index(slot) as usize * voxels;
         &self.bricks[base..base + voxels]
+    }
+
+    /// The normals of the brick in slot index `slot`.
+    #[inline]
+    pub fn normals(&self, slot: u32) -> &[Normal] {
+        let voxels = self.layout.brick_voxels();
+        let base = slot as usize * voxels;
+        &self.normals[base..base + voxels]
     }
 
     /// Clears the request bits of the nodes a frame reported.

@@ -58,6 +58,8 @@ pub struct StillResult {
     pub image: Image,
     pub passes: u32,
     pub convergence: Convergence,
+    /// Sub-pixel samples averaged into `image` (`settings.spp`, fewer if the still stopped early).
+    pub spp: u32,
     /// Counters of the last pass.
     pub last_pass: RenderStats,
     /// Cache counters summed over all passes.
@@ -130,6 +132,11 @@ impl<B: Backend> Session<B> {
     /// Repeats passes until no ray asks for more (or the pools are too small, or `max_passes`), calling
     /// `on_pass` after each. In async production mode each pass first waits for the previous pass's
     /// productions, so the result equals the deterministic one.
+    ///
+    /// With `view.settings.spp = S > 1` the still is supersampled: after the pixel-centre image has
+    /// converged, each further sub-pixel position ([`crate::render::subpixel::offset`]) is converged the
+    /// same way, and the result is the mean of the `S` images (premultiplied RGBA; depth from the centre
+    /// sample). `max_passes` bounds all passes together.
     pub fn render_still(
         &mut self,
         view: &View,
@@ -137,40 +144,101 @@ impl<B: Backend> Session<B> {
         mut on_pass: impl FnMut(&FrameReport),
     ) -> Result<StillResult, SessionError> {
         let start = Instant::now();
+        let spp = view.settings.spp.max(1);
         let mut cache = CacheStats::default();
         let mut passes = 0;
+        let mut sum: Option<Image> = None;
+        let mut samples = 0;
+        let mut last_pass = RenderStats::default();
+        let mut convergence = Convergence::Converged;
+        for k in 0..spp {
+            let mut sample_view = view.clone();
+            sample_view.settings.subpixel = crate::render::subpixel::offset(k);
+            sample_view.settings.spp = 1;
+            let (image, ended, stats) = self.converge(
+                &sample_view,
+                max_passes.saturating_sub(passes).max(1),
+                &mut passes,
+                &mut cache,
+                &mut on_pass,
+            )?;
+            last_pass = stats;
+            samples += 1;
+            match sum.as_mut() {
+                None => sum = Some(image),
+                Some(acc) => {
+                    for (a, b) in acc.rgba.iter_mut().zip(&image.rgba) {
+                        for c in 0..4 {
+                            a[c] += b[c];
+                        }
+                    }
+                }
+            }
+            if ended != Convergence::Converged {
+                convergence = ended;
+                break;
+            }
+            if passes >= max_passes && k + 1 < spp {
+                convergence = Convergence::PassLimit;
+                break;
+            }
+        }
+        let mut image = sum.expect("at least one sample is rendered");
+        if samples > 1 {
+            let inv = 1.0 / samples as f32;
+            for p in &mut image.rgba {
+                for c in p.iter_mut() {
+                    *c *= inv;
+                }
+            }
+        }
+        Ok(StillResult {
+            image,
+            passes,
+            convergence,
+            spp: samples,
+            last_pass,
+            cache,
+            seconds: start.elapsed().as_secs_f64(),
+        })
+    }
+
+    /// Passes of one sub-pixel position until nothing is missing (or the pools or `max_passes` stop it).
+    fn converge(
+        &mut self,
+        view: &View,
+        max_passes: u32,
+        passes: &mut u32,
+        cache: &mut CacheStats,
+        on_pass: &mut impl FnMut(&FrameReport),
+    ) -> Result<(Image, Convergence, RenderStats), SessionError> {
+        let mut own_passes = 0;
         loop {
             self.cache.wait_for_pending();
             let report = self.frame(view)?;
-            passes += 1;
+            own_passes += 1;
+            *passes += 1;
             on_pass(&report);
-            cache = cache + report.cache;
+            *cache = *cache + report.cache;
             let nothing_left = report.decision.actionable == 0 && self.cache.pending() == 0;
             // A pass that could place nothing it had produced, and only that, will repeat itself forever.
             let stalled =
-                report.bytes_uploaded == 0 && report.cache.failed_allocations > 0 && passes > 1;
+                report.bytes_uploaded == 0 && report.cache.failed_allocations > 0 && own_passes > 1;
             let stalled = stalled
                 || (self.cache.stats().failed_allocations > 0
                     && report.bytes_uploaded == 0
-                    && passes > 2);
+                    && own_passes > 2);
             let convergence = if nothing_left {
                 Some(Convergence::Converged)
             } else if stalled {
                 Some(Convergence::PoolTooSmall)
-            } else if passes >= max_passes {
+            } else if own_passes >= max_passes {
                 Some(Convergence::PassLimit)
             } else {
                 None
             };
             if let Some(convergence) = convergence {
-                return Ok(StillResult {
-                    image: report.image,
-                    passes,
-                    convergence,
-                    last_pass: report.render,
-                    cache,
-                    seconds: start.elapsed().as_secs_f64(),
-                });
+                return Ok((report.image, convergence, report.render));
             }
         }
     }

@@ -129,13 +129,6 @@ impl TreeShape {
     pub fn voxel_span(&self, level: u32) -> u64 {
         self.nodes_per_axis(self.depth - 1 - level)
     }
-
-    /// The continuous level at which a voxel is exactly `footprint` wide, where `root_voxel` is the width of
-    /// a level-0 voxel in the same unit: `log_N(root_voxel / footprint)`. Level `l` is fine enough for a
-    /// footprint when `l ≥ desired_level(…)`; the fractional part drives the blend between two levels.
-    pub fn desired_level(&self, root_voxel: f32, footprint: f32) -> f32 {
-        (root_voxel / footprint).ln() / (self.n as f32).ln()
-    }
 }
 
 impl fmt::Display for TreeShape {
@@ -279,13 +272,5 @@ mod tests {
         assert!(TreeShape::new(2, 3, 2).is_err());
         assert!(TreeShape::new(2, 8, 0).is_err());
         assert!(TreeShape::new(2, 8, 40).is_err());
-    }
-
-    #[test]
-    fn desired_level_is_log_n_of_the_footprint_ratio() {
-        let t = TreeShape::new(3, 9, 5).unwrap();
-        assert!((t.desired_level(1.0, 1.0 / 27.0) - 3.0).abs() < 1e-5);
-        let t2 = TreeShape::new(2, 8, 5).unwrap();
-        assert!((t2.desired_level(1.0, 0.25) - 2.0).abs() < 1e-5);
     }
 }

@@ -35,7 +35,7 @@ fn slab_opacity(n: u32, m: u32, depth: u32, lod_bias: f32, step_voxels: f32) -> 
             node_pool_bytes: 4 << 20,
             brick_pool_bytes: 64 << 20,
         },
-        4096,
+        gigavox::pool::CPU_MAX_TEXTURE_EDGE,
     )
     .unwrap();
     let backend = CpuBackend::new(info.clone(), layout);

@@ -130,7 +130,9 @@ fn a_small_pool_converges_to_exactly_the_unlimited_image_n2() {
 #[test]
 fn a_pool_smaller_than_the_working_set_terminates_with_coarser_data_not_holes() {
     let p: Arc<dyn Producer> = Arc::new(MengerSponge::new(9, 6).unwrap());
-    let view = sponge_view(&*p, 40);
+    // A view one level sharper than the default rule, so that its working set is well above the pool.
+    let mut view = sponge_view(&*p, 40);
+    view.settings.lod_bias = 1.0 / 3.0;
     let full = converge(p.clone(), &view, BIG);
     let brick = gigavox::brick::BrickLayout::new(9).bytes() as u64;
     let mut s = session(
@@ -149,8 +151,17 @@ fn a_pool_smaller_than_the_working_set_terminates_with_coarser_data_not_holes() 
     );
     assert!(r.passes < 200, "stopped by itself");
     assert!(r.cache.failed_allocations > 0);
+    // Inside the silhouette (every neighbour shows matter too): at the silhouette a ray's chord through
+    // the volume can be shorter than one step of a coarse fallback level, which then takes a single
+    // sample and composites nothing.
+    let w = view.width as usize;
+    let solid = |i: usize| full.image.rgba.get(i).is_some_and(|p| p[3] > 0.05);
+    let inside = |i: usize| {
+        let (x, y) = (i % w, i / w);
+        x > 0 && y > 0 && solid(i - 1) && solid(i + 1) && solid(i - w) && solid(i + w)
+    };
     for (i, (a, b)) in r.image.rgba.iter().zip(&full.image.rgba).enumerate() {
-        if b[3] > 0.05 {
+        if b[3] > 0.05 && inside(i) {
             assert!(
                 a[3] > 0.0,
                 "pixel {i}: the full image shows matter ({}) but the thrashing one has a hole",

@@ -166,7 +166,7 @@ impl Spec {
             ambient: shading::AMBIENT,
             diffuse: shading::DIFFUSE,
             specular: shading::SPECULAR,
-            shininess: shading::SHININESS,
+            shininess: shading::SHININESS as f32,
             termination_opacity: view.settings.termination_opacity,
             runs,
             orbit_degrees: 360.0 * suite::ORBIT_FRACTION,

@@ -30,7 +30,7 @@ use std::time::{Duration, Instant};
 
 use rayon::prelude::*;
 
-use crate::brick::{BrickLayout, Voxel, quantize};
+use crate::brick::{BrickLayout, Normal, Voxel, quantize};
 use crate::node::{Node, pack_range};
 use crate::pool::{Feedback, NodePatch, PoolLayout, PoolUpdates, Request, RequestKind, TileWrite};
 use crate::producer::{Content, NodeClass, ProduceError, Producer};
@@ -176,7 +176,7 @@ struct Job {
 #[derive(Debug)]
 enum Output {
     Children(Vec<NodeClass>),
-    Brick(Vec<Voxel>),
+    Brick(Vec<Voxel>, Vec<Normal>),
 }
 
 #[derive(Debug)]
@@ -306,6 +306,9 @@ impl CacheManager {
         if matches!(class.content, Content::Data { .. }) {
             let mut voxels = vec![0; self.brick.voxels()];
             self.producer.produce_brick(NodeKey::ROOT, &mut voxels)?;
+            let mut normals = Vec::new();
+            self.producer
+                .produce_normals(NodeKey::ROOT, &voxels, &mut normals)?;
             let slot = self.slots.allocate(0, 0).map(Allocation::id).unwrap_or(0);
             self.slots.pin(slot);
             self.slot_owner[slot as usize] = 0;
@@ -314,6 +317,7 @@ impl CacheManager {
             updates.bricks.push(crate::pool::BrickWrite {
                 slot: coord,
                 voxels: voxels.into(),
+                normals: normals.into(),
             });
             updates.patches.push(NodePatch {
                 node: 0,
@@ -475,7 +479,7 @@ impl CacheManager {
                 self.stats.tiles_produced += 1;
                 true
             }
-            Output::Brick(voxels) => {
+            Output::Brick(voxels, normals) => {
                 let node = self.nodes[job.node as usize];
                 if node.is_constant() || node.has_brick() {
                     self.stats.stale_results += 1;
@@ -505,6 +509,7 @@ impl CacheManager {
                 updates.bricks.push(crate::pool::BrickWrite {
                     slot: coord,
                     voxels: voxels.into(),
+                    normals: normals.into(),
                 });
                 updates.patches.push(NodePatch {
                     node: job.node,
@@ -713,7 +718,10 @@ fn produce(
         RequestKind::Brick => {
             let mut brick = vec![0; voxels];
             producer.produce_brick(job.key, &mut brick)?;
-            Ok(Output::Brick(brick))
+            // Normals are made with the brick, on the producing thread: off the frame loop, once.
+            let mut normals = Vec::new();
+            producer.produce_normals(job.key, &brick, &mut normals)?;
+            Ok(Output::Brick(brick, normals))
         }
     }
 }

@@ -56,7 +56,7 @@ fn manager(
         node_pool_bytes: tiles * tree.tile_nodes() as u64 * crate::pool::NODE_BYTES,
         brick_pool_bytes: slots * brick_bytes,
     };
-    let layout = PoolLayout::new(&tree, budget_bytes, 4096).unwrap();
+    let layout = PoolLayout::new(&tree, budget_bytes, crate::pool::CPU_MAX_TEXTURE_EDGE).unwrap();
     assert_eq!(layout.slots() as u64, slots, "test layouts are exact");
     let mut m = CacheManager::new(
         producer,

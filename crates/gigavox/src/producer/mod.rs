@@ -23,6 +23,9 @@
 //!   it covers (exactly for sampled data; procedural producers evaluate their prefiltered function at each
 //!   level's resolution and say so in their docs).
 //! - `terminal` is true for nodes at the finest level and for nodes the producer will not refine.
+//! - [`Producer::produce_normals`] gives the brick's normal grid ([`crate::brick::normals`]): by default
+//!   derived from the brick's own voxels; a producer that knows its field's gradient exactly (an SDF) may
+//!   give that instead, on the same grid of corners, with the same encoding.
 
 pub mod conformance;
 pub mod dense;
@@ -37,7 +40,7 @@ use std::fmt;
 
 use thiserror::Error;
 
-use crate::brick::Voxel;
+use crate::brick::{BrickLayout, Normal, Voxel};
 use crate::tree::NodeKey;
 use crate::volume::VolumeInfo;
 
@@ -122,6 +125,25 @@ pub trait Producer: Send + Sync + fmt::Debug {
     /// Writes the `(M+2)³` voxels of `key`'s brick, border included, x fastest. Called for data nodes;
     /// for a constant node it must fill the constant.
     fn produce_brick(&self, key: NodeKey, brick: &mut [Voxel]) -> Result<(), ProduceError>;
+
+    /// The normal grid of `key`'s brick, whose voxels `produce_brick` wrote into `brick`: the direction
+    /// of the field's gradient at the brick's `(M+1)³` corners ([`crate::brick::normals`] documents the
+    /// grid and its encoding). The default derives it from the voxels, which every producer may rely on;
+    /// analytic producers override it with their exact gradient.
+    fn produce_normals(
+        &self,
+        key: NodeKey,
+        brick: &[Voxel],
+        normals: &mut Vec<Normal>,
+    ) -> Result<(), ProduceError> {
+        let _ = key;
+        crate::brick::normals(
+            brick,
+            BrickLayout::new(self.info().tree.brick_size),
+            normals,
+        );
+        Ok(())
+    }
 }
 
 /// Checks `key` lies inside `info`'s tree and `brick` has the right size: the shared preamble of

@@ -25,7 +25,7 @@
 
 use thiserror::Error;
 
-use crate::brick::{BrickLayout, Voxel, quantize};
+use crate::brick::{BrickLayout, Normal, Voxel, encode_normal, quantize};
 use crate::producer::grid::{BrickAxes, NodeBall, fill_rows, procedural_class};
 use crate::producer::{NodeClass, ProduceError, Producer, check_request};
 use crate::tree::{NodeKey, TreeError, TreeShape};
@@ -118,6 +118,30 @@ impl SdfShape {
         let c = self.centre();
         let d = [0, 1, 2].map(|a| p[a] - c[a]);
         self.distance_from_squares(d[0] * d[0], d[1] * d[1], d[2] * d[2])
+    }
+
+    /// The unit gradient of [`SdfShape::distance`] at `p` (the outward surface normal of the level set
+    /// through `p`); zero where it is undefined (the centre of a sphere, the core circle of a torus).
+    pub fn gradient(&self, p: [f64; 3]) -> [f64; 3] {
+        let c = self.centre();
+        let d = [0, 1, 2].map(|a| p[a] - c[a]);
+        let g = match *self {
+            SdfShape::SphereShell { .. } => d,
+            SdfShape::TorusShell { major, .. } => {
+                let r = (d[0] * d[0] + d[1] * d[1]).sqrt();
+                if r <= 0.0 {
+                    return [0.0; 3];
+                }
+                let ring = r - major;
+                [ring * d[0] / r, ring * d[1] / r, d[2]]
+            }
+        };
+        let len = (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt();
+        if len > 0.0 {
+            g.map(|x| x / len)
+        } else {
+            [0.0; 3]
+        }
     }
 
     /// The distance from the squared offsets to the centre per axis, the form brick fills precompute.
@@ -222,6 +246,42 @@ impl Producer for SdfProducer {
                 *out = quantize(shell_density(s.abs(), h, w) as f32);
             }
         });
+        Ok(())
+    }
+
+    /// The exact normals: the distance field's gradient at every corner. The shell density is a function
+    /// of the distance alone, so its gradient is parallel to it everywhere (lighting is two-sided, so the
+    /// outward orientation serves both sides of the shell); unlike differences of the prefiltered voxels,
+    /// whose ramp is one voxel wide at every level, it does not step with the voxel grid.
+    fn produce_normals(
+        &self,
+        key: NodeKey,
+        _brick: &[Voxel],
+        normals: &mut Vec<Normal>,
+    ) -> Result<(), ProduceError> {
+        check_request(&self.info, key, None)?;
+        let tree = &self.info.tree;
+        let layout = BrickLayout::new(tree.brick_size);
+        let e = layout.edge();
+        let inv = 1.0 / tree.level_resolution(key.level) as f64;
+        let first = key.first_voxel(tree.brick_size);
+        normals.clear();
+        normals.resize(layout.voxels(), [0; 4]);
+        for k in 0..e - 1 {
+            for j in 0..e - 1 {
+                for i in 0..e - 1 {
+                    // Corner i sits at level index first + i (brick coordinate i + 1).
+                    let p = [
+                        (first[0] + i as i64),
+                        (first[1] + j as i64),
+                        (first[2] + k as i64),
+                    ]
+                    .map(|c| c as f64 * inv);
+                    let g = self.shape.gradient(p).map(|x| x as f32);
+                    normals[layout.index(i, j, k)] = encode_normal(g);
+                }
+            }
+        }
         Ok(())
     }
 }

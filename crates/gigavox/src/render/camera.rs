@@ -137,10 +137,18 @@ pub struct RayGenerator {
 }
 
 impl RayGenerator {
+    /// The ray through the centre of pixel `(px, py)`.
     #[inline]
     pub fn ray(&self, px: u32, py: u32) -> Ray {
-        let sx = (2.0 * (px as f32 + 0.5) / self.width as f32 - 1.0) * self.half_width;
-        let sy = (1.0 - 2.0 * (py as f32 + 0.5) / self.height as f32) * self.half_height;
+        self.ray_at(px, py, [0.5, 0.5])
+    }
+
+    /// The ray through point `(px + sub[0], py + sub[1])` of the image (`sub ∈ [0,1)²` inside the pixel;
+    /// `[½, ½]` is its centre).
+    #[inline]
+    pub fn ray_at(&self, px: u32, py: u32, sub: [f32; 2]) -> Ray {
+        let sx = (2.0 * (px as f32 + sub[0]) / self.width as f32 - 1.0) * self.half_width;
+        let sy = (1.0 - 2.0 * (py as f32 + sub[1]) / self.height as f32) * self.half_height;
         if self.orthographic {
             Ray {
                 origin: self.eye + self.right * sx + self.up * sy,

@@ -22,10 +22,11 @@ use glam::{Vec3, Vec4};
 use rayon::prelude::*;
 
 use super::camera::{RayGenerator, intersect_box};
-use super::shading::{GRADIENT_HALF_STEP, phong};
+use super::lod::{Lod, LodLine, fine_weight, target_of};
+use super::shading::phong;
 use super::transfer::{Segment, TfTables, Window};
 use super::{Image, RenderSettings, RenderStats, Shading, View};
-use crate::brick::{BrickLayout, CELL_VOXELS, sample_trilinear};
+use crate::brick::{BrickLayout, CELL_VOXELS, Normal, sample_normal, sample_trilinear};
 use crate::node::unpack_range;
 use crate::pool::{CpuPools, Feedback, Request, RequestKind};
 use crate::tree::child_index;
@@ -46,19 +47,13 @@ struct FrameConstants<'a> {
     world_hi: Vec3,
     /// World → tree space (the tree cube `[0,1]³`), per axis.
     tree_from_world: Vec3,
-    /// World width of a root voxel and `1/ln N`, for the continuous level of detail.
-    root_voxel: f32,
-    inv_ln_n: f32,
+    /// The level-of-detail rule: levels, blend weights, steps, the gradient scale.
+    lod: Lod,
     n: u32,
-    finest: u32,
     brick_size: f32,
     edge: usize,
-    /// World step length per level.
-    level_step: Vec<f32>,
     /// Macro cells per brick axis.
     cells_per_axis: usize,
-    /// Brick-space gradient → world-space gradient direction (1/spacing, up to a common factor).
-    gradient_scale: Vec3,
 }
 
 /// Per-thread feedback and counters.
@@ -86,6 +81,7 @@ struct BrickRef<'a> {
     /// Slot index, for the usage stamp.
     slot: u32,
     voxels: &'a [u16],
+    normals: &'a [Normal],
     /// Macro-cell ranges of the brick, for skipping transparent cells inside it.
     cells: &'a [u32],
     lo: Vec3,
@@ -125,12 +121,18 @@ struct Prev {
     estimated: bool,
 }
 
-/// One reconstructed value and what its gradient needs.
-struct Sample {
-    value: f32,
-    c_fine: Vec3,
-    /// Coarse brick coordinates and the fine level's weight, when the two levels are blended.
-    blend: Option<(Vec3, f32)>,
+/// Brick coordinates along a ray inside one node: `c(t) = c0 + dc·t`, with no per-sample transform.
+#[derive(Clone, Copy)]
+struct BrickLine {
+    c0: Vec3,
+    dc: Vec3,
+}
+
+impl BrickLine {
+    #[inline]
+    fn at(&self, t: f32) -> Vec3 {
+        self.c0 + self.dc * t
+    }
 }
 
 /// Renders `view` from `pools`, stamping usage with `frame`. Returns the image, the deduplicated
@@ -147,12 +149,6 @@ pub fn render(
         .rays(view.width, view.height)
         .expect("View cameras are validated when built");
     let tree = info.tree;
-    let tree_extent = info.tree_extent();
-    let spacing = Vec3::new(
-        info.spacing[0] as f32,
-        info.spacing[1] as f32,
-        info.spacing[2] as f32,
-    );
     let constants = FrameConstants {
         pools,
         rays,
@@ -161,18 +157,12 @@ pub fn render(
         settings: view.settings,
         frame,
         world_hi: info.world_extent(),
-        tree_from_world: tree_extent.recip(),
-        root_voxel: info.voxel_world_size(0),
-        inv_ln_n: 1.0 / (tree.n as f32).ln(),
+        tree_from_world: info.tree_extent().recip(),
+        lod: Lod::new(info, &view.settings, &rays),
         n: tree.n,
-        finest: tree.finest_level(),
         brick_size: tree.brick_size as f32,
         edge: BrickLayout::new(tree.brick_size).edge(),
         cells_per_axis: crate::brick::cells_per_axis(tree.brick_size),
-        level_step: (0..tree.depth)
-            .map(|l| view.settings.step_voxels * info.voxel_world_size(l))
-            .collect(),
-        gradient_scale: spacing.recip() * spacing.max_element(),
     };
     let width = view.width as usize;
     let pixels = width * view.height as usize;
@@ -240,7 +230,7 @@ impl FrameConstants<'_> {
     /// One ray: premultiplied RGBA over the background, and its depth.
     fn cast(&self, px: u32, py: u32, scratch: &mut Scratch) -> ([f32; 4], f32) {
         scratch.stats.rays += 1;
-        let ray = self.rays.ray(px, py);
+        let ray = self.rays.ray_at(px, py, self.settings.subpixel);
         let bg = self.settings.background;
         let Some((t_near, t_far)) = intersect_box(&ray, Vec3::ZERO, self.world_hi) else {
             return (bg, f32::INFINITY);
@@ -256,6 +246,8 @@ impl FrameConstants<'_> {
         let mut depth = f32::INFINITY;
         let done_opacity = self.settings.termination_opacity;
         let mut prev: Option<Prev> = None;
+        // The previous sample may be transparent (σ = 0): only then can a transparent cell be skipped.
+        let mut prev_transparent = true;
         // The data region the ray just left, whose brick border still covers the next half voxel.
         let mut last_data: Option<(BrickRef, Option<BrickRef>)> = None;
         let mut t = t_near;
@@ -271,13 +263,14 @@ impl FrameConstants<'_> {
         };
 
         'ray: while t <= t_far && 1.0 - transmittance < done_opacity {
-            let level_wanted = self.desired_level(t);
+            let level_wanted = self.lod.level(t);
             let p = origin + dir * t;
             let descent = self.descend(p, level_wanted, prev.map(|q| q.x), scratch);
             let exit = exit_distance(origin, inv_dir, descent.lo, descent.size).min(t_far);
             match descent.located {
                 Located::Nothing => {
                     prev = None;
+                    prev_transparent = true;
                     last_data = None;
                     t = self.next_sample_after(exit, t, t_near);
                 }
@@ -285,9 +278,12 @@ impl FrameConstants<'_> {
                     // Entering a transparent data node: its first sample lies within a step of the region
                     // just left, whose brick border holds the true value there.
                     let x_here = match (exact, last_data) {
-                        (false, Some((fine, coarse))) => self
-                            .window
-                            .apply(self.sample(&fine, coarse.as_ref(), t, p).value),
+                        (false, Some((fine, coarse))) => self.window.apply(self.value_at(
+                            &fine,
+                            coarse.as_ref(),
+                            p,
+                            self.lod.level(t),
+                        )),
                         _ => x,
                     };
                     let i_here = self.tf.integral_at(x_here);
@@ -303,8 +299,7 @@ impl FrameConstants<'_> {
                     // integrate to the last grid point inside in one segment, and resume on the grid of
                     // the level wanted at the exit.
                     let t_next = self.next_sample_after(exit, t, t_near);
-                    let t_last =
-                        (t_next - self.level_step[self.target_level(exit) as usize]).max(t);
+                    let t_last = (t_next - self.lod.step(self.lod.target_level(exit))).max(t);
                     let i_x = self.tf.integral_at(x);
                     if t_last > t {
                         composite(
@@ -322,48 +317,87 @@ impl FrameConstants<'_> {
                         integral: i_x,
                         estimated: !exact,
                     });
+                    prev_transparent = self.tf.point_at(x).w <= 0.0;
                     last_data = None;
                     t = t_next;
                 }
                 Located::Data { fine, coarse } => {
-                    let step = self.level_step[fine.level as usize];
+                    let step = self.lod.step(fine.level);
+                    // The level along the ray inside this node: its chord, exact at entry and exit.
+                    let line = self.lod.line(t, exit);
                     // The level of detail only coarsens along a ray: if the fine level's weight is still 1
                     // where the ray leaves the node, no sample here blends, and the coarse brick is idle.
-                    let coarse = coarse
-                        .filter(|_| self.desired_level(exit) - (fine.level as f32 - 1.0) < 1.0);
+                    let coarse = coarse.filter(|_| fine_weight(line.level(exit), fine.level) < 1.0);
+                    let fine_line = self.brick_line(&fine, origin, dir);
+                    let coarse_line = coarse.as_ref().map(|c| self.brick_line(c, origin, dir));
                     // The macro cell last found to hold visible values: no need to check it again.
                     let mut visible_cell = usize::MAX;
                     if let Some(q) = prev.as_mut().filter(|q| q.estimated) {
                         let at = origin + dir * q.t;
-                        q.x = self
-                            .window
-                            .apply(self.sample(&fine, coarse.as_ref(), q.t, at).value);
+                        q.x = self.window.apply(self.value_at(
+                            &fine,
+                            coarse.as_ref(),
+                            at,
+                            self.lod.level(q.t),
+                        ));
                         q.integral = self.tf.integral_at(q.x);
                         q.estimated = false;
+                        prev_transparent = self.tf.point_at(q.x).w <= 0.0;
                     }
                     loop {
-                        if let Some(t_skip) = self.skip_transparent_cell(
-                            &fine,
-                            coarse.is_some(),
-                            prev.as_ref(),
-                            (origin, dir),
-                            (t, exit, step),
-                            &mut visible_cell,
-                        ) {
+                        if prev_transparent
+                            && let Some(t_skip) = self.skip_transparent_cell(
+                                &fine,
+                                &fine_line,
+                                coarse.is_some().then_some(&line),
+                                prev.as_ref(),
+                                (t, exit, step),
+                                &mut visible_cell,
+                            )
+                        {
                             t = t_skip;
                         }
-                        let p = origin + dir * t;
-                        let sample = self.sample(&fine, coarse.as_ref(), t, p);
+                        let c_fine = fine_line.at(t);
+                        let mut value = sample_trilinear(fine.voxels, self.edge, c_fine.to_array());
+                        // The coarse level's brick coordinates and the fine level's weight, if blending.
+                        let mut blend = None;
+                        if let (Some(cb), Some(cl)) = (&coarse, &coarse_line) {
+                            let w = fine_weight(line.level(t), fine.level);
+                            if w < 1.0 {
+                                let c_coarse = cl.at(t);
+                                let vc =
+                                    sample_trilinear(cb.voxels, self.edge, c_coarse.to_array());
+                                value = vc + (value - vc) * w;
+                                blend = Some((cb, c_coarse, w));
+                            }
+                        }
                         scratch.stats.samples += 1;
-                        let x = self.window.apply(sample.value);
+                        let x = self.window.apply(value);
                         let i_x = self.tf.integral_at(x);
                         if let Some(q) = prev {
                             let mut seg = self.tf.segment(q.x, q.integral, x, i_x, t - q.t);
                             if shaded && seg.alpha > 1e-4 {
-                                let g = self.sample_gradient(&fine, coarse.as_ref(), &sample)
-                                    * self.gradient_scale;
-                                seg.rgb = phong(seg.rgb, g, view_dir);
+                                let n = Vec3::from(sample_normal(
+                                    fine.normals,
+                                    self.edge,
+                                    c_fine.to_array(),
+                                ));
+                                let n = match blend {
+                                    Some((cb, c_coarse, w)) => {
+                                        let nc = Vec3::from(sample_normal(
+                                            cb.normals,
+                                            self.edge,
+                                            c_coarse.to_array(),
+                                        ));
+                                        nc + (n - nc) * w
+                                    }
+                                    None => n,
+                                };
+                                seg.rgb = phong(seg.rgb, n * self.lod.gradient_scale, view_dir);
                             }
+                            // A segment that absorbs nothing has σ = 0 at its back end (σ ≥ 0): the cheap
+                            // test that lets the next sample try to skip a transparent cell.
+                            prev_transparent = seg.alpha <= 0.0;
                             composite(seg, t, &mut colour, &mut transmittance);
                         }
                         prev = Some(Prev {
@@ -394,29 +428,13 @@ impl FrameConstants<'_> {
         (rgba, depth)
     }
 
-    /// Continuous level of detail at distance `t`: where a voxel equals `lod_bias × cone(t)`.
-    #[inline]
-    fn desired_level(&self, t: f32) -> f32 {
-        let footprint = self.settings.lod_bias * self.rays.cone(t);
-        if footprint <= 0.0 {
-            return self.finest as f32;
-        }
-        ((self.root_voxel / footprint).ln() * self.inv_ln_n).min(self.finest as f32)
-    }
-
-    /// The level a descent at distance `t` aims for.
-    #[inline]
-    fn target_level(&self, t: f32) -> u32 {
-        self.desired_level(t).max(0.0).ceil() as u32
-    }
-
     /// The first sample position after a region ending at `exit` that was entered at `t`: on the step grid
     /// (measured from the volume entry `t_near`) of the level wanted at `exit`. Step lengths of successive
     /// levels divide each other, so the grids are nested and the positions agree with the samples a
     /// finer-level march would take (the dense reference's, when the finest level is forced).
     #[inline]
     fn next_sample_after(&self, exit: f32, t: f32, t_near: f32) -> f32 {
-        let step = self.level_step[self.target_level(exit) as usize];
+        let step = self.lod.step(self.lod.target_level(exit));
         // A hair of tolerance keeps a grid point that lies on the exit from being taken twice.
         let k = ((exit - t_near) / step + 1e-4).floor() + 1.0;
         (t_near + k * step).max(t + step)
@@ -432,7 +450,7 @@ impl FrameConstants<'_> {
         scratch: &mut Scratch,
     ) -> Descent<'_> {
         let pools = self.pools;
-        let target = level_wanted.max(0.0).ceil() as u32; // as target_level
+        let target = target_of(level_wanted);
         let n = self.n;
         let mut node_index = 0u32;
         let mut level = 0u32;
@@ -473,6 +491,7 @@ impl FrameConstants<'_> {
             let here = node.brick().map(|slot| BrickRef {
                 slot: pools.layout.slot_index(slot),
                 voxels: pools.brick(slot),
+                normals: pools.normals(pools.layout.slot_index(slot)),
                 cells: pools.cells(pools.layout.slot_index(slot)),
                 lo,
                 inv_size: 1.0 / size,
@@ -544,21 +563,19 @@ impl FrameConstants<'_> {
     /// function makes transparent, and the previous sample is transparent too, every segment until the
     /// last grid point inside the cell contributes nothing — returns that point, so the march resumes there
     /// without sampling in between. The image is the same as without skipping. Only where the level of
-    /// detail does not blend (a blend would mix in the coarser brick, whose cells are not checked).
+    /// detail does not blend (a blend would mix in the coarser brick, whose cells are not checked):
+    /// `blend_line` is the node's level line when a coarse brick is present.
     #[inline]
     fn skip_transparent_cell(
         &self,
         fine: &BrickRef,
-        may_blend: bool,
+        fine_line: &BrickLine,
+        blend_line: Option<&LodLine>,
         prev: Option<&Prev>,
-        (origin, dir): (Vec3, Vec3),
         (t, exit, step): (f32, f32, f32),
         visible_cell: &mut usize,
     ) -> Option<f32> {
-        if prev.is_some_and(|q| self.tf.point_at(q.x).w > 0.0) {
-            return None;
-        }
-        let c = self.brick_coords(fine, origin + dir * t);
+        let c = fine_line.at(t);
         let per = self.cells_per_axis;
         let cell_of =
             |v: f32| ((((v - 1.0) * (1.0 / CELL_VOXELS as f32)).max(0.0)) as usize).min(per - 1);
@@ -584,7 +601,7 @@ impl FrameConstants<'_> {
             }
         }
         // Where the ray leaves the cell, in brick coordinates (`c` moves by `dc` per unit of t).
-        let dc = dir * (fine.inv_size * self.brick_size);
+        let dc = fine_line.dc;
         let region_hi = self.brick_size + 1.0;
         let mut t_cell = exit;
         for a in 0..3 {
@@ -603,46 +620,33 @@ impl FrameConstants<'_> {
         }
         let t_last = t + steps * step;
         // The level of detail coarsens along the ray: no blend at the far end means none in between.
-        if may_blend && self.desired_level(t_last) - (fine.level as f32 - 1.0) < 1.0 {
+        if blend_line.is_some_and(|l| fine_weight(l.level(t_last), fine.level) < 1.0) {
             return None;
         }
         Some(t_last)
     }
 
-    /// The field at `p` (distance `t`): the fine brick, blended with its parent by the fractional level of
-    /// detail (quadrilinear filtering).
+    /// The field at `p` at continuous level `level`: the fine brick, blended with its parent (quadrilinear
+    /// filtering). For the odd sample outside a node's march (the ends of skipped regions).
     #[inline]
-    fn sample(&self, fine: &BrickRef, coarse: Option<&BrickRef>, t: f32, p: Vec3) -> Sample {
-        let c_fine = self.brick_coords(fine, p);
-        let mut value = sample_trilinear(fine.voxels, self.edge, c_fine.to_array());
-        let mut blend = None;
-        if let Some(coarse) = coarse {
-            let w = (self.desired_level(t) - (fine.level as f32 - 1.0)).clamp(0.0, 1.0);
-            if w < 1.0 {
-                let c_coarse = self.brick_coords(coarse, p);
-                let vc = sample_trilinear(coarse.voxels, self.edge, c_coarse.to_array());
-                value = vc + (value - vc) * w;
-                blend = Some((c_coarse, w));
+    fn value_at(&self, fine: &BrickRef, coarse: Option<&BrickRef>, p: Vec3, level: f32) -> f32 {
+        let v = sample_trilinear(
+            fine.voxels,
+            self.edge,
+            self.brick_coords(fine, p).to_array(),
+        );
+        match coarse {
+            Some(c) => {
+                let w = fine_weight(level, fine.level);
+                if w < 1.0 {
+                    let vc =
+                        sample_trilinear(c.voxels, self.edge, self.brick_coords(c, p).to_array());
+                    vc + (v - vc) * w
+                } else {
+                    v
+                }
             }
-        }
-        Sample {
-            value,
-            c_fine,
-            blend,
-        }
-    }
-
-    /// The gradient of the blended field: fine and coarse gradients mixed like the values (the coarse one
-    /// per fine voxel: divided by N), so shading changes as smoothly as the level of detail does.
-    #[inline]
-    fn sample_gradient(&self, fine: &BrickRef, coarse: Option<&BrickRef>, sample: &Sample) -> Vec3 {
-        let g = self.gradient(fine.voxels, sample.c_fine);
-        match (coarse, sample.blend) {
-            (Some(coarse), Some((c_coarse, w))) => {
-                let gc = self.gradient(coarse.voxels, c_coarse) * (1.0 / self.n as f32);
-                gc + (g - gc) * w
-            }
-            _ => g,
+            None => v,
         }
     }
 
@@ -652,18 +656,14 @@ impl FrameConstants<'_> {
         Vec3::ONE + (p - brick.lo) * (brick.inv_size * self.brick_size)
     }
 
-    /// Central differences half a voxel either side, in value per voxel. Half a voxel keeps every read
-    /// inside the brick's border for any point of the node's region (`[1, M+1]` ± ½ ⊂ `[½, M+1½]`), so
-    /// neighbouring bricks give the same gradient at their shared face.
+    /// [`Self::brick_coords`] of `origin + dir·t` as a function of `t`.
     #[inline]
-    fn gradient(&self, voxels: &[u16], c: Vec3) -> Vec3 {
-        let s = |d: Vec3| sample_trilinear(voxels, self.edge, (c + d).to_array());
-        let h = GRADIENT_HALF_STEP;
-        Vec3::new(
-            s(Vec3::X * h) - s(-Vec3::X * h),
-            s(Vec3::Y * h) - s(-Vec3::Y * h),
-            s(Vec3::Z * h) - s(-Vec3::Z * h),
-        ) * (0.5 / h)
+    fn brick_line(&self, brick: &BrickRef, origin: Vec3, dir: Vec3) -> BrickLine {
+        let scale = brick.inv_size * self.brick_size;
+        BrickLine {
+            c0: Vec3::ONE + (origin - brick.lo) * scale,
+            dc: dir * scale,
+        }
     }
 
     #[inline]

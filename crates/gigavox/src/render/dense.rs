@@ -10,8 +10,9 @@ use glam::{Vec3, Vec4};
 use rayon::prelude::*;
 
 use super::camera::intersect_box;
-use super::shading::{GRADIENT_HALF_STEP, phong};
+use super::shading::phong;
 use super::{Image, RenderStats, Shading, View};
+use crate::brick::encode_normal;
 
 /// A full-resolution grid of normalised values, x fastest, voxel `(i,j,k)` centred at `(i+½)·spacing`.
 pub trait VoxelGrid: Sync {
@@ -19,6 +20,13 @@ pub trait VoxelGrid: Sync {
     fn spacing(&self) -> [f64; 3];
     /// Normalised value of voxel `(x, y, z)`, each inside `dims`.
     fn voxel(&self, x: u64, y: u64, z: u64) -> f32;
+    /// The normal at voxel corner `c` (each coordinate in `0..=dims`, corner `c` between voxels `c−1`
+    /// and `c`), where the grid knows it (a producer's own normals, [`crate::producer::Producer::
+    /// produce_normals`]). `None`: derived from the voxels, as [`crate::brick::normals`] defines it.
+    fn corner_normal(&self, c: [u64; 3]) -> Option<crate::brick::Normal> {
+        let _ = c;
+        None
+    }
 }
 
 /// Renders `view` by brute force over `grid`.
@@ -58,11 +66,61 @@ pub fn render_dense(grid: &dyn VoxelGrid, view: &View) -> (Image, RenderStats) {
         lerp(lerp(c00, c10, f[1]), lerp(c01, c11, f[1]), f[2])
     };
 
+    // The normal field the casters shade with (crate::brick::normals), computed here independently on the
+    // whole grid: a normal at every voxel corner (integer index-space position), the gradient of the
+    // trilinear field of the 8 voxels around it (clamp-to-edge), interpolated trilinearly between corners.
+    let corner_normal = |c: [i64; 3]| -> Vec3 {
+        if let Some(n) = grid.corner_normal(c.map(|x| x as u64)) {
+            return Vec3::new(n[0] as f32, n[1] as f32, n[2] as f32) / 127.0;
+        }
+        let v = |dx: i64, dy: i64, dz: i64| {
+            let at = |i: i64, a: usize| (i).clamp(0, max_index[a]) as u64;
+            grid.voxel(
+                at(c[0] - 1 + dx, 0),
+                at(c[1] - 1 + dy, 1),
+                at(c[2] - 1 + dz, 2),
+            )
+        };
+        let mut g = [0.0f32; 3];
+        for dz in 0..2 {
+            for dy in 0..2 {
+                g[0] += v(1, dy, dz) - v(0, dy, dz);
+            }
+            for dx in 0..2 {
+                g[1] += v(dx, 1, dz) - v(dx, 0, dz);
+            }
+        }
+        for dy in 0..2 {
+            for dx in 0..2 {
+                g[2] += v(dx, dy, 1) - v(dx, dy, 0);
+            }
+        }
+        let n = encode_normal(g.map(|d| d * 0.25));
+        Vec3::new(n[0] as f32, n[1] as f32, n[2] as f32) / 127.0
+    };
+    let normal = |q: Vec3| -> Vec3 {
+        let mut c0 = [0i64; 3];
+        let mut f = [0f32; 3];
+        for a in 0..3 {
+            let u = q[a].clamp(0.0, (max_index[a] + 1) as f32);
+            let fl = u.floor().min(max_index[a] as f32);
+            c0[a] = fl as i64;
+            f[a] = u - fl;
+        }
+        let n = |dx: i64, dy: i64, dz: i64| corner_normal([c0[0] + dx, c0[1] + dy, c0[2] + dz]);
+        let lerp = |a: Vec3, b: Vec3, t: f32| a + (b - a) * t;
+        let c00 = lerp(n(0, 0, 0), n(1, 0, 0), f[0]);
+        let c10 = lerp(n(0, 1, 0), n(1, 1, 0), f[0]);
+        let c01 = lerp(n(0, 0, 1), n(1, 0, 1), f[0]);
+        let c11 = lerp(n(0, 1, 1), n(1, 1, 1), f[0]);
+        lerp(lerp(c00, c10, f[1]), lerp(c01, c11, f[1]), f[2])
+    };
+
     let width = view.width as usize;
     let results: Vec<([f32; 4], f32, u64)> = (0..width * view.height as usize)
         .into_par_iter()
         .map(|i| {
-            let ray = rays.ray((i % width) as u32, (i / width) as u32);
+            let ray = rays.ray_at((i % width) as u32, (i / width) as u32, s.subpixel);
             let bg = s.background;
             let Some((t_near, t_far)) = intersect_box(&ray, Vec3::ZERO, world_hi) else {
                 return (bg, f32::INFINITY, 0);
@@ -85,14 +143,7 @@ pub fn render_dense(grid: &dyn VoxelGrid, view: &View) -> (Image, RenderStats) {
                 if let Some((t_prev, x_prev, i_prev)) = prev {
                     let mut seg = view.tf.segment(x_prev, i_prev, x, i_x, t - t_prev);
                     if s.shading == Shading::Phong && seg.alpha > 1e-4 {
-                        let h = GRADIENT_HALF_STEP;
-                        let g = Vec3::new(
-                            sample(q + Vec3::X * h) - sample(q - Vec3::X * h),
-                            sample(q + Vec3::Y * h) - sample(q - Vec3::Y * h),
-                            sample(q + Vec3::Z * h) - sample(q - Vec3::Z * h),
-                        ) * (0.5 / h)
-                            * gradient_scale;
-                        seg.rgb = phong(seg.rgb, g, ray.direction);
+                        seg.rgb = phong(seg.rgb, normal(q) * gradient_scale, ray.direction);
                     }
                     if seg.alpha > 0.0 {
                         colour += Vec3::from(seg.rgb) * (transmittance * seg.alpha);

@@ -5,7 +5,9 @@
 pub mod camera;
 pub mod caster;
 pub mod dense;
+pub mod lod;
 pub mod shading;
+pub mod subpixel;
 pub mod transfer;
 
 use std::sync::Arc;
@@ -19,11 +21,11 @@ use transfer::{TfTables, Window};
 pub enum Shading {
     /// Pure emission–absorption (the physics tests use it).
     None,
-    /// Phong with a headlight, normals from central differences.
+    /// Phong with a headlight, normals from the bricks' precomputed normal fields.
     Phong,
 }
 
-/// Knobs of the ray caster, shared by every backend.
+/// Knobs of the ray caster, shared by every backend. The level-of-detail rule they feed is [`lod`].
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct RenderSettings {
     /// A level is fine enough when its voxel size ≤ `lod_bias` × the cone diameter; tiny values force the
@@ -38,6 +40,12 @@ pub struct RenderSettings {
     pub background: [f32; 4],
     /// Opacity at which the depth image records a ray's distance.
     pub depth_opacity: f32,
+    /// Where in its pixel a ray starts, `[0,1)²` (`[½, ½]`: the centre). A still sets it per sample
+    /// ([`subpixel::offset`]).
+    pub subpixel: [f32; 2],
+    /// Rays per pixel of a still ([`crate::session::Session::render_still`] averages this many jittered
+    /// passes once the data has converged); 1 for interactive frames.
+    pub spp: u32,
 }
 
 impl Default for RenderSettings {
@@ -49,6 +57,8 @@ impl Default for RenderSettings {
             termination_opacity: 0.99,
             background: [0.0; 4],
             depth_opacity: 0.5,
+            subpixel: [0.5, 0.5],
+            spp: 1,
         }
     }
 }

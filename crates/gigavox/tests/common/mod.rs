@@ -21,7 +21,8 @@ pub fn session(
     config: CacheConfig,
 ) -> Session<CpuBackend> {
     let info = producer.info().clone();
-    let layout = PoolLayout::new(&info.tree, budget, 4096).expect("test pool layout");
+    let layout = PoolLayout::new(&info.tree, budget, gigavox::pool::CPU_MAX_TEXTURE_EDGE)
+        .expect("test pool layout");
     Session::new(producer, CpuBackend::new(info, layout), config).expect("session starts")
 }
 
@@ -33,7 +34,8 @@ pub fn session_with_slots(
     config: CacheConfig,
 ) -> Session<CpuBackend> {
     let info = producer.info().clone();
-    let mut layout = PoolLayout::new(&info.tree, BIG, 4096).expect("test pool layout");
+    let mut layout = PoolLayout::new(&info.tree, BIG, gigavox::pool::CPU_MAX_TEXTURE_EDGE)
+        .expect("test pool layout");
     let rows = slots.div_ceil(1024);
     layout.slot_grid = [slots.div_ceil(rows), rows, 1];
     Session::new(producer, CpuBackend::new(info, layout), config).expect("session starts")
@@ -108,11 +110,15 @@ pub fn pixels_within(a: &Image, b: &Image, tol: u8) -> f64 {
     ok as f64 / (pa.len() / 4) as f64
 }
 
-/// The finest level of any producer assembled into a dense grid, brick by brick (the oracle's input).
+/// The finest level of any producer assembled into a dense grid, brick by brick (the oracle's input),
+/// with the producer's normals at every voxel corner when they are its own (not derived from the voxels:
+/// then the oracle derives them itself, independently).
 pub struct FinestGrid {
     pub dims: [u64; 3],
     pub spacing: [f64; 3],
     pub values: Vec<f32>,
+    /// `(dims + 1)` corners per axis, x fastest.
+    pub normals: Option<Vec<gigavox::brick::Normal>>,
 }
 
 impl FinestGrid {
@@ -126,6 +132,11 @@ impl FinestGrid {
         let level = tree.finest_level();
         let nodes: Vec<u64> = dims.iter().map(|d| d.div_ceil(m)).collect();
         let mut brick = vec![0u16; layout.voxels()];
+        let corners = dims.map(|d| d + 1);
+        let mut normals = vec![[0i8; 4]; (corners[0] * corners[1] * corners[2]) as usize];
+        let mut brick_normals = Vec::new();
+        let mut derived = Vec::new();
+        let mut own_normals = false;
         for nz in 0..nodes[2] {
             for ny in 0..nodes[1] {
                 for nx in 0..nodes[0] {
@@ -134,6 +145,24 @@ impl FinestGrid {
                     match class.constant_value() {
                         Some(v) => brick.fill(gigavox::brick::quantize(v)),
                         None => producer.produce_brick(key, &mut brick).expect("brick"),
+                    }
+                    producer
+                        .produce_normals(key, &brick, &mut brick_normals)
+                        .expect("normals");
+                    gigavox::brick::normals(&brick, layout, &mut derived);
+                    own_normals |= derived != brick_normals;
+                    for z in 0..=m {
+                        for y in 0..=m {
+                            for x in 0..=m {
+                                let c = [nx * m + x, ny * m + y, nz * m + z];
+                                if c[0] < corners[0] && c[1] < corners[1] && c[2] < corners[2] {
+                                    let i =
+                                        (c[0] + corners[0] * (c[1] + corners[1] * c[2])) as usize;
+                                    normals[i] = brick_normals
+                                        [layout.index(x as usize, y as usize, z as usize)];
+                                }
+                            }
+                        }
                     }
                     for z in 0..m {
                         for y in 0..m {
@@ -159,6 +188,7 @@ impl FinestGrid {
             dims,
             spacing: info.spacing,
             values,
+            normals: own_normals.then_some(normals),
         }
     }
 }
@@ -172,5 +202,11 @@ impl VoxelGrid for FinestGrid {
     }
     fn voxel(&self, x: u64, y: u64, z: u64) -> f32 {
         self.values[(x + self.dims[0] * (y + self.dims[1] * z)) as usize]
+    }
+    fn corner_normal(&self, c: [u64; 3]) -> Option<gigavox::brick::Normal> {
+        let (cx, cy) = (self.dims[0] + 1, self.dims[1] + 1);
+        self.normals
+            .as_ref()
+            .map(|n| n[(c[0] + cx * (c[1] + cy * c[2])) as usize])
     }
 }
