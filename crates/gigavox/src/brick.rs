@@ -76,18 +76,18 @@ impl BrickLayout {
 ///
 /// `c` is clamped to `[½, M+1½]` per axis so the 2×2×2 neighbourhood stays inside the brick: inside the
 /// node's region `[1, M+1]` the clamp never acts, and gradients taken half a voxel beyond it stay defined.
-#[inline]
+#[inline(always)]
 pub fn sample_trilinear(brick: &[Voxel], edge: usize, c: [f32; 3]) -> f32 {
     debug_assert_eq!(brick.len(), edge * edge * edge);
     let (i0, f) = trilinear_cell(edge, c);
-    let sx = 1;
-    let sy = edge;
-    let sz = edge * edge;
-    let v = |i: usize| brick[i] as f32;
-    let c00 = v(i0) + (v(i0 + sx) - v(i0)) * f[0];
-    let c10 = v(i0 + sy) + (v(i0 + sy + sx) - v(i0 + sy)) * f[0];
-    let c01 = v(i0 + sz) + (v(i0 + sz + sx) - v(i0 + sz)) * f[0];
-    let c11 = v(i0 + sz + sy) + (v(i0 + sz + sy + sx) - v(i0 + sz + sy)) * f[0];
+    let (sy, sz) = (edge, edge * edge);
+    // One bounds check for the whole 2×2×2 neighbourhood: every offset below is < sz + sy + 2.
+    let w = &brick[i0..i0 + sz + sy + 2];
+    let v = |i: usize| w[i] as f32;
+    let c00 = v(0) + (v(1) - v(0)) * f[0];
+    let c10 = v(sy) + (v(sy + 1) - v(sy)) * f[0];
+    let c01 = v(sz) + (v(sz + 1) - v(sz)) * f[0];
+    let c11 = v(sz + sy) + (v(sz + sy + 1) - v(sz + sy)) * f[0];
     let c0 = c00 + (c10 - c00) * f[1];
     let c1 = c01 + (c11 - c01) * f[1];
     (c0 + (c1 - c0) * f[2]) * (1.0 / 65535.0)
@@ -145,7 +145,7 @@ pub fn encode_normal(g: [f32; 3]) -> Normal {
 
 /// Trilinear interpolation of a brick's normal grid ([`normals`]) at brick coordinates `c`, clamped to the
 /// node's region `[1, M+1]`; in snorm units (length about 1 for agreeing unit normals; not renormalised).
-#[inline]
+#[inline(always)]
 pub fn sample_normal(normals: &[Normal], edge: usize, c: [f32; 3]) -> [f32; 3] {
     debug_assert_eq!(normals.len(), edge * edge * edge);
     // Normal i sits at brick coordinate i + 1; M + 1 of them per axis.
@@ -160,8 +160,10 @@ pub fn sample_normal(normals: &[Normal], edge: usize, c: [f32; 3]) -> [f32; 3] {
     }
     let i0 = base[0] + edge * (base[1] + edge * base[2]);
     let (sy, sz) = (edge, edge * edge);
+    // One bounds check for the whole neighbourhood.
+    let w = &normals[i0..i0 + sz + sy + 2];
     let v = |i: usize| {
-        let n = normals[i];
+        let n = w[i];
         [n[0] as f32, n[1] as f32, n[2] as f32]
     };
     let lerp = |a: [f32; 3], b: [f32; 3], t: f32| {
@@ -171,10 +173,10 @@ pub fn sample_normal(normals: &[Normal], edge: usize, c: [f32; 3]) -> [f32; 3] {
             a[2] + (b[2] - a[2]) * t,
         ]
     };
-    let c00 = lerp(v(i0), v(i0 + 1), f[0]);
-    let c10 = lerp(v(i0 + sy), v(i0 + sy + 1), f[0]);
-    let c01 = lerp(v(i0 + sz), v(i0 + sz + 1), f[0]);
-    let c11 = lerp(v(i0 + sz + sy), v(i0 + sz + sy + 1), f[0]);
+    let c00 = lerp(v(0), v(1), f[0]);
+    let c10 = lerp(v(sy), v(sy + 1), f[0]);
+    let c01 = lerp(v(sz), v(sz + 1), f[0]);
+    let c11 = lerp(v(sz + sy), v(sz + sy + 1), f[0]);
     let c0 = lerp(c00, c10, f[1]);
     let c1 = lerp(c01, c11, f[1]);
     lerp(c0, c1, f[2]).map(|x| x * (1.0 / 127.0))
@@ -182,7 +184,7 @@ pub fn sample_normal(normals: &[Normal], edge: usize, c: [f32; 3]) -> [f32; 3] {
 
 /// The first voxel of the 2×2×2 neighbourhood trilinear filtering reads at `c`, and the weights
 /// (clamped as [`sample_trilinear`] documents).
-#[inline]
+#[inline(always)]
 fn trilinear_cell(edge: usize, c: [f32; 3]) -> (usize, [f32; 3]) {
     let hi = edge as f32 - 0.5;
     let mut base = [0usize; 3];
