@@ -672,7 +672,7 @@ fn agreement_check() -> anyhow::Result<Agreement> {
     let still = session.render_still(&view, MAX_PASSES, |_| {})?;
     let (dense, _) = render_dense(&grid, &view);
     let tolerance = 1;
-    let (within_fraction, worst_difference) = compare(&still.image, &dense, tolerance);
+    let (within_fraction, worst_difference) = still.image.compare_rgba8(&dense, tolerance);
     Ok(Agreement {
         scene: scene.label,
         width: view.width,
@@ -683,20 +683,4 @@ fn agreement_check() -> anyhow::Result<Agreement> {
         worst_difference,
         passed: within_fraction >= 0.995 && still.convergence == Convergence::Converged,
     })
-}
-
-/// Per-channel 8-bit comparison: (fraction of channels within `tol`, largest difference).
-fn compare(a: &Image, b: &Image, tol: u8) -> (f64, u8) {
-    let (pa, pb) = (a.to_rgba8(), b.to_rgba8());
-    if pa.len() != pb.len() || pa.is_empty() {
-        return (0.0, u8::MAX);
-    }
-    let mut within = 0usize;
-    let mut worst = 0u8;
-    for (x, y) in pa.iter().zip(&pb) {
-        let d = x.abs_diff(*y);
-        worst = worst.max(d);
-        within += usize::from(d <= tol);
-    }
-    (within as f64 / pa.len() as f64, worst)
 }

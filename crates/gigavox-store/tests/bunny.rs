@@ -154,7 +154,10 @@ fn bunny_converts_with_exact_metadata_and_stats() {
         Session::new(p, CpuBackend::new(info, layout), CacheConfig::default()).expect("session");
     let still = session.render_still(&view, 100, |_| {}).expect("render");
     assert_eq!(still.convergence, Convergence::Converged);
-    let covered = still.image.rgba.iter().filter(|px| px[3] > 0.5).count();
+    // At 64² a level's voxel spans ~11 of the bunny's: its thin shell, averaged with air, falls mostly
+    // below the bone transfer function's threshold (mipmapping before classification), so the bunny is
+    // faint but there.
+    let covered = still.image.rgba.iter().filter(|px| px[3] > 0.1).count();
     assert!(
         covered > 200,
         "the bunny is visible: {covered} opaque pixels"

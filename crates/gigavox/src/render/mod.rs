@@ -104,6 +104,26 @@ impl Image {
     }
 }
 
+impl Image {
+    /// Per-channel comparison of the 8-bit images (as PNG stores them): the fraction of channels within
+    /// `tolerance` and the largest difference. Images of different sizes, or empty ones, share nothing:
+    /// `(0.0, 255)`. The one definition the oracle tests and the benchmark's oracle check use.
+    pub fn compare_rgba8(&self, other: &Image, tolerance: u8) -> (f64, u8) {
+        let (pa, pb) = (self.to_rgba8(), other.to_rgba8());
+        if pa.len() != pb.len() || pa.is_empty() {
+            return (0.0, u8::MAX);
+        }
+        let mut within = 0usize;
+        let mut worst = 0u8;
+        for (x, y) in pa.iter().zip(&pb) {
+            let d = x.abs_diff(*y);
+            worst = worst.max(d);
+            within += usize::from(d <= tolerance);
+        }
+        (within as f64 / pa.len() as f64, worst)
+    }
+}
+
 /// Counters of one frame.
 #[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
 pub struct RenderStats {

@@ -85,18 +85,8 @@ pub fn converge(producer: Arc<dyn Producer>, view: &View, budget: PoolBudget) ->
 
 /// Per-channel 8-bit differences: (fraction of channels within `tol`, largest difference).
 pub fn compare(a: &Image, b: &Image, tol: u8) -> (f64, u8) {
-    let (pa, pb) = (a.to_rgba8(), b.to_rgba8());
-    assert_eq!(pa.len(), pb.len());
-    let mut within = 0usize;
-    let mut worst = 0u8;
-    for (x, y) in pa.iter().zip(&pb) {
-        let d = x.abs_diff(*y);
-        worst = worst.max(d);
-        if d <= tol {
-            within += 1;
-        }
-    }
-    (within as f64 / pa.len() as f64, worst)
+    assert_eq!((a.width, a.height), (b.width, b.height));
+    a.compare_rgba8(b, tol)
 }
 
 /// Fraction of pixels (not channels) whose every channel is within `tol`.
