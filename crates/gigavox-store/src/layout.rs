@@ -64,7 +64,7 @@ pub struct GigavoxAttrs {
 
 /// The value range normalisation uses for `dtype` given the data's own range: the dense producer's rule.
 pub fn value_range(dtype: DType, data_range: [f64; 2]) -> [f64; 2] {
-    dtype.natural_range().unwrap_or(data_range)
+    dtype.value_range(data_range)
 }
 
 /// The OME-Zarr 0.5 `ome` attribute for `levels` levels of a volume with `spacing` (x, y, z).

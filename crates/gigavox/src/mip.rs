@@ -6,8 +6,14 @@
 //! Reduction rule: a voxel of the coarser level is the mean of the (up to) `N³` finer voxels it covers
 //! *that lie inside the finer level's dims*; the coarser level has `ceil(dims / N)` voxels per axis. Integer
 //! types round the mean to nearest (ties away from zero); `f32` keeps it exact in `f64` then rounds once.
+//!
+//! Normalisation rule ([`Normaliser`], with the value range of [`DType::value_range`]): a source value `v`
+//! is stored as `quantize(((v − lo) / (hi − lo)) as f32)`. Both producers of sampled data use it, so the
+//! same voxel is the same unorm16 value wherever it is served from.
 
 use std::fmt;
+
+use crate::brick::{Voxel, quantize};
 
 /// The element types gigavox reads.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
@@ -39,6 +45,16 @@ impl DType {
         }
     }
 
+    /// The values that normalised 0 and 1 stand for, given the data's own `[min, max]`: the natural range
+    /// for integers; for `f32` the data's range, widened to `[v, v+1]` when every value is `v` so that
+    /// normalisation stays defined. The one rule for memory and stores (`VolumeInfo::value_range`).
+    pub fn value_range(self, data_range: [f64; 2]) -> [f64; 2] {
+        self.natural_range().unwrap_or({
+            let [lo, hi] = data_range;
+            if lo < hi { [lo, hi] } else { [lo, lo + 1.0] }
+        })
+    }
+
     pub fn parse(s: &str) -> Option<Self> {
         match s.to_ascii_lowercase().as_str() {
             "u8" | "uint8" => Some(DType::U8),
@@ -62,6 +78,40 @@ impl DType {
 impl fmt::Display for DType {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.write_str(self.name())
+    }
+}
+
+/// Maps source values onto normalised `[0,1]` and stored voxels: `(v − lo) / (hi − lo)` over a value
+/// range (see the module docs). Division rather than a precomputed reciprocal, so the result is the
+/// correctly rounded quotient and does not depend on how a caller factored the arithmetic.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Normaliser {
+    lo: f64,
+    width: f64,
+}
+
+impl Normaliser {
+    pub fn new(value_range: [f64; 2]) -> Self {
+        Self {
+            lo: value_range[0],
+            width: value_range[1] - value_range[0],
+        }
+    }
+
+    /// The normalised value of `v` before quantization (0 for an empty range).
+    #[inline]
+    pub fn normalise(self, v: f64) -> f32 {
+        if self.width > 0.0 {
+            ((v - self.lo) / self.width) as f32
+        } else {
+            0.0
+        }
+    }
+
+    /// The stored voxel of `v`: `quantize(normalise(v))`.
+    #[inline]
+    pub fn voxel(self, v: f64) -> Voxel {
+        quantize(self.normalise(v))
     }
 }
 
@@ -169,5 +219,20 @@ mod tests {
         let i: Vec<i16> = vec![-3, -4];
         assert_eq!(reduce(&i, [2, 1, 1], 2), vec![-4]); // −3.5 rounds away from zero
         assert_eq!(reduced_dims([100, 37, 64], 3), [34, 13, 22]);
+    }
+
+    #[test]
+    fn value_ranges_and_normalisation() {
+        assert_eq!(DType::I16.value_range([-3.0, 9.0]), [-32768.0, 32767.0]);
+        assert_eq!(DType::F32.value_range([-3.0, 9.0]), [-3.0, 9.0]);
+        assert_eq!(DType::F32.value_range([2.5, 2.5]), [2.5, 3.5]);
+        let n = Normaliser::new([-32768.0, 32767.0]);
+        assert_eq!(n.voxel(-32768.0), 0);
+        assert_eq!(n.voxel(32767.0), 65535);
+        assert_eq!(n.voxel(-1024.0), 31744);
+        assert_eq!(Normaliser::new([1.0, 1.0]).normalise(5.0), 0.0);
+        // Division, not a reciprocal: 0.3 / 0.7 and 0.3 · (1/0.7) round differently in f64.
+        let q = Normaliser::new([0.0, 0.7]).normalise(0.3);
+        assert_eq!(q, (0.3f64 / 0.7) as f32);
     }
 }

@@ -6,9 +6,9 @@
 //! coarse levels by box-filtering its coarsest level in memory at open time, when that level is small
 //! enough ([`StoreOptions::max_in_memory_voxels`]); otherwise opening fails and says why.
 //!
-//! Normalisation is the dense producer's: `quantize((v − lo)/(hi − lo))` with `[lo, hi]` the dtype's
-//! natural range for integers and the data's min/max for f32 (`VolumeInfo::value_range`), so a volume
-//! gives bit-identical bricks from memory and from its store.
+//! Normalisation is the dense producer's, [`gigavox::mip::Normaliser`]: `quantize((v − lo)/(hi − lo))`
+//! with `[lo, hi]` from [`gigavox::mip::DType::value_range`] (the dtype's natural range for integers, the
+//! data's min/max for f32), so a volume gives bit-identical bricks from memory and from its store.
 //!
 //! Classification reads only the statistics `convert` stored beside the levels (see [`crate::layout`]),
 //! never brick data. Since rays skip a node — or take it as constant — together with everything below
@@ -181,8 +181,10 @@ fn level_dims(dims0: [usize; 3], n: usize, level: usize) -> [usize; 3] {
     (0..level).fold(dims0, |d, _| mip::reduced_dims(d, n))
 }
 
-fn normaliser(info: &VolumeInfo) -> impl Fn(f64) -> Voxel + '_ {
-    move |v| brick::quantize(info.normalise(v) as f32)
+/// The stored voxel of a source value: the dense producer's rule ([`mip::Normaliser`]), so a volume gives
+/// bit-identical bricks from memory and from its store.
+fn normaliser(info: &VolumeInfo) -> mip::Normaliser {
+    mip::Normaliser::new(info.value_range)
 }
 
 impl StoreProducer {
@@ -247,7 +249,7 @@ impl StoreProducer {
                     .unwrap_or_else(|| default_brick(&arrays[0]));
                 let range = match dtype.natural_range() {
                     Some(r) => r,
-                    None => scan_range(&arrays[0], &location)?,
+                    None => dtype.value_range(scan_range(&arrays[0], &location)?),
                 };
                 (n, m, spacing, range)
             }
@@ -525,7 +527,7 @@ fn read_chunk<T: StoreSample>(
 ) -> Result<Vec<Voxel>, zarrs::array::ArrayError> {
     let values: Vec<T> = array.retrieve_subchunk_opt(shards, &idx, &CodecOptions::default())?;
     let norm = normaliser(info);
-    Ok(values.iter().map(|v| norm(v.to_f64())).collect())
+    Ok(values.iter().map(|v| norm.voxel(v.to_f64())).collect())
 }
 
 /// Reads `stats/s` (raw `[bz, by, bx, 2]`) and normalises it; `None` when the store has none.
@@ -558,7 +560,7 @@ fn load_stats<T: StoreSample>(
     let norm = normaliser(info);
     Ok(Some(
         raw.chunks_exact(2)
-            .map(|p| (norm(p[0].to_f64()), norm(p[1].to_f64())))
+            .map(|p| (norm.voxel(p[0].to_f64()), norm.voxel(p[1].to_f64())))
             .collect(),
     ))
 }
@@ -587,7 +589,9 @@ fn synthesise<T: StoreSample>(
             store_level: s,
             dims,
             chunk: dims,
-            data: LevelData::Memory(Arc::new(values.iter().map(|v| norm(v.to_f64())).collect())),
+            data: LevelData::Memory(Arc::new(
+                values.iter().map(|v| norm.voxel(v.to_f64())).collect(),
+            )),
             stats: None,
             subtree: None,
         });

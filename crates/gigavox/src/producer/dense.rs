@@ -4,7 +4,10 @@
 //! ([`TreeShape::covering`]), keeps the data as the finest level `D−1` and builds every coarser level with
 //! [`crate::mip::reduce`] in the source type (level `l` has `ceil(dims_(l+1) / N)` voxels per axis), so a
 //! volume served from memory and the same volume written to a store see identical voxels. Normalisation
-//! maps the data type's natural range (integers) or the data's own min/max (`f32`) to `[0,1]`.
+//! is [`crate::mip::Normaliser`] over [`crate::mip::DType::value_range`] (the data type's natural range
+//! for integers, the data's own min/max for `f32`), the rule the store reader uses too. A volume has the
+//! same tree from memory and from its store when both use the same `N` and `M`; sampled volumes default
+//! to [`DEFAULT_BRICK_SIZE`] everywhere.
 //!
 //! Classification is O(1): at build time every node that overlaps its level's real dims gets two range
 //! words ([`crate::node::pack_range`]): the range of its own brick (border included), which is its node
@@ -18,14 +21,19 @@ use std::fmt;
 use rayon::prelude::*;
 use thiserror::Error;
 
-use crate::brick::{Voxel, dequantize, quantize};
-use crate::mip::{self, DType, Sample};
+use crate::brick::{Voxel, dequantize};
+use crate::mip::{self, DType, Normaliser, Sample};
 use crate::node::{pack_range, unpack_range};
 use crate::producer::conformance::QUANTUM;
 use crate::producer::grid::{BrickAxes, beyond_dims, clamp_to_edge, fill_rows};
 use crate::producer::{NodeClass, ProduceError, Producer, check_request};
 use crate::tree::{NodeKey, TreeError, TreeShape};
 use crate::volume::VolumeInfo;
+
+/// The brick edge `M` of sampled volumes unless the user says otherwise: `gigavox convert`'s default and
+/// the renderer's for raw volumes held in memory. One value, because a different `M` is a different tree
+/// (other depth, other node boundaries) and so a slightly different image of the same volume.
+pub const DEFAULT_BRICK_SIZE: u32 = 32;
 
 #[derive(Debug, Error, Clone, PartialEq)]
 pub enum DenseError {
@@ -310,20 +318,6 @@ impl Producer for DenseProducer {
     }
 }
 
-/// Maps a source value to `[0,1]`: `(v − lo) · scale`.
-#[derive(Debug, Clone, Copy)]
-struct Normaliser {
-    lo: f64,
-    scale: f64,
-}
-
-impl Normaliser {
-    #[inline]
-    fn apply(self, v: f64) -> f32 {
-        ((v - self.lo) * self.scale) as f32
-    }
-}
-
 /// The pyramid of one source type, behind a trait object so the producer is not generic.
 trait Pyramid: Send + Sync {
     fn dtype(&self) -> DType;
@@ -348,11 +342,8 @@ fn typed<T: Sample>(
 ) -> (Box<dyn Pyramid>, [f64; 2]) {
     let value_range = T::DTYPE
         .natural_range()
-        .unwrap_or_else(|| data_range(&data));
-    let norm = Normaliser {
-        lo: value_range[0],
-        scale: 1.0 / (value_range[1] - value_range[0]),
-    };
+        .unwrap_or_else(|| T::DTYPE.value_range(data_range(&data)));
+    let norm = Normaliser::new(value_range);
     let n = tree.n as usize;
     let mut levels = vec![data];
     let mut all_dims = vec![dims];
@@ -372,8 +363,8 @@ fn typed<T: Sample>(
     (Box::new(pyramid), value_range)
 }
 
-/// The data's own `[min, max]` (for `f32`, which has no natural range), widened to `[v, v+1]` when all
-/// values are equal so normalisation stays defined.
+/// The data's own `[min, max]` (for `f32`, which has no natural range; [`DType::value_range`] widens it
+/// when all values are equal).
 fn data_range<T: Sample>(data: &[T]) -> [f64; 2] {
     let (lo, hi) = data
         .par_iter()
@@ -385,7 +376,7 @@ fn data_range<T: Sample>(data: &[T]) -> [f64; 2] {
             || (f64::INFINITY, f64::NEG_INFINITY),
             |a, b| (a.0.min(b.0), a.1.max(b.1)),
         );
-    if lo < hi { [lo, hi] } else { [lo, lo + 1.0] }
+    [lo, hi]
 }
 
 /// [`mip::reduce`] over z-slabs in parallel; each slab starts at a multiple of `n` planes, so the result
@@ -421,7 +412,7 @@ impl<T: Sample> Pyramid for Levels<T> {
             let base = (zs[z] as usize * dy + ys[y] as usize) * dx;
             let line = &data[base..base + dx];
             for (out, &x) in row.iter_mut().zip(&xs) {
-                *out = quantize(norm.apply(line[x].to_f64()));
+                *out = norm.voxel(line[x].to_f64());
             }
         });
     }
@@ -429,7 +420,7 @@ impl<T: Sample> Pyramid for Levels<T> {
     fn voxel(&self, level: usize, [x, y, z]: [usize; 3]) -> f32 {
         let [dx, dy, _] = self.dims[level];
         self.norm
-            .apply(self.levels[level][(z * dy + y) * dx + x].to_f64())
+            .normalise(self.levels[level][(z * dy + y) * dx + x].to_f64())
     }
 
     fn node_ranges(&self, level: usize, brick_size: usize) -> Vec<u32> {
@@ -466,7 +457,7 @@ impl<T: Sample> Pyramid for Levels<T> {
                         }
                     }
                 }
-                let q = |v: T| quantize(norm.apply(v.to_f64()));
+                let q = |v: T| norm.voxel(v.to_f64());
                 pack_range(q(lo), q(hi))
             })
             .collect()
@@ -539,7 +530,7 @@ fn union(a: u32, b: u32) -> u32 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::brick::BrickLayout;
+    use crate::brick::{BrickLayout, quantize};
     use crate::producer::Content;
     use crate::producer::conformance::{self, ConformanceOptions};
 
@@ -716,7 +707,7 @@ mod tests {
                 for y in 0..DIMS[1] {
                     for x in 0..DIMS[0] {
                         let i = (x + DIMS[0] * (y + DIMS[1] * z)) as usize;
-                        let want = ((values[i] - lo) * (1.0 / (hi - lo))) as f32;
+                        let want = ((values[i] - lo) / (hi - lo)) as f32;
                         assert_eq!(p.voxel(finest, [x, y, z]), want, "{dtype} ({x},{y},{z})");
                     }
                 }
