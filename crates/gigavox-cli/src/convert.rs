@@ -58,8 +58,9 @@ pub struct ConvertArgs {
     #[arg(long, default_value_t = 2)]
     pub n: u32,
     /// Brick edge M in voxels, also the chunk edge. 32 keeps the 1-voxel border overhead at 20%,
-    /// makes 64 KiB (u16) chunks that suit HTTP range reads, and matches the renderer's default.
-    #[arg(long, default_value_t = 32)]
+    /// makes 64 KiB (u16) chunks that suit HTTP range reads, and is the renderer's default for raw
+    /// volumes, so a raw file and its store render the same image.
+    #[arg(long, default_value_t = gigavox::producer::dense::DEFAULT_BRICK_SIZE)]
     pub brick: u32,
     /// zstd compression level of every chunk (1 fastest … 22 smallest).
     #[arg(long, default_value_t = 3)]

@@ -140,7 +140,9 @@ pub struct RenderArgs {
     /// Tree branching factor N (2: octree, 3: 27-tree). Default: 3 for the sponge, else 2.
     #[arg(long)]
     pub n: Option<u32>,
-    /// Brick edge M in voxels (without border). Default: 27 for the sponge, else 16.
+    /// Brick edge M in voxels (without border). Default: 27 for the sponge, 16 for the other scenes, 32
+    /// for raw volumes (as `gigavox convert`, so a raw file and its store are the same tree). A store
+    /// keeps the tree it was converted with.
     #[arg(long)]
     pub brick: Option<u32>,
     /// Tree depth of procedural scenes (virtual resolution M·N^(levels−1)).

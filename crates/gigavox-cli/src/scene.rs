@@ -6,7 +6,7 @@ use std::sync::Arc;
 use anyhow::Context;
 use gigavox::mip::DType;
 use gigavox::producer::Producer;
-use gigavox::producer::dense::{DenseData, DenseProducer, DenseVolume};
+use gigavox::producer::dense::{DEFAULT_BRICK_SIZE, DenseData, DenseProducer, DenseVolume};
 use gigavox::producer::menger::MengerSponge;
 use gigavox::producer::noise::NoiseCloud;
 use gigavox::producer::sdf::{SdfProducer, SdfShape};
@@ -183,9 +183,14 @@ fn load_raw(path: &Path, raw: &RawOptions, tree: TreeOptions) -> anyhow::Result<
     let data = decode(&bytes, dtype, raw.big_endian);
     let (lo, hi) = data_range(&data);
     let volume = DenseVolume::new(data, dims, raw.spacing).map_err(|e| user(e.to_string()))?;
-    let producer = DenseProducer::new(volume, tree.n.unwrap_or(2), tree.brick.unwrap_or(16))
-        .map_err(|e| user(e.to_string()))?
-        .named(path.display().to_string());
+    // convert's defaults, so a raw file and its store are the same tree and render the same image.
+    let producer = DenseProducer::new(
+        volume,
+        tree.n.unwrap_or(2),
+        tree.brick.unwrap_or(DEFAULT_BRICK_SIZE),
+    )
+    .map_err(|e| user(e.to_string()))?
+    .named(path.display().to_string());
     let default_window = if hi > lo { [lo, hi] } else { [lo, lo + 1.0] };
     Ok(Scene {
         producer: Arc::new(producer),

@@ -310,3 +310,112 @@ fn help_explains_every_option() {
         assert!(help.contains(option), "render --help lacks {option}");
     }
 }
+
+/// A CT-like i16 volume (dims no multiple of any brick size, odd level sizes), little-endian: air, a
+/// fill value outside the scan, tissue with noise and a bone rod.
+fn ct_bytes(dims: [usize; 3]) -> Vec<u8> {
+    let mut bytes = Vec::with_capacity(dims.iter().product::<usize>() * 2);
+    let mut state = 0x9E37_79B9_7F4A_7C15u64;
+    for z in 0..dims[2] {
+        for y in 0..dims[1] {
+            for x in 0..dims[0] {
+                state ^= state << 13;
+                state ^= state >> 7;
+                state ^= state << 17;
+                let noise = ((state >> 40) % 81) as f64 - 40.0;
+                let p = [
+                    x as f64 / dims[0] as f64 - 0.5,
+                    y as f64 / dims[1] as f64 - 0.5,
+                    z as f64 / dims[2] as f64 - 0.5,
+                ];
+                let r = (p[0] * p[0] + p[1] * p[1]).sqrt();
+                let v = if r > 0.49 {
+                    -3024.0
+                } else if (p[0] / 0.4).powi(2) + (p[1] / 0.3).powi(2) + (p[2] / 0.45).powi(2) > 1.0
+                {
+                    -1024.0
+                } else if (p[0] - 0.1).powi(2) + p[1].powi(2) < 0.01 {
+                    1300.0 + 10.0 * noise
+                } else {
+                    40.0 + noise + 300.0 * (9.0 * p[2]).sin()
+                };
+                bytes.extend_from_slice(&(v.round() as i16).to_le_bytes());
+            }
+        }
+    }
+    bytes
+}
+
+/// The report of issue 10: a raw CT rendered directly and from the store `convert` made of it, both with
+/// their defaults, must be the same image (they were not: render defaulted to M=16, convert to M=32, so
+/// the two were different trees of the same volume).
+#[test]
+fn a_raw_volume_and_its_store_render_the_same_image_with_default_options() {
+    let dir = scratch("raw-vs-store");
+    let dims = [75usize, 61, 27];
+    std::fs::write(dir.join("ct.raw"), ct_bytes(dims)).unwrap();
+    let raw = [
+        "--dims",
+        "75,61,27",
+        "--dtype",
+        "i16",
+        "--spacing",
+        "0.957,0.957,1.5",
+    ];
+    let out = gigavox(
+        &[&["convert", "ct.raw", "ct.zarr"][..], &raw].concat(),
+        &dir,
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    // Small images, so rays sample and blend the coarser levels, where the two trees differed (with
+    // the old defaults 32² and 36² differ by up to 13/255; at 96² both show only the finest level).
+    for size in ["32x32", "36x36"] {
+        let look = [
+            "--size",
+            size,
+            "--window",
+            "-1024,2000",
+            "--shading",
+            "none",
+            "--backend",
+            "cpu",
+        ];
+        let mut trees = Vec::new();
+        for (source, png, extra) in [
+            ("ct.zarr", "store.png", &[][..]),
+            ("ct.raw", "raw.png", &raw[..]),
+        ] {
+            let args = [&["render", source, "-o", png][..], &look, extra].concat();
+            let out = gigavox(&args, &dir);
+            let stderr = String::from_utf8_lossy(&out.stderr);
+            assert!(out.status.success(), "{args:?}: {stderr}");
+            assert!(stderr.contains("converged"), "{args:?}: {stderr}");
+            // "gigavox: NAME — 75×61×27 voxels, N=2 M=32 depth=3 (128³ virtual); cpu …"
+            let tree = stderr
+                .lines()
+                .find_map(|l| {
+                    l.split_once(" voxels, ")
+                        .and_then(|(_, t)| t.split_once(';'))
+                })
+                .map(|(tree, _)| tree.to_owned());
+            trees.push(tree.unwrap_or_else(|| panic!("{args:?}: no tree in {stderr}")));
+        }
+        assert_eq!(trees[0], trees[1], "store and raw file are different trees");
+        let store = image::open(dir.join("store.png")).unwrap().to_rgba8();
+        let raw = image::open(dir.join("raw.png")).unwrap().to_rgba8();
+        assert!(
+            raw.pixels().filter(|p| p[3] > 10).count() > 100,
+            "the view shows the volume"
+        );
+        let differ = store
+            .pixels()
+            .zip(raw.pixels())
+            .filter(|(a, b)| a != b)
+            .count();
+        assert_eq!(differ, 0, "{size}: {differ} pixels differ");
+    }
+}

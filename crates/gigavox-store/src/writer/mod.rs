@@ -26,7 +26,8 @@ use crate::source::SlabReader;
 use level::{Chunking, LevelWriter};
 use partial::PartialDir;
 
-/// What to write. Defaults: N=2, M=32, S=4, zstd level 3, all cores.
+/// What to write. Defaults: N=2, M=[`DEFAULT_BRICK_SIZE`](gigavox::producer::dense::DEFAULT_BRICK_SIZE)
+/// (32, the renderer's for raw volumes), S=4, zstd level 3, all cores.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ConvertOptions {
     /// Tree branching factor N (2, 3 or 4).
@@ -49,7 +50,7 @@ impl Default for ConvertOptions {
     fn default() -> Self {
         Self {
             n: 2,
-            brick_size: 32,
+            brick_size: gigavox::producer::dense::DEFAULT_BRICK_SIZE,
             shard: 4,
             zstd_level: 3,
             threads: None,
