@@ -213,3 +213,74 @@ pub fn median(values: &[f64]) -> f64 {
         0.5 * (v[m - 1] + v[m])
     }
 }
+
+/// Checks, before any work, that a file can be written at `path` (what `flag` names): its folder exists,
+/// is a folder and takes new files, and `path` is not itself a folder. Writes nothing that outlives the
+/// call (a probe file is created and removed at once). The message is one line for the user.
+pub fn check_file_writable(flag: &str, path: &Path) -> Result<(), String> {
+    let shown = path.display();
+    if path.is_dir() {
+        return Err(format!("{flag} {shown}: is a folder, not a file"));
+    }
+    let parent = match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => Path::new("."),
+    };
+    match std::fs::metadata(parent) {
+        Ok(m) if m.is_dir() => probe(parent).map_err(|e| format!("{flag} {shown}: {e}")),
+        Ok(_) => Err(format!(
+            "{flag} {shown}: {} is not a folder",
+            parent.display()
+        )),
+        Err(_) => Err(format!(
+            "{flag} {shown}: folder {} does not exist",
+            parent.display()
+        )),
+    }
+}
+
+/// Checks, before any work, that `path` is a folder files can be written into, or can be created as one
+/// (its nearest existing ancestor is a writable folder). Creates nothing that outlives the call.
+pub fn check_dir_writable(flag: &str, path: &Path) -> Result<(), String> {
+    let shown = path.display();
+    let mut existing = path;
+    loop {
+        match std::fs::metadata(existing) {
+            Ok(m) if m.is_dir() => break,
+            Ok(_) if existing == path => {
+                return Err(format!("{flag} {shown}: is a file, not a folder"));
+            }
+            Ok(_) => {
+                return Err(format!(
+                    "{flag} {shown}: {} is a file, not a folder",
+                    existing.display()
+                ));
+            }
+            Err(_) => {
+                existing = match existing.parent() {
+                    Some(p) if !p.as_os_str().is_empty() => p,
+                    _ => Path::new("."),
+                };
+            }
+        }
+    }
+    probe(existing).map_err(|e| format!("{flag} {shown}: {e}"))
+}
+
+/// Creates and removes a uniquely named empty file in `dir`: the one portable test that new files can
+/// be created there (permissions, read-only file systems, ACLs).
+fn probe(dir: &Path) -> Result<(), String> {
+    let name = format!(".gigavox-write-probe-{}", std::process::id());
+    let path = dir.join(name);
+    match std::fs::OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .open(&path)
+    {
+        Ok(_) => {
+            let _ = std::fs::remove_file(&path);
+            Ok(())
+        }
+        Err(e) => Err(format!("cannot write in {}: {e}", dir.display())),
+    }
+}

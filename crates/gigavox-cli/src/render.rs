@@ -206,6 +206,7 @@ pub fn run(a: RenderArgs) -> anyhow::Result<()> {
             .context("cannot start render threads")?;
     }
     validate_numbers(&a)?;
+    check_outputs(&a)?;
     let raw = RawOptions {
         dims: a.dims,
         dtype: a.dtype.clone(),
@@ -304,6 +305,26 @@ fn validate_numbers(a: &RenderArgs) -> anyhow::Result<()> {
         return Err(anyhow::Error::new(UserError(
             "--frames must be at least 1".into(),
         )));
+    }
+    Ok(())
+}
+
+/// Every output the command will write can be written: checked before any work, so a typo in a path is a
+/// one-line user error instead of a failure after the whole render.
+fn check_outputs(a: &RenderArgs) -> anyhow::Result<()> {
+    let user = |msg: String| anyhow::Error::new(UserError(msg));
+    if a.path.is_none() {
+        output::check_file_writable("-o", &a.output).map_err(user)?;
+    }
+    for (flag, file) in [("--depth", &a.depth), ("--stats", &a.stats)] {
+        if let Some(file) = file {
+            output::check_file_writable(flag, file).map_err(user)?;
+        }
+    }
+    for (flag, dir) in [("--out-dir", &a.out_dir), ("--progressive", &a.progressive)] {
+        if let Some(dir) = dir {
+            output::check_dir_writable(flag, dir).map_err(user)?;
+        }
     }
     Ok(())
 }

@@ -233,3 +233,68 @@ fn convert_then_info_succeeds() {
     );
     assert_eq!(list(d), vec!["o.zarr".to_owned(), "v.raw".to_owned()]);
 }
+
+/// An output that cannot be written is a user error found before any work: exit 2, one line (so not
+/// even the banner a render prints when it starts), and nothing written.
+#[test]
+fn unwritable_render_outputs_fail_before_rendering() {
+    let t = tempfile::tempdir().expect("tempdir");
+    let d = t.path();
+    std::fs::create_dir(d.join("adir")).expect("mkdir");
+    std::fs::write(d.join("afile"), b"x").expect("write");
+    let scene = [
+        "render", "noise", "--levels", "3", "--brick", "8", "--size", "16x16",
+    ];
+    let cases: [(&[&str], &str); 9] = [
+        (
+            &["-o", "no-such-folder/x.png"],
+            "no-such-folder does not exist",
+        ),
+        (&["-o", "adir"], "is a folder"),
+        (&["-o", "afile/x.png"], "afile is not a folder"),
+        (&["-o", "ok.png", "--depth", "no-such/d.png"], "--depth"),
+        (&["-o", "ok.png", "--stats", "no-such/s.json"], "--stats"),
+        (
+            &["-o", "ok.png", "--stats", "adir"],
+            "--stats adir: is a folder",
+        ),
+        (
+            &["-o", "ok.png", "--progressive", "afile"],
+            "--progressive afile: is a file",
+        ),
+        (
+            &["-o", "ok.png", "--progressive", "afile/passes/p"],
+            "afile is a file",
+        ),
+        (
+            &["--path", "orbit", "--frames", "2", "--out-dir", "afile"],
+            "--out-dir afile",
+        ),
+    ];
+    for (extra, needle) in cases {
+        fails(d, &[&scene[..], extra].concat(), needle);
+    }
+    // The check itself leaves nothing: a good output folder that does not exist yet is fine and is
+    // only created by the render.
+    let out = Command::new(env!("CARGO_BIN_EXE_gigavox"))
+        .current_dir(d)
+        .args([&scene[..], &["--progressive", "new/passes", "-o", "ok.png"]].concat())
+        .env("XDG_RUNTIME_DIR", d)
+        .output()
+        .expect("run gigavox");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(d.join("ok.png").is_file(), "{:?}", list(d));
+    assert!(
+        list(&d.join("new/passes")).iter().any(|f| f.ends_with(".png")),
+        "passes written into the folder the render created"
+    );
+    assert!(
+        !list(d).iter().any(|f| f.contains("probe")),
+        "{:?}",
+        list(d)
+    );
+}
