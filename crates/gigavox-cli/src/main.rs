@@ -64,7 +64,29 @@ fn exit_code(e: &anyhow::Error) -> u8 {
     if user { 2 } else { 1 }
 }
 
+/// Keeps the GPU probe's stderr to gigavox's own lines. Mesa's Vulkan device-select layer (an implicit
+/// layer that every Mesa install enables, `VK_LAYER_MESA_device_select`) connects to the Wayland display
+/// while adapters are enumerated, to find the compositor's GPU; without `XDG_RUNTIME_DIR` (containers,
+/// cron, CI, `sudo`) libwayland then prints `error: XDG_RUNTIME_DIR is invalid or not set in the
+/// environment.` once per enumeration. Without a runtime dir there is no compositor to ask, and gigavox
+/// ranks adapters itself, so in that case the layer is switched off with its documented switch,
+/// `NODEVICE_SELECT=1` — unless the user steers it (`MESA_VK_DEVICE_SELECT`, `DRI_PRIME`).
+#[allow(unsafe_code)]
+fn quiet_vulkan_probe() {
+    let unset = |key: &str| std::env::var_os(key).is_none_or(|v| v.is_empty());
+    if unset("XDG_RUNTIME_DIR")
+        && unset("NODEVICE_SELECT")
+        && unset("MESA_VK_DEVICE_SELECT")
+        && unset("DRI_PRIME")
+    {
+        // SAFETY: called first thing in `main`, before any other thread exists, so nothing can read
+        // the environment while it changes.
+        unsafe { std::env::set_var("NODEVICE_SELECT", "1") };
+    }
+}
+
 fn main() -> ExitCode {
+    quiet_vulkan_probe();
     let cli = match Cli::try_parse() {
         Ok(cli) => cli,
         // Help and version go to stdout as clap formats them; a usage error is one line and exit 2.

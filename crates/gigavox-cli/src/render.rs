@@ -228,7 +228,12 @@ pub fn run(a: RenderArgs) -> anyhow::Result<()> {
     };
     let gpu = match a.backend {
         BackendArg::Cpu => None,
-        BackendArg::Auto => GpuDevice::new(AdapterPreference::HardwareOnly).ok(),
+        // Only where a hardware GPU could exist: elsewhere the probe would load every Vulkan driver
+        // (lavapipe included, which `auto` refuses anyway) for nothing.
+        BackendArg::Auto if hardware_gpu_possible() => {
+            GpuDevice::new(AdapterPreference::HardwareOnly).ok()
+        }
+        BackendArg::Auto => None,
         BackendArg::Gpu => Some(
             GpuDevice::new(AdapterPreference::Any)
                 .map_err(|e| user(format!("--backend gpu: {e}")))?,
@@ -252,6 +257,26 @@ pub fn run(a: RenderArgs) -> anyhow::Result<()> {
             &info,
         ),
     }
+}
+
+/// Whether this machine may have a hardware GPU. On Linux a GPU shows as a device node — a DRM render
+/// node (`/dev/dri/renderD*`: AMD, Intel, virtio, Mesa's drivers), an NVIDIA device (`/dev/nvidia*`) or
+/// WSL's `/dev/dxg` — so without one `--backend auto` is the CPU without loading any driver. Elsewhere
+/// only the probe can tell.
+fn hardware_gpu_possible() -> bool {
+    if !cfg!(target_os = "linux") {
+        return true;
+    }
+    let any_named = |dir: &str, prefix: &str| {
+        std::fs::read_dir(dir).is_ok_and(|entries| {
+            entries
+                .flatten()
+                .any(|e| e.file_name().to_string_lossy().starts_with(prefix))
+        })
+    };
+    Path::new("/dev/dxg").exists()
+        || any_named("/dev/dri", "renderD")
+        || any_named("/dev", "nvidia")
 }
 
 /// Renders what `a` asks for with `backend`.

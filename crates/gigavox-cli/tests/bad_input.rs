@@ -289,7 +289,9 @@ fn unwritable_render_outputs_fail_before_rendering() {
     );
     assert!(d.join("ok.png").is_file(), "{:?}", list(d));
     assert!(
-        list(&d.join("new/passes")).iter().any(|f| f.ends_with(".png")),
+        list(&d.join("new/passes"))
+            .iter()
+            .any(|f| f.ends_with(".png")),
         "passes written into the folder the render created"
     );
     assert!(

@@ -419,3 +419,50 @@ fn a_raw_volume_and_its_store_render_the_same_image_with_default_options() {
         assert_eq!(differ, 0, "{size}: {differ} pixels differ");
     }
 }
+
+/// Without `XDG_RUNTIME_DIR` (containers, cron, CI) nothing but gigavox's own lines reaches stderr: the
+/// CPU backend loads no GPU driver, and `auto`'s probe (and `gpu`'s, where an adapter exists) keeps
+/// Mesa's device-select layer from printing `error: XDG_RUNTIME_DIR is invalid or not set …` (it did,
+/// twice, on every default render on a machine with Mesa's Vulkan drivers installed).
+#[test]
+fn no_runtime_dir_leaves_stderr_to_gigavox() {
+    let dir = scratch("no-xdg");
+    for backend in ["cpu", "auto", "gpu"] {
+        let out = Command::new(env!("CARGO_BIN_EXE_gigavox"))
+            .args([
+                "render",
+                "noise",
+                "--levels",
+                "3",
+                "--brick",
+                "8",
+                "--size",
+                "16x16",
+                "-o",
+                "n.png",
+                "--backend",
+                backend,
+            ])
+            .current_dir(&dir)
+            .env_remove("XDG_RUNTIME_DIR")
+            .env_remove("NODEVICE_SELECT")
+            .output()
+            .expect("the binary runs");
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        if backend == "gpu" && out.status.code() == Some(2) {
+            // No adapter on this machine: a one-line gigavox error, nothing else.
+            assert!(stderr.trim_end().lines().count() == 1, "{stderr}");
+        } else {
+            assert!(out.status.success(), "--backend {backend}: {stderr}");
+        }
+        let foreign: Vec<&str> = stderr
+            .lines()
+            .filter(|l| !l.trim().is_empty() && !l.starts_with("gigavox: "))
+            .collect();
+        assert!(foreign.is_empty(), "--backend {backend}: {foreign:?}");
+        assert!(
+            !stderr.contains("XDG_RUNTIME_DIR"),
+            "--backend {backend}: {stderr}"
+        );
+    }
+}
