@@ -3,9 +3,14 @@
 use std::io::IsTerminal;
 use std::path::PathBuf;
 
+use gigavox::mip::DType;
+use gigavox_store::source::procedural::ProducerReader;
 use gigavox_store::source::{self, Endian, RawOptions, StoredType};
 use gigavox_store::{ConvertOptions, Progress};
 use indicatif::{ProgressBar, ProgressStyle};
+
+use crate::UserError;
+use crate::scene::{self, TreeOptions};
 
 /// Parses `A,B,C` (or `AxBxC`) into three values.
 fn triple<T: std::str::FromStr>(s: &str) -> Result<[T; 3], String> {
@@ -38,14 +43,21 @@ fn parse_endian(s: &str) -> Result<Endian, String> {
 #[derive(Debug, clap::Args)]
 pub struct ConvertArgs {
     /// Input volume: raw (.raw, .raw.gz, .raw.zst), .nrrd/.nhdr, .nii/.nii.gz, .npy, .tif (multipage),
-    /// or a folder (DICOM series, TIFF slices, OME-Zarr).
+    /// or a folder (DICOM series, TIFF slices, OME-Zarr). Or a built-in procedural scene — sponge,
+    /// noise, sphere, torus (as `render` shows them) — streamed out of its producer: give --dims (and
+    /// optionally --dtype, default u16, and --seed). The store's voxels are the scene's finest-level
+    /// voxels, the scene's tree (its own N and M) being the shallowest whose finest level has at least
+    /// max(--dims) voxels per axis — 16·2^k for noise, sphere and torus, 27·3^k for the sponge — cropped
+    /// to --dims from the origin (so --dims 256,256,256 is the whole noise cube; unit-cube spacing
+    /// unless --spacing). u16 and i16 keep the scene's voxels exactly.
     pub input: PathBuf,
     /// Output store folder (conventionally NAME.zarr).
     pub output: PathBuf,
-    /// Raw input only: voxels per axis, X,Y,Z (x fastest in the file).
+    /// Raw input and procedural scenes: voxels per axis, X,Y,Z (x fastest in the file).
     #[arg(long, value_parser = parse_dims)]
     pub dims: Option<[usize; 3]>,
-    /// Raw input only: sample type (u8, u16, i16, f32; i8 is widened to i16).
+    /// Raw input: sample type (u8, u16, i16, f32; i8 is widened to i16). Procedural scenes: u8, u16
+    /// (default), i16 or f32.
     #[arg(long, value_parser = parse_dtype)]
     pub dtype: Option<StoredType>,
     /// Raw input only: byte order of multi-byte samples.
@@ -75,6 +87,9 @@ pub struct ConvertArgs {
     /// Replace the output if it exists.
     #[arg(long)]
     pub force: bool,
+    /// Seed of the noise scene (as `render --seed`).
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
 }
 
 /// A progress bar with ETA on a terminal; nothing otherwise.
@@ -92,6 +107,37 @@ impl Progress for Bar {
     }
 }
 
+/// The reader of a built-in scene: its finest level, streamed out of the producer.
+fn procedural(name: &str, args: &ConvertArgs) -> anyhow::Result<Box<dyn source::SlabReader>> {
+    let user = |m: String| anyhow::Error::new(UserError(m));
+    let dims = args.dims.ok_or_else(|| {
+        user(format!(
+            "convert {name}: a procedural scene needs --dims X,Y,Z (e.g. 256,256,256)"
+        ))
+    })?;
+    let dtype = match args.dtype.unwrap_or(StoredType::U16) {
+        StoredType::U8 => DType::U8,
+        StoredType::U16 => DType::U16,
+        StoredType::I16 => DType::I16,
+        StoredType::F32 => DType::F32,
+        other => {
+            return Err(user(format!(
+                "convert {name}: --dtype {other:?} is not one of u8, u16, i16, f32"
+            )));
+        }
+    };
+    let resolution = dims.iter().copied().max().unwrap_or(1) as u64;
+    let tree = TreeOptions {
+        n: None,
+        brick: None,
+        levels: None,
+        seed: args.seed,
+    };
+    let scene = scene::load_covering(name, tree, resolution)?;
+    let reader = ProducerReader::new(scene.producer, dims, dtype, args.spacing)?;
+    Ok(Box::new(reader))
+}
+
 pub fn run(args: ConvertArgs) -> anyhow::Result<()> {
     let raw = RawOptions {
         dims: args.dims,
@@ -99,7 +145,10 @@ pub fn run(args: ConvertArgs) -> anyhow::Result<()> {
         endian: args.endian,
         spacing: args.spacing,
     };
-    let reader = source::open(&args.input, &raw)?;
+    let reader = match args.input.to_str() {
+        Some(name) if scene::is_scene(name) => procedural(name, &args)?,
+        _ => source::open(&args.input, &raw)?,
+    };
     let options = ConvertOptions {
         n: args.n,
         brick_size: args.brick,

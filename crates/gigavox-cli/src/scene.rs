@@ -117,6 +117,48 @@ pub fn load(source: &str, raw: &RawOptions, tree: TreeOptions) -> anyhow::Result
     Ok(scene)
 }
 
+/// Whether `name` is one of the built-in [`SCENES`].
+pub fn is_scene(name: &str) -> bool {
+    SCENES.iter().any(|(n, _)| *n == name)
+}
+
+/// The built-in scene `name` with its own N and M and the fewest levels whose finest level has at least
+/// `resolution` voxels per axis (or exactly `tree.levels`): what `convert` samples.
+pub fn load_covering(name: &str, tree: TreeOptions, resolution: u64) -> anyhow::Result<Scene> {
+    let raw = RawOptions {
+        dims: None,
+        dtype: None,
+        spacing: [1.0; 3],
+        big_endian: false,
+    };
+    if tree.levels.is_some() {
+        return load(name, &raw, tree);
+    }
+    // Some scenes refuse very shallow trees (the noise needs room for its octaves): try deeper ones.
+    let mut last = None;
+    for levels in 1..=16 {
+        match load(
+            name,
+            &raw,
+            TreeOptions {
+                levels: Some(levels),
+                ..tree
+            },
+        ) {
+            Ok(scene) if scene.producer.info().tree.virtual_resolution() >= resolution => {
+                return Ok(scene);
+            }
+            Ok(_) => {}
+            Err(e) => last = Some(e),
+        }
+    }
+    Err(last.unwrap_or_else(|| {
+        anyhow::Error::new(UserError(format!(
+            "no tree of the {name} scene reaches {resolution} voxels per axis"
+        )))
+    }))
+}
+
 /// A URL, or a folder holding an OME-Zarr root (`zarr.json`).
 fn is_store(source: &str) -> bool {
     source.starts_with("http://")

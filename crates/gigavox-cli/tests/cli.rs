@@ -466,3 +466,124 @@ fn no_runtime_dir_leaves_stderr_to_gigavox() {
         );
     }
 }
+
+/// Finest-level voxels of a producer over `dims` (x fastest): the interiors of its finest bricks.
+fn finest_voxels(p: &dyn gigavox::producer::Producer, dims: [usize; 3]) -> Vec<u16> {
+    let tree = p.info().tree;
+    let (m, e) = (tree.brick_size as usize, tree.brick_size as usize + 2);
+    let mut brick = vec![0u16; e * e * e];
+    let mut out = vec![0u16; dims.iter().product()];
+    let grid = dims.map(|d| d.div_ceil(m));
+    for nz in 0..grid[2] {
+        for ny in 0..grid[1] {
+            for nx in 0..grid[0] {
+                let key = gigavox::tree::NodeKey::new(
+                    tree.finest_level(),
+                    nx as u32,
+                    ny as u32,
+                    nz as u32,
+                );
+                p.produce_brick(key, &mut brick).unwrap();
+                for z in nz * m..((nz + 1) * m).min(dims[2]) {
+                    for y in ny * m..((ny + 1) * m).min(dims[1]) {
+                        for x in nx * m..((nx + 1) * m).min(dims[0]) {
+                            let b = [x - nx * m + 1, y - ny * m + 1, z - nz * m + 1];
+                            out[(z * dims[1] + y) * dims[0] + x] =
+                                brick[(b[2] * e + b[1]) * e + b[0]];
+                        }
+                    }
+                }
+            }
+        }
+    }
+    out
+}
+
+/// `gigavox convert noise` streams the noise producer's finest level into a store: level 0 of the store
+/// is, voxel for voxel, what the in-memory noise producer samples there (exact in u16 and i16; the
+/// coarser levels are the store's box filter, not the noise's procedural prefilter, so only level 0 is
+/// compared), cropped to non-cubic dims; --seed picks the cloud; --help documents it.
+#[test]
+fn convert_streams_a_procedural_scene_into_a_store() {
+    use gigavox::producer::Producer;
+    let dir = scratch("procedural");
+    let dims = [32usize, 24, 20];
+    // The noise scene's own tree (N=2, M=16) shallowest with ≥ 32 voxels per axis: depth 2.
+    let cloud = |seed| gigavox::producer::noise::NoiseCloud::new(seed, 2, 16, 2).unwrap();
+    let want = finest_voxels(&cloud(1), dims);
+    assert!(want.iter().any(|&v| v != want[0]), "the cloud varies");
+    for (dtype, seed, out) in [
+        ("u16", 1, "n.zarr"),
+        ("i16", 1, "i.zarr"),
+        ("u16", 7, "s7.zarr"),
+    ] {
+        let args = [
+            "convert",
+            "noise",
+            out,
+            "--dims",
+            "32,24,20",
+            "--dtype",
+            dtype,
+            "--seed",
+            &seed.to_string(),
+            "--brick",
+            "8",
+        ];
+        let run = gigavox(&args, &dir);
+        assert!(
+            run.status.success(),
+            "{args:?}: {}",
+            String::from_utf8_lossy(&run.stderr)
+        );
+        let store =
+            gigavox_store::StoreProducer::open(&dir.join(out).display().to_string()).unwrap();
+        let info = store.info();
+        assert_eq!(info.dims, [32, 24, 20]);
+        assert_eq!(
+            info.spacing,
+            [1.0 / 32.0; 3],
+            "unit-cube voxels of the 32³ scene"
+        );
+        let got = finest_voxels(&store, dims);
+        if seed == 1 {
+            let differ = got.iter().zip(&want).filter(|(a, b)| a != b).count();
+            assert_eq!(
+                differ, 0,
+                "{dtype}: {differ} level-0 voxels differ from the producer"
+            );
+        } else {
+            assert_eq!(got, finest_voxels(&cloud(seed), dims), "seed {seed}");
+            assert_ne!(got, want, "another seed is another cloud");
+        }
+    }
+    for scene in ["sponge", "sphere", "torus"] {
+        let args = ["convert", scene, "s.zarr", "--dims", "30,20,10", "--force"];
+        let run = gigavox(&args, &dir);
+        assert!(
+            run.status.success(),
+            "{args:?}: {}",
+            String::from_utf8_lossy(&run.stderr)
+        );
+    }
+    assert_user_error(&["convert", "noise", "x.zarr"], "needs --dims");
+    assert_user_error(
+        &[
+            "convert", "noise", "x.zarr", "--dims", "4,4,4", "--dtype", "u32",
+        ],
+        "--dtype",
+    );
+    let help = gigavox(&["convert", "--help"], &dir);
+    let help = String::from_utf8_lossy(&help.stdout);
+    for needle in [
+        "procedural",
+        "noise",
+        "sponge",
+        "sphere",
+        "torus",
+        "--seed",
+        "--dims",
+    ] {
+        assert!(help.contains(needle), "convert --help lacks {needle}");
+    }
+}

@@ -3,13 +3,15 @@
 //! whole volume.
 //!
 //! Formats: raw (plain, `.gz`, `.zst`), NRRD, NIfTI-1, DICOM series folders, TIFF stacks, `.npy` and
-//! OME-Zarr. [`open`] picks the reader from the input's name and contents.
+//! OME-Zarr. [`open`] picks the reader from the input's name and contents. [`procedural::ProducerReader`]
+//! reads any producer's finest level instead (procedural scenes).
 
 pub mod decode;
 pub mod dicom;
 pub mod nifti;
 pub mod npy;
 pub mod nrrd;
+pub mod procedural;
 pub mod raw;
 pub mod stream;
 pub mod tiff;
