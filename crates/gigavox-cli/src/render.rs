@@ -147,7 +147,9 @@ pub struct RenderArgs {
     /// Tree branching factor N (2: octree, 3: 27-tree). Default: 3 for the sponge, else 2.
     #[arg(long)]
     pub n: Option<u32>,
-    /// Brick edge M in voxels (without border). Default: 27 for the sponge, else 16.
+    /// Brick edge M in voxels (without border). Default: 27 for the sponge, 16 for the other scenes, 32
+    /// for raw volumes (as `gigavox convert`, so a raw file and its store are the same tree). A store
+    /// keeps the tree it was converted with.
     #[arg(long)]
     pub brick: Option<u32>,
     /// Tree depth of procedural scenes (virtual resolution M·N^(levels−1)).
@@ -211,6 +213,7 @@ pub fn run(a: RenderArgs) -> anyhow::Result<()> {
             .context("cannot start render threads")?;
     }
     validate_numbers(&a)?;
+    check_outputs(&a)?;
     let raw = RawOptions {
         dims: a.dims,
         dtype: a.dtype.clone(),
@@ -232,7 +235,12 @@ pub fn run(a: RenderArgs) -> anyhow::Result<()> {
     };
     let gpu = match a.backend {
         BackendArg::Cpu => None,
-        BackendArg::Auto => GpuDevice::new(AdapterPreference::HardwareOnly).ok(),
+        // Only where a hardware GPU could exist: elsewhere the probe would load every Vulkan driver
+        // (lavapipe included, which `auto` refuses anyway) for nothing.
+        BackendArg::Auto if hardware_gpu_possible() => {
+            GpuDevice::new(AdapterPreference::HardwareOnly).ok()
+        }
+        BackendArg::Auto => None,
         BackendArg::Gpu => Some(
             GpuDevice::new(AdapterPreference::Any)
                 .map_err(|e| user(format!("--backend gpu: {e}")))?,
@@ -257,6 +265,26 @@ pub fn run(a: RenderArgs) -> anyhow::Result<()> {
             &info,
         ),
     }
+}
+
+/// Whether this machine may have a hardware GPU. On Linux a GPU shows as a device node — a DRM render
+/// node (`/dev/dri/renderD*`: AMD, Intel, virtio, Mesa's drivers), an NVIDIA device (`/dev/nvidia*`) or
+/// WSL's `/dev/dxg` — so without one `--backend auto` is the CPU without loading any driver. Elsewhere
+/// only the probe can tell.
+fn hardware_gpu_possible() -> bool {
+    if !cfg!(target_os = "linux") {
+        return true;
+    }
+    let any_named = |dir: &str, prefix: &str| {
+        std::fs::read_dir(dir).is_ok_and(|entries| {
+            entries
+                .flatten()
+                .any(|e| e.file_name().to_string_lossy().starts_with(prefix))
+        })
+    };
+    Path::new("/dev/dxg").exists()
+        || any_named("/dev/dri", "renderD")
+        || any_named("/dev", "nvidia")
 }
 
 /// Renders what `a` asks for with `backend`.
@@ -316,6 +344,26 @@ fn validate_numbers(a: &RenderArgs) -> anyhow::Result<()> {
             "--spp must be between 1 and {MAX_SPP} (got {})",
             a.spp
         ))));
+    }
+    Ok(())
+}
+
+/// Every output the command will write can be written: checked before any work, so a typo in a path is a
+/// one-line user error instead of a failure after the whole render.
+fn check_outputs(a: &RenderArgs) -> anyhow::Result<()> {
+    let user = |msg: String| anyhow::Error::new(UserError(msg));
+    if a.path.is_none() {
+        output::check_file_writable("-o", &a.output).map_err(user)?;
+    }
+    for (flag, file) in [("--depth", &a.depth), ("--stats", &a.stats)] {
+        if let Some(file) = file {
+            output::check_file_writable(flag, file).map_err(user)?;
+        }
+    }
+    for (flag, dir) in [("--out-dir", &a.out_dir), ("--progressive", &a.progressive)] {
+        if let Some(dir) = dir {
+            output::check_dir_writable(flag, dir).map_err(user)?;
+        }
     }
     Ok(())
 }

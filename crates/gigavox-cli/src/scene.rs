@@ -6,7 +6,7 @@ use std::sync::Arc;
 use anyhow::Context;
 use gigavox::mip::DType;
 use gigavox::producer::Producer;
-use gigavox::producer::dense::{DenseData, DenseProducer, DenseVolume};
+use gigavox::producer::dense::{DEFAULT_BRICK_SIZE, DenseData, DenseProducer, DenseVolume};
 use gigavox::producer::menger::MengerSponge;
 use gigavox::producer::noise::NoiseCloud;
 use gigavox::producer::sdf::{SdfProducer, SdfShape};
@@ -117,6 +117,48 @@ pub fn load(source: &str, raw: &RawOptions, tree: TreeOptions) -> anyhow::Result
     Ok(scene)
 }
 
+/// Whether `name` is one of the built-in [`SCENES`].
+pub fn is_scene(name: &str) -> bool {
+    SCENES.iter().any(|(n, _)| *n == name)
+}
+
+/// The built-in scene `name` with its own N and M and the fewest levels whose finest level has at least
+/// `resolution` voxels per axis (or exactly `tree.levels`): what `convert` samples.
+pub fn load_covering(name: &str, tree: TreeOptions, resolution: u64) -> anyhow::Result<Scene> {
+    let raw = RawOptions {
+        dims: None,
+        dtype: None,
+        spacing: [1.0; 3],
+        big_endian: false,
+    };
+    if tree.levels.is_some() {
+        return load(name, &raw, tree);
+    }
+    // Some scenes refuse very shallow trees (the noise needs room for its octaves): try deeper ones.
+    let mut last = None;
+    for levels in 1..=16 {
+        match load(
+            name,
+            &raw,
+            TreeOptions {
+                levels: Some(levels),
+                ..tree
+            },
+        ) {
+            Ok(scene) if scene.producer.info().tree.virtual_resolution() >= resolution => {
+                return Ok(scene);
+            }
+            Ok(_) => {}
+            Err(e) => last = Some(e),
+        }
+    }
+    Err(last.unwrap_or_else(|| {
+        anyhow::Error::new(UserError(format!(
+            "no tree of the {name} scene reaches {resolution} voxels per axis"
+        )))
+    }))
+}
+
 /// A URL, or a folder holding an OME-Zarr root (`zarr.json`).
 fn is_store(source: &str) -> bool {
     source.starts_with("http://")
@@ -183,9 +225,14 @@ fn load_raw(path: &Path, raw: &RawOptions, tree: TreeOptions) -> anyhow::Result<
     let data = decode(&bytes, dtype, raw.big_endian);
     let (lo, hi) = data_range(&data);
     let volume = DenseVolume::new(data, dims, raw.spacing).map_err(|e| user(e.to_string()))?;
-    let producer = DenseProducer::new(volume, tree.n.unwrap_or(2), tree.brick.unwrap_or(16))
-        .map_err(|e| user(e.to_string()))?
-        .named(path.display().to_string());
+    // convert's defaults, so a raw file and its store are the same tree and render the same image.
+    let producer = DenseProducer::new(
+        volume,
+        tree.n.unwrap_or(2),
+        tree.brick.unwrap_or(DEFAULT_BRICK_SIZE),
+    )
+    .map_err(|e| user(e.to_string()))?
+    .named(path.display().to_string());
     let default_window = if hi > lo { [lo, hi] } else { [lo, lo + 1.0] };
     Ok(Scene {
         producer: Arc::new(producer),

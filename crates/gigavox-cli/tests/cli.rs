@@ -310,3 +310,280 @@ fn help_explains_every_option() {
         assert!(help.contains(option), "render --help lacks {option}");
     }
 }
+
+/// A CT-like i16 volume (dims no multiple of any brick size, odd level sizes), little-endian: air, a
+/// fill value outside the scan, tissue with noise and a bone rod.
+fn ct_bytes(dims: [usize; 3]) -> Vec<u8> {
+    let mut bytes = Vec::with_capacity(dims.iter().product::<usize>() * 2);
+    let mut state = 0x9E37_79B9_7F4A_7C15u64;
+    for z in 0..dims[2] {
+        for y in 0..dims[1] {
+            for x in 0..dims[0] {
+                state ^= state << 13;
+                state ^= state >> 7;
+                state ^= state << 17;
+                let noise = ((state >> 40) % 81) as f64 - 40.0;
+                let p = [
+                    x as f64 / dims[0] as f64 - 0.5,
+                    y as f64 / dims[1] as f64 - 0.5,
+                    z as f64 / dims[2] as f64 - 0.5,
+                ];
+                let r = (p[0] * p[0] + p[1] * p[1]).sqrt();
+                let v = if r > 0.49 {
+                    -3024.0
+                } else if (p[0] / 0.4).powi(2) + (p[1] / 0.3).powi(2) + (p[2] / 0.45).powi(2) > 1.0
+                {
+                    -1024.0
+                } else if (p[0] - 0.1).powi(2) + p[1].powi(2) < 0.01 {
+                    1300.0 + 10.0 * noise
+                } else {
+                    40.0 + noise + 300.0 * (9.0 * p[2]).sin()
+                };
+                bytes.extend_from_slice(&(v.round() as i16).to_le_bytes());
+            }
+        }
+    }
+    bytes
+}
+
+/// The report of issue 10: a raw CT rendered directly and from the store `convert` made of it, both with
+/// their defaults, must be the same image (they were not: render defaulted to M=16, convert to M=32, so
+/// the two were different trees of the same volume).
+#[test]
+fn a_raw_volume_and_its_store_render_the_same_image_with_default_options() {
+    let dir = scratch("raw-vs-store");
+    let dims = [75usize, 61, 27];
+    std::fs::write(dir.join("ct.raw"), ct_bytes(dims)).unwrap();
+    let raw = [
+        "--dims",
+        "75,61,27",
+        "--dtype",
+        "i16",
+        "--spacing",
+        "0.957,0.957,1.5",
+    ];
+    let out = gigavox(
+        &[&["convert", "ct.raw", "ct.zarr"][..], &raw].concat(),
+        &dir,
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    // Small images, so rays sample and blend the coarser levels, where the two trees differed (with
+    // the old defaults 32² and 36² differ by up to 13/255; at 96² both show only the finest level).
+    for size in ["32x32", "36x36"] {
+        let look = [
+            "--size",
+            size,
+            "--window",
+            "-1024,2000",
+            "--shading",
+            "none",
+            "--backend",
+            "cpu",
+        ];
+        let mut trees = Vec::new();
+        for (source, png, extra) in [
+            ("ct.zarr", "store.png", &[][..]),
+            ("ct.raw", "raw.png", &raw[..]),
+        ] {
+            let args = [&["render", source, "-o", png][..], &look, extra].concat();
+            let out = gigavox(&args, &dir);
+            let stderr = String::from_utf8_lossy(&out.stderr);
+            assert!(out.status.success(), "{args:?}: {stderr}");
+            assert!(stderr.contains("converged"), "{args:?}: {stderr}");
+            // "gigavox: NAME — 75×61×27 voxels, N=2 M=32 depth=3 (128³ virtual); cpu …"
+            let tree = stderr
+                .lines()
+                .find_map(|l| {
+                    l.split_once(" voxels, ")
+                        .and_then(|(_, t)| t.split_once(';'))
+                })
+                .map(|(tree, _)| tree.to_owned());
+            trees.push(tree.unwrap_or_else(|| panic!("{args:?}: no tree in {stderr}")));
+        }
+        assert_eq!(trees[0], trees[1], "store and raw file are different trees");
+        let store = image::open(dir.join("store.png")).unwrap().to_rgba8();
+        let raw = image::open(dir.join("raw.png")).unwrap().to_rgba8();
+        assert!(
+            raw.pixels().filter(|p| p[3] > 10).count() > 100,
+            "the view shows the volume"
+        );
+        let differ = store
+            .pixels()
+            .zip(raw.pixels())
+            .filter(|(a, b)| a != b)
+            .count();
+        assert_eq!(differ, 0, "{size}: {differ} pixels differ");
+    }
+}
+
+/// Without `XDG_RUNTIME_DIR` (containers, cron, CI) nothing but gigavox's own lines reaches stderr: the
+/// CPU backend loads no GPU driver, and `auto`'s probe (and `gpu`'s, where an adapter exists) keeps
+/// Mesa's device-select layer from printing `error: XDG_RUNTIME_DIR is invalid or not set …` (it did,
+/// twice, on every default render on a machine with Mesa's Vulkan drivers installed).
+#[test]
+fn no_runtime_dir_leaves_stderr_to_gigavox() {
+    let dir = scratch("no-xdg");
+    for backend in ["cpu", "auto", "gpu"] {
+        let out = Command::new(env!("CARGO_BIN_EXE_gigavox"))
+            .args([
+                "render",
+                "noise",
+                "--levels",
+                "3",
+                "--brick",
+                "8",
+                "--size",
+                "16x16",
+                "-o",
+                "n.png",
+                "--backend",
+                backend,
+            ])
+            .current_dir(&dir)
+            .env_remove("XDG_RUNTIME_DIR")
+            .env_remove("NODEVICE_SELECT")
+            .output()
+            .expect("the binary runs");
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        if backend == "gpu" && out.status.code() == Some(2) {
+            // No adapter on this machine: a one-line gigavox error, nothing else.
+            assert!(stderr.trim_end().lines().count() == 1, "{stderr}");
+        } else {
+            assert!(out.status.success(), "--backend {backend}: {stderr}");
+        }
+        let foreign: Vec<&str> = stderr
+            .lines()
+            .filter(|l| !l.trim().is_empty() && !l.starts_with("gigavox: "))
+            .collect();
+        assert!(foreign.is_empty(), "--backend {backend}: {foreign:?}");
+        assert!(
+            !stderr.contains("XDG_RUNTIME_DIR"),
+            "--backend {backend}: {stderr}"
+        );
+    }
+}
+
+/// Finest-level voxels of a producer over `dims` (x fastest): the interiors of its finest bricks.
+fn finest_voxels(p: &dyn gigavox::producer::Producer, dims: [usize; 3]) -> Vec<u16> {
+    let tree = p.info().tree;
+    let (m, e) = (tree.brick_size as usize, tree.brick_size as usize + 2);
+    let mut brick = vec![0u16; e * e * e];
+    let mut out = vec![0u16; dims.iter().product()];
+    let grid = dims.map(|d| d.div_ceil(m));
+    for nz in 0..grid[2] {
+        for ny in 0..grid[1] {
+            for nx in 0..grid[0] {
+                let key = gigavox::tree::NodeKey::new(
+                    tree.finest_level(),
+                    nx as u32,
+                    ny as u32,
+                    nz as u32,
+                );
+                p.produce_brick(key, &mut brick).unwrap();
+                for z in nz * m..((nz + 1) * m).min(dims[2]) {
+                    for y in ny * m..((ny + 1) * m).min(dims[1]) {
+                        for x in nx * m..((nx + 1) * m).min(dims[0]) {
+                            let b = [x - nx * m + 1, y - ny * m + 1, z - nz * m + 1];
+                            out[(z * dims[1] + y) * dims[0] + x] =
+                                brick[(b[2] * e + b[1]) * e + b[0]];
+                        }
+                    }
+                }
+            }
+        }
+    }
+    out
+}
+
+/// `gigavox convert noise` streams the noise producer's finest level into a store: level 0 of the store
+/// is, voxel for voxel, what the in-memory noise producer samples there (exact in u16 and i16; the
+/// coarser levels are the store's box filter, not the noise's procedural prefilter, so only level 0 is
+/// compared), cropped to non-cubic dims; --seed picks the cloud; --help documents it.
+#[test]
+fn convert_streams_a_procedural_scene_into_a_store() {
+    use gigavox::producer::Producer;
+    let dir = scratch("procedural");
+    let dims = [32usize, 24, 20];
+    // The noise scene's own tree (N=2, M=16) shallowest with ≥ 32 voxels per axis: depth 2.
+    let cloud = |seed| gigavox::producer::noise::NoiseCloud::new(seed, 2, 16, 2).unwrap();
+    let want = finest_voxels(&cloud(1), dims);
+    assert!(want.iter().any(|&v| v != want[0]), "the cloud varies");
+    for (dtype, seed, out) in [
+        ("u16", 1, "n.zarr"),
+        ("i16", 1, "i.zarr"),
+        ("u16", 7, "s7.zarr"),
+    ] {
+        let args = [
+            "convert",
+            "noise",
+            out,
+            "--dims",
+            "32,24,20",
+            "--dtype",
+            dtype,
+            "--seed",
+            &seed.to_string(),
+            "--brick",
+            "8",
+        ];
+        let run = gigavox(&args, &dir);
+        assert!(
+            run.status.success(),
+            "{args:?}: {}",
+            String::from_utf8_lossy(&run.stderr)
+        );
+        let store =
+            gigavox_store::StoreProducer::open(&dir.join(out).display().to_string()).unwrap();
+        let info = store.info();
+        assert_eq!(info.dims, [32, 24, 20]);
+        assert_eq!(
+            info.spacing,
+            [1.0 / 32.0; 3],
+            "unit-cube voxels of the 32³ scene"
+        );
+        let got = finest_voxels(&store, dims);
+        if seed == 1 {
+            let differ = got.iter().zip(&want).filter(|(a, b)| a != b).count();
+            assert_eq!(
+                differ, 0,
+                "{dtype}: {differ} level-0 voxels differ from the producer"
+            );
+        } else {
+            assert_eq!(got, finest_voxels(&cloud(seed), dims), "seed {seed}");
+            assert_ne!(got, want, "another seed is another cloud");
+        }
+    }
+    for scene in ["sponge", "sphere", "torus"] {
+        let args = ["convert", scene, "s.zarr", "--dims", "30,20,10", "--force"];
+        let run = gigavox(&args, &dir);
+        assert!(
+            run.status.success(),
+            "{args:?}: {}",
+            String::from_utf8_lossy(&run.stderr)
+        );
+    }
+    assert_user_error(&["convert", "noise", "x.zarr"], "needs --dims");
+    assert_user_error(
+        &[
+            "convert", "noise", "x.zarr", "--dims", "4,4,4", "--dtype", "u32",
+        ],
+        "--dtype",
+    );
+    let help = gigavox(&["convert", "--help"], &dir);
+    let help = String::from_utf8_lossy(&help.stdout);
+    for needle in [
+        "procedural",
+        "noise",
+        "sponge",
+        "sphere",
+        "torus",
+        "--seed",
+        "--dims",
+    ] {
+        assert!(help.contains(needle), "convert --help lacks {needle}");
+    }
+}
