@@ -19,6 +19,31 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import common  # noqa: E402
 
 
+def resample_isotropic(density, spacing):
+    """vdb_render's volume ray intersector supports uniform voxels only: resample the (z, y, x) array
+    linearly along every axis whose spacing exceeds the smallest one, keeping the world box (to within a
+    voxel). Returns the array and the uniform spacing."""
+    import numpy as np
+
+    s_min = min(spacing)
+    for axis_xyz, s in enumerate(spacing):
+        if s <= s_min * (1 + 1e-6):
+            continue
+        axis = 2 - axis_xyz  # the array is (z, y, x)
+        n = density.shape[axis]
+        m = max(1, int(round(n * s / s_min)))
+        # New voxel centres in old index space (voxel i centred at i + 1/2).
+        pos = np.clip((np.arange(m) + 0.5) * (s_min / s) - 0.5, 0.0, n - 1.0)
+        i0 = np.floor(pos).astype(np.int64)
+        i1 = np.minimum(i0 + 1, n - 1)
+        f = (pos - i0).astype(np.float32)
+        shape = [1, 1, 1]
+        shape[axis] = m
+        f = f.reshape(shape)
+        density = np.take(density, i0, axis=axis) * (1 - f) + np.take(density, i1, axis=axis) * f
+    return np.ascontiguousarray(density, dtype=np.float32), s_min
+
+
 def main():
     a, spec = common.parse_args()
     try:
@@ -37,11 +62,16 @@ def main():
     pts = np.array(spec["tf"], dtype=np.float64)
     sigma_lut = np.interp(x, pts[:, 0], pts[:, 4]).astype(np.float32)
     density = sigma_lut[arr]  # z, y, x
+    spacing = list(spec["spacing"])
+    resampled = len(set(spacing)) > 1
+    if resampled:
+        density, s_uniform = resample_isotropic(density, spacing)
+        spacing = [s_uniform] * 3
     grid = vdb.FloatGrid()
     grid.name = "density"
     grid.copyFromArray(np.ascontiguousarray(density.transpose(2, 1, 0)), tolerance=0.0)
     del density
-    sx, sy, sz = spec["spacing"]
+    sx, sy, sz = spacing
     # Row-vector convention: index (i,j,k) maps to (i+1/2, j+1/2, k+1/2) * spacing, gigavox's centres.
     grid.transform = vdb.createLinearTransform(
         [[sx, 0, 0, 0], [0, sy, 0, 0], [0, 0, sz, 0], [sx / 2, sy / 2, sz / 2, 1]]
@@ -50,8 +80,7 @@ def main():
     vdb.write(path, grids=[grid])
     del grid
 
-    max_spacing = max(spec["spacing"])
-    step_voxels = spec["step"] / max_spacing
+    step_voxels = spec["step"] / max(spacing)
     eye = spec["eye"]
     target = spec["target"]
     light = [e - t for e, t in zip(eye, target)]
@@ -94,6 +123,11 @@ def main():
         f"cutoff {1.0 - spec['termination_opacity']:.3g}; differs: single scattering with a shadow ray per "
         f"sample, grey (no transfer-function colour), no Phong; compared with gigavox shading none"
     )
+    if resampled:
+        settings += (
+            f"; the anisotropic grid (spacing {spec['spacing']}) is resampled linearly to uniform "
+            f"{spacing[0]:.4g} voxels (vdb_render's intersector supports uniform voxels only)"
+        )
     notes = "" if warm else "warm: vdb_render printed no render time; first frame = whole process"
     common.report(
         spec,
