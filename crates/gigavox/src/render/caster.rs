@@ -3,14 +3,17 @@
 //! Per ray (all in one pass over the image, bands of rows in parallel):
 //! 1. Clip to the volume's real bounds (world box); outside it there is nothing.
 //! 2. March sample positions `t_k` along the ray. At each new node, *kd-restart*: descend from the root to
-//!    the node containing `p(t)` whose level is the first fine enough for the pixel's cone at `t`
-//!    (`voxel ≤ lod_bias·cone`). No stack: the next node is found again from the root.
+//!    the node containing `p(t)` at the fine level of the level-of-detail rule ([`super::lod`]) for the
+//!    pixel's cone at `t`. No stack: the next node is found again from the root.
 //! 3. Stop descending early where the tree ends (terminal), where the children are not resident (a
 //!    *subdivision request*), at a constant node (integrated in closed form), or at a node whose value
 //!    range the transfer function makes transparent (skipped without touching a brick).
 //! 4. In a data node, sample its brick (or, if it is absent — a *brick request* — the finest resident
 //!    ancestor's) every `step_voxels` voxels of that level until the ray leaves the node, blending with the
-//!    parent level's brick by the fractional level of detail (quadrilinear filtering: no popping).
+//!    parent level's brick by the fractional level of detail (quadrilinear filtering: no popping). What
+//!    the march needs is set up once per node: brick coordinates linear in `t`, the level's chord
+//!    (no logarithm per sample), whether the parent is needed at all. Shading reads the bricks'
+//!    precomputed normals, blended like the values.
 //! 5. Composite front to back with pre-integrated segments; stop at `termination_opacity`.
 //!
 //! Every tile and brick slot a ray uses is stamped with the frame number; each stamp or request that is new
