@@ -59,6 +59,11 @@ fn bad_input_is_one_line_and_exit_code_2() {
         &["render", "noise", "--lod-bias", "-1", "-o", "x.png"],
         "--lod-bias",
     );
+    assert_user_error(&["render", "noise", "--spp", "0", "-o", "x.png"], "--spp");
+    assert_user_error(
+        &["render", "noise", "--spp", "5000", "-o", "x.png"],
+        "--spp",
+    );
     assert_user_error(
         &["render", "noise", "--frobnicate", "-o", "x.png"],
         "--frobnicate",
