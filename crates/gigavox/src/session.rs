@@ -136,7 +136,8 @@ impl<B: Backend> Session<B> {
     /// With `view.settings.spp = S > 1` the still is supersampled: after the pixel-centre image has
     /// converged, each further sub-pixel position ([`crate::render::subpixel::offset`]) is converged the
     /// same way, and the result is the mean of the `S` images (premultiplied RGBA; depth from the centre
-    /// sample). `max_passes` bounds all passes together.
+    /// sample). `max_passes` bounds all passes together. With `spp = 1` the rays start where
+    /// `settings.subpixel` says (the centre by default).
     pub fn render_still(
         &mut self,
         view: &View,
@@ -153,7 +154,9 @@ impl<B: Backend> Session<B> {
         let mut convergence = Convergence::Converged;
         for k in 0..spp {
             let mut sample_view = view.clone();
-            sample_view.settings.subpixel = crate::render::subpixel::offset(k);
+            if spp > 1 {
+                sample_view.settings.subpixel = crate::render::subpixel::offset(k);
+            }
             sample_view.settings.spp = 1;
             let (image, ended, stats) = self.converge(
                 &sample_view,
