@@ -311,7 +311,7 @@ fn drive<B: Backend>(
     }
 }
 
-fn validate_numbers(a: &RenderArgs) -> anyhow::Result<()> {
+pub(crate) fn validate_numbers(a: &RenderArgs) -> anyhow::Result<()> {
     let bad = |what: &str, v: f32| {
         Err(anyhow::Error::new(UserError(format!(
             "{what} must be positive and finite (got {v})"
@@ -368,22 +368,14 @@ fn check_outputs(a: &RenderArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn build_view(a: &RenderArgs, info: &VolumeInfo, scene: &scene::Scene) -> anyhow::Result<View> {
+pub(crate) fn build_view(
+    a: &RenderArgs,
+    info: &VolumeInfo,
+    scene: &scene::Scene,
+) -> anyhow::Result<View> {
     let user = |msg: String| anyhow::Error::new(UserError(msg));
     let extent = info.world_extent();
-    let scene_size = extent.max_element();
-    let tf_name = a.tf.as_deref().unwrap_or(scene.default_tf);
-    let tf = if PRESETS.contains(&tf_name) {
-        TransferFunction::preset(tf_name, scene_size)
-    } else if Path::new(tf_name).exists() {
-        TransferFunction::from_file(Path::new(tf_name))
-    } else {
-        return Err(user(format!(
-            "--tf {tf_name:?} is neither a preset ({}) nor a readable file",
-            PRESETS.join(", ")
-        )));
-    }
-    .map_err(|e| user(e.to_string()))?;
+    let tf = resolve_tf(a.tf.as_deref(), info, scene)?;
     let [lo, hi] = a.window.unwrap_or(scene.default_window);
     let window = Window::new(info.value_range, lo, hi).map_err(|e| user(e.to_string()))?;
     let mut camera = Camera::framing_from(extent, scene.view_direction);
@@ -432,6 +424,28 @@ fn build_view(a: &RenderArgs, info: &VolumeInfo, scene: &scene::Scene) -> anyhow
             spp: a.spp,
         },
     })
+}
+
+/// `--tf`: a preset (scaled to the volume's size) or a JSON file; `None` is the scene's own.
+pub(crate) fn resolve_tf(
+    spec: Option<&str>,
+    info: &VolumeInfo,
+    scene: &scene::Scene,
+) -> anyhow::Result<TransferFunction> {
+    let user = |msg: String| anyhow::Error::new(UserError(msg));
+    let scene_size = info.world_extent().max_element();
+    let tf_name = spec.unwrap_or(scene.default_tf);
+    if PRESETS.contains(&tf_name) {
+        TransferFunction::preset(tf_name, scene_size)
+    } else if Path::new(tf_name).exists() {
+        TransferFunction::from_file(Path::new(tf_name))
+    } else {
+        return Err(user(format!(
+            "--tf {tf_name:?} is neither a preset ({}) nor a readable file",
+            PRESETS.join(", ")
+        )));
+    }
+    .map_err(|e| user(e.to_string()))
 }
 
 fn progress_bar(len: u64, what: &str) -> ProgressBar {
