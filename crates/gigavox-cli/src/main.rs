@@ -1,4 +1,4 @@
-//! The `gigavox` command: render, convert, info.
+//! The `gigavox` command: render, view, convert, info, bench.
 //!
 //! Errors: anything wrong with what the user gave (arguments, files, values) is a [`UserError`] and exits
 //! with code 2 after one line on stderr; other failures exit with 1. Usage errors from clap exit with 2.
@@ -10,6 +10,7 @@ mod info;
 mod output;
 mod render;
 mod scene;
+mod view;
 
 use std::process::ExitCode;
 
@@ -44,6 +45,9 @@ struct Cli {
 enum Command {
     /// Render a still image (converged to full detail) or a camera path.
     Render(Box<render::RenderArgs>),
+    /// Fly through a volume in a window while the rays stream it: the same sources and options as
+    /// `render`, a transfer-function editor and a live cache HUD (needs a display; see `render` without).
+    View(Box<view::ViewArgs>),
     /// Convert a volume (raw, NRRD, NIfTI, DICOM series, TIFF stack, .npy, OME-Zarr) into a sharded
     /// OME-Zarr multiscale store with per-brick statistics, streaming: the volume is never held whole.
     Convert(convert::ConvertArgs),
@@ -107,6 +111,7 @@ fn main() -> ExitCode {
     };
     let result = match cli.command {
         Some(Command::Render(args)) => render::run(*args),
+        Some(Command::View(args)) => view::run(*args),
         Some(Command::Convert(args)) => convert::run(args),
         Some(Command::Info(args)) => info::run(args),
         Some(Command::Bench(args)) => bench::run(args),

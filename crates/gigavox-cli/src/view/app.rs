@@ -1,0 +1,378 @@
+//! The eframe application: input → camera, the frame loop on the session, the image texture, panels.
+
+use std::cell::RefCell;
+use std::path::PathBuf;
+use std::rc::Rc;
+
+use eframe::egui;
+use gigavox::backend::Backend;
+use gigavox::render::View;
+use gigavox::render::camera::Camera;
+use gigavox::session::Session;
+
+use super::command_line;
+use super::hud::{Hud, HudState};
+use super::navigation::{self, ORBIT_DEGREES_PER_PIXEL, ZOOM_PER_SCROLL};
+use super::refine::{Phase, Refiner};
+use super::script::{Action, Key, Script};
+use super::tf_editor::TfEditor;
+use crate::output::{self, FrameRow};
+
+/// What the run leaves behind, read after the window closes.
+#[derive(Debug, Default)]
+pub struct Outcome {
+    pub error: Option<anyhow::Error>,
+}
+
+/// Everything the viewer was started with besides the session.
+#[derive(Debug)]
+pub struct Setup {
+    pub view: View,
+    pub tf: TfEditor,
+    pub script: Script,
+    pub exit_when_converged: bool,
+    pub screenshot: Option<PathBuf>,
+    pub record: Option<PathBuf>,
+    /// Where the S key writes.
+    pub snapshot: PathBuf,
+    pub target_fps: f32,
+    pub max_frames: Option<u32>,
+    /// Print the final camera as a `gigavox render` command on exit (unattended runs).
+    pub print_camera_on_exit: bool,
+    pub args: Vec<String>,
+}
+
+pub struct ViewerApp<B: Backend> {
+    session: Session<B>,
+    setup: Setup,
+    backend: String,
+    initial: Camera,
+    camera: Camera,
+    refiner: Refiner,
+    hud: Hud,
+    texture: Option<egui::TextureHandle>,
+    rows: Vec<FrameRow>,
+    frame: u32,
+    last_pass_nr: Option<u64>,
+    show_help: bool,
+    exiting: bool,
+    finished: bool,
+    outcome: Rc<RefCell<Outcome>>,
+    last_size: (u32, u32),
+}
+
+const HELP: &str = "left drag: orbit · right/middle drag: pan · wheel: zoom\n\
+R: reset camera · C: print the camera as a `gigavox render` command\n\
+S: screenshot (full resolution) · H or ?: this help · Esc: quit";
+
+impl<B: Backend> ViewerApp<B> {
+    pub fn new(session: Session<B>, setup: Setup, outcome: Rc<RefCell<Outcome>>) -> Self {
+        let backend = session.backend().description();
+        let camera = setup.view.camera;
+        let refiner = Refiner::new(
+            (setup.view.width, setup.view.height),
+            setup.view.settings.spp,
+            setup.target_fps,
+        );
+        Self {
+            session,
+            backend,
+            initial: camera,
+            camera,
+            refiner,
+            hud: Hud::default(),
+            texture: None,
+            rows: Vec::new(),
+            frame: 0,
+            last_pass_nr: None,
+            show_help: false,
+            exiting: false,
+            finished: false,
+            outcome,
+            last_size: (setup.view.width, setup.view.height),
+            setup,
+        }
+    }
+
+    fn fail(&self, e: anyhow::Error) {
+        self.outcome.borrow_mut().error.get_or_insert(e);
+    }
+
+    fn render_command(&self) -> String {
+        command_line::render_command(
+            &self.setup.args,
+            &self.camera,
+            self.setup.tf.window(),
+            self.setup.tf.spec(),
+        )
+    }
+
+    fn move_camera(&mut self, camera: Camera) {
+        if camera != self.camera {
+            self.camera = camera;
+            self.refiner.invalidate();
+        }
+    }
+
+    fn press(&mut self, key: Key) {
+        match key {
+            Key::Reset => self.move_camera(self.initial),
+            Key::CopyCamera => println!("{}", self.render_command()),
+            Key::Screenshot => {
+                let path = self.setup.snapshot.clone();
+                match self.write_screenshot(&path) {
+                    Ok(()) => eprintln!("gigavox: wrote {}", path.display()),
+                    Err(e) => eprintln!("gigavox: error: {e:#}"),
+                }
+            }
+        }
+    }
+
+    fn apply(&mut self, action: Action) {
+        match action {
+            Action::Orbit([yaw, pitch]) => {
+                self.move_camera(navigation::orbit(&self.camera, yaw, pitch))
+            }
+            Action::Pan([dx, dy]) => self.move_camera(navigation::pan(&self.camera, dx, dy)),
+            Action::Zoom(f) => self.move_camera(navigation::zoom(&self.camera, f)),
+            Action::Key(k) => self.press(k),
+        }
+    }
+
+    /// The view at full resolution with the current camera and transfer function.
+    fn full_view(&self) -> View {
+        let mut v = self.setup.view.clone();
+        v.camera = self.camera;
+        v.tf = self.setup.tf.tables();
+        v.window = self.setup.tf.render_window();
+        v.settings.spp = 1;
+        v
+    }
+
+    /// Writes the best full-resolution image; if none is there yet, renders one now.
+    fn write_screenshot(&mut self, path: &std::path::Path) -> anyhow::Result<()> {
+        if let Some(image) = self.refiner.full_resolution() {
+            return output::write_png(path, image);
+        }
+        let report = self.session.frame(&self.full_view())?;
+        output::write_png(path, &report.image)
+    }
+
+    /// Renders what the refiner asks for, if anything.
+    fn render(&mut self) {
+        let Some(pass) = self.refiner.next() else {
+            return;
+        };
+        let mut view = self.full_view();
+        view.width = pass.width;
+        view.height = pass.height;
+        view.settings.subpixel = pass.subpixel;
+        match self.session.frame(&view) {
+            Ok(report) => {
+                let complete =
+                    report.decision.actionable == 0 && self.session.cache().pending() == 0;
+                self.hud.record(report.wall_seconds, &report.cache);
+                self.rows.push(FrameRow::from_report(self.frame, &report));
+                self.last_size = (pass.width, pass.height);
+                self.refiner
+                    .absorb(pass, report.image, complete, report.render.seconds);
+            }
+            Err(e) => {
+                self.fail(e.into());
+                self.exiting = true;
+            }
+        }
+    }
+
+    fn keys(&mut self, ctx: &egui::Context) {
+        let (reset, help, copy, shot, quit) = ctx.input(|i| {
+            (
+                i.key_pressed(egui::Key::R),
+                i.key_pressed(egui::Key::H) || i.key_pressed(egui::Key::Questionmark),
+                i.key_pressed(egui::Key::C),
+                i.key_pressed(egui::Key::S),
+                i.key_pressed(egui::Key::Escape),
+            )
+        });
+        if ctx.egui_wants_keyboard_input() {
+            return;
+        }
+        if reset {
+            self.press(Key::Reset);
+        }
+        if help {
+            self.show_help = !self.show_help;
+        }
+        if copy {
+            self.press(Key::CopyCamera);
+        }
+        if shot {
+            self.press(Key::Screenshot);
+        }
+        if quit {
+            self.exiting = true;
+        }
+    }
+
+    fn status(&self) -> String {
+        let (done, spp) = self.refiner.samples();
+        match self.refiner.phase() {
+            Phase::Converged => format!("converged ({spp} spp)"),
+            Phase::Moving => "moving".into(),
+            Phase::Refining { .. } => format!("refining: {done}/{spp} samples"),
+        }
+    }
+
+    /// Writes what the options ask for on exit; called once.
+    fn finish(&mut self) {
+        if self.finished {
+            return;
+        }
+        self.finished = true;
+        if let Some(path) = self.setup.screenshot.clone()
+            && let Err(e) = self.write_screenshot(&path)
+        {
+            self.fail(e);
+        }
+        if let Some(path) = &self.setup.record
+            && let Err(e) = output::write_frames_csv(path, &self.rows)
+        {
+            self.fail(e);
+        }
+        if self.setup.print_camera_on_exit {
+            // Unattended runs report the final camera (the tests compare it with the analytic one).
+            println!("{}", self.render_command());
+        }
+        self.session.cache_mut().wait_for_pending();
+    }
+}
+
+impl<B: Backend> eframe::App for ViewerApp<B> {
+    fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
+        let ctx = ui.ctx().clone();
+        // egui may run several passes per frame; the frame loop runs once per frame.
+        let pass_nr = ctx.cumulative_frame_nr();
+        let new_frame = self.last_pass_nr != Some(pass_nr);
+        self.last_pass_nr = Some(pass_nr);
+
+        let mut tf_changed = false;
+        egui::Panel::right("tf").default_size(300.0).show(ui, |ui| {
+            tf_changed = self.setup.tf.ui(ui);
+            ui.separator();
+            if ui.button("Copy camera as `gigavox render`").clicked() {
+                let line = self.render_command();
+                println!("{line}");
+                ctx.copy_text(line);
+            }
+            if ui.button("Screenshot").clicked() {
+                self.press(Key::Screenshot);
+            }
+            ui.separator();
+            let state = HudState {
+                backend: &self.backend,
+                scale: self.last_size.0 as f32 / self.setup.view.width as f32,
+                width: self.last_size.0,
+                height: self.last_size.1,
+                layout: self.session.cache().layout(),
+                slots_in_use: self.session.cache().occupancy().0,
+                tiles_in_use: self.session.cache().occupancy().1,
+                pending: self.session.cache().pending(),
+                totals: self.session.cache().stats(),
+                status: &self.status(),
+            };
+            self.hud.ui(ui, &state);
+        });
+        if tf_changed {
+            self.refiner.invalidate();
+        }
+
+        egui::CentralPanel::default().show(ui, |ui| {
+            let area = ui.available_rect_before_wrap();
+            let response = ui.interact(area, ui.scope_id().with("volume"), egui::Sense::drag());
+            if new_frame {
+                let d = response.drag_delta();
+                if response.dragged_by(egui::PointerButton::Primary) && d != egui::Vec2::ZERO {
+                    let cam = navigation::orbit(
+                        &self.camera,
+                        -d.x * ORBIT_DEGREES_PER_PIXEL,
+                        d.y * ORBIT_DEGREES_PER_PIXEL,
+                    );
+                    self.move_camera(cam);
+                }
+                if (response.dragged_by(egui::PointerButton::Secondary)
+                    || response.dragged_by(egui::PointerButton::Middle))
+                    && d != egui::Vec2::ZERO
+                {
+                    let h = area.height().max(1.0);
+                    self.move_camera(navigation::pan(&self.camera, -d.x / h, d.y / h));
+                }
+                if response.hovered() {
+                    let scroll = ctx.input(|i| i.smooth_scroll_delta().y);
+                    if scroll != 0.0 {
+                        self.move_camera(navigation::zoom(
+                            &self.camera,
+                            (scroll * ZOOM_PER_SCROLL).exp(),
+                        ));
+                    }
+                }
+                self.keys(&ctx);
+                for action in self.setup.script.due(self.frame) {
+                    self.apply(action);
+                }
+                self.render();
+                self.frame += 1;
+                if let Some(image) = self.refiner.shown() {
+                    let colour = egui::ColorImage::from_rgba_unmultiplied(
+                        [image.width as usize, image.height as usize],
+                        &image.to_rgba8(),
+                    );
+                    match self.texture.as_mut() {
+                        Some(t) => t.set(colour, egui::TextureOptions::LINEAR),
+                        None => {
+                            self.texture = Some(ctx.load_texture(
+                                "volume",
+                                colour,
+                                egui::TextureOptions::LINEAR,
+                            ))
+                        }
+                    }
+                }
+            }
+            if let Some(texture) = &self.texture {
+                // Fit the full-resolution aspect into the panel, centred.
+                let (w, h) = (self.setup.view.width as f32, self.setup.view.height as f32);
+                let s = (area.width() / w).min(area.height() / h);
+                let rect = egui::Rect::from_center_size(area.center(), egui::vec2(w * s, h * s));
+                ui.painter().rect_filled(rect, 0.0, egui::Color32::BLACK);
+                ui.painter().image(
+                    texture.id(),
+                    rect,
+                    egui::Rect::from_min_max(egui::pos2(0.0, 0.0), egui::pos2(1.0, 1.0)),
+                    egui::Color32::WHITE,
+                );
+            }
+        });
+
+        if self.show_help {
+            egui::Window::new("Keys").show(&ctx, |ui| ui.label(HELP));
+        }
+
+        let script_done = self.setup.script.finished();
+        if self.setup.exit_when_converged && script_done && self.refiner.converged() {
+            self.exiting = true;
+        }
+        if self.setup.max_frames.is_some_and(|m| self.frame >= m) {
+            self.exiting = true;
+        }
+        if self.exiting {
+            self.finish();
+            ctx.send_viewport_cmd(egui::ViewportCommand::Close);
+        } else if !self.refiner.converged() || !script_done || self.session.cache().pending() > 0 {
+            ctx.request_repaint();
+        }
+    }
+
+    fn on_exit(&mut self) {
+        self.finish();
+    }
+}

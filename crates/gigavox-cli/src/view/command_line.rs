@@ -1,0 +1,132 @@
+//! The current view as a `gigavox render` command line, so a view found interactively renders as a still.
+//!
+//! It is the viewer's own command line with the viewer-only options and the camera options dropped, and
+//! the current camera, window and (when known) transfer function appended. Every float is printed in
+//! Rust's shortest round-trip form, so the command reproduces the camera bit for bit.
+
+use gigavox::render::camera::{Camera, Projection};
+use glam::Vec3;
+
+/// Options of `view` (not `render`) and options the current state replaces, each with whether it takes a
+/// value.
+const DROPPED: &[(&str, bool)] = &[
+    ("--script", true),
+    ("--exit-when-converged", false),
+    ("--screenshot", true),
+    ("--record", true),
+    ("--target-fps", true),
+    ("--max-frames", true),
+    ("--eye", true),
+    ("--target", true),
+    ("--up", true),
+    ("--fov", true),
+    ("--ortho", true),
+    ("--window", true),
+    ("--tf", true),
+];
+
+fn vec3(v: Vec3) -> String {
+    format!("{},{},{}", v.x, v.y, v.z)
+}
+
+/// Quotes `arg` for a POSIX shell when it needs it.
+fn quote(arg: &str) -> String {
+    let plain = !arg.is_empty()
+        && arg
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || "-_./,:=+@%".contains(c));
+    if plain {
+        arg.to_string()
+    } else {
+        format!("'{}'", arg.replace('\'', r"'\''"))
+    }
+}
+
+/// `args` are the arguments after `view`; `tf` the transfer function's preset name or file, `None` when
+/// it was edited and not saved (the command then uses the scene's own and says so).
+pub fn render_command(
+    args: &[String],
+    camera: &Camera,
+    window: [f64; 2],
+    tf: Option<&str>,
+) -> String {
+    let mut out = vec!["gigavox".to_string(), "render".to_string()];
+    let mut i = 0;
+    while i < args.len() {
+        let a = &args[i];
+        let name = a.split('=').next().unwrap_or(a);
+        match DROPPED.iter().find(|(n, _)| *n == name) {
+            Some((_, takes_value)) => {
+                i += if *takes_value && !a.contains('=') {
+                    2
+                } else {
+                    1
+                };
+            }
+            None => {
+                out.push(quote(a));
+                i += 1;
+            }
+        }
+    }
+    out.push(format!("--eye {}", vec3(camera.eye)));
+    out.push(format!("--target {}", vec3(camera.target)));
+    out.push(format!("--up {}", vec3(camera.up)));
+    match camera.projection {
+        Projection::Perspective { fov_y_degrees } => out.push(format!("--fov {fov_y_degrees}")),
+        Projection::Orthographic { width } => out.push(format!("--ortho {width}")),
+    }
+    out.push(format!("--window {},{}", window[0], window[1]));
+    if let Some(tf) = tf {
+        out.push(format!("--tf {}", quote(tf)));
+    }
+    out.join(" ")
+}
+
+/// The arguments after the `view` subcommand in this process's command line.
+pub fn own_view_args() -> Vec<String> {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    match args.iter().position(|a| a == "view") {
+        Some(i) => args[i + 1..].to_vec(),
+        None => args,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn drops_viewer_options_and_appends_the_camera() {
+        let args: Vec<String> = [
+            "sponge",
+            "--size",
+            "96x96",
+            "--script",
+            "s.json",
+            "--exit-when-converged",
+            "--eye=1,2,3",
+            "--fov",
+            "40",
+            "-o",
+            "my file.png",
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+        let camera = Camera {
+            eye: Vec3::new(0.1, 0.2, 3.0),
+            target: Vec3::splat(0.5),
+            up: Vec3::Y,
+            projection: Projection::Perspective {
+                fov_y_degrees: 35.5,
+            },
+        };
+        let line = render_command(&args, &camera, [0.0, 1.0], Some("bone"));
+        assert_eq!(
+            line,
+            "gigavox render sponge --size 96x96 -o 'my file.png' --eye 0.1,0.2,3 --target 0.5,0.5,0.5 \
+             --up 0,1,0 --fov 35.5 --window 0,1 --tf bone"
+        );
+    }
+}

@@ -1,0 +1,228 @@
+//! `gigavox view`: the interactive viewer. The same sources and options as `render`, in a window: the
+//! frame loop runs with a per-frame budget and asynchronous producers, so frames never wait (see
+//! [`refine`] for the resolution and convergence rule); the HUD shows the cache live; a panel edits the
+//! transfer function; scripts, `--exit-when-converged`, `--screenshot` and `--record` run it unattended.
+//!
+//! The volume image is rendered at `--size` (the full resolution; the screenshot's size) and drawn scaled
+//! to fit the window.
+
+mod app;
+mod command_line;
+mod hud;
+mod navigation;
+mod refine;
+mod script;
+mod tf_editor;
+
+use std::cell::RefCell;
+use std::path::PathBuf;
+use std::rc::Rc;
+use std::sync::Arc;
+
+use anyhow::Context;
+use clap::Args;
+use gigavox::backend::{Backend, CpuBackend};
+use gigavox::cache::{CacheConfig, FrameBudget, ProductionMode};
+use gigavox::pool::{PoolBudget, PoolLayout};
+use gigavox::producer::Producer;
+use gigavox::session::Session;
+use gigavox_gpu::{AdapterPreference, GpuBackend, GpuDevice};
+
+use crate::UserError;
+use crate::render::{self, BackendArg, EndianArg, RenderArgs};
+use crate::scene::{self, RawOptions, TreeOptions};
+
+#[derive(Debug, Args)]
+pub struct ViewArgs {
+    #[command(flatten)]
+    pub render: RenderArgs,
+
+    /// Play timed camera moves and key presses: a JSON list such as
+    /// [{"at_frame": 0, "orbit": [30, 0]}, {"at_frame": 10, "zoom": 1.2}, {"at_frame": 12, "pan": [0.1, 0]},
+    /// {"at_frame": 20, "key": "S"}] (orbit: yaw, pitch in degrees; pan: fractions of the view height;
+    /// zoom: factor, > 1 closer; keys R, S, C).
+    #[arg(long, value_name = "FILE.json")]
+    pub script: Option<PathBuf>,
+    /// Close the window once the script has played and the view has converged (full resolution, every
+    /// sub-pixel sample of --spp complete).
+    #[arg(long)]
+    pub exit_when_converged: bool,
+    /// Write the volume view (full resolution, the best image so far) to this PNG on exit. The S key
+    /// writes to -o/--output.
+    #[arg(long, value_name = "FILE.png")]
+    pub screenshot: Option<PathBuf>,
+    /// Write per-frame statistics (the columns of `render --path`'s frames.csv) to this file on exit.
+    #[arg(long, value_name = "FILE.csv")]
+    pub record: Option<PathBuf>,
+    /// Frame rate to hold while the camera moves, by lowering the resolution (down to 1/8 per axis).
+    #[arg(long, default_value_t = 20.0, allow_negative_numbers = true)]
+    pub target_fps: f32,
+    /// Close the window after this many frames.
+    #[arg(long)]
+    pub max_frames: Option<u32>,
+}
+
+pub fn run(a: ViewArgs) -> anyhow::Result<()> {
+    let user = |msg: String| anyhow::Error::new(UserError(msg));
+    let r = &a.render;
+    if r.path.is_some() || r.progressive.is_some() || r.depth.is_some() || r.stats.is_some() {
+        return Err(user(
+            "--path, --progressive, --depth and --stats are `gigavox render` options; `view` takes \
+             --script, --screenshot and --record"
+                .into(),
+        ));
+    }
+    if !(a.target_fps > 0.0 && a.target_fps.is_finite()) {
+        return Err(user(format!(
+            "--target-fps must be positive and finite (got {})",
+            a.target_fps
+        )));
+    }
+    if a.max_frames == Some(0) {
+        return Err(user("--max-frames must be at least 1".into()));
+    }
+    if let Some(threads) = r.threads {
+        if threads == 0 {
+            return Err(user("--threads must be at least 1".into()));
+        }
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build_global()
+            .context("cannot start render threads")?;
+    }
+    render::validate_numbers(r)?;
+    let script = match &a.script {
+        Some(path) => script::load(path)?,
+        None => script::Script::default(),
+    };
+    let raw = RawOptions {
+        dims: r.dims,
+        dtype: r.dtype.clone(),
+        spacing: r.spacing,
+        big_endian: r.endian == EndianArg::Big,
+    };
+    let tree = TreeOptions {
+        n: r.n,
+        brick: r.brick,
+        levels: r.levels,
+        seed: r.seed,
+    };
+    let scene = scene::load(&r.source, &raw, tree)?;
+    let info = scene.producer.info().clone();
+    let view = render::build_view(r, &info, &scene)?;
+    let tf = render::resolve_tf(r.tf.as_deref(), &info, &scene)?;
+    let tf_spec = Some(r.tf.clone().unwrap_or_else(|| scene.default_tf.to_string()));
+    let editor = tf_editor::TfEditor::new(
+        tf,
+        tf_spec,
+        r.window.unwrap_or(scene.default_window),
+        info.value_range,
+        info.world_extent().max_element(),
+    );
+    let budget = PoolBudget {
+        node_pool_bytes: r.node_pool,
+        brick_pool_bytes: r.brick_pool,
+    };
+    let gpu = match r.backend {
+        BackendArg::Cpu => None,
+        BackendArg::Auto => GpuDevice::new(AdapterPreference::HardwareOnly).ok(),
+        BackendArg::Gpu => Some(
+            GpuDevice::new(AdapterPreference::Any)
+                .map_err(|e| user(format!("--backend gpu: {e}")))?,
+        ),
+    };
+    let max_edge = gpu.as_ref().map_or(
+        gigavox::pool::CPU_MAX_TEXTURE_EDGE,
+        GpuDevice::max_texture_edge,
+    );
+    let layout = PoolLayout::new(&info.tree, budget, max_edge).map_err(|e| user(e.to_string()))?;
+    check_display()?;
+    let setup = app::Setup {
+        view,
+        tf: editor,
+        script,
+        exit_when_converged: a.exit_when_converged,
+        screenshot: a.screenshot.clone(),
+        record: a.record.clone(),
+        snapshot: r.output.clone(),
+        target_fps: a.target_fps,
+        max_frames: a.max_frames,
+        print_camera_on_exit: a.script.is_some() || a.exit_when_converged || a.max_frames.is_some(),
+        args: command_line::own_view_args(),
+    };
+    let config = CacheConfig {
+        budget: FrameBudget {
+            max_bricks: r.budget_bricks.max(1),
+            max_tiles: r.budget_tiles.max(1),
+            max_time: None,
+        },
+        mode: ProductionMode::Async {
+            workers: r.producer_threads.max(1),
+        },
+    };
+    match gpu {
+        Some(device) => {
+            let backend =
+                GpuBackend::new(info.clone(), layout, &device).map_err(|e| user(e.to_string()))?;
+            open(scene.producer, backend, config, setup, &info.name)
+        }
+        None => open(
+            scene.producer,
+            CpuBackend::new(info.clone(), layout),
+            config,
+            setup,
+            &info.name,
+        ),
+    }
+}
+
+/// The window needs a display server; say so in one line instead of letting the toolkit fail.
+fn check_display() -> anyhow::Result<()> {
+    let set = |name: &str| std::env::var_os(name).is_some_and(|v| !v.is_empty());
+    if set("DISPLAY") || set("WAYLAND_DISPLAY") {
+        Ok(())
+    } else {
+        Err(anyhow::Error::new(UserError(
+            "no display: neither DISPLAY nor WAYLAND_DISPLAY is set, so `gigavox view` cannot open a \
+             window; use `gigavox render` for images without one"
+                .into(),
+        )))
+    }
+}
+
+fn open<B: Backend + 'static>(
+    producer: Arc<dyn Producer>,
+    backend: B,
+    config: CacheConfig,
+    setup: app::Setup,
+    name: &str,
+) -> anyhow::Result<()> {
+    let session = Session::new(producer, backend, config)?;
+    eprintln!(
+        "gigavox: viewing {name} on {}; H for help",
+        session.backend().description()
+    );
+    let (w, h) = (setup.view.width as f32, setup.view.height as f32);
+    let outcome = Rc::new(RefCell::new(app::Outcome::default()));
+    let options = eframe::NativeOptions {
+        viewport: eframe::egui::ViewportBuilder::default()
+            .with_title(format!("gigavox view — {name}"))
+            .with_inner_size([
+                (w + 340.0).clamp(640.0, 1600.0),
+                (h + 40.0).clamp(600.0, 1000.0),
+            ]),
+        ..Default::default()
+    };
+    let app_outcome = outcome.clone();
+    eframe::run_native(
+        "gigavox view",
+        options,
+        Box::new(move |_cc| Ok(Box::new(app::ViewerApp::new(session, setup, app_outcome)))),
+    )
+    .map_err(|e| anyhow::anyhow!("cannot open a window: {e}"))?;
+    let error = outcome.borrow_mut().error.take();
+    match error {
+        Some(e) => Err(e),
+        None => Ok(()),
+    }
+}

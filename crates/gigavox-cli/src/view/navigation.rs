@@ -1,0 +1,142 @@
+//! Camera moves of the viewer: orbit about the target, pan in the image plane, zoom towards the target.
+//! Pure functions of the camera, so scripts, the mouse and the tests agree on what a move is.
+//!
+//! - **Orbit** `[yaw, pitch]` in degrees: yaw turns the eye about the `up` axis through the target (right
+//!   hand rule: positive yaw is counter-clockwise seen from above); pitch then turns it about the camera's
+//!   right axis, stopping 1° short of the poles so the view never flips over `up`.
+//! - **Pan** `[dx, dy]` in fractions of the view's height: the eye and the target move together, right and
+//!   up in the image (a perspective pan is measured at the target's distance).
+//! - **Zoom** `factor`: the eye's distance to the target is divided by `factor` (> 1 moves closer); an
+//!   orthographic frame's width is divided by it.
+
+use gigavox::render::camera::{Camera, Projection};
+use glam::{Quat, Vec3};
+
+/// Degrees of orbit per pixel dragged.
+pub const ORBIT_DEGREES_PER_PIXEL: f32 = 0.4;
+/// Zoom factor per point of wheel scroll: `exp(scroll · ZOOM_PER_SCROLL)`.
+pub const ZOOM_PER_SCROLL: f32 = 0.0025;
+
+/// Closest the view direction may come to `up` or `-up` when pitching.
+const POLE_MARGIN_DEGREES: f32 = 1.0;
+
+pub fn orbit(camera: &Camera, yaw_degrees: f32, pitch_degrees: f32) -> Camera {
+    let up = camera.up.normalize();
+    let offset = camera.eye - camera.target;
+    let offset = Quat::from_axis_angle(up, yaw_degrees.to_radians()) * offset;
+    // Pitch: positive raises the eye (the view looks further down).
+    let polar = offset
+        .normalize()
+        .dot(up)
+        .clamp(-1.0, 1.0)
+        .acos()
+        .to_degrees();
+    let lo = POLE_MARGIN_DEGREES;
+    let hi = 180.0 - POLE_MARGIN_DEGREES;
+    let new_polar = (polar - pitch_degrees).clamp(lo.min(polar), hi.max(polar));
+    let pitch = polar - new_polar;
+    let right = up.cross(offset).normalize_or_zero();
+    let offset = if right == Vec3::ZERO || pitch == 0.0 {
+        offset
+    } else {
+        // Rotating about `right` by −pitch moves the offset towards `up` by `pitch`.
+        Quat::from_axis_angle(right, -pitch.to_radians()) * offset
+    };
+    Camera {
+        eye: camera.target + offset,
+        ..*camera
+    }
+}
+
+pub fn pan(camera: &Camera, dx: f32, dy: f32) -> Camera {
+    let forward = (camera.target - camera.eye).normalize();
+    let right = forward.cross(camera.up).normalize_or_zero();
+    let image_up = right.cross(forward);
+    let height = match camera.projection {
+        Projection::Perspective { fov_y_degrees } => {
+            2.0 * (camera.eye - camera.target).length() * (fov_y_degrees.to_radians() * 0.5).tan()
+        }
+        Projection::Orthographic { width } => width,
+    };
+    let shift = (right * dx + image_up * dy) * height;
+    Camera {
+        eye: camera.eye + shift,
+        target: camera.target + shift,
+        ..*camera
+    }
+}
+
+pub fn zoom(camera: &Camera, factor: f32) -> Camera {
+    let factor = if factor.is_finite() && factor > 0.0 {
+        factor
+    } else {
+        1.0
+    };
+    match camera.projection {
+        Projection::Perspective { .. } => Camera {
+            eye: camera.target + (camera.eye - camera.target) / factor,
+            ..*camera
+        },
+        Projection::Orthographic { width } => Camera {
+            projection: Projection::Orthographic {
+                width: width / factor,
+            },
+            ..*camera
+        },
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn camera() -> Camera {
+        Camera {
+            eye: Vec3::new(0.5, 0.5, 3.0),
+            target: Vec3::splat(0.5),
+            up: Vec3::Y,
+            projection: Projection::Perspective {
+                fov_y_degrees: 30.0,
+            },
+        }
+    }
+
+    #[test]
+    fn yaw_turns_about_up_counter_clockwise() {
+        let c = orbit(&camera(), 90.0, 0.0);
+        assert!(
+            (c.eye - Vec3::new(3.0, 0.5, 0.5)).length() < 1e-5,
+            "{:?}",
+            c.eye
+        );
+        assert_eq!(c.target, camera().target);
+    }
+
+    #[test]
+    fn pitch_raises_the_eye_and_stops_short_of_the_pole() {
+        let c = orbit(&camera(), 0.0, 30.0);
+        let off = c.eye - c.target;
+        assert!((off.length() - 2.5).abs() < 1e-5);
+        assert!(
+            (off.y - 2.5 * 30f32.to_radians().sin()).abs() < 1e-5,
+            "{off:?}"
+        );
+        let c = orbit(&camera(), 0.0, 500.0);
+        let polar = (c.eye - c.target)
+            .normalize()
+            .dot(Vec3::Y)
+            .acos()
+            .to_degrees();
+        assert!((polar - 1.0).abs() < 1e-3, "{polar}");
+    }
+
+    #[test]
+    fn zoom_divides_the_distance_and_pan_keeps_the_direction() {
+        let c = zoom(&camera(), 1.25);
+        assert!((c.eye - Vec3::new(0.5, 0.5, 2.5)).length() < 1e-6);
+        let p = pan(&camera(), 0.5, 0.0);
+        let height = 2.0 * 2.5 * 15f32.to_radians().tan();
+        assert!((p.target - Vec3::new(0.5 + 0.5 * height, 0.5, 0.5)).length() < 1e-5);
+        assert_eq!(p.eye - p.target, camera().eye - camera().target);
+    }
+}

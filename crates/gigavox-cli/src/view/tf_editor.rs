@@ -1,0 +1,259 @@
+//! The transfer-function panel: presets, the window in data units, draggable control points
+//! (horizontal: value, vertical: extinction), save and load of the JSON file `render --tf` reads.
+//! An edit changes only the view's tables and window; the bricks in the pools stay valid.
+
+use std::path::Path;
+use std::sync::Arc;
+
+use anyhow::Context;
+use eframe::egui;
+use gigavox::render::transfer::{ControlPoint, PRESETS, TfTables, TransferFunction, Window};
+
+#[derive(Debug)]
+pub struct TfEditor {
+    tf: TransferFunction,
+    /// Preset name or file the TF came from; `None` once edited by hand.
+    spec: Option<String>,
+    window: [f64; 2],
+    value_range: [f64; 2],
+    scene_size: f32,
+    file: String,
+    message: String,
+}
+
+impl TfEditor {
+    pub fn new(
+        tf: TransferFunction,
+        spec: Option<String>,
+        window: [f64; 2],
+        value_range: [f64; 2],
+        scene_size: f32,
+    ) -> Self {
+        Self {
+            file: spec
+                .clone()
+                .filter(|s| !PRESETS.contains(&s.as_str()))
+                .unwrap_or_else(|| "tf.json".into()),
+            tf,
+            spec,
+            window,
+            value_range,
+            scene_size,
+            message: String::new(),
+        }
+    }
+
+    pub fn spec(&self) -> Option<&str> {
+        self.spec.as_deref()
+    }
+
+    pub fn window(&self) -> [f64; 2] {
+        self.window
+    }
+
+    pub fn tables(&self) -> Arc<TfTables> {
+        Arc::new(TfTables::new(&self.tf))
+    }
+
+    /// The window as the renderer takes it; an empty window (lo ≥ hi) is widened by the smallest step.
+    pub fn render_window(&self) -> Window {
+        let [lo, hi] = self.window;
+        let hi = if hi > lo {
+            hi
+        } else {
+            lo + (self.value_range[1] - self.value_range[0]).abs().max(1e-9) * 1e-3
+        };
+        Window::new(self.value_range, lo, hi).unwrap_or(Window::IDENTITY)
+    }
+
+    /// `{"points": [[v, r, g, b, extinction], ...]}`.
+    pub fn to_json(&self) -> String {
+        let points: Vec<[f32; 5]> = self
+            .tf
+            .points()
+            .iter()
+            .map(|p| [p.value, p.rgb[0], p.rgb[1], p.rgb[2], p.extinction])
+            .collect();
+        serde_json::json!({ "points": points }).to_string() + "\n"
+    }
+
+    pub fn save(&mut self, path: &Path) -> anyhow::Result<()> {
+        let text = self.to_json();
+        crate::output::write_atomically(path, |tmp| {
+            std::fs::write(tmp, &text).with_context(|| format!("cannot write {}", path.display()))
+        })?;
+        self.spec = Some(path.display().to_string());
+        Ok(())
+    }
+
+    pub fn load(&mut self, path: &Path) -> anyhow::Result<()> {
+        self.tf = TransferFunction::from_file(path)?;
+        self.spec = Some(path.display().to_string());
+        Ok(())
+    }
+
+    /// Shows the panel; true when the TF or the window changed.
+    pub fn ui(&mut self, ui: &mut egui::Ui) -> bool {
+        let mut changed = false;
+        ui.heading("Transfer function");
+        let current = self.spec.clone().unwrap_or_else(|| "(edited)".into());
+        egui::ComboBox::from_label("preset")
+            .selected_text(current)
+            .show_ui(ui, |ui| {
+                for name in PRESETS {
+                    if ui.selectable_label(false, *name).clicked()
+                        && let Ok(tf) = TransferFunction::preset(name, self.scene_size)
+                    {
+                        self.tf = tf;
+                        self.spec = Some(name.to_string());
+                        changed = true;
+                    }
+                }
+            });
+        let [r0, r1] = self.value_range;
+        let (lo_end, hi_end) = (r0.min(r1), r0.max(r1));
+        ui.label("window (data units)");
+        changed |= ui
+            .add(egui::Slider::new(&mut self.window[0], lo_end..=hi_end).text("lo"))
+            .changed();
+        changed |= ui
+            .add(egui::Slider::new(&mut self.window[1], lo_end..=hi_end).text("hi"))
+            .changed();
+        changed |= self.curve(ui);
+        ui.horizontal(|ui| {
+            ui.label("file");
+            ui.text_edit_singleline(&mut self.file);
+        });
+        ui.horizontal(|ui| {
+            if ui.button("Save").clicked() {
+                let path = self.file.clone();
+                self.message = match self.save(Path::new(&path)) {
+                    Ok(()) => format!("saved {path}"),
+                    Err(e) => format!("{e:#}"),
+                };
+            }
+            if ui.button("Load").clicked() {
+                let path = self.file.clone();
+                self.message = match self.load(Path::new(&path)) {
+                    Ok(()) => {
+                        changed = true;
+                        format!("loaded {path}")
+                    }
+                    Err(e) => format!("{e:#}"),
+                };
+            }
+        });
+        if !self.message.is_empty() {
+            ui.small(&self.message);
+        }
+        changed
+    }
+
+    /// The curve: colour strip below, extinction (normalised to its maximum) as a line; each control
+    /// point can be dragged.
+    fn curve(&mut self, ui: &mut egui::Ui) -> bool {
+        let width = ui.available_width().max(100.0);
+        let (rect, _) = ui.allocate_exact_size(egui::vec2(width, 120.0), egui::Sense::hover());
+        let painter = ui.painter_at(rect);
+        painter.rect_filled(rect, 2.0, egui::Color32::from_gray(24));
+        let points = self.tf.points().to_vec();
+        let max_ext = points
+            .iter()
+            .map(|p| p.extinction)
+            .fold(0.0f32, f32::max)
+            .max(1e-12);
+        let strip = 14.0;
+        let plot = egui::Rect::from_min_max(rect.min, egui::pos2(rect.max.x, rect.max.y - strip));
+        let to_screen = |v: f32, e: f32| {
+            egui::pos2(
+                plot.min.x + v * plot.width(),
+                plot.max.y - (e / max_ext) * plot.height(),
+            )
+        };
+        let steps = 64;
+        for i in 0..steps {
+            let x = (i as f32 + 0.5) / steps as f32;
+            let (rgb, _) = self.tf.eval(x);
+            let c = egui::Color32::from_rgb(
+                (rgb[0] * 255.0) as u8,
+                (rgb[1] * 255.0) as u8,
+                (rgb[2] * 255.0) as u8,
+            );
+            let x0 = rect.min.x + i as f32 / steps as f32 * rect.width();
+            let x1 = rect.min.x + (i + 1) as f32 / steps as f32 * rect.width();
+            painter.rect_filled(
+                egui::Rect::from_min_max(
+                    egui::pos2(x0, rect.max.y - strip),
+                    egui::pos2(x1, rect.max.y),
+                ),
+                0.0,
+                c,
+            );
+        }
+        let line: Vec<egui::Pos2> = points
+            .iter()
+            .map(|p| to_screen(p.value, p.extinction))
+            .collect();
+        painter.add(egui::Shape::line(
+            line,
+            egui::Stroke::new(1.5, egui::Color32::LIGHT_GRAY),
+        ));
+        let mut edited = None;
+        for (i, p) in points.iter().enumerate() {
+            let at = to_screen(p.value, p.extinction);
+            let hit = egui::Rect::from_center_size(at, egui::vec2(12.0, 12.0));
+            let response = ui.interact(
+                hit,
+                ui.scope_id().with(("tf point", i)),
+                egui::Sense::drag(),
+            );
+            let colour = if response.hovered() || response.dragged() {
+                egui::Color32::YELLOW
+            } else {
+                egui::Color32::WHITE
+            };
+            painter.circle_filled(at, 4.0, colour);
+            if response.dragged() {
+                let d = response.drag_delta();
+                let value = (p.value + d.x / plot.width()).clamp(0.0, 1.0);
+                let extinction = (p.extinction - d.y / plot.height() * max_ext).max(0.0);
+                edited = Some((i, value, extinction));
+            }
+        }
+        if let Some((i, value, extinction)) = edited {
+            let mut new_points: Vec<ControlPoint> = points;
+            new_points[i].value = value;
+            new_points[i].extinction = extinction;
+            if let Ok(tf) = TransferFunction::new(new_points) {
+                self.tf = tf;
+                self.spec = None;
+                return true;
+            }
+        }
+        false
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn saved_json_loads_back_as_the_same_function() {
+        let tf = TransferFunction::preset("bone", 170.0).unwrap();
+        let mut editor = TfEditor::new(
+            tf.clone(),
+            Some("bone".into()),
+            [0.0, 1.0],
+            [0.0, 1.0],
+            170.0,
+        );
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("tf.json");
+        editor.save(&path).unwrap();
+        let back = TransferFunction::from_file(&path).unwrap();
+        assert_eq!(back, tf);
+        editor.load(&path).unwrap();
+        assert_eq!(editor.spec(), Some(path.display().to_string().as_str()));
+    }
+}
