@@ -1,0 +1,247 @@
+//! `gigavox view`: errors before any window, and the real window under Xvfb (the viewer's converged
+//! screenshot equals `gigavox render`; a script's final camera equals the analytic one).
+//!
+//! The window tests run `xvfb-run -a gigavox view ...`; without xvfb-run they skip with a note unless
+//! `GIGAVOX_REQUIRE_XVFB=1`.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn gigavox() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_gigavox"));
+    c.env("XDG_RUNTIME_DIR", std::env::temp_dir());
+    c
+}
+
+fn one_line_error(out: &Output) -> String {
+    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert_eq!(
+        out.status.code(),
+        Some(2),
+        "expected exit 2, stderr: {stderr}"
+    );
+    assert_eq!(stderr.trim_end().lines().count(), 1, "one line: {stderr}");
+    stderr
+}
+
+#[test]
+fn no_display_exits_2_pointing_to_render() {
+    let out = gigavox()
+        .args(["view", "sponge", "--size", "8x8"])
+        .env_remove("DISPLAY")
+        .env_remove("WAYLAND_DISPLAY")
+        .output()
+        .unwrap();
+    let e = one_line_error(&out);
+    assert!(e.contains("no display"), "{e}");
+    assert!(
+        e.contains("DISPLAY") && e.contains("WAYLAND_DISPLAY"),
+        "{e}"
+    );
+    assert!(e.contains("gigavox render"), "{e}");
+}
+
+#[test]
+fn bad_input_exits_2_before_any_window() {
+    let dir = tempfile::tempdir().unwrap();
+    let bad_script = dir.path().join("bad.json");
+    std::fs::write(&bad_script, r#"[{"at_frame": 0, "zoom": -2}]"#).unwrap();
+    let bad_script = bad_script.to_str().unwrap();
+    let missing = dir.path().join("missing.json");
+    let missing = missing.to_str().unwrap();
+    let cases: &[(&[&str], &str)] = &[
+        (&["view", "no-such-scene"], "neither a built-in scene"),
+        (&["view", "sponge", "--script", missing], "--script"),
+        (
+            &["view", "sponge", "--script", bad_script],
+            "zoom must be positive",
+        ),
+        (&["view", "sponge", "--target-fps", "0"], "--target-fps"),
+        (&["view", "sponge", "--tf", "nonesuch"], "--tf"),
+        (
+            &["view", "sponge", "--path", "orbit"],
+            "`gigavox render` options",
+        ),
+        (&["view", "sponge", "--size", "0x5"], "size"),
+    ];
+    for (args, needle) in cases {
+        // A display that does not exist: reaching the window would fail differently (exit 1).
+        let out = gigavox()
+            .args(*args)
+            .env("DISPLAY", ":31999")
+            .env_remove("WAYLAND_DISPLAY")
+            .output()
+            .unwrap();
+        let e = one_line_error(&out);
+        assert!(e.contains(needle), "{args:?}: {e}");
+    }
+}
+
+/// `xvfb-run` on PATH, or `None` after a note (a failure when Xvfb is required).
+fn xvfb_run() -> Option<&'static str> {
+    let found = Command::new("sh")
+        .args(["-c", "command -v xvfb-run"])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if found {
+        return Some("xvfb-run");
+    }
+    if std::env::var("GIGAVOX_REQUIRE_XVFB").as_deref() == Ok("1") {
+        panic!("GIGAVOX_REQUIRE_XVFB=1 but xvfb-run is not installed (apt-get install xvfb)");
+    }
+    eprintln!("note: skipping the window test: xvfb-run is not installed (apt-get install xvfb)");
+    None
+}
+
+/// Runs `gigavox view ARGS` in a virtual X server.
+fn view_under_xvfb(xvfb: &str, args: &[&str]) -> Output {
+    let out = Command::new(xvfb)
+        .args(["-a", "-s", "-screen 0 1280x800x24"])
+        .arg(env!("CARGO_BIN_EXE_gigavox"))
+        .arg("view")
+        .args(args)
+        .env("XDG_RUNTIME_DIR", std::env::temp_dir())
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "gigavox view {args:?} failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
+fn rgba(path: &Path) -> image::RgbaImage {
+    image::open(path)
+        .unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+        .to_rgba8()
+}
+
+#[test]
+fn converged_view_equals_the_render_of_the_same_camera() {
+    let Some(xvfb) = xvfb_run() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let shot = dir.path().join("view.png");
+    let reference = dir.path().join("render.png");
+    let common = [
+        "sponge",
+        "--size",
+        "96x96",
+        "--backend",
+        "cpu",
+        "--levels",
+        "5",
+    ];
+    let mut args = common.to_vec();
+    args.extend([
+        "--exit-when-converged",
+        "--max-frames",
+        "2000",
+        "--screenshot",
+        shot.to_str().unwrap(),
+    ]);
+    view_under_xvfb(xvfb, &args);
+    let out = gigavox()
+        .arg("render")
+        .args(common)
+        .args(["-o", reference.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let (a, b) = (rgba(&shot), rgba(&reference));
+    assert_eq!(a.dimensions(), (96, 96));
+    assert_eq!(a.dimensions(), b.dimensions());
+    let total = a.as_raw().len();
+    let close = a
+        .as_raw()
+        .iter()
+        .zip(b.as_raw())
+        .filter(|(x, y)| x.abs_diff(**y) <= 1)
+        .count();
+    let opaque = b.pixels().filter(|p| p[3] > 0).count();
+    assert!(opaque > 96 * 96 / 10, "the reference shows the sponge");
+    assert!(
+        close as f64 >= 0.99 * total as f64,
+        "{close}/{total} channels within 1/255"
+    );
+}
+
+fn parse_vec3(line: &str, option: &str) -> [f32; 3] {
+    let at = line
+        .find(&format!("{option} "))
+        .unwrap_or_else(|| panic!("{option} in {line}"));
+    let value = line[at + option.len() + 1..].split(' ').next().unwrap();
+    let v: Vec<f32> = value.split(',').map(|x| x.parse().unwrap()).collect();
+    [v[0], v[1], v[2]]
+}
+
+#[test]
+fn a_scripted_orbit_ends_at_the_analytic_camera_and_records_every_frame() {
+    let Some(xvfb) = xvfb_run() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let script = dir.path().join("orbit.json");
+    std::fs::write(
+        &script,
+        r#"[{"at_frame": 0, "orbit": [30, 0]}, {"at_frame": 2, "orbit": [60, 0]},
+            {"at_frame": 4, "orbit": [0, 20]}, {"at_frame": 6, "zoom": 1.25}]"#,
+    )
+    .unwrap();
+    let csv = dir.path().join("frames.csv");
+    let out = view_under_xvfb(
+        xvfb,
+        &[
+            "sphere",
+            "--size",
+            "32x32",
+            "--backend",
+            "cpu",
+            "--levels",
+            "3",
+            "--spp",
+            "1",
+            "--eye",
+            "0.5,0.5,3",
+            "--target",
+            "0.5,0.5,0.5",
+            "--up",
+            "0,1,0",
+            "--script",
+            script.to_str().unwrap(),
+            "--exit-when-converged",
+            "--max-frames",
+            "500",
+            "--record",
+            csv.to_str().unwrap(),
+        ],
+    );
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let line = stdout
+        .lines()
+        .rfind(|l| l.starts_with("gigavox render "))
+        .unwrap_or_else(|| panic!("no final camera on stdout: {stdout}"));
+    // Yaw 90° about +y takes (0, 0, 2.5) to (2.5, 0, 0); pitch 20° raises it; zoom 1.25 leaves distance 2.
+    let (s, c) = 20f32.to_radians().sin_cos();
+    let expected = [0.5 + 2.0 * c, 0.5 + 2.0 * s, 0.5];
+    let eye = parse_vec3(line, "--eye");
+    for i in 0..3 {
+        assert!(
+            (eye[i] - expected[i]).abs() < 1e-4,
+            "{eye:?} vs {expected:?}"
+        );
+    }
+    assert_eq!(parse_vec3(line, "--target"), [0.5, 0.5, 0.5]);
+    // Every rendered frame is recorded, numbered by the viewer's frame counter.
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let mut lines = text.lines();
+    assert!(lines.next().unwrap().starts_with("frame,seconds,"));
+    let frames: Vec<u32> = lines
+        .map(|l| l.split(',').next().unwrap().parse().unwrap())
+        .collect();
+    assert!(frames.len() >= 7, "{frames:?}");
+    assert!(frames.windows(2).all(|w| w[0] < w[1]), "{frames:?}");
+    assert_eq!(frames[0], 0);
+}
