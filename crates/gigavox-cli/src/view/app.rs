@@ -271,6 +271,7 @@ impl<B: Backend> eframe::App for ViewerApp<B> {
             let state = HudState {
                 backend: &self.backend,
                 scale: self.last_size.0 as f32 / self.setup.view.width as f32,
+                moving_scale: self.refiner.scale(),
                 width: self.last_size.0,
                 height: self.last_size.1,
                 layout: self.session.cache().layout(),

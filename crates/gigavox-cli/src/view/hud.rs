@@ -25,7 +25,9 @@ struct Sample {
 #[derive(Debug, Clone)]
 pub struct HudState<'a> {
     pub backend: &'a str,
+    /// Scale of the last frame rendered, and the scale the next moving frame will use.
     pub scale: f32,
+    pub moving_scale: f32,
     pub width: u32,
     pub height: u32,
     pub layout: &'a PoolLayout,
@@ -85,8 +87,8 @@ impl Hud {
         ui.label(format!("{fps:.1} fps, last frame {last_ms:.1} ms"));
         ui.label(format!("backend: {}", s.backend));
         ui.label(format!(
-            "resolution: {}×{} (scale {:.2})",
-            s.width, s.height, s.scale
+            "resolution: {}×{} (scale {:.2}; while moving {:.2})",
+            s.width, s.height, s.scale, s.moving_scale
         ));
         let l = s.layout;
         ui.label(format!(
