@@ -120,18 +120,51 @@ fn rgba(path: &Path) -> image::RgbaImage {
 #[test]
 fn converged_view_equals_the_render_of_the_same_camera() {
     let Some(xvfb) = xvfb_run() else { return };
+    compare_view_with_render(xvfb, "cpu");
+}
+
+#[test]
+fn converged_gpu_view_equals_the_gpu_render() {
+    let Some(xvfb) = xvfb_run() else { return };
+    let probe_png =
+        std::env::temp_dir().join(format!("gigavox-view-probe-{}.png", std::process::id()));
+    let probe = gigavox()
+        .args([
+            "render",
+            "sphere",
+            "--size",
+            "4x4",
+            "--backend",
+            "gpu",
+            "--levels",
+            "2",
+        ])
+        .arg("-o")
+        .arg(&probe_png)
+        .output()
+        .unwrap();
+    let _ = std::fs::remove_file(&probe_png);
+    if !probe.status.success() {
+        let why = String::from_utf8_lossy(&probe.stderr);
+        if std::env::var("GIGAVOX_REQUIRE_GPU").as_deref() == Ok("1") {
+            panic!("GIGAVOX_REQUIRE_GPU=1 but the GPU backend failed: {why}");
+        }
+        eprintln!(
+            "note: skipping the GPU viewer test: no adapter ({})",
+            why.trim()
+        );
+        return;
+    }
+    compare_view_with_render(xvfb, "gpu");
+}
+
+/// `view --exit-when-converged --screenshot` and `render` of the same default camera agree within 1/255
+/// on at least 99% of the channels.
+fn compare_view_with_render(xvfb: &str, backend: &str) {
     let dir = tempfile::tempdir().unwrap();
     let shot = dir.path().join("view.png");
     let reference = dir.path().join("render.png");
-    let common = [
-        "sponge",
-        "--size",
-        "96x96",
-        "--backend",
-        "cpu",
-        "--levels",
-        "5",
-    ];
+    let common = ["sponge", "--size", "96x96", "--backend", backend];
     let mut args = common.to_vec();
     args.extend([
         "--exit-when-converged",
