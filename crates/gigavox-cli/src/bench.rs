@@ -174,16 +174,15 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
             .as_ref()
             .is_none_or(|s| s.iter().any(|w| w == name))
     };
-    if let Some(list) = &args.scenes {
-        if let Some(bad) = list
+    if let Some(list) = &args.scenes
+        && let Some(bad) = list
             .iter()
             .find(|s| !["sponge", "noise", "bunny"].contains(&s.as_str()))
-        {
-            return Err(UserError(format!(
-                "--scenes: unknown scene {bad:?} (use sponge, noise, bunny)"
-            ))
-            .into());
-        }
+    {
+        return Err(UserError(format!(
+            "--scenes: unknown scene {bad:?} (use sponge, noise, bunny)"
+        ))
+        .into());
     }
     std::fs::create_dir_all(args.out.join("images"))
         .map_err(|e| UserError(format!("cannot create {}: {e}", args.out.display())))?;
