@@ -61,7 +61,7 @@ pub struct ViewerApp<B: Backend> {
     last_size: (u32, u32),
 }
 
-const HELP: &str = "left drag: orbit · right/middle drag: pan · wheel: zoom\n\
+const HELP: &str = "left drag: orbit · right/middle drag: pan · wheel: zoom towards the cursor\n\
 R: reset camera · C: print the camera as a `gigavox render` command\n\
 S: screenshot (full resolution) · H or ?: this help · Esc: quit";
 
@@ -147,6 +147,13 @@ impl<B: Backend> ViewerApp<B> {
         v.window = self.setup.tf.render_window();
         v.settings.spp = 1;
         v
+    }
+
+    /// Where the volume image is drawn in `area`: the full resolution's aspect, fitted and centred.
+    fn image_rect(&self, area: egui::Rect) -> egui::Rect {
+        let (w, h) = (self.setup.view.width as f32, self.setup.view.height as f32);
+        let s = (area.width() / w).min(area.height() / h);
+        egui::Rect::from_center_size(area.center(), egui::vec2(w * s, h * s))
     }
 
     /// Writes the best full-resolution image; if none is there yet, renders one now.
@@ -307,12 +314,19 @@ impl<B: Backend> eframe::App for ViewerApp<B> {
                     let h = area.height().max(1.0);
                     self.move_camera(navigation::pan(&self.camera, -d.x / h, d.y / h));
                 }
-                if response.hovered() {
+                if let Some(pos) = response.hover_pos() {
                     let scroll = ctx.input(|i| i.smooth_scroll_delta().y);
                     if scroll != 0.0 {
-                        self.move_camera(navigation::zoom(
+                        let image = self.image_rect(area);
+                        let h = image.height().max(1.0);
+                        let at = [
+                            (pos.x - image.center().x) / h,
+                            (image.center().y - pos.y) / h,
+                        ];
+                        self.move_camera(navigation::zoom_towards(
                             &self.camera,
                             (scroll * ZOOM_PER_SCROLL).exp(),
+                            at,
                         ));
                     }
                 }
@@ -340,10 +354,7 @@ impl<B: Backend> eframe::App for ViewerApp<B> {
                 }
             }
             if let Some(texture) = &self.texture {
-                // Fit the full-resolution aspect into the panel, centred.
-                let (w, h) = (self.setup.view.width as f32, self.setup.view.height as f32);
-                let s = (area.width() / w).min(area.height() / h);
-                let rect = egui::Rect::from_center_size(area.center(), egui::vec2(w * s, h * s));
+                let rect = self.image_rect(area);
                 ui.painter().rect_filled(rect, 0.0, egui::Color32::BLACK);
                 ui.painter().image(
                     texture.id(),

@@ -5,9 +5,10 @@
 //!   hand rule: positive yaw is counter-clockwise seen from above); pitch then turns it about the camera's
 //!   right axis, stopping 1° short of the poles so the view never flips over `up`.
 //! - **Pan** `[dx, dy]` in fractions of the view's height: the eye and the target move together, right and
-//!   up in the image (a perspective pan is measured at the target's distance).
+//!   up in the image (a perspective pan is measured at the target's distance; an orthographic one in
+//!   fractions of the frame's width).
 //! - **Zoom** `factor`: the eye's distance to the target is divided by `factor` (> 1 moves closer); an
-//!   orthographic frame's width is divided by it.
+//!   orthographic frame's width is divided by it. The wheel zooms towards the cursor ([`zoom_towards`]).
 
 use gigavox::render::camera::{Camera, Projection};
 use glam::{Quat, Vec3};
@@ -86,6 +87,16 @@ pub fn zoom(camera: &Camera, factor: f32) -> Camera {
     }
 }
 
+/// Zoom by `factor` keeping the point under the cursor in place (on the plane through the target):
+/// `at` is the cursor's offset from the image centre in fractions of the image height (right, up).
+pub fn zoom_towards(camera: &Camera, factor: f32, at: [f32; 2]) -> Camera {
+    if !(factor.is_finite() && factor > 0.0) {
+        return *camera;
+    }
+    let keep = 1.0 - 1.0 / factor;
+    zoom(&pan(camera, at[0] * keep, at[1] * keep), factor)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -138,5 +149,17 @@ mod tests {
         let height = 2.0 * 2.5 * 15f32.to_radians().tan();
         assert!((p.target - Vec3::new(0.5 + 0.5 * height, 0.5, 0.5)).length() < 1e-5);
         assert_eq!(p.eye - p.target, camera().eye - camera().target);
+    }
+
+    #[test]
+    fn zooming_towards_the_cursor_keeps_its_point_in_place() {
+        // The target-plane point a quarter height right of the centre stays a quarter (new) height right.
+        let c = camera();
+        let height = |c: &Camera| 2.0 * (c.eye - c.target).length() * 15f32.to_radians().tan();
+        let point = c.target.x + 0.25 * height(&c);
+        let z = zoom_towards(&c, 2.0, [0.25, 0.0]);
+        assert!((z.target.x + 0.25 * height(&z) - point).abs() < 1e-5);
+        assert!(((z.eye - z.target).length() - 1.25).abs() < 1e-5);
+        assert_eq!(zoom_towards(&c, 1.0, [0.3, 0.3]), c);
     }
 }
