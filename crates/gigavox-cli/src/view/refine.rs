@@ -1,10 +1,12 @@
 //! What the next frame renders: the rule that keeps the viewer interactive and still converges.
 //!
 //! - **Moving** (the camera or the transfer function changed this frame): render at a resolution scale
-//!   `s` (each axis) chosen to hold the target frame rate. After each moving frame that took `t` seconds
-//!   to render, `s ← clamp(s · √(T / t), 1/8, 1)` with the per-step change limited to ×½…×2, where
-//!   `T = 0.8 / target_fps` (80% of the frame for the rays, the rest for the window); the render cost is
-//!   proportional to the pixel count `s²`. The default target is 20 fps.
+//!   `s` (each axis) chosen to hold the target frame rate. The cost of a full-resolution frame is
+//!   estimated from every frame rendered, `c ← 0.7·c + 0.3·t/s²` (a frame at scale `s` that took `t`
+//!   seconds; the cost is proportional to the pixel count), and a moving frame uses
+//!   `s = clamp(√(T/c), 1/8, 1)` with `T = 0.8 / target_fps` (80% of the frame for the rays, the rest for
+//!   the window). The default target is 20 fps. The average keeps the scale from oscillating when frame
+//!   times vary.
 //! - **Still**: render at full resolution with the pixel-centre ray until a frame is *complete* — it asked
 //!   for nothing and no production is pending — then the same for each jittered sub-pixel position
 //!   `subpixel::offset(k)`, `k = 1 … spp−1`, averaging the complete frames (premultiplied RGBA, as
@@ -45,6 +47,8 @@ pub struct Refiner {
     spp: u32,
     target_seconds: f64,
     scale: f32,
+    /// Estimated seconds of a full-resolution frame (`None` before the first frame).
+    full_cost: Option<f64>,
     phase: Phase,
     sum: Option<Image>,
     samples: u32,
@@ -59,6 +63,7 @@ impl Refiner {
             spp: spp.max(1),
             target_seconds: 0.8 / target_fps as f64,
             scale: 1.0,
+            full_cost: None,
             phase: Phase::Refining { k: 0 },
             sum: None,
             samples: 0,
@@ -117,12 +122,16 @@ impl Refiner {
     /// Takes the frame rendered for `pass`: `complete` when it asked for nothing and nothing is pending;
     /// `render_seconds` is the time its rays took.
     pub fn absorb(&mut self, pass: Pass, image: Image, complete: bool, render_seconds: f64) {
+        let cost = render_seconds.max(1e-6) / (pass.scale as f64 * pass.scale as f64);
+        let cost = match self.full_cost {
+            None => cost,
+            Some(c) => 0.7 * c + 0.3 * cost,
+        };
+        self.full_cost = Some(cost);
+        self.scale = ((self.target_seconds / cost).sqrt() as f32).clamp(MIN_SCALE, 1.0);
         match self.phase {
             Phase::Converged => {}
             Phase::Moving => {
-                let ratio = (self.target_seconds / render_seconds.max(1e-6)).sqrt();
-                let ratio = ratio.clamp(0.5, 2.0) as f32;
-                self.scale = (pass.scale * ratio).clamp(MIN_SCALE, 1.0);
                 self.shown = Some(image);
                 // The next frame refines unless something changes again.
                 self.phase = Phase::Refining { k: 0 };
@@ -191,20 +200,39 @@ mod tests {
     }
 
     #[test]
-    fn a_slow_moving_frame_lowers_the_scale_by_the_square_root_rule() {
+    fn the_moving_scale_follows_the_averaged_cost_of_a_full_frame() {
         let mut r = Refiner::new((400, 200), 1, 20.0);
         r.invalidate();
         let pass = r.next().unwrap();
         assert_eq!((pass.width, pass.height), (400, 200));
-        // T = 0.04 s; a frame of 0.16 s at scale 1 → scale √(0.04/0.16) = 0.5.
+        // T = 0.04 s; a full frame of 0.16 s → scale √(0.04/0.16) = 0.5.
         r.absorb(pass, image(400, 200, 0.0), true, 0.16);
         assert!((r.scale() - 0.5).abs() < 1e-6);
         r.invalidate();
         let pass = r.next().unwrap();
         assert_eq!((pass.width, pass.height), (200, 100));
-        // A fast frame raises it again, at most ×2 per frame, never above 1.
-        r.absorb(pass, image(200, 100, 0.0), true, 0.0001);
+        // A frame at scale ½ taking 0.01 s costs 0.04 s at full size: c = 0.7·0.16 + 0.3·0.04 = 0.124.
+        r.absorb(pass, image(200, 100, 0.0), true, 0.01);
+        assert!(
+            (r.scale() - (0.04f32 / 0.124).sqrt()).abs() < 1e-5,
+            "{}",
+            r.scale()
+        );
+        // Very fast frames bring it back to 1, never above; very slow ones stop at 1/8.
+        for _ in 0..20 {
+            r.invalidate();
+            let pass = r.next().unwrap();
+            r.absorb(pass, image(pass.width, pass.height, 0.0), true, 1e-5);
+        }
         assert_eq!(r.scale(), 1.0);
+        for _ in 0..40 {
+            r.invalidate();
+            let pass = r.next().unwrap();
+            r.absorb(pass, image(pass.width, pass.height, 0.0), true, 100.0);
+        }
+        assert_eq!(r.scale(), MIN_SCALE);
+        r.invalidate();
+        assert_eq!(r.next().unwrap().width, 50);
     }
 
     #[test]
