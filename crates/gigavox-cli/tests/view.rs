@@ -93,8 +93,12 @@ fn xvfb_run() -> Option<&'static str> {
     None
 }
 
+/// `xvfb-run -a` picks a free display number racily: one virtual server at a time.
+static XVFB: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 /// Runs `gigavox view ARGS` in a virtual X server.
 fn view_under_xvfb(xvfb: &str, args: &[&str]) -> Output {
+    let _one_at_a_time = XVFB.lock().unwrap_or_else(|e| e.into_inner());
     let out = Command::new(xvfb)
         .args(["-a", "-s", "-screen 0 1280x800x24"])
         .arg(env!("CARGO_BIN_EXE_gigavox"))
