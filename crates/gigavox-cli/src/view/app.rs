@@ -118,6 +118,7 @@ impl<B: Backend> ViewerApp<B> {
         match key {
             Key::Reset => self.move_camera(self.initial),
             Key::CopyCamera => println!("{}", self.render_command()),
+            Key::Help => self.show_help = !self.show_help,
             Key::Screenshot => {
                 let path = self.setup.snapshot.clone();
                 match self.write_screenshot(&path) {
@@ -208,7 +209,7 @@ impl<B: Backend> ViewerApp<B> {
             self.press(Key::Reset);
         }
         if help {
-            self.show_help = !self.show_help;
+            self.press(Key::Help);
         }
         if copy {
             self.press(Key::CopyCamera);

@@ -40,7 +40,7 @@ pub struct ViewArgs {
     /// Play timed camera moves and key presses: a JSON list such as
     /// [{"at_frame": 0, "orbit": [30, 0]}, {"at_frame": 10, "zoom": 1.2}, {"at_frame": 12, "pan": [0.1, 0]},
     /// {"at_frame": 20, "key": "S"}] (orbit: yaw, pitch in degrees; pan: fractions of the view height;
-    /// zoom: factor, > 1 closer; keys R, S, C).
+    /// zoom: factor, > 1 closer; keys R, S, C, H).
     #[arg(long, value_name = "FILE.json")]
     pub script: Option<PathBuf>,
     /// Close the window once the script has played and the view has converged (full resolution, every

@@ -14,7 +14,8 @@
 //!
 //! `orbit` is `[yaw, pitch]` in degrees, `pan` `[dx, dy]` in fractions of the view's height, `zoom` a
 //! factor (> 1 moves closer) — the moves of [`super::navigation`]. `key` presses one of the viewer's keys:
-//! `R` (reset the camera), `S` (screenshot), `C` (print the camera as a `gigavox render` command). Frames
+//! `R` (reset the camera), `S` (screenshot), `C` (print the camera as a `gigavox render` command), `H`
+//! (toggle the key help). Frames
 //! count from 0, one per window repaint; steps at the same frame apply in file order.
 
 use std::path::Path;
@@ -36,6 +37,7 @@ pub enum Key {
     Reset,
     Screenshot,
     CopyCamera,
+    Help,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -99,7 +101,12 @@ pub fn parse(text: &str) -> anyhow::Result<Script> {
                 "R" => Key::Reset,
                 "S" => Key::Screenshot,
                 "C" => Key::CopyCamera,
-                _ => return Err(user(format!("step {i}: unknown key {k:?} (use R, S or C)"))),
+                "H" | "?" => Key::Help,
+                _ => {
+                    return Err(user(format!(
+                        "step {i}: unknown key {k:?} (use R, S, C or H)"
+                    )));
+                }
             };
             actions.push(Action::Key(key));
         }
@@ -144,13 +151,14 @@ mod tests {
     #[test]
     fn steps_play_in_frame_order() {
         let mut s = parse(
-            r#"[{"at_frame": 3, "zoom": 2}, {"at_frame": 0, "orbit": [1, 2]}, {"at_frame": 3, "key": "r"}]"#,
+            r#"[{"at_frame": 3, "zoom": 2}, {"at_frame": 0, "orbit": [1, 2]}, {"at_frame": 3, "key": "r"}, {"at_frame": 9, "key": "?"}]"#,
         )
         .unwrap();
         assert_eq!(s.due(0), vec![Action::Orbit([1.0, 2.0])]);
         assert!(s.due(2).is_empty());
         assert!(!s.finished());
         assert_eq!(s.due(5), vec![Action::Zoom(2.0), Action::Key(Key::Reset)]);
+        assert_eq!(s.due(9), vec![Action::Key(Key::Help)]);
         assert!(s.finished());
     }
 
