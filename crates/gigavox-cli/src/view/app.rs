@@ -150,6 +150,35 @@ impl<B: Backend> ViewerApp<B> {
         v
     }
 
+    /// The right panel: the transfer-function editor, the camera and screenshot buttons, the HUD.
+    fn side_panel(&mut self, ui: &mut egui::Ui, ctx: &egui::Context, tf_changed: &mut bool) {
+        *tf_changed |= self.setup.tf.ui(ui);
+        ui.separator();
+        if ui.button("Copy camera as `gigavox render`").clicked() {
+            let line = self.render_command();
+            println!("{line}");
+            ctx.copy_text(line);
+        }
+        if ui.button("Screenshot").clicked() {
+            self.press(Key::Screenshot);
+        }
+        ui.separator();
+        let state = HudState {
+            backend: &self.backend,
+            scale: self.last_size.0 as f32 / self.setup.view.width as f32,
+            moving_scale: self.refiner.scale(),
+            width: self.last_size.0,
+            height: self.last_size.1,
+            layout: self.session.cache().layout(),
+            slots_in_use: self.session.cache().occupancy().0,
+            tiles_in_use: self.session.cache().occupancy().1,
+            pending: self.session.cache().pending(),
+            totals: self.session.cache().stats(),
+            status: &self.status(),
+        };
+        self.hud.ui(ui, &state);
+    }
+
     /// Where the volume image is drawn in `area`: the full resolution's aspect, fitted and centred.
     fn image_rect(&self, area: egui::Rect) -> egui::Rect {
         let (w, h) = (self.setup.view.width as f32, self.setup.view.height as f32);
@@ -265,31 +294,7 @@ impl<B: Backend> eframe::App for ViewerApp<B> {
 
         let mut tf_changed = false;
         egui::Panel::right("tf").default_size(300.0).show(ui, |ui| {
-            tf_changed = self.setup.tf.ui(ui);
-            ui.separator();
-            if ui.button("Copy camera as `gigavox render`").clicked() {
-                let line = self.render_command();
-                println!("{line}");
-                ctx.copy_text(line);
-            }
-            if ui.button("Screenshot").clicked() {
-                self.press(Key::Screenshot);
-            }
-            ui.separator();
-            let state = HudState {
-                backend: &self.backend,
-                scale: self.last_size.0 as f32 / self.setup.view.width as f32,
-                moving_scale: self.refiner.scale(),
-                width: self.last_size.0,
-                height: self.last_size.1,
-                layout: self.session.cache().layout(),
-                slots_in_use: self.session.cache().occupancy().0,
-                tiles_in_use: self.session.cache().occupancy().1,
-                pending: self.session.cache().pending(),
-                totals: self.session.cache().stats(),
-                status: &self.status(),
-            };
-            self.hud.ui(ui, &state);
+            egui::ScrollArea::vertical().show(ui, |ui| self.side_panel(ui, &ctx, &mut tf_changed));
         });
         if tf_changed {
             self.refiner.invalidate();
