@@ -56,22 +56,16 @@ impl Hud {
         });
     }
 
-    /// Frames, bricks produced and bricks evicted per second over the last second.
+    /// Frames, bricks produced and bricks evicted per second over the last second (zero once nothing
+    /// has been rendered for a second, e.g. when converged).
     pub fn rates(&self) -> (f64, f64, f64) {
-        let Some(last) = self.samples.back() else {
-            return (0.0, 0.0, 0.0);
-        };
+        let now = Instant::now();
         let recent: Vec<&Sample> = self
             .samples
             .iter()
-            .filter(|s| last.at.duration_since(s.at) <= RATE_WINDOW)
+            .filter(|s| now.duration_since(s.at) <= RATE_WINDOW)
             .collect();
-        let span = recent
-            .first()
-            .map(|f| last.at.duration_since(f.at).as_secs_f64())
-            .unwrap_or(0.0)
-            .max(recent.iter().map(|s| s.frame_seconds).sum::<f64>())
-            .max(1e-3);
+        let span = RATE_WINDOW.as_secs_f64();
         let sum = |f: fn(&Sample) -> u64| recent.iter().map(|s| f(s)).sum::<u64>() as f64 / span;
         (
             recent.len() as f64 / span,
