@@ -271,7 +271,7 @@ pub fn run(a: RenderArgs) -> anyhow::Result<()> {
 /// node (`/dev/dri/renderD*`: AMD, Intel, virtio, Mesa's drivers), an NVIDIA device (`/dev/nvidia*`) or
 /// WSL's `/dev/dxg` — so without one `--backend auto` is the CPU without loading any driver. Elsewhere
 /// only the probe can tell.
-fn hardware_gpu_possible() -> bool {
+pub(crate) fn hardware_gpu_possible() -> bool {
     if !cfg!(target_os = "linux") {
         return true;
     }

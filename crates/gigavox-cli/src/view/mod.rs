@@ -125,7 +125,10 @@ pub fn run(a: ViewArgs) -> anyhow::Result<()> {
     };
     let gpu = match r.backend {
         BackendArg::Cpu => None,
-        BackendArg::Auto => GpuDevice::new(AdapterPreference::HardwareOnly).ok(),
+        BackendArg::Auto if render::hardware_gpu_possible() => {
+            GpuDevice::new(AdapterPreference::HardwareOnly).ok()
+        }
+        BackendArg::Auto => None,
         BackendArg::Gpu => Some(
             GpuDevice::new(AdapterPreference::Any)
                 .map_err(|e| user(format!("--backend gpu: {e}")))?,
