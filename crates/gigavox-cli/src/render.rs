@@ -214,19 +214,7 @@ pub fn run(a: RenderArgs) -> anyhow::Result<()> {
     }
     validate_numbers(&a)?;
     check_outputs(&a)?;
-    let raw = RawOptions {
-        dims: a.dims,
-        dtype: a.dtype.clone(),
-        spacing: a.spacing,
-        big_endian: a.endian == EndianArg::Big,
-    };
-    let tree = TreeOptions {
-        n: a.n,
-        brick: a.brick,
-        levels: a.levels,
-        seed: a.seed,
-    };
-    let scene = scene::load(&a.source, &raw, tree)?;
+    let scene = load_scene(&a)?;
     let info = scene.producer.info().clone();
     let view = build_view(&a, &info, &scene)?;
     let budget = PoolBudget {
@@ -309,6 +297,23 @@ fn drive<B: Backend>(
         None => still(a, producer, backend, view, info),
         Some(PathArg::Orbit) => orbit(a, producer, backend, view),
     }
+}
+
+/// The scene `a` names, with its raw-file and tree options: what `render` and `view` both open.
+pub(crate) fn load_scene(a: &RenderArgs) -> anyhow::Result<scene::Scene> {
+    let raw = RawOptions {
+        dims: a.dims,
+        dtype: a.dtype.clone(),
+        spacing: a.spacing,
+        big_endian: a.endian == EndianArg::Big,
+    };
+    let tree = TreeOptions {
+        n: a.n,
+        brick: a.brick,
+        levels: a.levels,
+        seed: a.seed,
+    };
+    scene::load(&a.source, &raw, tree)
 }
 
 pub(crate) fn validate_numbers(a: &RenderArgs) -> anyhow::Result<()> {

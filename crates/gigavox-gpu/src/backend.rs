@@ -326,35 +326,26 @@ impl GpuBackend {
         });
 
         let format = gpu.brick_format();
-        let bricks = device.create_texture(&wgpu::TextureDescriptor {
-            label: Some("brick pool"),
-            size: wgpu::Extent3d {
-                width: extent[0],
-                height: extent[1],
-                depth_or_array_layers: extent[2],
-            },
-            mip_level_count: 1,
-            sample_count: 1,
-            dimension: wgpu::TextureDimension::D3,
-            format: format.texture_format(),
-            usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
-            view_formats: &[],
-        });
+        // Values and normals: two textures of the same extent, addressed by the same slot coordinates.
+        let pool_texture = |label: &str, format: wgpu::TextureFormat| {
+            device.create_texture(&wgpu::TextureDescriptor {
+                label: Some(label),
+                size: wgpu::Extent3d {
+                    width: extent[0],
+                    height: extent[1],
+                    depth_or_array_layers: extent[2],
+                },
+                mip_level_count: 1,
+                sample_count: 1,
+                dimension: wgpu::TextureDimension::D3,
+                format,
+                usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
+                view_formats: &[],
+            })
+        };
+        let bricks = pool_texture("brick pool", format.texture_format());
         let brick_view = bricks.create_view(&Default::default());
-        let normals = device.create_texture(&wgpu::TextureDescriptor {
-            label: Some("brick normals"),
-            size: wgpu::Extent3d {
-                width: extent[0],
-                height: extent[1],
-                depth_or_array_layers: extent[2],
-            },
-            mip_level_count: 1,
-            sample_count: 1,
-            dimension: wgpu::TextureDimension::D3,
-            format: wgpu::TextureFormat::Rgba8Snorm,
-            usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
-            view_formats: &[],
-        });
+        let normals = pool_texture("brick normals", wgpu::TextureFormat::Rgba8Snorm);
         let normal_view = normals.create_view(&Default::default());
         // Hardware trilinear filtering; clamping never acts because rays clamp coordinates inside the
         // slot, but it keeps the pool's outer faces well defined.
@@ -844,57 +835,12 @@ impl GpuBackend {
             self.uploads.tiles += 1;
             self.uploads.bytes += (nodes.len() + ranges.len()) as u64;
         }
-        let edge = self.layout.brick_edge;
         let bytes_per_voxel = self.brick_format.bytes_per_voxel();
         for b in &updates.bricks {
             let texels = brick_texels(self.brick_format, &b.voxels);
-            self.queue.write_texture(
-                wgpu::TexelCopyTextureInfo {
-                    texture: &self.bricks,
-                    mip_level: 0,
-                    origin: wgpu::Origin3d {
-                        x: b.slot.x * edge,
-                        y: b.slot.y * edge,
-                        z: b.slot.z * edge,
-                    },
-                    aspect: wgpu::TextureAspect::All,
-                },
-                &texels,
-                wgpu::TexelCopyBufferLayout {
-                    offset: 0,
-                    bytes_per_row: Some(edge * bytes_per_voxel),
-                    rows_per_image: Some(edge),
-                },
-                wgpu::Extent3d {
-                    width: edge,
-                    height: edge,
-                    depth_or_array_layers: edge,
-                },
-            );
             let normals: &[u8] = bytemuck::cast_slice(&b.normals);
-            self.queue.write_texture(
-                wgpu::TexelCopyTextureInfo {
-                    texture: &self.normals,
-                    mip_level: 0,
-                    origin: wgpu::Origin3d {
-                        x: b.slot.x * edge,
-                        y: b.slot.y * edge,
-                        z: b.slot.z * edge,
-                    },
-                    aspect: wgpu::TextureAspect::All,
-                },
-                normals,
-                wgpu::TexelCopyBufferLayout {
-                    offset: 0,
-                    bytes_per_row: Some(edge * 4),
-                    rows_per_image: Some(edge),
-                },
-                wgpu::Extent3d {
-                    width: edge,
-                    height: edge,
-                    depth_or_array_layers: edge,
-                },
-            );
+            self.write_slot(&self.bricks, b.slot, &texels, bytes_per_voxel);
+            self.write_slot(&self.normals, b.slot, normals, 4);
             self.uploads.bricks += 1;
             self.uploads.bytes += (texels.len() + normals.len()) as u64;
         }
@@ -907,6 +853,40 @@ impl GpuBackend {
         }
         self.queue.submit([]);
         self.uploads.submissions += 1;
+    }
+
+    /// Writes one brick's texels (`edge³`, x fastest) into its slot of a brick-pool texture.
+    fn write_slot(
+        &self,
+        texture: &wgpu::Texture,
+        slot: gigavox::node::SlotCoord,
+        texels: &[u8],
+        bytes_per_texel: u32,
+    ) {
+        let edge = self.layout.brick_edge;
+        self.queue.write_texture(
+            wgpu::TexelCopyTextureInfo {
+                texture,
+                mip_level: 0,
+                origin: wgpu::Origin3d {
+                    x: slot.x * edge,
+                    y: slot.y * edge,
+                    z: slot.z * edge,
+                },
+                aspect: wgpu::TextureAspect::All,
+            },
+            texels,
+            wgpu::TexelCopyBufferLayout {
+                offset: 0,
+                bytes_per_row: Some(edge * bytes_per_texel),
+                rows_per_image: Some(edge),
+            },
+            wgpu::Extent3d {
+                width: edge,
+                height: edge,
+                depth_or_array_layers: edge,
+            },
+        );
     }
 
     pub fn brick_format(&self) -> BrickFormat {

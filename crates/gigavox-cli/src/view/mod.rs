@@ -29,8 +29,7 @@ use gigavox::session::Session;
 use gigavox_gpu::{AdapterPreference, GpuBackend, GpuDevice};
 
 use crate::UserError;
-use crate::render::{self, BackendArg, EndianArg, RenderArgs};
-use crate::scene::{self, RawOptions, TreeOptions};
+use crate::render::{self, BackendArg, RenderArgs};
 
 #[derive(Debug, Args)]
 pub struct ViewArgs {
@@ -95,19 +94,7 @@ pub fn run(a: ViewArgs) -> anyhow::Result<()> {
         Some(path) => script::load(path)?,
         None => script::Script::default(),
     };
-    let raw = RawOptions {
-        dims: r.dims,
-        dtype: r.dtype.clone(),
-        spacing: r.spacing,
-        big_endian: r.endian == EndianArg::Big,
-    };
-    let tree = TreeOptions {
-        n: r.n,
-        brick: r.brick,
-        levels: r.levels,
-        seed: r.seed,
-    };
-    let scene = scene::load(&r.source, &raw, tree)?;
+    let scene = render::load_scene(r)?;
     let info = scene.producer.info().clone();
     let view = render::build_view(r, &info, &scene)?;
     let tf = render::resolve_tf(r.tf.as_deref(), &info, &scene)?;
