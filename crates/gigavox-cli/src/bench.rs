@@ -42,7 +42,7 @@ use measure::{Machine, Timing};
 use suite::{Mode, SceneSpec};
 
 /// Most passes a still may take; every case of the suite converges well within it.
-const MAX_PASSES: u32 = 128;
+const MAX_PASSES: u32 = 100_000;
 
 #[derive(Debug, clap::Args)]
 pub struct BenchArgs {

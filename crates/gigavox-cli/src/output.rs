@@ -109,6 +109,8 @@ pub struct StatsFile {
     pub samples_per_second: f64,
     pub bricks_produced: u64,
     pub bricks_produced_per_pass: Vec<u64>,
+    /// Rays that finished in each pass (their pixels are locked from then on), all sub-pixel positions.
+    pub rays_finished_per_pass: Vec<u64>,
     pub cache: CacheStats,
     pub hit_rate: f64,
     pub pool: PoolLayout,

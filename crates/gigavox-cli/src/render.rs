@@ -165,8 +165,9 @@ pub struct RenderArgs {
     /// Brick pool capacity (fixed; independent of the data size).
     #[arg(long, value_parser = args::bytes, default_value = "256MiB")]
     pub brick_pool: u64,
-    /// Most passes a still image may take to converge.
-    #[arg(long, default_value_t = 64)]
+    /// Most passes a still image may take to converge. Each pass continues only the rays that stopped
+    /// where data was missing, so small pools take many cheap passes.
+    #[arg(long, default_value_t = 100_000)]
     pub max_passes: u32,
     /// Write every pass of a still image into this folder (pass_000.png, …).
     #[arg(long, value_name = "DIR")]
@@ -239,6 +240,11 @@ pub fn run(a: RenderArgs) -> anyhow::Result<()> {
         GpuDevice::max_texture_edge,
     );
     let layout = PoolLayout::new(&info.tree, budget, max_edge).map_err(|e| user(e.to_string()))?;
+    if a.path.is_none() {
+        layout
+            .check_still_minimum(&info.tree)
+            .map_err(|e| user(e.to_string()))?;
+    }
     match gpu {
         Some(device) => {
             let backend =
@@ -482,14 +488,31 @@ fn still<B: Backend>(
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     }
     let read_before = output::bytes_read_so_far();
-    let bar = progress_bar(a.max_passes as u64, "converging");
+    // Resumed rays finish pixel by pixel: the bar counts finished rays (all sub-pixel positions). A
+    // backend whose rays cannot resume re-renders every pixel per pass: its bar counts passes.
+    let resumes = session.backend().resumes_rays();
+    let rays_total = u64::from(view.width) * u64::from(view.height) * u64::from(view.settings.spp);
+    let bar = if resumes {
+        progress_bar(rays_total, "converging")
+    } else {
+        progress_bar(a.max_passes as u64, "converging")
+    };
     let mut pass_error = None;
     let mut bricks_per_pass = Vec::new();
     let result = session.render_still(view, a.max_passes, |report: &FrameReport| {
-        bar.inc(1);
+        if resumes {
+            bar.inc(
+                report
+                    .render
+                    .rays
+                    .saturating_sub(report.render.rays_stopped),
+            );
+        } else {
+            bar.inc(1);
+        }
         bar.set_message(format!(
-            "pass {}: {} requests",
-            report.frame, report.decision.actionable
+            "pass {}: {} rays waiting for {} requests",
+            report.frame, report.render.rays_stopped, report.decision.actionable
         ));
         bricks_per_pass.push(report.cache.bricks_produced);
         if let Some(dir) = &a.progressive {
@@ -517,7 +540,7 @@ fn still<B: Backend>(
         Convergence::PassLimit => format!("stopped at --max-passes {} with requests left", a.max_passes),
     };
     eprintln!(
-        "gigavox: wrote {} ({}x{}) in {:.2} s, {} passes, {} spp, {verdict}; last pass {:.1} ms, {:.2} Mrays/s, {:.1} Msamples/s; {} bricks produced",
+        "gigavox: wrote {} ({}x{}) in {:.2} s, {} passes, {} spp, {verdict}; last pass {:.1} ms, {:.2} Mrays/s, {:.1} Msamples/s; {} bricks produced ({} again after eviction)",
         a.output.display(),
         view.width,
         view.height,
@@ -527,7 +550,8 @@ fn still<B: Backend>(
         s.seconds * 1e3,
         rays_per_s / 1e6,
         samples_per_s / 1e6,
-        result.cache.bricks_produced
+        result.cache.bricks_produced,
+        result.cache.bricks_reproduced
     );
     if let Some(path) = &a.stats {
         let stats = StatsFile {
@@ -545,6 +569,7 @@ fn still<B: Backend>(
             samples_per_second: samples_per_s,
             bricks_produced: result.cache.bricks_produced,
             bricks_produced_per_pass: bricks_per_pass,
+            rays_finished_per_pass: result.rays_finished_per_pass.clone(),
             cache: result.cache,
             hit_rate: result.cache.hit_rate(),
             pool: *session.cache().layout(),

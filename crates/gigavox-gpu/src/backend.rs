@@ -816,6 +816,7 @@ impl GpuBackend {
                 used_tiles,
                 used_slots,
                 requests,
+                prefetch: Vec::new(),
                 // The feedback proper: three counts and the compacted lists.
                 bytes_read_back: 12 + offset,
             },

@@ -145,6 +145,7 @@ fn cache_frame(c: &mut Criterion) {
                         used_tiles: (0..tiles).collect(),
                         used_slots: (0..slots).collect(),
                         requests: Vec::new(),
+                        prefetch: Vec::new(),
                         bytes_read_back: 0,
                     }
                 },

@@ -2,6 +2,7 @@
 //! producers, camera, transfer function — is written once and drives any backend through it.
 
 use crate::pool::{CpuPools, Feedback, PoolLayout, PoolUpdates};
+use crate::render::caster::RayState;
 use crate::render::{Image, RenderStats, View, caster};
 use crate::volume::VolumeInfo;
 
@@ -23,7 +24,31 @@ pub trait Backend {
     fn description(&self) -> String;
     fn layout(&self) -> &PoolLayout;
     fn apply(&mut self, updates: &PoolUpdates) -> Result<(), BackendError>;
+    /// An interactive frame: every ray from the eye, the finest resident ancestor where data is missing.
     fn render(&mut self, view: &View, frame: u32) -> Result<Frame, BackendError>;
+    /// One pass of a still ([`caster::render_pass`] on the CPU): `restart` begins a new still, every ray
+    /// from the eye; later passes continue only the rays that stopped at data not resident, from where
+    /// they stopped, and `RenderStats::rays_stopped` says how many stopped again. `look_ahead` lets
+    /// stopped rays report what they will want further along as prefetch requests.
+    ///
+    /// The default, for backends whose rays cannot resume yet, renders an interactive frame: its still
+    /// converges when a frame requests nothing, showing coarser data where the pools are too small.
+    fn render_still_pass(
+        &mut self,
+        view: &View,
+        frame: u32,
+        restart: bool,
+        look_ahead: bool,
+    ) -> Result<Frame, BackendError> {
+        let _ = (restart, look_ahead);
+        self.render(view, frame)
+    }
+
+    /// Whether [`Backend::render_still_pass`] resumes rays (stills exact under any pool that passes
+    /// [`crate::pool::PoolLayout::check_still_minimum`]).
+    fn resumes_rays(&self) -> bool {
+        false
+    }
 }
 
 /// An error a backend reports (the CPU backend has none; GPU backends lose devices and run out of memory).
@@ -36,6 +61,8 @@ pub struct BackendError(pub String);
 pub struct CpuBackend {
     pools: CpuPools,
     info: VolumeInfo,
+    /// The current still's rays, one per pixel, between passes.
+    still_rays: Vec<RayState>,
 }
 
 impl CpuBackend {
@@ -43,6 +70,7 @@ impl CpuBackend {
         Self {
             pools: CpuPools::new(layout),
             info,
+            still_rays: Vec::new(),
         }
     }
 
@@ -67,6 +95,37 @@ impl Backend for CpuBackend {
 
     fn render(&mut self, view: &View, frame: u32) -> Result<Frame, BackendError> {
         let (image, feedback, stats) = caster::render(&self.pools, &self.info, view, frame);
+        Ok(Frame {
+            image,
+            feedback,
+            stats,
+        })
+    }
+
+    fn resumes_rays(&self) -> bool {
+        true
+    }
+
+    fn render_still_pass(
+        &mut self,
+        view: &View,
+        frame: u32,
+        restart: bool,
+        look_ahead: bool,
+    ) -> Result<Frame, BackendError> {
+        let pixels = view.width as usize * view.height as usize;
+        if restart || self.still_rays.len() != pixels {
+            self.still_rays.clear();
+            self.still_rays.resize(pixels, RayState::default());
+        }
+        let (image, feedback, stats) = caster::render_pass(
+            &self.pools,
+            &self.info,
+            view,
+            frame,
+            &mut self.still_rays,
+            look_ahead,
+        );
         Ok(Frame {
             image,
             feedback,

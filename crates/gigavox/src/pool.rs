@@ -47,6 +47,15 @@ pub enum PoolError {
         brick_bytes: u64,
     },
     #[error(
+        "a still image needs pools that hold what one ray needs where it stops: at least {min_slots} bricks and {min_tiles} node tiles (this tree's depth); these hold {slots} bricks and {tiles} tiles"
+    )]
+    BelowStillMinimum {
+        slots: u32,
+        tiles: u32,
+        min_slots: u32,
+        min_tiles: u32,
+    },
+    #[error(
         "brick pool of {slots} slots does not fit a {limit}-voxel 3D texture edge with bricks of {edge} voxels"
     )]
     BrickPoolTooLarge { slots: u64, limit: u32, edge: u32 },
@@ -81,7 +90,27 @@ pub struct PoolLayout {
     pub slot_grid: [u32; 3],
 }
 
+/// Bricks a still needs resident at once: the root's (pinned, every ray's last fallback), and where a ray
+/// stopped, its node's brick and the parent brick its level-of-detail blend reads.
+pub const STILL_MIN_SLOTS: u32 = 3;
+
 impl PoolLayout {
+    /// Checks that the pools can hold what one stopped ray needs to go on ([`STILL_MIN_SLOTS`] bricks, and
+    /// one node tile per level for the path from the root to the finest level): then every still
+    /// converges, however many passes it takes. Smaller pools could leave a ray that never advances.
+    pub fn check_still_minimum(&self, tree: &TreeShape) -> Result<(), PoolError> {
+        let min_tiles = tree.depth.max(2);
+        if self.slots() < STILL_MIN_SLOTS || self.tiles < min_tiles {
+            return Err(PoolError::BelowStillMinimum {
+                slots: self.slots(),
+                tiles: self.tiles,
+                min_slots: STILL_MIN_SLOTS,
+                min_tiles,
+            });
+        }
+        Ok(())
+    }
+
     /// `max_texture_edge` is the largest 3D-texture edge in voxels the backend supports (the CPU backend
     /// passes the same limit as a typical GPU so layouts agree).
     pub fn new(
@@ -203,13 +232,19 @@ pub struct Request {
     pub kind: RequestKind,
 }
 
-/// What one frame's rays report: usage and misses, each deduplicated.
+/// What one frame's rays report: usage and misses. An interactive frame reports each entry and request
+/// once, in any order. A still pass lists what its stopped rays need in ray order (first ray first;
+/// repeats allowed): the cache manager serves the first rays first and keeps their bricks longest, which
+/// is what guarantees that some ray advances in every pass however small the pools.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct Feedback {
     pub frame: u32,
     pub used_tiles: Vec<u32>,
     pub used_slots: Vec<u32>,
     pub requests: Vec<Request>,
+    /// Requests of still rays looking ahead past where they stopped: wanted later, served after
+    /// `requests` and only where the pools have room.
+    pub prefetch: Vec<Request>,
     /// Bytes the backend moved from its pools to the host to report this (0 for the CPU backend).
     pub bytes_read_back: u64,
 }

@@ -1,8 +1,11 @@
 //! A rendering session: one producer, one backend, one cache manager, and the frame loop that joins them.
 //!
-//! A frame is: apply the cache manager's ready updates → render → hand the rays' feedback back. A still
-//! image repeats frames ("passes") until no ray asks for anything, so it converges to the full-detail
-//! image; a camera path renders one frame per camera with the per-frame budget.
+//! A frame is: apply the cache manager's ready updates → render → hand the rays' feedback back. A camera
+//! path renders one interactive frame per camera with the per-frame budget. A still image repeats passes
+//! (GigaVoxels' multi-pass update): each pass continues the rays that stopped where data was missing, from
+//! where they stopped, while finished pixels stay locked, until every ray is done — so the still is the
+//! exact full-detail image whatever the pools' sizes, as long as they hold what one ray segment needs
+//! ([`crate::pool::PoolLayout::check_still_minimum`]).
 
 use std::sync::Arc;
 use std::time::Instant;
@@ -18,6 +21,8 @@ pub enum SessionError {
     Cache(#[from] CacheError),
     #[error("backend failed: {0}")]
     Backend(#[from] BackendError),
+    #[error(transparent)]
+    Pool(#[from] crate::pool::PoolError),
 }
 
 /// One frame's outcome.
@@ -46,8 +51,8 @@ pub struct FrameReport {
 pub enum Convergence {
     /// The last pass asked for nothing: the image is the full-detail image.
     Converged,
-    /// Requests remain but the pools cannot hold more of what the view uses: the image shows coarser data
-    /// where finer data did not fit.
+    /// Requests remain but the pools cannot hold what they need: the image shows coarser data where
+    /// finer data did not fit (backends whose rays cannot resume), or unfinished rays stop short.
     PoolTooSmall,
     /// `max_passes` was reached with requests left.
     PassLimit,
@@ -62,6 +67,9 @@ pub struct StillResult {
     pub spp: u32,
     /// Counters of the last pass.
     pub last_pass: RenderStats,
+    /// Rays that finished in each pass (all sub-pixel positions, in order): a pixel is locked once its
+    /// ray is done.
+    pub rays_finished_per_pass: Vec<u64>,
     /// Cache counters summed over all passes.
     pub cache: CacheStats,
     pub seconds: f64,
@@ -106,12 +114,26 @@ impl<B: Backend> Session<B> {
 
     /// Renders one frame with whatever is resident, then feeds its requests to the cache manager.
     pub fn frame(&mut self, view: &View) -> Result<FrameReport, SessionError> {
+        self.pass(view, None)
+    }
+
+    /// An interactive frame (`still: None`) or a still pass (`Some((restart, look_ahead))`).
+    fn pass(
+        &mut self,
+        view: &View,
+        still: Option<(bool, bool)>,
+    ) -> Result<FrameReport, SessionError> {
         let start = Instant::now();
         self.frame += 1;
         let updates = self.cache.begin_frame(self.frame);
         let bytes_uploaded = updates.bytes();
         self.backend.apply(&updates)?;
-        let frame = self.backend.render(view, self.frame)?;
+        let frame = match still {
+            None => self.backend.render(view, self.frame)?,
+            Some((restart, look_ahead)) => self
+                .backend
+                .render_still_pass(view, self.frame, restart, look_ahead)?,
+        };
         let decision = self.cache.end_frame(&frame.feedback);
         let (slots_in_use, tiles_in_use) = self.cache.occupancy();
         Ok(FrameReport {
@@ -129,9 +151,9 @@ impl<B: Backend> Session<B> {
         })
     }
 
-    /// Repeats passes until no ray asks for more (or the pools are too small, or `max_passes`), calling
-    /// `on_pass` after each. In async production mode each pass first waits for the previous pass's
-    /// productions, so the result equals the deterministic one.
+    /// Repeats passes until every ray is done (or `max_passes`, or pools that cannot hold what one ray
+    /// needs), calling `on_pass` after each. In async production mode each pass first waits for the
+    /// previous pass's productions, so the result equals the deterministic one.
     ///
     /// With `view.settings.spp = S > 1` the still is supersampled: after the pixel-centre image has
     /// converged, each further sub-pixel position ([`crate::render::subpixel::offset`]) is converged the
@@ -145,6 +167,11 @@ impl<B: Backend> Session<B> {
         mut on_pass: impl FnMut(&FrameReport),
     ) -> Result<StillResult, SessionError> {
         let start = Instant::now();
+        if self.backend.resumes_rays() {
+            self.cache
+                .layout()
+                .check_still_minimum(&self.cache.tree())?;
+        }
         let spp = view.settings.spp.max(1);
         let mut cache = CacheStats::default();
         let mut passes = 0;
@@ -152,6 +179,7 @@ impl<B: Backend> Session<B> {
         let mut samples = 0;
         let mut last_pass = RenderStats::default();
         let mut convergence = Convergence::Converged;
+        let mut finished = Vec::new();
         for k in 0..spp {
             let mut sample_view = view.clone();
             if spp > 1 {
@@ -163,6 +191,7 @@ impl<B: Backend> Session<B> {
                 max_passes.saturating_sub(passes).max(1),
                 &mut passes,
                 &mut cache,
+                &mut finished,
                 &mut on_pass,
             )?;
             last_pass = stats;
@@ -201,36 +230,52 @@ impl<B: Backend> Session<B> {
             convergence,
             spp: samples,
             last_pass,
+            rays_finished_per_pass: finished,
             cache,
             seconds: start.elapsed().as_secs_f64(),
         })
     }
 
-    /// Passes of one sub-pixel position until nothing is missing (or the pools or `max_passes` stop it).
+    /// Passes of one sub-pixel position until every ray is done (or the pools or `max_passes` stop it).
+    #[allow(clippy::too_many_arguments)]
     fn converge(
         &mut self,
         view: &View,
         max_passes: u32,
         passes: &mut u32,
         cache: &mut CacheStats,
+        finished: &mut Vec<u64>,
         on_pass: &mut impl FnMut(&FrameReport),
     ) -> Result<(Image, Convergence, RenderStats), SessionError> {
         let mut own_passes = 0;
-        loop {
+        let mut look_ahead = true;
+        let mut unfinished = u64::from(view.width) * u64::from(view.height);
+        self.cache.set_yielding(self.backend.resumes_rays());
+        let outcome = loop {
             self.cache.wait_for_pending();
-            let report = self.frame(view)?;
+            let report = match self.pass(view, Some((own_passes == 0, look_ahead))) {
+                Ok(report) => report,
+                Err(e) => break Err(e),
+            };
             own_passes += 1;
             *passes += 1;
             on_pass(&report);
             *cache = *cache + report.cache;
-            let nothing_left = report.decision.actionable == 0 && self.cache.pending() == 0;
-            // A pass that could place nothing it had produced, and only that, will repeat itself forever.
-            let stalled =
-                report.bytes_uploaded == 0 && report.cache.failed_allocations > 0 && own_passes > 1;
+            finished.push(unfinished.saturating_sub(report.render.rays_stopped));
+            unfinished = report.render.rays_stopped;
+            // Look ahead while the pools have room for what is asked: with a small pool, prefetched bricks
+            // would only be evicted before their rays reach them.
+            look_ahead = report.decision.deferred == 0;
+            let nothing_left = report.render.rays_stopped == 0
+                && report.decision.actionable == 0
+                && self.cache.pending() == 0;
+            // A pass that could place nothing, with nothing on its way, will repeat itself forever.
+            let placed_nothing = report.bytes_uploaded == 0 && own_passes > 1;
+            let stalled = placed_nothing
+                && self.cache.pending() == 0
+                && (report.decision.dispatched == 0 || report.cache.failed_allocations > 0);
             let stalled = stalled
-                || (self.cache.stats().failed_allocations > 0
-                    && report.bytes_uploaded == 0
-                    && own_passes > 2);
+                || (self.cache.stats().failed_allocations > 0 && placed_nothing && own_passes > 2);
             let convergence = if nothing_left {
                 Some(Convergence::Converged)
             } else if stalled {
@@ -241,8 +286,10 @@ impl<B: Backend> Session<B> {
                 None
             };
             if let Some(convergence) = convergence {
-                return Ok((report.image, convergence, report.render));
+                break Ok((report.image, convergence, report.render));
             }
-        }
+        };
+        self.cache.set_yielding(false);
+        outcome
     }
 }

@@ -16,7 +16,7 @@ use gigavox::producer::{NodeClass, ProduceError, Producer};
 use gigavox::render::camera::Camera;
 use gigavox::render::transfer::TransferFunction;
 use gigavox::render::{Shading, View};
-use gigavox::session::Convergence;
+use gigavox::session::{Convergence, StillResult};
 use gigavox::tree::NodeKey;
 use gigavox::volume::VolumeInfo;
 
@@ -78,31 +78,40 @@ fn a_fly_through_of_a_huge_scene_stays_within_a_32_mib_brick_pool() {
     );
 }
 
+/// The unlimited-pool still of `view`, and its working set: the bricks an interactive frame over the
+/// converged pools uses (a still's last pass reports none: its rays finish without stopping).
+fn unlimited_still(p: &Arc<dyn Producer>, view: &View) -> (StillResult, usize) {
+    let mut s = session(p.clone(), BIG, CacheConfig::default());
+    let r = s.render_still(view, 400, |_| {}).unwrap();
+    assert_eq!(r.convergence, Convergence::Converged);
+    let frame = s.frame(view).unwrap();
+    assert_eq!(
+        frame.decision.actionable, 0,
+        "after the still nothing is missing"
+    );
+    // An interactive frame marches every ray in one go, with nothing missing: the resumed rays of the
+    // still (stopped and continued over many passes) did exactly the same operations.
+    assert_eq!(
+        frame.image.rgba, r.image.rgba,
+        "still = uninterrupted rays, bit for bit"
+    );
+    assert_eq!(frame.image.depth, r.image.depth);
+    (r, frame.working_set_slots)
+}
+
 /// Renders `view` with unlimited pools; then, in a session whose brick pool holds little more than the
 /// larger of the two views' working sets, first the opposite view and then `view`: the second render has
 /// to evict the first one's bricks and must still give exactly the unlimited image, bit for bit.
 fn converged_equals_unlimited(p: Arc<dyn Producer>, view: &View) {
-    let working_set = |v: &View| {
-        let mut w = 0;
-        let r = session(p.clone(), BIG, CacheConfig::default())
-            .render_still(v, 200, |f| w = f.working_set_slots)
-            .unwrap();
-        assert_eq!(r.convergence, Convergence::Converged);
-        (r, w)
-    };
     let other = orbit(view, 0.5);
-    let (unlimited, w_view) = working_set(view);
-    let (_, w_other) = working_set(&other);
+    let (unlimited, w_view) = unlimited_still(&p, view);
+    let (_, w_other) = unlimited_still(&p, &other);
     let slots = (w_view.max(w_other) + 8) as u32;
     let mut s = session_with_slots(p.clone(), slots, CacheConfig::default());
-    let first = s.render_still(&other, 200, |_| {}).unwrap();
+    let first = s.render_still(&other, 400, |_| {}).unwrap();
     assert_eq!(first.convergence, Convergence::Converged);
-    let bounded = s.render_still(view, 200, |_| {}).unwrap();
-    assert_eq!(
-        bounded.convergence,
-        Convergence::Converged,
-        "the small pool holds a frame's working set"
-    );
+    let bounded = s.render_still(view, 400, |_| {}).unwrap();
+    assert_eq!(bounded.convergence, Convergence::Converged);
     assert!(
         bounded.cache.bricks_evicted > 0,
         "the small pool really was small: it had to evict"
@@ -127,8 +136,91 @@ fn a_small_pool_converges_to_exactly_the_unlimited_image_n2() {
     converged_equals_unlimited(p, &view);
 }
 
+/// GigaVoxels' multi-pass update with locked pixels: a brick pool of a twentieth of the view's working
+/// set (never below the stated minimum) converges to the unlimited-pool still bit for bit, colour and
+/// depth, re-producing bricks it had to evict and saying so.
+fn a_twentieth_of_the_working_set_converges_exactly(p: Arc<dyn Producer>, view: &View) {
+    let (unlimited, working_set) = unlimited_still(&p, view);
+    let slots = (working_set as u32 / 20).max(gigavox::pool::STILL_MIN_SLOTS);
+    assert!(
+        working_set >= 60,
+        "the view needs many bricks ({working_set})"
+    );
+    let mut s = session_with_slots(p.clone(), slots, CacheConfig::default());
+    let mut passes = 0;
+    let r = s
+        .render_still(view, 100_000, |f| {
+            passes += 1;
+            assert!(f.slots_in_use <= slots, "the pool never grows");
+        })
+        .unwrap();
+    assert_eq!(r.convergence, Convergence::Converged, "{slots} slots");
+    assert_eq!(r.image.rgba, unlimited.image.rgba, "bit-identical colour");
+    assert_eq!(r.image.depth, unlimited.image.depth, "bit-identical depth");
+    assert_eq!(r.passes, passes);
+    let pixels = u64::from(view.width * view.height);
+    assert_eq!(
+        r.rays_finished_per_pass.iter().sum::<u64>(),
+        pixels,
+        "every ray finishes exactly once"
+    );
+    assert!(
+        r.cache.bricks_reproduced > 0 && r.cache.bricks_produced > unlimited.cache.bricks_produced,
+        "a pool this small re-produces bricks, and the stats count them: {:?}",
+        r.cache
+    );
+    assert_eq!(
+        r.cache.bricks_produced - r.cache.bricks_reproduced,
+        unlimited.cache.bricks_produced,
+        "distinct bricks produced: those the view needs"
+    );
+}
+
 #[test]
-fn a_pool_smaller_than_the_working_set_terminates_with_coarser_data_not_holes() {
+fn a_twentieth_pool_converges_exactly_sponge_n3_perspective() {
+    let p: Arc<dyn Producer> = Arc::new(MengerSponge::new(9, 6).unwrap());
+    let mut view = sponge_view(&*p, 48);
+    view.settings.lod_bias = 1.0 / 3.0;
+    a_twentieth_of_the_working_set_converges_exactly(p, &view);
+}
+
+#[test]
+fn a_twentieth_pool_converges_exactly_sponge_n3_orthographic() {
+    let p: Arc<dyn Producer> = Arc::new(MengerSponge::new(9, 6).unwrap());
+    let mut view = ortho(orbit(&sponge_view(&*p, 48), 0.1));
+    view.settings.lod_bias = 1.0 / 3.0;
+    a_twentieth_of_the_working_set_converges_exactly(p, &view);
+}
+
+#[test]
+fn a_twentieth_pool_converges_exactly_noise_n2() {
+    let p: Arc<dyn Producer> = Arc::new(NoiseCloud::new(5, 2, 8, 6).unwrap());
+    let tf = TransferFunction::preset("cloud", 1.0).unwrap();
+    let view = view_of(&*p, 48, 48, &tf, settings(0.5, Shading::Phong));
+    a_twentieth_of_the_working_set_converges_exactly(p, &view);
+}
+
+#[test]
+fn pools_below_the_still_minimum_are_refused_up_front() {
+    let p: Arc<dyn Producer> = Arc::new(MengerSponge::new(9, 6).unwrap());
+    let view = sponge_view(&*p, 16);
+    let mut s = session_with_slots(
+        p,
+        gigavox::pool::STILL_MIN_SLOTS - 1,
+        CacheConfig::default(),
+    );
+    let mut passes = 0;
+    let e = s.render_still(&view, 100, |_| passes += 1).unwrap_err();
+    assert_eq!(passes, 0, "no pass was rendered");
+    let message = e.to_string();
+    assert!(
+        message.contains("at least 3 bricks") && message.contains("hold 2 bricks"),
+        "{message}"
+    );
+}
+
+#[test]
+fn interactive_frames_with_a_pool_smaller_than_the_working_set_show_coarser_data_not_holes() {
     let p: Arc<dyn Producer> = Arc::new(MengerSponge::new(9, 6).unwrap());
     // A view one level sharper than the default rule, so that its working set is well above the pool.
     let mut view = sponge_view(&*p, 40);
@@ -143,14 +235,12 @@ fn a_pool_smaller_than_the_working_set_terminates_with_coarser_data_not_holes() 
         },
         CacheConfig::default(),
     );
-    let r = s.render_still(&view, 200, |_| {}).unwrap();
-    assert_eq!(
-        r.convergence,
-        Convergence::PoolTooSmall,
-        "the stats say the pool was too small"
-    );
-    assert!(r.passes < 200, "stopped by itself");
-    assert!(r.cache.failed_allocations > 0);
+    let mut last = None;
+    for _ in 0..40 {
+        last = Some(s.frame(&view).unwrap());
+    }
+    let r = last.expect("frames were rendered");
+    assert!(r.decision.actionable > 0, "the view wants more than fits");
     // Inside the silhouette (every neighbour shows matter too): at the silhouette a ray's chord through
     // the volume can be shorter than one step of a coarse fallback level, which then takes a single
     // sample and composites nothing.

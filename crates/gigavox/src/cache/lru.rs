@@ -111,6 +111,18 @@ impl LruAllocator {
         Some(allocation)
     }
 
+    /// How many allocations in a row could succeed with `protected_since` (free entries, then the least
+    /// recently used ones last used before it), counting at most `at_most`.
+    pub fn evictable(&self, protected_since: u32, at_most: usize) -> usize {
+        let mut count = self.free.len();
+        let mut cur = self.head;
+        while count < at_most && cur != NIL && self.last_used[cur as usize] < protected_since {
+            count += 1;
+            cur = self.next[cur as usize];
+        }
+        count.min(at_most)
+    }
+
     /// Returns an allocated entry to the free list (its owner is gone).
     pub fn release(&mut self, id: u32) {
         debug_assert!(
@@ -199,6 +211,9 @@ mod tests {
         lru.touch(1, 11);
         assert_eq!(lru.order(), vec![3, 4, 2, 1]);
         // Protected since frame 10: 3 and 4 (last used 2, 3) are evictable, 2 and 1 are not.
+        assert_eq!(lru.evictable(10, usize::MAX), 2);
+        assert_eq!(lru.evictable(10, 1), 1);
+        assert_eq!(lru.evictable(12, usize::MAX), 4);
         assert_eq!(lru.allocate(12, 10), Some(Allocation::Evicted(3)));
         assert_eq!(lru.allocate(12, 10), Some(Allocation::Evicted(4)));
         assert_eq!(lru.allocate(12, 10), None);

@@ -9,7 +9,13 @@
 //! Guarantees:
 //! - *Bounded*: the pools' capacities never change; production results that find no evictable entry are
 //!   dropped (counted in [`CacheStats::failed_allocations`]) and rays keep using coarser data.
-//! - *Never evicts in use*: an entry used in the most recent frame that reported feedback is never evicted.
+//! - *Never evicts in use*: an entry used in the most recent frame that reported feedback is never evicted
+//!   — except in a still with [`CacheManager::set_yielding`] on, whose rays hold nothing between passes:
+//!   when a pass's stopped rays protect the whole pool, the next pass may evict what they used (least
+//!   recently used first), and rays that lose a brick ask for it again (counted as re-produced).
+//! - *Only what fits*: a frame dispatches no more productions than its pools have entries to receive
+//!   them (free, or evictable under the protection rule), so no producer works for a result that would
+//!   be dropped.
 //! - *No dangling pointers*: evicting a tile detaches it from its parent and frees its whole subtree
 //!   (tiles and bricks); evicting a brick detaches it from its node. A production result is applied only
 //!   if its node still exists (tile generations) and still lacks what was produced.
@@ -19,7 +25,8 @@
 //! Priority: requests are served coarse level first (the level of the data they bring: a brick of level
 //! `l`, or the children of a node of level `l` which are of level `l+1`), subdivisions before bricks of the
 //! same level. Coarse data covers more of the screen and unblocks the finer requests behind it, so under a
-//! budget this removes the largest errors first; within a level, request order is screen order.
+//! budget this removes the largest errors first; within a level, request order is screen order. A still's
+//! look-ahead requests ([`Feedback::prefetch`]) come after all of the rays' own requests.
 
 pub mod lru;
 
@@ -97,9 +104,12 @@ pub struct CacheStats {
     pub requests: u64,
     /// Requests handed to producers.
     pub dispatched: u64,
-    /// Requests left for later frames because the frame's budget was spent.
+    /// Requests left for later frames because the frame's budget was spent or the pools had no room.
     pub deferred: u64,
     pub bricks_produced: u64,
+    /// Bricks produced again after their earlier copy was evicted: the cost of a pool smaller than the
+    /// view's working set (thrash).
+    pub bricks_reproduced: u64,
     pub tiles_produced: u64,
     pub bricks_evicted: u64,
     pub tiles_evicted: u64,
@@ -125,6 +135,7 @@ impl CacheStats {
             dispatched: op(self.dispatched, other.dispatched),
             deferred: op(self.deferred, other.deferred),
             bricks_produced: op(self.bricks_produced, other.bricks_produced),
+            bricks_reproduced: op(self.bricks_reproduced, other.bricks_reproduced),
             tiles_produced: op(self.tiles_produced, other.tiles_produced),
             bricks_evicted: op(self.bricks_evicted, other.bricks_evicted),
             tiles_evicted: op(self.tiles_evicted, other.tiles_evicted),
@@ -222,8 +233,13 @@ pub struct CacheManager {
     results: Receiver<Finished>,
     sender: Sender<Finished>,
     workers: Option<rayon::ThreadPool>,
-    /// Most recent frame whose feedback arrived: entries it used are protected from eviction.
-    latest_feedback: u32,
+    /// Entries last used in this frame or later are not evicted: normally the most recent frame whose
+    /// feedback arrived.
+    protected_since: u32,
+    /// See [`CacheManager::set_yielding`].
+    yielding: bool,
+    /// Every node whose brick was ever produced, to count re-productions (one key per distinct brick).
+    produced_bricks: HashSet<NodeKey>,
     stats: CacheStats,
     stats_at_frame_start: CacheStats,
     initial: Option<PoolUpdates>,
@@ -279,7 +295,9 @@ impl CacheManager {
             results,
             sender,
             workers,
-            latest_feedback: 0,
+            protected_since: 0,
+            yielding: false,
+            produced_bricks: HashSet::new(),
             stats: CacheStats::default(),
             stats_at_frame_start: CacheStats::default(),
             initial: None,
@@ -332,6 +350,10 @@ impl CacheManager {
     /// The writes that put the root into fresh pools; `None` after the first call.
     pub fn take_initial_updates(&mut self) -> Option<PoolUpdates> {
         self.initial.take()
+    }
+
+    pub fn tree(&self) -> TreeShape {
+        self.tree
     }
 
     pub fn layout(&self) -> &PoolLayout {
@@ -438,7 +460,7 @@ impl CacheManager {
                     self.stats.stale_results += 1;
                     return false;
                 }
-                let Some(allocation) = self.tiles.allocate(frame, self.latest_feedback) else {
+                let Some(allocation) = self.tiles.allocate(frame, self.protected_since) else {
                     self.stats.failed_allocations += 1;
                     return false;
                 };
@@ -485,7 +507,7 @@ impl CacheManager {
                     self.stats.stale_results += 1;
                     return false;
                 }
-                let Some(allocation) = self.slots.allocate(frame, self.latest_feedback) else {
+                let Some(allocation) = self.slots.allocate(frame, self.protected_since) else {
                     self.stats.failed_allocations += 1;
                     return false;
                 };
@@ -516,6 +538,9 @@ impl CacheManager {
                     value: patched,
                 });
                 self.stats.bricks_produced += 1;
+                if !self.produced_bricks.insert(job.key) {
+                    self.stats.bricks_reproduced += 1;
+                }
                 true
             }
         }
@@ -555,22 +580,84 @@ impl CacheManager {
         // The caller reuses `tile` itself (or releases it), so it is not released here.
     }
 
+    /// Whether protection may yield (see the module docs): on for a still whose backend resumes rays,
+    /// off (the default) for interactive frames, which must never evict what they show.
+    pub fn set_yielding(&mut self, yielding: bool) {
+        self.yielding = yielding;
+    }
+
     /// Takes a frame's feedback: updates the LRU order, then dispatches the requests that can be served,
-    /// by priority and within the budget. In deterministic mode the productions finish before returning.
+    /// by priority, within the budget and the room in the pools. In deterministic mode the productions
+    /// finish before returning.
     pub fn end_frame(&mut self, feedback: &Feedback) -> FrameDecision {
         let frame = feedback.frame;
-        self.latest_feedback = frame;
-        for &t in &feedback.used_tiles {
+        self.protected_since = frame;
+        // In reverse, so that the entries listed first (a still's first rays' needs) are the most
+        // recently used and the last to be evicted.
+        for &t in feedback.used_tiles.iter().rev() {
             self.tiles.touch(t, frame);
         }
-        for &s in &feedback.used_slots {
+        for &s in feedback.used_slots.iter().rev() {
             self.slots.touch(s, frame);
         }
         self.stats.slot_hits += feedback.used_slots.len() as u64;
-        self.stats.requests += feedback.requests.len() as u64;
-        let mut wanted: Vec<(u32, Job)> = Vec::new();
-        for &Request { node, kind } in &feedback.requests {
-            if kind == RequestKind::Brick {
+        self.stats.requests += (feedback.requests.len() + feedback.prefetch.len()) as u64;
+        let mut wanted = self.wanted(&feedback.requests, 0);
+        let kinds = [RequestKind::Subdivide, RequestKind::Brick];
+        let count = |w: &[(u32, Job)]| kinds.map(|k| w.iter().filter(|(_, j)| j.kind == k).count());
+        let want = count(&wanted);
+        let mut room = [0, 1].map(|i| self.room(kinds[i], want[i]));
+        if self.yielding && (0..2).any(|i| want[i] > 0 && room[i] == 0) {
+            // The stopped rays' needs fill a pool: the next frame may evict them, least recently used
+            // first — the last rays' needs, as the list is in ray order. Serve the first rays first, and
+            // few enough of them that the evictions never reach the first rays' own needs (at most two
+            // bricks each): then the first ray advances, whatever the pool.
+            self.protected_since = frame + 1;
+            room = [0, 1].map(|i| match self.room(kinds[i], want[i]) {
+                0 => 0,
+                r => (r / 3).max(1),
+            });
+        } else {
+            wanted.extend(self.wanted(&feedback.prefetch, 1));
+            // Stable: within a priority, screen order as the rays reported it.
+            wanted.sort_by_key(|(priority, _)| *priority);
+            let want = count(&wanted);
+            room = [0, 1].map(|i| self.room(kinds[i], want[i]));
+        }
+        let actionable = wanted.len();
+        let (mut bricks, mut tiles) = (0usize, 0usize);
+        let mut jobs = Vec::new();
+        for (_, job) in wanted {
+            let (count, limit) = if job.kind == RequestKind::Brick {
+                (&mut bricks, self.config.budget.max_bricks.min(room[1]))
+            } else {
+                (&mut tiles, self.config.budget.max_tiles.min(room[0]))
+            };
+            // A look-ahead may repeat a ray's own request.
+            if *count >= limit || self.pending.contains(&(job.node, job.kind)) {
+                continue;
+            }
+            *count += 1;
+            self.pending.insert((job.node, job.kind));
+            jobs.push(job);
+        }
+        let dispatched = jobs.len();
+        self.stats.dispatched += dispatched as u64;
+        self.stats.deferred += (actionable - dispatched) as u64;
+        self.dispatch(jobs);
+        FrameDecision {
+            actionable,
+            dispatched,
+            deferred: actionable - dispatched,
+        }
+    }
+
+    /// The requests worth serving, each with its priority (`class` first: 0 for the rays' own requests,
+    /// 1 for look-ahead; then coarse level first, subdivisions before bricks of the same level).
+    fn wanted(&mut self, requests: &[Request], class: u32) -> Vec<(u32, Job)> {
+        let mut wanted = Vec::new();
+        for &Request { node, kind } in requests {
+            if kind == RequestKind::Brick && class == 0 {
                 self.stats.brick_misses += 1;
             }
             if !self.node_is_live(node) || self.pending.contains(&(node, kind)) {
@@ -595,44 +682,26 @@ impl CacheManager {
                 kind,
                 generation: self.tile_generation[tile as usize],
             };
-            // Subdivisions sort before bricks of the same level (see the module docs).
-            wanted.push((
-                level_brought * 2 + u32::from(kind == RequestKind::Brick),
-                job,
-            ));
+            let priority = level_brought * 2 + u32::from(kind == RequestKind::Brick);
+            wanted.push((class << 16 | priority, job));
         }
-        // Stable: within a priority, screen order as the rays reported it.
-        wanted.sort_by_key(|(priority, _)| *priority);
-        let actionable = wanted.len();
-        let (mut bricks, mut tiles) = (0usize, 0usize);
-        let mut jobs = Vec::new();
-        for (_, job) in wanted {
-            let count = if job.kind == RequestKind::Brick {
-                &mut bricks
-            } else {
-                &mut tiles
-            };
-            let limit = if job.kind == RequestKind::Brick {
-                self.config.budget.max_bricks
-            } else {
-                self.config.budget.max_tiles
-            };
-            if *count >= limit {
-                continue;
-            }
-            *count += 1;
-            self.pending.insert((job.node, job.kind));
-            jobs.push(job);
+        wanted
+    }
+
+    /// Entries of the pool that `kind` fills that the next frame could allocate (counting up to
+    /// `wanted`), less those that productions already dispatched will take.
+    fn room(&self, kind: RequestKind, wanted: usize) -> usize {
+        if wanted == 0 {
+            return 0;
         }
-        let dispatched = jobs.len();
-        self.stats.dispatched += dispatched as u64;
-        self.stats.deferred += (actionable - dispatched) as u64;
-        self.dispatch(jobs);
-        FrameDecision {
-            actionable,
-            dispatched,
-            deferred: actionable - dispatched,
-        }
+        let waiting = self.pending.iter().filter(|(_, k)| *k == kind).count();
+        let allocator = match kind {
+            RequestKind::Subdivide => &self.tiles,
+            RequestKind::Brick => &self.slots,
+        };
+        allocator
+            .evictable(self.protected_since, wanted.saturating_add(waiting))
+            .saturating_sub(waiting)
     }
 
     fn dispatch(&mut self, jobs: Vec<Job>) {

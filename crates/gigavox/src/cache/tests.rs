@@ -88,6 +88,7 @@ fn frame(
         used_tiles: used_tiles.to_vec(),
         used_slots: used_slots.to_vec(),
         requests: requests.to_vec(),
+        prefetch: Vec::new(),
         bytes_read_back: 0,
     });
 }
@@ -178,6 +179,7 @@ fn never_evicts_what_the_latest_frame_used() {
     let slots: Vec<u32> = kids.iter().map(|&k| slot_of(&pools, k).unwrap()).collect();
     let tile = pools.nodes[0].child_tile();
     let fourth = tile * 8 + 3;
+    let produced_before = p.produced.load(Ordering::Relaxed);
     // Frame 5 uses every slot and wants a fourth brick: there is no room.
     frame(
         &mut m,
@@ -200,8 +202,13 @@ fn never_evicts_what_the_latest_frame_used() {
         assert_eq!(slot_of(&pools, *k), Some(*s), "in-use bricks stay");
     }
     assert!(
-        m.stats().failed_allocations >= 1,
-        "the pool reports it was too small"
+        m.stats().deferred >= 1,
+        "the request waits for room instead"
+    );
+    assert_eq!(
+        p.produced.load(Ordering::Relaxed),
+        produced_before,
+        "nothing is produced that could not be placed"
     );
     // The root brick is pinned: never a victim even when unused.
     frame(&mut m, &mut pools, 7, &[], &[0, tile], &[brick(fourth)]);

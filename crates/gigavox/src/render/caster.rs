@@ -18,14 +18,30 @@
 //!
 //! Every tile and brick slot a ray uses is stamped with the frame number; each stamp or request that is new
 //! this frame goes to the thread's feedback lists, which are merged after the frame.
+//!
+//! Two kinds of pass share this march ([`Mode`]):
+//! - An *interactive frame* ([`render`]) casts every ray from the eye and shows the finest resident
+//!   ancestor where data is missing.
+//! - A *still pass* ([`render_pass`]) continues each unfinished ray from where the previous pass left it
+//!   ([`RayState`]). A ray stops where the data it wants is not resident — a node not subdivided deep
+//!   enough, its brick, or the parent brick its level-of-detail blend needs — before it samples anything
+//!   there, records the requests, and resumes at the same `t` with the same accumulated colour in a later
+//!   pass. It never falls back to coarser data, so the operations it performs are exactly those of one
+//!   uninterrupted ray over fully resident data: a converged still is the same image bit for bit whatever
+//!   the pools' sizes. Finished rays are locked (never cast again), so what they used may be evicted; a
+//!   stopped ray reports as used only what it needs where it stopped, so the pool has to hold only the
+//!   stopped rays' next bricks, not the frame's working set. After stopping, a ray may *look ahead*: march
+//!   on with coarser fallbacks, composite nothing, stamp nothing, and report what it will want further
+//!   along as prefetch requests, which the cache manager serves after the stopped rays' own requests.
 
+use std::collections::HashSet;
 use std::sync::atomic::Ordering;
 
 use glam::{Vec3, Vec4};
 use rayon::prelude::*;
 
 use super::camera::{RayGenerator, intersect_box};
-use super::lod::{Lod, LodLine, fine_weight, target_of};
+use super::lod::{Lod, LodLine, MAX_LEVELS, fine_weight, target_of};
 use super::shading::phong;
 use super::transfer::{Segment, TfTables, Window};
 use super::{Image, RenderSettings, RenderStats, Shading, View};
@@ -38,6 +54,9 @@ use crate::volume::VolumeInfo;
 /// Edge of the square pixel tiles rays are cast in, and the height of the bands of rows that are the
 /// parallel work items: small enough to balance load across threads, large enough for cache reuse.
 const TILE: usize = 16;
+
+/// Look-ahead requests use the request-flag bits above the [`RequestKind::flag`] bits.
+const PREFETCH_FLAG_SHIFT: u32 = 2;
 
 /// What every ray of one frame shares.
 struct FrameConstants<'a> {
@@ -55,17 +74,30 @@ struct FrameConstants<'a> {
     n: u32,
     brick_size: f32,
     edge: usize,
+    /// Image width in pixels.
+    width: usize,
     /// Macro cells per brick axis.
     cells_per_axis: usize,
 }
 
-/// Per-thread feedback and counters.
+/// Per-thread feedback and counters. Rayon folds contiguous bands in order and merges accumulators in
+/// order, so lists built without the shared atomic stamps (a still's) come out in ray order.
 #[derive(Default)]
 struct Scratch {
     used_tiles: Vec<u32>,
     used_slots: Vec<u32>,
     requests: Vec<Request>,
+    prefetch: Vec<Request>,
+    /// What a still pass has listed already (per accumulator; the cache manager takes repeats).
+    still_seen: StillSeen,
     stats: RenderStats,
+}
+
+#[derive(Default)]
+struct StillSeen {
+    tiles: HashSet<u32>,
+    slots: HashSet<u32>,
+    requests: HashSet<Request>,
 }
 
 impl Scratch {
@@ -73,8 +105,81 @@ impl Scratch {
         self.used_tiles.append(&mut other.used_tiles);
         self.used_slots.append(&mut other.used_slots);
         self.requests.append(&mut other.requests);
+        self.prefetch.append(&mut other.prefetch);
         self.stats.merge(&other.stats);
         self
+    }
+}
+
+/// How a march treats data that is not resident, and what it reports.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Mode {
+    /// An interactive frame: sample the finest resident ancestor, stamp what is used, request the rest.
+    Frame,
+    /// A still pass: stop before the first node whose data is not all resident; stamp only what the
+    /// stopped ray needs there.
+    Still,
+    /// Look-ahead after a still ray stopped: like `Frame`, but compositing into a copy that is thrown
+    /// away, stamping nothing, and filing requests as prefetch.
+    LookAhead,
+}
+
+/// Where a ray of a still stands between passes: everything the march carries from one sample to the
+/// next, so a resumed ray continues exactly as if it had never stopped.
+#[derive(Clone, Copy, Debug)]
+pub struct RayState {
+    status: RayStatus,
+    t: f32,
+    colour: Vec3,
+    transmittance: f32,
+    depth: f32,
+    prev: Option<Prev>,
+    prev_transparent: bool,
+    /// The windowed field at `t` read from the border of the data region the ray left just before it
+    /// stopped: what that region's bricks (no longer held) would give a transparent node entered at `t`.
+    border_x: Option<f32>,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum RayStatus {
+    /// Not cast yet.
+    Fresh,
+    /// Stopped at `t` for data that was not resident.
+    Stopped,
+    /// Left the volume or reached the termination opacity: its pixel is final.
+    Done,
+}
+
+impl Default for RayState {
+    fn default() -> Self {
+        Self {
+            status: RayStatus::Fresh,
+            t: 0.0,
+            colour: Vec3::ZERO,
+            transmittance: 1.0,
+            depth: f32::INFINITY,
+            prev: None,
+            prev_transparent: true,
+            border_x: None,
+        }
+    }
+}
+
+impl RayState {
+    /// True once the ray's pixel is final.
+    pub fn is_done(&self) -> bool {
+        self.status == RayStatus::Done
+    }
+
+    /// Premultiplied RGBA over `background` of what the ray has accumulated so far.
+    fn rgba(&self, background: [f32; 4]) -> [f32; 4] {
+        let (c, tr) = (self.colour, self.transmittance);
+        [
+            c.x + tr * background[0],
+            c.y + tr * background[1],
+            c.z + tr * background[2],
+            (1.0 - tr) + tr * background[3],
+        ]
     }
 }
 
@@ -112,10 +217,19 @@ struct Descent<'a> {
     /// Tree-space box of the deepest node reached: the ray samples this result until it leaves it.
     lo: Vec3,
     size: f32,
+    /// The descent reached the node the level of detail wants (or a terminal, constant or transparent
+    /// node above it) and that node's own brick: nothing coarser stands in.
+    complete: bool,
+    /// Level and pool index of the deepest node, and of its parent with whether the parent has a brick.
+    level: u32,
+    parent: Option<(u32, bool)>,
+    /// Node tiles passed on the way down, root tile first: what the ray needs resident to get here.
+    path: [u32; MAX_LEVELS],
+    path_len: usize,
 }
 
 /// The previous sample of a ray: position, transfer-function coordinate and its integral entry.
-#[derive(Clone, Copy)]
+#[derive(Clone, Copy, Debug)]
 struct Prev {
     t: f32,
     x: f32,
@@ -138,13 +252,88 @@ impl BrickLine {
     }
 }
 
-/// Renders `view` from `pools`, stamping usage with `frame`. Returns the image, the deduplicated
-/// feedback, and the frame's counters. Clears the request flags it reports.
+/// The data region a ray left last, for the first value of a transparent node entered next.
+#[derive(Clone, Copy)]
+enum LastData<'a> {
+    Bricks(BrickRef<'a>, Option<BrickRef<'a>>),
+    /// The value those bricks gave at the point where the ray stopped (a resumed ray holds no bricks).
+    Value(f32),
+}
+
+impl LastData<'_> {
+    /// The windowed field at `p = p(t)`.
+    #[inline]
+    fn value(&self, frame: &FrameConstants, p: Vec3, t: f32) -> f32 {
+        match self {
+            LastData::Bricks(fine, coarse) => {
+                frame
+                    .window
+                    .apply(frame.value_at(fine, coarse.as_ref(), p, frame.lod.level(t)))
+            }
+            LastData::Value(x) => *x,
+        }
+    }
+}
+
+/// Composites a segment front to back into `(colour, transmittance, depth)`; the depth records `t` where
+/// the opacity first reaches `depth_opacity`.
+#[inline]
+fn composite(
+    seg: Segment,
+    t: f32,
+    (colour, transmittance, depth): (&mut Vec3, &mut f32, &mut f32),
+    depth_opacity: f32,
+) {
+    if seg.alpha > 0.0 {
+        *colour += Vec3::from(seg.rgb) * (*transmittance * seg.alpha);
+        *transmittance *= 1.0 - seg.alpha;
+        if depth.is_infinite() && 1.0 - *transmittance >= depth_opacity {
+            *depth = t;
+        }
+    }
+}
+
+/// Renders `view` from `pools` as an interactive frame, stamping usage with `frame`. Returns the image,
+/// the deduplicated feedback, and the frame's counters. Clears the request flags it reports.
 pub fn render(
     pools: &CpuPools,
     info: &VolumeInfo,
     view: &View,
     frame: u32,
+) -> (Image, Feedback, RenderStats) {
+    render_with(pools, info, view, frame, None)
+}
+
+/// One pass of a still: continues every unfinished ray in `rays` (one per pixel, row-major; all
+/// [`RayState::default`] for the first pass) from where it stopped, until it finishes or reaches data
+/// that is not resident. `look_ahead` lets stopped rays report what they will want further along
+/// ([`Feedback::prefetch`]). The image shows what every ray has accumulated so far; once every ray is
+/// done it is the converged still.
+///
+/// # Panics
+/// If `rays.len()` is not the view's pixel count.
+pub fn render_pass(
+    pools: &CpuPools,
+    info: &VolumeInfo,
+    view: &View,
+    frame: u32,
+    rays: &mut [RayState],
+    look_ahead: bool,
+) -> (Image, Feedback, RenderStats) {
+    assert_eq!(
+        rays.len(),
+        view.width as usize * view.height as usize,
+        "one ray state per pixel"
+    );
+    render_with(pools, info, view, frame, Some((rays, look_ahead)))
+}
+
+fn render_with(
+    pools: &CpuPools,
+    info: &VolumeInfo,
+    view: &View,
+    frame: u32,
+    still: Option<(&mut [RayState], bool)>,
 ) -> (Image, Feedback, RenderStats) {
     let start = std::time::Instant::now();
     let rays = view
@@ -166,55 +355,73 @@ pub fn render(
         brick_size: tree.brick_size as f32,
         edge: BrickLayout::new(tree.brick_size).edge(),
         cells_per_axis: crate::brick::cells_per_axis(tree.brick_size),
+        width: view.width as usize,
     };
     let width = view.width as usize;
     let pixels = width * view.height as usize;
     let mut rgba = vec![[0.0f32; 4]; pixels];
     let mut depth = vec![f32::INFINITY; pixels];
-    let scratch = rgba
-        .par_chunks_mut(width * TILE)
-        .zip(depth.par_chunks_mut(width * TILE))
-        .enumerate()
-        .fold(
-            Scratch::default,
-            |mut scratch, (band, (colour_rows, depth_rows))| {
-                // Pixels in square tiles: neighbouring rays walk the same nodes and bricks, so a tile's rays
-                // find them in cache.
-                let rows = colour_rows.len() / width;
-                for x0 in (0..width).step_by(TILE) {
-                    for y in 0..rows {
-                        for x in x0..(x0 + TILE).min(width) {
-                            let i = y * width + x;
-                            let (c, t) =
-                                constants.cast(x as u32, (band * TILE + y) as u32, &mut scratch);
-                            colour_rows[i] = c;
-                            depth_rows[i] = t;
-                        }
-                    }
-                }
-                scratch
-            },
-        )
-        .reduce(Scratch::default, Scratch::merge);
+    let band_rows = width * TILE;
+    let still_pass = still.is_some();
+    let bands = rgba
+        .par_chunks_mut(band_rows)
+        .zip(depth.par_chunks_mut(band_rows))
+        .enumerate();
+    let scratch = match still {
+        None => bands
+            .fold(
+                Scratch::default,
+                |mut scratch, (band, (colour_rows, depth_rows))| {
+                    constants.band(band, colour_rows, depth_rows, None, false, &mut scratch);
+                    scratch
+                },
+            )
+            .reduce(Scratch::default, Scratch::merge),
+        Some((states, look_ahead)) => bands
+            .zip(states.par_chunks_mut(band_rows))
+            .fold(
+                Scratch::default,
+                |mut scratch, ((band, (colour_rows, depth_rows)), states)| {
+                    constants.band(
+                        band,
+                        colour_rows,
+                        depth_rows,
+                        Some(states),
+                        look_ahead,
+                        &mut scratch,
+                    );
+                    scratch
+                },
+            )
+            .reduce(Scratch::default, Scratch::merge),
+    };
     let Scratch {
         mut used_tiles,
         mut used_slots,
         mut requests,
+        mut prefetch,
         mut stats,
+        ..
     } = scratch;
-    // Two threads may both see a stamp change in the same frame: deduplicate.
-    used_tiles.sort_unstable();
-    used_tiles.dedup();
-    used_slots.sort_unstable();
-    used_slots.dedup();
-    requests.dedup();
+    if !still_pass {
+        // Two threads may both see a stamp change in the same frame: deduplicate.
+        used_tiles.sort_unstable();
+        used_tiles.dedup();
+        used_slots.sort_unstable();
+        used_slots.dedup();
+        requests.dedup();
+    }
+    // A still pass keeps its lists in ray order (see `Feedback`); repeats across threads are harmless.
+    prefetch.dedup();
     pools.clear_requests(&requests);
+    pools.clear_requests(&prefetch);
     stats.seconds = start.elapsed().as_secs_f64();
     let feedback = Feedback {
         frame,
         used_tiles,
         used_slots,
         requests,
+        prefetch,
         bytes_read_back: 0,
     };
     (
@@ -230,46 +437,107 @@ pub fn render(
 }
 
 impl FrameConstants<'_> {
-    /// One ray: premultiplied RGBA over the background, and its depth.
-    fn cast(&self, px: u32, py: u32, scratch: &mut Scratch) -> ([f32; 4], f32) {
-        scratch.stats.rays += 1;
+    /// One band of `TILE` rows, cast in square tiles: neighbouring rays walk the same nodes and bricks, so
+    /// a tile's rays find them in cache. `states` holds the band's ray states in a still pass.
+    fn band(
+        &self,
+        band: usize,
+        colour_rows: &mut [[f32; 4]],
+        depth_rows: &mut [f32],
+        mut states: Option<&mut [RayState]>,
+        look_ahead: bool,
+        scratch: &mut Scratch,
+    ) {
+        let width = self.width;
+        let rows = colour_rows.len() / width;
+        for x0 in (0..width).step_by(TILE) {
+            for y in 0..rows {
+                for x in x0..(x0 + TILE).min(width) {
+                    let i = y * width + x;
+                    let (px, py) = (x as u32, (band * TILE + y) as u32);
+                    let state = match states.as_deref_mut() {
+                        Some(states) => {
+                            let state = &mut states[i];
+                            if !state.is_done() {
+                                self.march(px, py, state, Mode::Still, scratch);
+                                if look_ahead && state.status == RayStatus::Stopped {
+                                    let mut probe = *state;
+                                    self.march(px, py, &mut probe, Mode::LookAhead, scratch);
+                                }
+                            }
+                            *state
+                        }
+                        None => {
+                            let mut state = RayState::default();
+                            self.march(px, py, &mut state, Mode::Frame, scratch);
+                            state
+                        }
+                    };
+                    colour_rows[i] = state.rgba(self.settings.background);
+                    depth_rows[i] = state.depth;
+                }
+            }
+        }
+    }
+
+    /// Marches one ray from where `state` stands until it leaves the volume or becomes opaque — or, in a
+    /// still pass, until it reaches data that is not resident (see the module docs).
+    fn march(&self, px: u32, py: u32, state: &mut RayState, mode: Mode, scratch: &mut Scratch) {
+        if mode != Mode::LookAhead {
+            scratch.stats.rays += 1;
+        }
         let ray = self.rays.ray_at(px, py, self.settings.subpixel);
-        let bg = self.settings.background;
         let Some((t_near, t_far)) = intersect_box(&ray, Vec3::ZERO, self.world_hi) else {
-            return (bg, f32::INFINITY);
+            state.status = RayStatus::Done;
+            return;
         };
         let origin = ray.origin * self.tree_from_world;
         let dir = ray.direction * self.tree_from_world;
         let inv_dir = dir.recip();
         let view_dir = ray.direction;
         let shaded = self.settings.shading == Shading::Phong;
-
-        let mut colour = Vec3::ZERO;
-        let mut transmittance = 1.0f32;
-        let mut depth = f32::INFINITY;
         let done_opacity = self.settings.termination_opacity;
-        let mut prev: Option<Prev> = None;
-        // The previous sample may be transparent (σ = 0): only then can a transparent cell be skipped.
-        let mut prev_transparent = true;
-        // The data region the ray just left, whose brick border still covers the next half voxel.
-        let mut last_data: Option<(BrickRef, Option<BrickRef>)> = None;
-        let mut t = t_near;
+        let depth_opacity = self.settings.depth_opacity;
 
-        let mut composite = |seg: Segment, t: f32, colour: &mut Vec3, transmittance: &mut f32| {
-            if seg.alpha > 0.0 {
-                *colour += Vec3::from(seg.rgb) * (*transmittance * seg.alpha);
-                *transmittance *= 1.0 - seg.alpha;
-                if depth.is_infinite() && 1.0 - *transmittance >= self.settings.depth_opacity {
-                    depth = t;
-                }
-            }
+        let mut colour = state.colour;
+        let mut transmittance = state.transmittance;
+        let mut depth = state.depth;
+        let mut prev = state.prev;
+        // The previous sample may be transparent (σ = 0): only then can a transparent cell be skipped.
+        let mut prev_transparent = state.prev_transparent;
+        // The data region the ray just left, whose brick border still covers the next half voxel.
+        let mut last_data = state.border_x.map(LastData::Value);
+        let mut t = if state.status == RayStatus::Fresh {
+            t_near
+        } else {
+            state.t
         };
 
         'ray: while t <= t_far && 1.0 - transmittance < done_opacity {
             let level_wanted = self.lod.level(t);
             let p = origin + dir * t;
-            let descent = self.descend(p, level_wanted, prev.map(|q| q.x), scratch);
+            let descent = self.descend(p, level_wanted, prev.map(|q| q.x), mode, scratch);
             let exit = exit_distance(origin, inv_dir, descent.lo, descent.size).min(t_far);
+            match mode {
+                Mode::Frame => self.stamp_descent(&descent, mode, scratch),
+                Mode::Still if !self.all_resident(&descent, t, exit, scratch) => {
+                    // Stop before sampling anything here; what the ray needs to go on stays protected.
+                    self.stamp_descent(&descent, mode, scratch);
+                    *state = RayState {
+                        status: RayStatus::Stopped,
+                        t,
+                        colour,
+                        transmittance,
+                        depth,
+                        prev,
+                        prev_transparent,
+                        border_x: last_data.map(|last| last.value(self, p, t)),
+                    };
+                    scratch.stats.rays_stopped += 1;
+                    return;
+                }
+                Mode::Still | Mode::LookAhead => {}
+            }
             match descent.located {
                 Located::Nothing => {
                     prev = None;
@@ -281,12 +549,7 @@ impl FrameConstants<'_> {
                     // Entering a transparent data node: its first sample lies within a step of the region
                     // just left, whose brick border holds the true value there.
                     let x_here = match (exact, last_data) {
-                        (false, Some((fine, coarse))) => self.window.apply(self.value_at(
-                            &fine,
-                            coarse.as_ref(),
-                            p,
-                            self.lod.level(t),
-                        )),
+                        (false, Some(last)) => last.value(self, p, t),
                         _ => x,
                     };
                     let i_here = self.tf.integral_at(x_here);
@@ -294,8 +557,8 @@ impl FrameConstants<'_> {
                         composite(
                             self.tf.segment(q.x, q.integral, x_here, i_here, t - q.t),
                             t,
-                            &mut colour,
-                            &mut transmittance,
+                            (&mut colour, &mut transmittance, &mut depth),
+                            depth_opacity,
                         );
                     }
                     // Every sample inside is x (a constant node) or transparent (a skipped data node):
@@ -308,8 +571,8 @@ impl FrameConstants<'_> {
                         composite(
                             self.tf.segment(x, i_x, x, i_x, t_last - t),
                             t_last,
-                            &mut colour,
-                            &mut transmittance,
+                            (&mut colour, &mut transmittance, &mut depth),
+                            depth_opacity,
                         );
                     }
                     // A skipped node's value at its last sample is not known; the next data region
@@ -401,7 +664,12 @@ impl FrameConstants<'_> {
                             // A segment that absorbs nothing has σ = 0 at its back end (σ ≥ 0): the cheap
                             // test that lets the next sample try to skip a transparent cell.
                             prev_transparent = seg.alpha <= 0.0;
-                            composite(seg, t, &mut colour, &mut transmittance);
+                            composite(
+                                seg,
+                                t,
+                                (&mut colour, &mut transmittance, &mut depth),
+                                depth_opacity,
+                            );
                         }
                         prev = Some(Prev {
                             t,
@@ -417,18 +685,71 @@ impl FrameConstants<'_> {
                             break;
                         }
                     }
-                    last_data = Some((fine, coarse));
+                    last_data = Some(LastData::Bricks(fine, coarse));
                 }
             }
         }
-        // Premultiplied "over" the background.
-        let rgba = [
-            colour.x + transmittance * bg[0],
-            colour.y + transmittance * bg[1],
-            colour.z + transmittance * bg[2],
-            (1.0 - transmittance) + transmittance * bg[3],
-        ];
-        (rgba, depth)
+        *state = RayState {
+            status: RayStatus::Done,
+            t,
+            colour,
+            transmittance,
+            depth,
+            prev,
+            prev_transparent,
+            border_x: None,
+        };
+    }
+
+    /// In a still pass: whether everything the ray wants at this descent is resident — the node the level
+    /// of detail asks for, its own brick, and its parent's brick if the blend inside the node uses it.
+    /// When the parent's brick is missing it is requested here, with the rest, so both arrive together.
+    fn all_resident(&self, descent: &Descent, t: f32, exit: f32, scratch: &mut Scratch) -> bool {
+        match &descent.located {
+            Located::Nothing => false,
+            Located::Uniform { .. } => true,
+            Located::Data { coarse, .. } => {
+                let level = descent.level;
+                let needs_coarse =
+                    level > 0 && fine_weight(self.lod.line(t, exit).level(exit), level) < 1.0;
+                let coarse_missing = needs_coarse && coarse.is_none();
+                if coarse_missing && let Some((parent, false)) = descent.parent {
+                    self.request(parent, RequestKind::Brick, Mode::Still, scratch);
+                }
+                descent.complete && !coarse_missing
+            }
+        }
+    }
+
+    /// Reports what a descent used: the tiles on its path and the bricks it located. An interactive frame
+    /// stamps them (each reported once per frame, in any order); a stopped still ray lists them in ray
+    /// order, so that the cache manager knows whose needs come first.
+    fn stamp_descent(&self, descent: &Descent, mode: Mode, scratch: &mut Scratch) {
+        let slots = match &descent.located {
+            Located::Data { fine, coarse } => [Some(fine.slot), coarse.map(|c| c.slot)],
+            _ => [None, None],
+        };
+        let tiles = &descent.path[..descent.path_len];
+        if mode == Mode::Still {
+            let seen = &mut scratch.still_seen;
+            for &tile in tiles {
+                if seen.tiles.insert(tile) {
+                    scratch.used_tiles.push(tile);
+                }
+            }
+            for slot in slots.into_iter().flatten() {
+                if seen.slots.insert(slot) {
+                    scratch.used_slots.push(slot);
+                }
+            }
+            return;
+        }
+        for &tile in tiles {
+            self.stamp_tile(tile, scratch);
+        }
+        for slot in slots.into_iter().flatten() {
+            self.stamp_slot(slot, scratch);
+        }
     }
 
     /// The first sample position after a region ending at `exit` that was entered at `t`: on the step grid
@@ -444,12 +765,15 @@ impl FrameConstants<'_> {
     }
 
     /// kd-restart: from the root down to the node containing `p` at the wanted level, or as far as the
-    /// resident tree allows. `x_prev` is the previous sample's coordinate (for transparent skips).
+    /// resident tree allows. `x_prev` is the previous sample's coordinate (for transparent skips). Files
+    /// the requests for what is missing (as prefetch when looking ahead); stamps nothing — the caller
+    /// decides what counts as used ([`Self::stamp_descent`]).
     fn descend(
         &self,
         p: Vec3,
         level_wanted: f32,
         x_prev: Option<f32>,
+        mode: Mode,
         scratch: &mut Scratch,
     ) -> Descent<'_> {
         let pools = self.pools;
@@ -464,8 +788,10 @@ impl FrameConstants<'_> {
         let mut deepest_has_brick;
         // The node above the current one, and whether it has a brick.
         let mut parent_index: Option<(u32, bool)> = None;
+        let mut path = [0u32; MAX_LEVELS];
+        let mut path_len = 1;
+        let mut subdivided = true;
         scratch.stats.descents += 1;
-        self.stamp_tile(0, scratch);
         loop {
             if scratch.stats.nodes_visited.len() <= level as usize {
                 scratch.stats.nodes_visited.resize(level as usize + 1, 0);
@@ -475,20 +801,29 @@ impl FrameConstants<'_> {
             let (r_lo, r_hi) = unpack_range(pools.ranges[node_index as usize]);
             let x_lo = self.window.apply(r_lo as f32 / 65535.0);
             let x_hi = self.window.apply(r_hi as f32 / 65535.0);
-            if node.is_constant() {
-                let x = self.window.apply(node.constant_value());
+            let uniform = if node.is_constant() {
+                Some(Located::Uniform {
+                    x: self.window.apply(node.constant_value()),
+                    exact: true,
+                })
+            } else if self.tf.is_transparent(x_lo, x_hi) {
+                Some(Located::Uniform {
+                    x: x_prev.map_or(x_lo, |x| x.clamp(x_lo, x_hi)),
+                    exact: false,
+                })
+            } else {
+                None
+            };
+            if let Some(located) = uniform {
                 return Descent {
-                    located: Located::Uniform { x, exact: true },
+                    located,
                     lo,
                     size,
-                };
-            }
-            if self.tf.is_transparent(x_lo, x_hi) {
-                let x = x_prev.map_or(x_lo, |x| x.clamp(x_lo, x_hi));
-                return Descent {
-                    located: Located::Uniform { x, exact: false },
-                    lo,
-                    size,
+                    complete: true,
+                    level,
+                    parent: parent_index,
+                    path,
+                    path_len,
                 };
             }
             let here = node.brick().map(|slot| BrickRef {
@@ -514,10 +849,13 @@ impl FrameConstants<'_> {
             }
             let tile = node.child_tile();
             if tile == 0 {
-                self.request(node_index, RequestKind::Subdivide, scratch);
+                self.request(node_index, RequestKind::Subdivide, mode, scratch);
+                subdivided = false;
                 break;
             }
-            self.stamp_tile(tile, scratch);
+            // A tree has at most MAX_LEVELS levels, so the path (one tile per level) fits.
+            path[path_len] = tile;
+            path_len += 1;
             let rel = (p - lo) * (n as f32 / size);
             let c = rel.as_uvec3().min(glam::UVec3::splat(n - 1));
             let c = [
@@ -535,11 +873,11 @@ impl FrameConstants<'_> {
         // for the blend between the two levels. Ancestors higher up are never needed again once a finer
         // brick is resident, so asking for them would only churn the pool.
         if !deepest_has_brick {
-            self.request(node_index, RequestKind::Brick, scratch);
+            self.request(node_index, RequestKind::Brick, mode, scratch);
         } else if let Some((parent, false)) = parent_index
             && level_wanted < level as f32
         {
-            self.request(parent, RequestKind::Brick, scratch);
+            self.request(parent, RequestKind::Brick, mode, scratch);
         }
         // Only the bricks a ray samples count as used: ancestors passed on the way down may be evicted
         // (the root's brick, pinned, is the last fallback).
@@ -551,15 +889,20 @@ impl FrameConstants<'_> {
                 } else {
                     None
                 };
-                self.stamp_slot(fine.slot, scratch);
-                if let Some(c) = &coarse {
-                    self.stamp_slot(c.slot, scratch);
-                }
                 Located::Data { fine, coarse }
             }
             None => Located::Nothing,
         };
-        Descent { located, lo, size }
+        Descent {
+            located,
+            lo,
+            size,
+            complete: subdivided && deepest_has_brick,
+            level,
+            parent: parent_index,
+            path,
+            path_len,
+        }
     }
 
     /// Empty-space skipping inside a brick: when the macro cell at `t` holds only values the transfer
@@ -687,14 +1030,27 @@ impl FrameConstants<'_> {
         }
     }
 
+    /// Files a request once per frame and list: look-ahead requests have flag bits of their own, so a
+    /// node a look-ahead asked for first can still be asked for by a stopped ray. A still's own requests
+    /// are listed in ray order, like its used entries.
     #[inline]
-    fn request(&self, node: u32, kind: RequestKind, scratch: &mut Scratch) {
+    fn request(&self, node: u32, kind: RequestKind, mode: Mode, scratch: &mut Scratch) {
+        let request = Request { node, kind };
         let flags = &self.pools.request_flags[node as usize];
-        let bit = kind.flag();
+        let (bit, list) = match mode {
+            Mode::Still => {
+                if scratch.still_seen.requests.insert(request) {
+                    scratch.requests.push(request);
+                }
+                return;
+            }
+            Mode::LookAhead => (kind.flag() << PREFETCH_FLAG_SHIFT, &mut scratch.prefetch),
+            Mode::Frame => (kind.flag(), &mut scratch.requests),
+        };
         if flags.load(Ordering::Relaxed) & bit == 0
             && flags.fetch_or(bit, Ordering::Relaxed) & bit == 0
         {
-            scratch.requests.push(Request { node, kind });
+            list.push(request);
         }
     }
 }

@@ -134,6 +134,9 @@ pub struct RenderStats {
     pub nodes_visited: Vec<u64>,
     /// Descents (kd-restart steps) taken.
     pub descents: u64,
+    /// Rays of a still pass that stopped at data not yet resident; they continue in the next pass (0 in
+    /// interactive frames, whose rays never stop).
+    pub rays_stopped: u64,
     pub seconds: f64,
 }
 
@@ -142,6 +145,7 @@ impl RenderStats {
         self.rays += other.rays;
         self.samples += other.samples;
         self.descents += other.descents;
+        self.rays_stopped += other.rays_stopped;
         if self.nodes_visited.len() < other.nodes_visited.len() {
             self.nodes_visited.resize(other.nodes_visited.len(), 0);
         }
