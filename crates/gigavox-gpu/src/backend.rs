@@ -802,6 +802,8 @@ impl GpuBackend {
                 .iter()
                 .map(|&v| v as u64)
                 .collect(),
+            // Interactive frames: no ray stops.
+            rays_stopped: 0,
             seconds: start.elapsed().as_secs_f64(),
         };
         Ok(Frame {
