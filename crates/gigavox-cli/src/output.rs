@@ -105,6 +105,9 @@ pub struct StatsFile {
     pub seconds_total: f64,
     /// The final pass: rays, samples, nodes visited per level, descents, seconds.
     pub last_pass: RenderStats,
+    /// All passes together: rays cast (a ray resumed in k passes counts k times), samples, seconds.
+    pub rendered: RenderStats,
+    /// Rates over all passes.
     pub rays_per_second: f64,
     pub samples_per_second: f64,
     pub bricks_produced: u64,

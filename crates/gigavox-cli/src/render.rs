@@ -532,22 +532,24 @@ fn still<B: Backend>(
         None => None,
     };
     let s = &result.last_pass;
-    let rays_per_s = s.rays as f64 / s.seconds.max(1e-9);
-    let samples_per_s = s.samples as f64 / s.seconds.max(1e-9);
+    // Over all passes: a resumed ray's work is spread over the passes it took.
+    let all = &result.rendered;
+    let rays_per_s = all.rays as f64 / all.seconds.max(1e-9);
+    let samples_per_s = all.samples as f64 / all.seconds.max(1e-9);
     let verdict = match result.convergence {
         Convergence::Converged => "converged".to_string(),
         Convergence::PoolTooSmall => "stopped: the brick or node pool is smaller than this view's working set (coarser data shown)".to_string(),
         Convergence::PassLimit => format!("stopped at --max-passes {} with requests left", a.max_passes),
     };
     eprintln!(
-        "gigavox: wrote {} ({}x{}) in {:.2} s, {} passes, {} spp, {verdict}; last pass {:.1} ms, {:.2} Mrays/s, {:.1} Msamples/s; {} bricks produced ({} again after eviction)",
+        "gigavox: wrote {} ({}x{}) in {:.2} s, {} passes, {} spp, {verdict}; rendering {:.1} ms, {:.2} Mrays/s, {:.1} Msamples/s; {} bricks produced ({} again after eviction)",
         a.output.display(),
         view.width,
         view.height,
         result.seconds,
         result.passes,
         result.spp,
-        s.seconds * 1e3,
+        all.seconds * 1e3,
         rays_per_s / 1e6,
         samples_per_s / 1e6,
         result.cache.bricks_produced,
@@ -565,6 +567,7 @@ fn still<B: Backend>(
             convergence: result.convergence,
             seconds_total: result.seconds,
             last_pass: s.clone(),
+            rendered: all.clone(),
             rays_per_second: rays_per_s,
             samples_per_second: samples_per_s,
             bricks_produced: result.cache.bricks_produced,

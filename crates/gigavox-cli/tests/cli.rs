@@ -186,6 +186,8 @@ fn renders_a_png_depth_and_stats() {
         "passes",
         "convergence",
         "last_pass",
+        "rendered",
+        "rays_finished_per_pass",
         "rays_per_second",
         "samples_per_second",
         "bricks_produced",
@@ -194,7 +196,15 @@ fn renders_a_png_depth_and_stats() {
     ] {
         assert!(stats.get(field).is_some(), "stats lack {field}: {stats}");
     }
-    assert_eq!(stats["last_pass"]["rays"], 48 * 32);
+    // Four sub-pixel rays per pixel (the default --spp), each finished exactly once.
+    let finished: u64 = stats["rays_finished_per_pass"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_u64().unwrap())
+        .sum();
+    assert_eq!(finished, 48 * 32 * 4);
+    assert!(stats["rendered"]["rays"].as_u64().unwrap() >= 48 * 32 * 4);
     assert_eq!(stats["convergence"], "converged");
     assert!(
         stats["last_pass"]["nodes_visited"]
@@ -205,6 +215,85 @@ fn renders_a_png_depth_and_stats() {
     assert!(
         stderr.contains("wrote n.png"),
         "says where it wrote: {stderr}"
+    );
+}
+
+/// The paper's multi-pass update with locked pixels, as a user meets it: a brick pool far smaller than
+/// the view's working set converges to the same PNG, byte for byte, as the default pool, and the stats
+/// say what it cost (more passes, bricks produced again); a pool below the still minimum is refused
+/// before any work.
+#[test]
+fn a_tiny_brick_pool_converges_to_the_same_image_and_below_the_minimum_is_refused() {
+    let dir = scratch("tiny-pool");
+    // Bricks of 9 voxels: one brick with its normals is 11³ · 6 = 7986 bytes.
+    let render = |pool: &str, name: &str| {
+        let out = gigavox(
+            &[
+                "render",
+                "sponge",
+                "--levels",
+                "5",
+                "--brick",
+                "9",
+                "--size",
+                "40x40",
+                "--spp",
+                "2",
+                "--lod-bias",
+                "0.34",
+                "--brick-pool",
+                pool,
+                "-o",
+                &format!("{name}.png"),
+                "--depth",
+                &format!("{name}-depth.png"),
+                "--stats",
+                &format!("{name}.json"),
+            ],
+            &dir,
+        );
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let stats: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(dir.join(format!("{name}.json"))).unwrap(),
+        )
+        .unwrap();
+        assert_eq!(stats["convergence"], "converged", "{pool}");
+        stats
+    };
+    let big = render("256MiB", "big");
+    let tiny = render("48000", "tiny");
+    assert_eq!(tiny["pool"]["slot_grid"].as_array().unwrap().len(), 3);
+    for file in ["png", "-depth.png"] {
+        let sep = if file.starts_with('-') { "" } else { "." };
+        assert_eq!(
+            std::fs::read(dir.join(format!("big{sep}{file}"))).unwrap(),
+            std::fs::read(dir.join(format!("tiny{sep}{file}"))).unwrap(),
+            "{file}: the same bytes"
+        );
+    }
+    let count = |s: &serde_json::Value, key: &str| s["cache"][key].as_u64().unwrap();
+    assert_eq!(count(&big, "bricks_reproduced"), 0);
+    assert!(count(&tiny, "bricks_reproduced") > 0, "{}", tiny["cache"]);
+    assert!(tiny["passes"].as_u64() > big["passes"].as_u64());
+    // Two bricks fit in 16000 bytes: below the still minimum of three.
+    assert_user_error(
+        &[
+            "render",
+            "sponge",
+            "--levels",
+            "5",
+            "--brick",
+            "9",
+            "--brick-pool",
+            "16000",
+            "-o",
+            "x.png",
+        ],
+        "at least 3 bricks",
     );
 }
 

@@ -48,6 +48,72 @@ fn store_of(dir: &Path, vol: &common::Vol, dtype: DType, n: u32) -> PathBuf {
     out
 }
 
+fn view_of(info: &gigavox::volume::VolumeInfo) -> View {
+    let tf = TransferFunction::preset("bone", info.world_extent().max_element()).expect("preset");
+    View {
+        camera: Camera::framing(info.world_extent()),
+        width: 48,
+        height: 40,
+        tf: Arc::new(TfTables::new(&tf)),
+        window: Window::IDENTITY,
+        settings: RenderSettings {
+            shading: Shading::Phong,
+            lod_bias: 0.5,
+            ..Default::default()
+        },
+    }
+}
+
+/// A converged still of `producer` with a brick pool of `brick_pool_bytes`, and the working set of the
+/// converged view (bricks an interactive frame over the converged pools uses).
+fn still_with_pool(producer: Arc<dyn Producer>, brick_pool_bytes: u64) -> (Image, usize, u64) {
+    let info = producer.info().clone();
+    let view = view_of(&info);
+    let budget = PoolBudget {
+        node_pool_bytes: 1 << 20,
+        brick_pool_bytes,
+    };
+    let layout =
+        PoolLayout::new(&info.tree, budget, gigavox::pool::CPU_MAX_TEXTURE_EDGE).expect("layout");
+    let mut session = Session::new(
+        producer,
+        CpuBackend::new(info, layout),
+        CacheConfig::default(),
+    )
+    .expect("session");
+    let still = session
+        .render_still(&view, 100_000, |_| {})
+        .expect("render");
+    assert_eq!(still.convergence, Convergence::Converged);
+    let frame = session.frame(&view).expect("frame");
+    (
+        still.image,
+        frame.working_set_slots,
+        still.cache.bricks_reproduced,
+    )
+}
+
+#[test]
+fn a_store_through_a_twentieth_of_its_working_set_renders_exactly_the_unlimited_image() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let vol = common::synthetic(DIMS, DType::U16);
+    let store = store_of(dir.path(), &vol, DType::U16, 2);
+    let open = || -> Arc<dyn Producer> {
+        Arc::new(StoreProducer::open(&store.display().to_string()).expect("open"))
+    };
+    let (unlimited, working_set, _) = still_with_pool(open(), 64 << 20);
+    assert!(
+        working_set >= 60,
+        "the view needs many bricks ({working_set})"
+    );
+    let brick = gigavox::brick::BrickLayout::new(8).bytes() as u64;
+    let slots = (working_set as u64 / 20).max(u64::from(gigavox::pool::STILL_MIN_SLOTS));
+    let (small, _, reproduced) = still_with_pool(open(), slots * brick);
+    assert!(reproduced > 0, "the small pool had to read bricks again");
+    assert_eq!(small.rgba, unlimited.rgba, "bit-identical colour");
+    assert_eq!(small.depth, unlimited.depth, "bit-identical depth");
+}
+
 fn render(producer: Arc<dyn Producer>) -> Image {
     let info = producer.info().clone();
     let tf = TransferFunction::preset("bone", info.world_extent().max_element()).expect("preset");

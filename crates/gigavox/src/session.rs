@@ -67,6 +67,8 @@ pub struct StillResult {
     pub spp: u32,
     /// Counters of the last pass.
     pub last_pass: RenderStats,
+    /// Counters summed over all passes (`seconds`: the time spent rendering them).
+    pub rendered: RenderStats,
     /// Rays that finished in each pass (all sub-pixel positions, in order): a pixel is locked once its
     /// ray is done.
     pub rays_finished_per_pass: Vec<u64>,
@@ -180,6 +182,7 @@ impl<B: Backend> Session<B> {
         let mut last_pass = RenderStats::default();
         let mut convergence = Convergence::Converged;
         let mut finished = Vec::new();
+        let mut rendered = RenderStats::default();
         for k in 0..spp {
             let mut sample_view = view.clone();
             if spp > 1 {
@@ -192,7 +195,11 @@ impl<B: Backend> Session<B> {
                 &mut passes,
                 &mut cache,
                 &mut finished,
-                &mut on_pass,
+                &mut |report: &FrameReport| {
+                    rendered.merge(&report.render);
+                    rendered.seconds += report.render.seconds;
+                    on_pass(report)
+                },
             )?;
             last_pass = stats;
             samples += 1;
@@ -230,6 +237,7 @@ impl<B: Backend> Session<B> {
             convergence,
             spp: samples,
             last_pass,
+            rendered,
             rays_finished_per_pass: finished,
             cache,
             seconds: start.elapsed().as_secs_f64(),
