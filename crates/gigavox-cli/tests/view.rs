@@ -282,3 +282,53 @@ fn a_scripted_orbit_ends_at_the_analytic_camera_and_records_every_frame() {
     assert!(frames.windows(2).all(|w| w[0] < w[1]), "{frames:?}");
     assert_eq!(frames[0], 0);
 }
+
+#[test]
+fn a_scripted_fly_through_ends_at_the_analytic_camera() {
+    let Some(xvfb) = xvfb_run() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let script = dir.path().join("fly.json");
+    // Fly mode on, forward 1 and up 0.25 (looking down −z with up +y), then turn 90° left and fly 0.5.
+    std::fs::write(
+        &script,
+        r#"[{"at_frame": 0, "key": "F"}, {"at_frame": 1, "fly": [1, 0, 0.25]},
+            {"at_frame": 3, "look": [90, 0]}, {"at_frame": 5, "fly": [0.5, 0, 0]}]"#,
+    )
+    .unwrap();
+    let out = view_under_xvfb(
+        xvfb,
+        &[
+            "sphere",
+            "--size",
+            "32x32",
+            "--backend",
+            "cpu",
+            "--levels",
+            "3",
+            "--spp",
+            "1",
+            "--eye",
+            "0.5,0.5,3",
+            "--target",
+            "0.5,0.5,0.5",
+            "--up",
+            "0,1,0",
+            "--script",
+            script.to_str().unwrap(),
+            "--exit-when-converged",
+            "--max-frames",
+            "500",
+        ],
+    );
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let line = stdout
+        .lines()
+        .rfind(|l| l.starts_with("gigavox render "))
+        .unwrap_or_else(|| panic!("no final camera on stdout: {stdout}"));
+    // After the first flight the eye is (0.5, 0.75, 2) looking at (0.5, 0.75, −0.5); turning left faces −x
+    // at distance 2.5, and flying 0.5 moves both along −x.
+    let close = |a: [f32; 3], b: [f32; 3]| (0..3).all(|i| (a[i] - b[i]).abs() < 1e-4);
+    let (eye, target) = (parse_vec3(line, "--eye"), parse_vec3(line, "--target"));
+    assert!(close(eye, [0.0, 0.75, 2.0]), "{eye:?}");
+    assert!(close(target, [-2.5, 0.75, 2.0]), "{target:?}");
+}

@@ -59,15 +59,23 @@ pub struct ViewerApp<B: Backend> {
     finished: bool,
     outcome: Rc<RefCell<Outcome>>,
     last_size: (u32, u32),
+    /// Fly mode (F): WASD/QE move, left drag looks around.
+    flying: bool,
+    /// Diagonal of the volume's world box, for the fly speed's bounds.
+    diagonal: f32,
 }
 
 const HELP: &str = "left drag: orbit · right/middle drag: pan · wheel: zoom towards the cursor\n\
+F: fly mode — W/S forward/back, A/D left/right, E/Q up/down, left drag looks around; the speed is the\n\
+distance to the nearest data in view per second (F again: back to orbiting)\n\
 R: reset camera · C: print the camera as a `gigavox render` command\n\
-S: screenshot (full resolution) · H or ?: this help · Esc: quit";
+S: screenshot (full resolution; in fly mode S moves back, the panel's button still works)\n\
+H or ?: this help · Esc: quit";
 
 impl<B: Backend> ViewerApp<B> {
     pub fn new(session: Session<B>, setup: Setup, outcome: Rc<RefCell<Outcome>>) -> Self {
         let backend = session.backend().description();
+        let session_diagonal = session.cache().volume().world_extent().length();
         let camera = setup.view.camera;
         let refiner = Refiner::new(
             (setup.view.width, setup.view.height),
@@ -90,6 +98,8 @@ impl<B: Backend> ViewerApp<B> {
             finished: false,
             outcome,
             last_size: (setup.view.width, setup.view.height),
+            flying: false,
+            diagonal: session_diagonal,
             setup,
         }
     }
@@ -119,6 +129,7 @@ impl<B: Backend> ViewerApp<B> {
             Key::Reset => self.move_camera(self.initial),
             Key::CopyCamera => println!("{}", self.render_command()),
             Key::Help => self.show_help = !self.show_help,
+            Key::Fly => self.flying = !self.flying,
             Key::Screenshot => {
                 let path = self.setup.snapshot.clone();
                 match self.write_screenshot(&path) {
@@ -136,6 +147,10 @@ impl<B: Backend> ViewerApp<B> {
             }
             Action::Pan([dx, dy]) => self.move_camera(navigation::pan(&self.camera, dx, dy)),
             Action::Zoom(f) => self.move_camera(navigation::zoom(&self.camera, f)),
+            Action::Fly(by) => self.move_camera(navigation::fly(&self.camera, by)),
+            Action::Look([yaw, pitch]) => {
+                self.move_camera(navigation::look(&self.camera, yaw, pitch))
+            }
             Action::Key(k) => self.press(k),
         }
     }
@@ -222,18 +237,27 @@ impl<B: Backend> ViewerApp<B> {
     }
 
     fn keys(&mut self, ctx: &egui::Context) {
-        let (reset, help, copy, shot, quit) = ctx.input(|i| {
+        let (reset, help, copy, shot, quit, fly) = ctx.input(|i| {
             (
                 i.key_pressed(egui::Key::R),
                 i.key_pressed(egui::Key::H) || i.key_pressed(egui::Key::Questionmark),
                 i.key_pressed(egui::Key::C),
                 i.key_pressed(egui::Key::S),
                 i.key_pressed(egui::Key::Escape),
+                i.key_pressed(egui::Key::F),
             )
         });
         if ctx.egui_wants_keyboard_input() {
             return;
         }
+        if fly {
+            self.press(Key::Fly);
+        }
+        if self.flying {
+            self.fly_keys(ctx);
+        }
+        // In fly mode S moves back.
+        let shot = shot && !self.flying;
         if reset {
             self.press(Key::Reset);
         }
@@ -251,13 +275,48 @@ impl<B: Backend> ViewerApp<B> {
         }
     }
 
+    /// Fly mode: the held movement keys move the camera by the fly speed times the frame's duration.
+    fn fly_keys(&mut self, ctx: &egui::Context) {
+        let (axes, dt) = ctx.input(|i| {
+            let axis = |plus: egui::Key, minus: egui::Key| {
+                f32::from(u8::from(i.key_down(plus))) - f32::from(u8::from(i.key_down(minus)))
+            };
+            (
+                [
+                    axis(egui::Key::W, egui::Key::S),
+                    axis(egui::Key::D, egui::Key::A),
+                    axis(egui::Key::E, egui::Key::Q),
+                ],
+                // A stalled frame must not throw the camera far away.
+                i.stable_dt.clamp(0.0, 0.1),
+            )
+        });
+        if axes == [0.0; 3] {
+            return;
+        }
+        let nearest = self.refiner.shown().and_then(|image| {
+            image
+                .depth
+                .iter()
+                .copied()
+                .filter(|d| d.is_finite())
+                .reduce(f32::min)
+        });
+        let step = navigation::fly_speed(nearest, self.diagonal) * dt;
+        self.move_camera(navigation::fly(&self.camera, axes.map(|a| a * step)));
+        // Held keys send no events: keep the frames coming while flying.
+        ctx.request_repaint();
+    }
+
     fn status(&self) -> String {
         let (done, spp) = self.refiner.samples();
-        match self.refiner.phase() {
-            Phase::Converged => format!("converged ({spp} spp)"),
-            Phase::Moving => "moving".into(),
-            Phase::Refining { .. } => format!("refining: {done}/{spp} samples"),
-        }
+        let mode = if self.flying { "fly mode · " } else { "" };
+        mode.to_string()
+            + &match self.refiner.phase() {
+                Phase::Converged => format!("converged ({spp} spp)"),
+                Phase::Moving => "moving".into(),
+                Phase::Refining { .. } => format!("refining: {done}/{spp} samples"),
+            }
     }
 
     /// Writes what the options ask for on exit; called once.
@@ -306,11 +365,16 @@ impl<B: Backend> eframe::App for ViewerApp<B> {
             if new_frame {
                 let d = response.drag_delta();
                 if response.dragged_by(egui::PointerButton::Primary) && d != egui::Vec2::ZERO {
-                    let cam = navigation::orbit(
-                        &self.camera,
+                    let (yaw, pitch) = (
                         -d.x * ORBIT_DEGREES_PER_PIXEL,
                         d.y * ORBIT_DEGREES_PER_PIXEL,
                     );
+                    let cam = if self.flying {
+                        // Dragging up looks up, as a head turns.
+                        navigation::look(&self.camera, yaw, -pitch)
+                    } else {
+                        navigation::orbit(&self.camera, yaw, pitch)
+                    };
                     self.move_camera(cam);
                 }
                 if (response.dragged_by(egui::PointerButton::Secondary)

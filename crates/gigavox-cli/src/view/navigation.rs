@@ -9,6 +9,11 @@
 //!   fractions of the frame's width).
 //! - **Zoom** `factor`: the eye's distance to the target is divided by `factor` (> 1 moves closer); an
 //!   orthographic frame's width is divided by it. The wheel zooms towards the cursor ([`zoom_towards`]).
+//! - **Fly** `[forward, right, up]` in world units: the eye and the target move together along the view
+//!   direction, the image's right and the image's up ([`fly`]); the viewer's fly mode moves at
+//!   [`fly_speed`], the distance to the nearest data in view per second.
+//! - **Look** `[yaw, pitch]` in degrees: the view direction turns about the eye (positive yaw turns left,
+//!   positive pitch looks up; 1° short of the poles), the target staying at its distance ([`look`]).
 
 use gigavox::render::camera::{Camera, Projection};
 use glam::{Quat, Vec3};
@@ -97,6 +102,54 @@ pub fn zoom_towards(camera: &Camera, factor: f32, at: [f32; 2]) -> Camera {
     zoom(&pan(camera, at[0] * keep, at[1] * keep), factor)
 }
 
+/// The camera's view direction, image right and image up (orthonormal).
+fn axes(camera: &Camera) -> (Vec3, Vec3, Vec3) {
+    let forward = (camera.target - camera.eye).normalize();
+    let right = forward.cross(camera.up).normalize_or_zero();
+    (forward, right, right.cross(forward))
+}
+
+pub fn fly(camera: &Camera, [forward, right, up]: [f32; 3]) -> Camera {
+    let (f, r, u) = axes(camera);
+    let shift = f * forward + r * right + u * up;
+    if !shift.is_finite() {
+        return *camera;
+    }
+    Camera {
+        eye: camera.eye + shift,
+        target: camera.target + shift,
+        ..*camera
+    }
+}
+
+pub fn look(camera: &Camera, yaw_degrees: f32, pitch_degrees: f32) -> Camera {
+    // An orbit of the target about the eye: the orbit's "raise the eye" is "look up" here.
+    let turned = orbit(
+        &Camera {
+            eye: camera.target,
+            target: camera.eye,
+            ..*camera
+        },
+        yaw_degrees,
+        pitch_degrees,
+    );
+    Camera {
+        target: turned.eye,
+        ..*camera
+    }
+}
+
+/// Fly speed in world units per second: the distance to the nearest data in view (`nearest`, the last
+/// frame's smallest depth) — so the approach slows down near a surface and never overshoots it — or a
+/// quarter of the volume's diagonal when nothing is in view; never below a thousandth of the diagonal.
+pub fn fly_speed(nearest: Option<f32>, diagonal: f32) -> f32 {
+    let floor = diagonal * 1e-3;
+    nearest
+        .filter(|d| d.is_finite() && *d > 0.0)
+        .unwrap_or(diagonal * 0.25)
+        .max(floor)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -149,6 +202,39 @@ mod tests {
         let height = 2.0 * 2.5 * 15f32.to_radians().tan();
         assert!((p.target - Vec3::new(0.5 + 0.5 * height, 0.5, 0.5)).length() < 1e-5);
         assert_eq!(p.eye - p.target, camera().eye - camera().target);
+    }
+
+    #[test]
+    fn flying_moves_eye_and_target_along_the_view_axes() {
+        let c = fly(&camera(), [1.0, 0.5, -0.25]);
+        // Looking down −z with up +y: right is +x.
+        let shift = Vec3::new(0.5, -0.25, -1.0);
+        assert!((c.eye - (camera().eye + shift)).length() < 1e-6);
+        assert!((c.target - (camera().target + shift)).length() < 1e-6);
+        assert_eq!(fly(&camera(), [f32::NAN, 0.0, 0.0]), camera());
+    }
+
+    #[test]
+    fn looking_turns_the_view_about_the_eye() {
+        let c = look(&camera(), 90.0, 0.0);
+        assert_eq!(c.eye, camera().eye);
+        // Turning left from −z is −x, at the same distance.
+        assert!(
+            (c.target - (camera().eye + Vec3::new(-2.5, 0.0, 0.0))).length() < 1e-5,
+            "{:?}",
+            c.target
+        );
+        let up = look(&camera(), 0.0, 30.0);
+        let d = (up.target - up.eye).normalize();
+        assert!((d.y - 30f32.to_radians().sin()).abs() < 1e-5, "{d:?}");
+    }
+
+    #[test]
+    fn fly_speed_is_the_distance_to_the_nearest_data() {
+        assert_eq!(fly_speed(Some(0.3), 2.0), 0.3);
+        assert_eq!(fly_speed(None, 2.0), 0.5);
+        assert_eq!(fly_speed(Some(f32::INFINITY), 2.0), 0.5);
+        assert_eq!(fly_speed(Some(1e-9), 2.0), 2e-3);
     }
 
     #[test]

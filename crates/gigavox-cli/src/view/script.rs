@@ -8,14 +8,17 @@
 //!   {"at_frame": 5,  "orbit": [60, 10]},
 //!   {"at_frame": 10, "zoom": 1.25},
 //!   {"at_frame": 12, "pan": [0.1, 0]},
+//!   {"at_frame": 14, "fly": [0.2, 0, 0.05]},
+//!   {"at_frame": 16, "look": [10, -5]},
 //!   {"at_frame": 20, "key": "S"}
 //! ]
 //! ```
 //!
 //! `orbit` is `[yaw, pitch]` in degrees, `pan` `[dx, dy]` in fractions of the view's height, `zoom` a
-//! factor (> 1 moves closer) — the moves of [`super::navigation`]. `key` presses one of the viewer's keys:
+//! factor (> 1 moves closer), `fly` `[forward, right, up]` in world units, `look` `[yaw, pitch]` in
+//! degrees about the eye — the moves of [`super::navigation`]. `key` presses one of the viewer's keys:
 //! `R` (reset the camera), `S` (screenshot), `C` (print the camera as a `gigavox render` command), `H`
-//! (toggle the key help). Frames
+//! (toggle the key help), `F` (toggle fly mode). Frames
 //! count from 0, one per window repaint; steps at the same frame apply in file order.
 
 use std::path::Path;
@@ -29,6 +32,8 @@ pub enum Action {
     Orbit([f32; 2]),
     Pan([f32; 2]),
     Zoom(f32),
+    Fly([f32; 3]),
+    Look([f32; 2]),
     Key(Key),
 }
 
@@ -38,6 +43,7 @@ pub enum Key {
     Screenshot,
     CopyCamera,
     Help,
+    Fly,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -53,6 +59,8 @@ struct RawStep {
     orbit: Option<[f32; 2]>,
     pan: Option<[f32; 2]>,
     zoom: Option<f32>,
+    fly: Option<[f32; 3]>,
+    look: Option<[f32; 2]>,
     key: Option<String>,
 }
 
@@ -96,15 +104,28 @@ pub fn parse(text: &str) -> anyhow::Result<Script> {
             }
             actions.push(Action::Zoom(z));
         }
+        if let Some(f) = r.fly {
+            if !finite(&f) {
+                return Err(user(format!("step {i}: fly must be finite")));
+            }
+            actions.push(Action::Fly(f));
+        }
+        if let Some(l) = r.look {
+            if !finite(&l) {
+                return Err(user(format!("step {i}: look must be finite")));
+            }
+            actions.push(Action::Look(l));
+        }
         if let Some(k) = &r.key {
             let key = match k.to_ascii_uppercase().as_str() {
                 "R" => Key::Reset,
                 "S" => Key::Screenshot,
                 "C" => Key::CopyCamera,
                 "H" | "?" => Key::Help,
+                "F" => Key::Fly,
                 _ => {
                     return Err(user(format!(
-                        "step {i}: unknown key {k:?} (use R, S, C or H)"
+                        "step {i}: unknown key {k:?} (use R, S, C, H or F)"
                     )));
                 }
             };
@@ -112,7 +133,7 @@ pub fn parse(text: &str) -> anyhow::Result<Script> {
         }
         if actions.len() != 1 {
             return Err(user(format!(
-                "step {i}: give exactly one of orbit, pan, zoom, key (got {})",
+                "step {i}: give exactly one of orbit, pan, zoom, fly, look, key (got {})",
                 actions.len()
             )));
         }

@@ -356,6 +356,11 @@ impl CacheManager {
         self.tree
     }
 
+    /// The volume the producer makes.
+    pub fn volume(&self) -> &crate::volume::VolumeInfo {
+        self.producer.info()
+    }
+
     pub fn layout(&self) -> &PoolLayout {
         &self.layout
     }
