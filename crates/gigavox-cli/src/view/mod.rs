@@ -8,6 +8,7 @@
 
 mod app;
 mod command_line;
+mod histogram;
 mod hud;
 mod navigation;
 mod refine;
@@ -105,6 +106,7 @@ pub fn run(a: ViewArgs) -> anyhow::Result<()> {
         r.window.unwrap_or(scene.default_window),
         info.value_range,
         info.world_extent().max_element(),
+        histogram::ValueSample::of(&*scene.producer),
     );
     let budget = PoolBudget {
         node_pool_bytes: r.node_pool,

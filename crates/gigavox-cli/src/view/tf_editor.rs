@@ -1,5 +1,6 @@
 //! The transfer-function panel: presets, the window in data units, draggable control points
-//! (horizontal: value, vertical: extinction), save and load of the JSON file `render --tf` reads.
+//! (horizontal: value, vertical: extinction) over a histogram of the data ([`super::histogram`]), save
+//! and load of the JSON file `render --tf` reads.
 //! An edit changes only the view's tables and window; the bricks in the pools stay valid.
 
 use std::path::Path;
@@ -8,6 +9,11 @@ use std::sync::Arc;
 use anyhow::Context;
 use eframe::egui;
 use gigavox::render::transfer::{ControlPoint, PRESETS, TfTables, TransferFunction, Window};
+
+use super::histogram::ValueSample;
+
+/// Bars of the histogram behind the curve.
+const HISTOGRAM_BINS: usize = 64;
 
 #[derive(Debug)]
 pub struct TfEditor {
@@ -19,6 +25,9 @@ pub struct TfEditor {
     scene_size: f32,
     file: String,
     message: String,
+    sample: ValueSample,
+    /// The histogram under the window it was binned for (recomputed when the window changes).
+    histogram: Option<([f64; 2], Vec<u64>)>,
 }
 
 impl TfEditor {
@@ -28,8 +37,11 @@ impl TfEditor {
         window: [f64; 2],
         value_range: [f64; 2],
         scene_size: f32,
+        sample: ValueSample,
     ) -> Self {
         Self {
+            sample,
+            histogram: None,
             file: spec
                 .clone()
                 .filter(|s| !PRESETS.contains(&s.as_str()))
@@ -170,6 +182,31 @@ impl TfEditor {
                 plot.max.y - (e / max_ext) * plot.height(),
             )
         };
+        if self
+            .histogram
+            .as_ref()
+            .is_none_or(|(w, _)| *w != self.window)
+        {
+            let bins = self.sample.histogram(&self.render_window(), HISTOGRAM_BINS);
+            self.histogram = Some((self.window, bins));
+        }
+        if let Some((_, bins)) = &self.histogram {
+            // Log heights: CT and microscopy histograms span orders of magnitude.
+            let top = bins.iter().copied().max().unwrap_or(0) as f32;
+            let bar_width = plot.width() / bins.len() as f32;
+            for (i, &count) in bins.iter().enumerate().filter(|(_, c)| **c > 0) {
+                let h = (1.0 + count as f32).ln() / (1.0 + top).ln() * plot.height();
+                let x0 = plot.min.x + i as f32 * bar_width;
+                painter.rect_filled(
+                    egui::Rect::from_min_max(
+                        egui::pos2(x0, plot.max.y - h),
+                        egui::pos2(x0 + bar_width, plot.max.y),
+                    ),
+                    0.0,
+                    egui::Color32::from_gray(60),
+                );
+            }
+        }
         let steps = 64;
         for i in 0..steps {
             let x = (i as f32 + 0.5) / steps as f32;
@@ -247,6 +284,7 @@ mod tests {
             [0.0, 1.0],
             [0.0, 1.0],
             170.0,
+            ValueSample::default(),
         );
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("tf.json");
