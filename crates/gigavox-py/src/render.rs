@@ -1,0 +1,687 @@
+//! `gigavox.Renderer`: one volume, one backend, one session (its pools persist between calls, so
+//! `frame()` after `frame()` streams like the interactive viewer), and the view built from Python
+//! arguments the way `gigavox render` builds it from flags.
+
+use std::path::Path;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+
+use gigavox::backend::{Backend, CpuBackend};
+use gigavox::brick::Voxel;
+use gigavox::cache::{CacheConfig, CacheStats, FrameBudget, ProductionMode};
+use gigavox::pool::{PoolBudget, PoolLayout};
+use gigavox::producer::{NodeClass, ProduceError, Producer};
+use gigavox::render::camera::{Camera, Projection};
+use gigavox::render::transfer::{ControlPoint, PRESETS, TfTables, TransferFunction, Window};
+use gigavox::render::{Image, RenderSettings, RenderStats, Shading, View};
+use gigavox::session::{Convergence, FrameReport, Session, SessionError};
+use gigavox::tree::{NodeKey, TreeShape};
+use gigavox::volume::VolumeInfo;
+use gigavox_gpu::{AdapterPreference, GpuBackend, GpuDevice};
+use glam::Vec3;
+use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray3, PyUntypedArrayMethods};
+use pyo3::prelude::*;
+use pyo3::types::{PyBytes, PyString};
+
+use crate::errors::{Failure, argument};
+use crate::interrupt;
+use crate::volume::Volume;
+
+/// More sub-pixel rays than this add nothing an 8-bit image can show (the CLI's limit).
+const MAX_SPP: u32 = 1024;
+
+/// A producer that stops producing once `stop` is set: classification answers `Empty` and bricks are
+/// zeros, so an interrupted still ends within a pass. The session is discarded afterwards.
+#[derive(Debug)]
+struct Stoppable {
+    inner: Arc<dyn Producer>,
+    stop: Arc<AtomicBool>,
+}
+
+impl Producer for Stoppable {
+    fn info(&self) -> &VolumeInfo {
+        self.inner.info()
+    }
+    fn classify(&self, key: NodeKey) -> Result<NodeClass, ProduceError> {
+        if self.stop.load(Ordering::SeqCst) {
+            return Ok(NodeClass::EMPTY);
+        }
+        self.inner.classify(key)
+    }
+    fn produce_brick(&self, key: NodeKey, brick: &mut [Voxel]) -> Result<(), ProduceError> {
+        if self.stop.load(Ordering::SeqCst) {
+            brick.fill(0);
+            return Ok(());
+        }
+        self.inner.produce_brick(key, brick)
+    }
+    fn produce_normals(
+        &self,
+        key: NodeKey,
+        brick: &[Voxel],
+        normals: &mut Vec<gigavox::brick::Normal>,
+    ) -> Result<(), ProduceError> {
+        self.inner.produce_normals(key, brick, normals)
+    }
+}
+
+#[derive(Debug)]
+enum AnySession {
+    Cpu(Session<CpuBackend>),
+    Gpu(Session<GpuBackend>),
+}
+
+macro_rules! with_session {
+    ($s:expr, $v:ident => $body:expr) => {
+        match $s {
+            AnySession::Cpu($v) => $body,
+            AnySession::Gpu($v) => $body,
+        }
+    };
+}
+
+/// The `--stats` JSON of `gigavox render`, key for key (crates/gigavox-cli/src/output.rs `StatsFile`;
+/// `tests/test_cli_parity.py` checks the keys agree).
+#[derive(Debug, serde::Serialize)]
+struct Stats {
+    output: Option<String>,
+    scene: String,
+    width: u32,
+    height: u32,
+    tree: TreeShape,
+    passes: u32,
+    spp: u32,
+    convergence: Convergence,
+    seconds_total: f64,
+    last_pass: RenderStats,
+    rays_per_second: f64,
+    samples_per_second: f64,
+    bricks_produced: u64,
+    bricks_produced_per_pass: Vec<u64>,
+    cache: CacheStats,
+    hit_rate: f64,
+    pool: PoolLayout,
+    slots_in_use: u32,
+    tiles_in_use: u32,
+    depth_range: Option<[f32; 2]>,
+    bytes_read: Option<u64>,
+    peak_rss_bytes: Option<u64>,
+}
+
+/// Bytes this process has read so far through read-like system calls (Linux `rchar`), as the CLI counts.
+fn bytes_read_so_far() -> Option<u64> {
+    let io = std::fs::read_to_string("/proc/self/io").ok()?;
+    io.lines()
+        .find_map(|l| l.strip_prefix("rchar:"))
+        .and_then(|v| v.trim().parse().ok())
+}
+
+/// Whether this machine may have a hardware GPU (`gigavox render --backend auto`'s rule): on Linux a GPU
+/// shows as a device node, so without one `auto` is the CPU without loading any driver.
+fn hardware_gpu_possible() -> bool {
+    if !cfg!(target_os = "linux") {
+        return true;
+    }
+    let any_named = |dir: &str, prefix: &str| {
+        std::fs::read_dir(dir).is_ok_and(|entries| {
+            entries
+                .flatten()
+                .any(|e| e.file_name().to_string_lossy().starts_with(prefix))
+        })
+    };
+    Path::new("/dev/dxg").exists()
+        || any_named("/dev/dri", "renderD")
+        || any_named("/dev", "nvidia")
+}
+
+/// Renders a volume on the CPU or a GPU.
+#[pyclass(module = "gigavox._gigavox")]
+#[derive(Debug)]
+pub struct Renderer {
+    volume: Volume,
+    budget: PoolBudget,
+    device: Option<Arc<GpuDevice>>,
+    description: String,
+    session: Mutex<Option<AnySession>>,
+    stop: Arc<AtomicBool>,
+    stats: Mutex<Option<String>>,
+}
+
+/// Everything `render`/`frame` take, resolved.
+struct Request {
+    view: View,
+    max_passes: u32,
+}
+
+impl Renderer {
+    fn new_session(&self) -> Result<AnySession, Failure> {
+        let producer: Arc<dyn Producer> = Arc::new(Stoppable {
+            inner: self.volume.producer.clone(),
+            stop: self.stop.clone(),
+        });
+        let info = producer.info().clone();
+        let max_edge = self
+            .device
+            .as_ref()
+            .map_or(gigavox::pool::CPU_MAX_TEXTURE_EDGE, |d| {
+                d.max_texture_edge()
+            });
+        let layout = PoolLayout::new(&info.tree, self.budget, max_edge)
+            .map_err(|e| Failure::argument(e.to_string()))?;
+        let config = CacheConfig {
+            budget: FrameBudget::UNLIMITED,
+            mode: ProductionMode::Deterministic,
+        };
+        let session_error = |e: SessionError| Failure::internal(e.to_string());
+        Ok(match &self.device {
+            Some(device) => {
+                let backend = GpuBackend::new(info, layout, device)
+                    .map_err(|e| Failure::internal(e.to_string()))?;
+                AnySession::Gpu(Session::new(producer, backend, config).map_err(session_error)?)
+            }
+            None => AnySession::Cpu(
+                Session::new(producer, CpuBackend::new(info, layout), config)
+                    .map_err(session_error)?,
+            ),
+        })
+    }
+
+    /// Runs `work` on this renderer's session (created on first use, discarded after an interrupt or
+    /// an error) without the GIL, then re-raises a read error of a lazy volume.
+    fn with_session<R: Send>(
+        &self,
+        py: Python<'_>,
+        work: impl FnOnce(&mut AnySession) -> Result<R, Failure> + Send,
+    ) -> PyResult<R> {
+        let mut guard = self
+            .session
+            .lock()
+            .map_err(|_| Failure::internal("renderer state is poisoned"))?;
+        let slot = &mut *guard;
+        self.stop.store(false, Ordering::SeqCst);
+        let result = interrupt::run(
+            py,
+            &self.stop,
+            || -> Result<R, Failure> {
+                if slot.is_none() {
+                    *slot = Some(self.new_session()?);
+                }
+                let session = slot
+                    .as_mut()
+                    .ok_or_else(|| Failure::internal("no session"))?;
+                work(session)
+            },
+            |_| Ok(()),
+        );
+        let failed = !matches!(result, Ok(Ok(_)));
+        if failed || self.stop.load(Ordering::SeqCst) {
+            // Interrupted (classifications were cut short) or failed: start afresh next time.
+            *slot = None;
+            self.stop.store(false, Ordering::SeqCst);
+        }
+        if let Some(lazy) = &self.volume.lazy
+            && let Some(e) = lazy.take_error()
+        {
+            *slot = None;
+            return Err(e);
+        }
+        Ok(result??)
+    }
+}
+
+fn f32_positive(what: &str, v: f32) -> PyResult<()> {
+    if v > 0.0 && v.is_finite() {
+        Ok(())
+    } else {
+        argument(format!("{what} must be positive and finite (got {v})"))
+    }
+}
+
+/// The transfer function `spec` names: a preset (scaled to the volume) or a JSON file, or control
+/// points `[[value, r, g, b, extinction], ...]`.
+fn resolve_tf(spec: Option<&Bound<'_, PyAny>>, volume: &Volume) -> PyResult<TransferFunction> {
+    let info = volume.producer.info();
+    let scene_size = info.world_extent().max_element();
+    let bad = |e: String| PyErr::from(Failure::argument(e));
+    let name = match spec {
+        None => volume.default_tf.clone(),
+        Some(s) if s.is_instance_of::<PyString>() => s.extract::<String>()?,
+        Some(points) => {
+            let points: Vec<Vec<f32>> = points.extract().map_err(|_| {
+                bad("tf must be a preset name, a JSON file or a list of [value, r, g, b, extinction] points".into())
+            })?;
+            let mut cps = Vec::with_capacity(points.len());
+            for p in &points {
+                let &[value, r, g, b, extinction] = p.as_slice() else {
+                    return Err(bad(format!(
+                        "a transfer function point is [value, r, g, b, extinction], got {p:?}"
+                    )));
+                };
+                cps.push(ControlPoint {
+                    value,
+                    rgb: [r, g, b],
+                    extinction,
+                });
+            }
+            return TransferFunction::new(cps).map_err(|e| bad(e.to_string()));
+        }
+    };
+    if PRESETS.contains(&name.as_str()) {
+        TransferFunction::preset(&name, scene_size).map_err(|e| bad(e.to_string()))
+    } else if Path::new(&name).is_file() {
+        TransferFunction::from_file(Path::new(&name)).map_err(|e| bad(e.to_string()))
+    } else {
+        Err(bad(format!(
+            "tf {name:?} is neither a preset ({}) nor a readable file",
+            PRESETS.join(", ")
+        )))
+    }
+}
+
+/// A `(eye, target, up, fov, ortho)` tuple, or `None` for the volume's default camera.
+type CameraArg = Option<([f32; 3], [f32; 3], [f32; 3], f32, Option<f32>)>;
+
+#[allow(clippy::too_many_arguments)]
+fn build_request(
+    volume: &Volume,
+    camera: CameraArg,
+    size: (u32, u32),
+    tf: Option<&Bound<'_, PyAny>>,
+    window: Option<(f64, f64)>,
+    shading: &str,
+    spp: u32,
+    lod_bias: f32,
+    step: f32,
+    termination: f32,
+    background: Option<[f32; 4]>,
+    depth_opacity: f32,
+    max_passes: u32,
+) -> PyResult<Request> {
+    let info = volume.producer.info();
+    let (width, height) = size;
+    if width == 0 || height == 0 || width > 16384 || height > 16384 {
+        return argument(format!(
+            "size must be between (1, 1) and (16384, 16384), got ({width}, {height})"
+        ));
+    }
+    f32_positive("lod_bias", lod_bias)?;
+    f32_positive("step", step)?;
+    if !(termination > 0.0 && termination <= 1.0) {
+        return argument(format!("termination must be in (0, 1] (got {termination})"));
+    }
+    if !(1..=MAX_SPP).contains(&spp) {
+        return argument(format!("spp must be between 1 and {MAX_SPP} (got {spp})"));
+    }
+    if max_passes == 0 {
+        return argument("max_passes must be at least 1");
+    }
+    let shading = match shading {
+        "none" => Shading::None,
+        "phong" => Shading::Phong,
+        other => {
+            return argument(format!(
+                "shading must be \"none\" or \"phong\" (got {other:?})"
+            ));
+        }
+    };
+    let background = match background {
+        None => [0.0; 4],
+        Some(c) if c.iter().all(|v| (0.0..=1.0).contains(v)) => {
+            [c[0] * c[3], c[1] * c[3], c[2] * c[3], c[3]]
+        }
+        Some(c) => return argument(format!("background channels must be in [0, 1], got {c:?}")),
+    };
+    let tf = resolve_tf(tf, volume)?;
+    let [lo, hi] = window.map_or(volume.default_window, |(lo, hi)| [lo, hi]);
+    let window =
+        Window::new(info.value_range, lo, hi).map_err(|e| Failure::argument(e.to_string()))?;
+    let camera = match camera {
+        None => Camera::framing_from(info.world_extent(), volume.view_direction),
+        Some((eye, target, up, fov, ortho)) => Camera {
+            eye: Vec3::from(eye),
+            target: Vec3::from(target),
+            up: Vec3::from(up),
+            projection: match ortho {
+                Some(width) => Projection::Orthographic { width },
+                None => Projection::Perspective { fov_y_degrees: fov },
+            },
+        },
+    };
+    if [camera.eye, camera.target, camera.up]
+        .iter()
+        .any(|v| !v.is_finite())
+    {
+        return argument("bad camera: eye, target and up must be finite");
+    }
+    camera
+        .rays(width, height)
+        .map_err(|e| Failure::argument(format!("bad camera: {e}")))?;
+    Ok(Request {
+        view: View {
+            camera,
+            width,
+            height,
+            tf: Arc::new(TfTables::new(&tf)),
+            window,
+            settings: RenderSettings {
+                lod_bias,
+                step_voxels: step,
+                shading,
+                termination_opacity: termination,
+                background,
+                depth_opacity,
+                subpixel: [0.5, 0.5],
+                spp,
+            },
+        },
+        max_passes,
+    })
+}
+
+/// What one render hands back to Python: the image (RGBA8 straight or f32 premultiplied), depth, stats.
+struct Rendered {
+    image: Image,
+    stats: Stats,
+}
+
+fn depth_range(view: &View, info: &VolumeInfo) -> [f32; 2] {
+    let extent = info.world_extent();
+    let radius = extent.length() * 0.5;
+    let distance = (extent * 0.5 - view.camera.eye).length();
+    [(distance - radius).max(0.0), distance + radius]
+}
+
+fn to_python<'py>(
+    py: Python<'py>,
+    rendered: Rendered,
+    float: bool,
+    depth: bool,
+) -> PyResult<Bound<'py, PyAny>> {
+    let (w, h) = (
+        rendered.image.width as usize,
+        rendered.image.height as usize,
+    );
+    let rgba = if float {
+        let v: Vec<f32> = rendered.image.rgba.iter().flatten().copied().collect();
+        PyArray1::from_vec(py, v).reshape([h, w, 4])?.into_any()
+    } else {
+        PyArray1::from_vec(py, rendered.image.to_rgba8())
+            .reshape([h, w, 4])?
+            .into_any()
+    };
+    if depth {
+        let d = PyArray1::from_vec(py, rendered.image.depth).reshape([h, w])?;
+        Ok((rgba, d).into_pyobject(py)?.into_any())
+    } else {
+        Ok(rgba)
+    }
+}
+
+#[pymethods]
+impl Renderer {
+    #[new]
+    #[pyo3(signature = (volume, backend, node_pool, brick_pool))]
+    fn new(
+        py: Python<'_>,
+        volume: &Bound<'_, Volume>,
+        backend: &str,
+        node_pool: u64,
+        brick_pool: u64,
+    ) -> PyResult<Self> {
+        let device = match backend {
+            "cpu" => None,
+            "auto" => {
+                if hardware_gpu_possible() {
+                    py.detach(|| GpuDevice::new(AdapterPreference::HardwareOnly).ok())
+                } else {
+                    None
+                }
+            }
+            "gpu" => Some(
+                py.detach(|| GpuDevice::new(AdapterPreference::Any))
+                    .map_err(|e| Failure::argument(format!("backend=\"gpu\": {e}")))?,
+            ),
+            other => {
+                return argument(format!(
+                    "backend must be \"auto\", \"cpu\" or \"gpu\" (got {other:?})"
+                ));
+            }
+        };
+        let description = match &device {
+            Some(d) => d.description(),
+            None => format!("cpu ({} threads)", rayon_threads()),
+        };
+        let renderer = Self {
+            volume: volume.get().clone(),
+            budget: PoolBudget {
+                node_pool_bytes: node_pool,
+                brick_pool_bytes: brick_pool,
+            },
+            device: device.map(Arc::new),
+            description,
+            session: Mutex::new(None),
+            stop: Arc::new(AtomicBool::new(false)),
+            stats: Mutex::new(None),
+        };
+        // Pool sizes are checked now, not at the first render.
+        let max_edge = renderer
+            .device
+            .as_ref()
+            .map_or(gigavox::pool::CPU_MAX_TEXTURE_EDGE, |d| {
+                d.max_texture_edge()
+            });
+        PoolLayout::new(
+            &renderer.volume.producer.info().tree,
+            renderer.budget,
+            max_edge,
+        )
+        .map_err(|e| Failure::argument(e.to_string()))?;
+        Ok(renderer)
+    }
+
+    /// The device rays are cast on.
+    #[getter]
+    fn backend(&self) -> String {
+        self.description.clone()
+    }
+
+    #[getter]
+    fn volume(&self) -> Volume {
+        self.volume.clone()
+    }
+
+    /// The statistics of the last `render` or `frame` as JSON (the keys of `gigavox render --stats`).
+    #[getter]
+    fn stats_json(&self) -> Option<String> {
+        self.stats.lock().ok().and_then(|s| s.clone())
+    }
+
+    /// Calls of a lazy volume's `read` so far (None for other volumes).
+    #[getter]
+    fn reads(&self) -> Option<u64> {
+        self.volume.lazy.as_ref().map(|l| l.calls())
+    }
+
+    /// Drops the pools: the next render starts from the root again.
+    fn reset(&self) -> PyResult<()> {
+        let mut s = self
+            .session
+            .lock()
+            .map_err(|_| Failure::internal("renderer state is poisoned"))?;
+        *s = None;
+        Ok(())
+    }
+
+    /// A converged still (`interactive=False`) or one pass with what is resident (`interactive=True`).
+    #[pyo3(signature = (camera, size, tf, window, shading, spp, lod_bias, step, termination, background, depth_opacity, max_passes, float, depth, interactive))]
+    #[allow(clippy::too_many_arguments)]
+    fn render<'py>(
+        &self,
+        py: Python<'py>,
+        camera: CameraArg,
+        size: (u32, u32),
+        tf: Option<Bound<'py, PyAny>>,
+        window: Option<(f64, f64)>,
+        shading: &str,
+        spp: u32,
+        lod_bias: f32,
+        step: f32,
+        termination: f32,
+        background: Option<[f32; 4]>,
+        depth_opacity: f32,
+        max_passes: u32,
+        float: bool,
+        depth: bool,
+        interactive: bool,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        let request = build_request(
+            &self.volume,
+            camera,
+            size,
+            tf.as_ref(),
+            window,
+            shading,
+            spp,
+            lod_bias,
+            step,
+            termination,
+            background,
+            depth_opacity,
+            max_passes,
+        )?;
+        let info = self.volume.producer.info().clone();
+        let stop = self.stop.clone();
+        let rendered = self.with_session(py, move |session| {
+            with_session!(session, s => run(s, &request, &info, interactive, depth, &stop))
+        })?;
+        if let Ok(mut slot) = self.stats.lock() {
+            *slot = serde_json::to_string(&rendered.stats).ok();
+        }
+        if self.stop.load(Ordering::SeqCst) {
+            py.check_signals()?;
+        }
+        to_python(py, rendered, float, depth)
+    }
+}
+
+fn rayon_threads() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get())
+}
+
+fn run<B: Backend>(
+    session: &mut Session<B>,
+    request: &Request,
+    info: &VolumeInfo,
+    interactive: bool,
+    depth: bool,
+    stop: &AtomicBool,
+) -> Result<Rendered, Failure> {
+    let fail = |e: SessionError| Failure::internal(e.to_string());
+    let read_before = bytes_read_so_far();
+    let view = &request.view;
+    let stats = |passes,
+                 spp,
+                 convergence,
+                 seconds,
+                 last: &RenderStats,
+                 cache: CacheStats,
+                 per_pass,
+                 session: &Session<B>| {
+        let secs = last.seconds.max(1e-9);
+        Stats {
+            output: None,
+            scene: info.name.clone(),
+            width: view.width,
+            height: view.height,
+            tree: info.tree,
+            passes,
+            spp,
+            convergence,
+            seconds_total: seconds,
+            last_pass: last.clone(),
+            rays_per_second: last.rays as f64 / secs,
+            samples_per_second: last.samples as f64 / secs,
+            bricks_produced: cache.bricks_produced,
+            bricks_produced_per_pass: per_pass,
+            cache,
+            hit_rate: cache.hit_rate(),
+            pool: *session.cache().layout(),
+            slots_in_use: session.cache().occupancy().0,
+            tiles_in_use: session.cache().occupancy().1,
+            depth_range: depth.then(|| depth_range(view, info)),
+            bytes_read: read_before
+                .zip(bytes_read_so_far())
+                .map(|(a, b)| b.saturating_sub(a)),
+            peak_rss_bytes: gigavox_store::writer::peak_rss_bytes(),
+        }
+    };
+    if interactive {
+        let mut view = view.clone();
+        view.settings.spp = 1;
+        let report: FrameReport = session.frame(&view).map_err(fail)?;
+        let convergence = if report.decision.actionable == 0 && session.cache().pending() == 0 {
+            Convergence::Converged
+        } else {
+            Convergence::PassLimit
+        };
+        let s = stats(
+            1,
+            1,
+            convergence,
+            report.wall_seconds,
+            &report.render,
+            report.cache,
+            vec![report.cache.bricks_produced],
+            session,
+        );
+        return Ok(Rendered {
+            image: report.image,
+            stats: s,
+        });
+    }
+    let mut per_pass = Vec::new();
+    let result = session
+        .render_still(view, request.max_passes, |report| {
+            per_pass.push(report.cache.bricks_produced);
+        })
+        .map_err(fail)?;
+    let _ = stop;
+    let s = stats(
+        result.passes,
+        result.spp,
+        result.convergence,
+        result.seconds,
+        &result.last_pass,
+        result.cache,
+        per_pass,
+        session,
+    );
+    Ok(Rendered {
+        image: result.image,
+        stats: s,
+    })
+}
+
+/// PNG bytes of an (h, w, 4) uint8 RGBA array (straight alpha), for `_repr_png_`.
+#[pyfunction]
+pub fn encode_png<'py>(
+    py: Python<'py>,
+    rgba: PyReadonlyArray3<'py, u8>,
+) -> PyResult<Bound<'py, PyBytes>> {
+    let shape = rgba.shape();
+    if shape[2] != 4 {
+        return argument(format!(
+            "expected an (h, w, 4) RGBA array, got shape {shape:?}"
+        ));
+    }
+    let (h, w) = (shape[0] as u32, shape[1] as u32);
+    let data = rgba
+        .as_slice()
+        .map_err(|_| Failure::argument("the image is not C-contiguous"))?;
+    let mut png = Vec::new();
+    use image::ImageEncoder;
+    image::codecs::png::PngEncoder::new(&mut png)
+        .write_image(data, w, h, image::ExtendedColorType::Rgba8)
+        .map_err(|e| Failure::internal(format!("cannot encode PNG: {e}")))?;
+    Ok(PyBytes::new(py, &png))
+}

@@ -1,0 +1,341 @@
+//! `gigavox.Volume`: a producer with the look that suits it (default transfer function, window and view
+//! direction), built from a numpy array, a lazy array-like, a store or a built-in scene.
+//!
+//! The procedural scenes and their defaults mirror `gigavox render`'s (`crates/gigavox-cli/src/scene.rs`);
+//! `tests/test_cli_parity.py` renders each way and compares bit for bit, so the two cannot drift apart
+//! unnoticed.
+
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+
+use gigavox::mip::{DType, Sample};
+use gigavox::producer::Producer;
+use gigavox::producer::dense::{DenseData, DenseProducer, DenseVolume};
+use gigavox::producer::menger::MengerSponge;
+use gigavox::producer::noise::NoiseCloud;
+use gigavox::producer::sdf::{SdfProducer, SdfShape};
+use glam::Vec3;
+use numpy::{PyReadonlyArray3, PyUntypedArrayMethods};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+use crate::errors::{Failure, argument};
+use crate::interrupt;
+use crate::lazy::{ArrayProducer, LevelSpec};
+
+/// Built-in scenes (`gigavox render`'s), each in the unit cube.
+pub const SCENES: &[(&str, &str)] = &[
+    ("sponge", "the Menger sponge (N=3), the paper's fractal"),
+    ("noise", "an fBm noise cloud, deterministic from seed"),
+    ("sphere", "a spherical shell (signed distance field)"),
+    ("torus", "a torus shell (signed distance field)"),
+];
+
+/// Nearly face-on, so the sponge's through-holes show the background (the CLI's).
+const SPONGE_VIEW: Vec3 = Vec3::new(0.42, 0.33, 1.0);
+/// The three-quarter view most volumes are shown from (the CLI's).
+const THREE_QUARTER: Vec3 = Vec3::new(0.55, 0.45, 0.7);
+
+/// A volume ready to render.
+#[pyclass(module = "gigavox._gigavox", frozen)]
+#[derive(Debug, Clone)]
+pub struct Volume {
+    pub producer: Arc<dyn Producer>,
+    pub default_tf: String,
+    pub default_window: [f64; 2],
+    pub view_direction: Vec3,
+    /// The lazy producer, when this volume reads a Python array-like (its read errors are re-raised).
+    pub lazy: Option<Arc<ArrayProducer>>,
+}
+
+#[pymethods]
+impl Volume {
+    /// Voxels per axis in array order (z, y, x).
+    #[getter]
+    fn shape(&self) -> (u64, u64, u64) {
+        let d = self.producer.info().dims;
+        (d[2], d[1], d[0])
+    }
+
+    /// Voxel size per axis in array order (z, y, x), world units.
+    #[getter]
+    fn spacing(&self) -> (f64, f64, f64) {
+        let s = self.producer.info().spacing;
+        (s[2], s[1], s[0])
+    }
+
+    /// World-space size (x, y, z): the volume occupies [0, x] × [0, y] × [0, z].
+    #[getter]
+    fn extent(&self) -> (f32, f32, f32) {
+        self.producer.info().world_extent().into()
+    }
+
+    #[getter]
+    fn name(&self) -> String {
+        self.producer.info().name.clone()
+    }
+
+    /// The data values that normalised 0 and 1 stand for.
+    #[getter]
+    fn value_range(&self) -> (f64, f64) {
+        let r = self.producer.info().value_range;
+        (r[0], r[1])
+    }
+
+    /// The window used when `render` is given none (data units).
+    #[getter]
+    fn default_window(&self) -> (f64, f64) {
+        (self.default_window[0], self.default_window[1])
+    }
+
+    /// The transfer function preset used when `render` is given none.
+    #[getter]
+    fn default_tf(&self) -> String {
+        self.default_tf.clone()
+    }
+
+    /// The tree: `{"n": N, "brick": M, "levels": D}`.
+    #[getter]
+    fn tree<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let t = self.producer.info().tree;
+        let d = PyDict::new(py);
+        d.set_item("n", t.n)?;
+        d.set_item("brick", t.brick_size)?;
+        d.set_item("levels", t.depth)?;
+        Ok(d)
+    }
+
+    fn __repr__(&self) -> String {
+        let i = self.producer.info();
+        format!(
+            "<gigavox.Volume {:?}: shape (z, y, x) = ({}, {}, {}), tree {}>",
+            i.name, i.dims[2], i.dims[1], i.dims[0], i.tree
+        )
+    }
+}
+
+fn spacing_xyz(spacing: (f64, f64, f64)) -> [f64; 3] {
+    [spacing.2, spacing.1, spacing.0]
+}
+
+/// The data's finite min and max, as the CLI's default window of a raw file.
+fn finite_range<T: Sample>(v: &[T]) -> (f64, f64) {
+    let (lo, hi) = v
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &x| {
+            let x = x.to_f64();
+            if x.is_finite() {
+                (lo.min(x), hi.max(x))
+            } else {
+                (lo, hi)
+            }
+        });
+    if lo.is_finite() { (lo, hi) } else { (0.0, 1.0) }
+}
+
+fn copy_array<T: Sample + numpy::Element>(
+    array: &Bound<'_, PyAny>,
+) -> PyResult<Option<(Vec<T>, [u64; 3])>> {
+    let Ok(a) = array.extract::<PyReadonlyArray3<'_, T>>() else {
+        return Ok(None);
+    };
+    let shape = a.shape();
+    let dims = [shape[2] as u64, shape[1] as u64, shape[0] as u64];
+    let slice = a.as_slice().map_err(|_| {
+        Failure::argument("the array is not C-contiguous (use numpy.ascontiguousarray)")
+    })?;
+    Ok(Some((slice.to_vec(), dims)))
+}
+
+/// A dense in-memory volume from a C-contiguous 3-D numpy array of u8, u16, i16 or f32 (z, y, x): the
+/// producer `gigavox render` builds for a raw file of the same bytes.
+#[pyfunction]
+#[pyo3(signature = (array, spacing, n, brick, name))]
+pub fn from_numpy(
+    py: Python<'_>,
+    array: &Bound<'_, PyAny>,
+    spacing: (f64, f64, f64),
+    n: u32,
+    brick: u32,
+    name: String,
+) -> PyResult<Volume> {
+    let (data, dims, (lo, hi)) = if let Some((v, d)) = copy_array::<u8>(array)? {
+        let r = finite_range(&v);
+        (DenseData::U8(v), d, r)
+    } else if let Some((v, d)) = copy_array::<u16>(array)? {
+        let r = finite_range(&v);
+        (DenseData::U16(v), d, r)
+    } else if let Some((v, d)) = copy_array::<i16>(array)? {
+        let r = finite_range(&v);
+        (DenseData::I16(v), d, r)
+    } else if let Some((v, d)) = copy_array::<f32>(array)? {
+        let r = finite_range(&v);
+        (DenseData::F32(v), d, r)
+    } else {
+        return argument("expected a 3-D numpy array (z, y, x) of uint8, uint16, int16 or float32");
+    };
+    let spacing = spacing_xyz(spacing);
+    let producer = interrupt::run(
+        py,
+        &AtomicBool::new(false),
+        move || -> Result<DenseProducer, Failure> {
+            let volume = DenseVolume::new(data, dims, spacing)
+                .map_err(|e| Failure::argument(e.to_string()))?;
+            DenseProducer::new(volume, n, brick)
+                .map(|p| p.named(name))
+                .map_err(|e| Failure::argument(e.to_string()))
+        },
+        |_| Ok(()),
+    )??;
+    let default_window = if hi > lo { [lo, hi] } else { [lo, lo + 1.0] };
+    Ok(Volume {
+        producer: Arc::new(producer),
+        default_tf: "grayscale".into(),
+        default_window,
+        view_direction: THREE_QUARTER,
+        lazy: None,
+    })
+}
+
+/// A lazy volume over Python array-likes: `read(level, z0, z1, y0, y1, x0, x1)` returns a C-contiguous
+/// numpy array of `dtype` for that box of pyramid level `level` (0 = finest), whose shapes (z, y, x) are
+/// `levels`.
+#[pyfunction]
+#[pyo3(signature = (read, levels, dtype, spacing, n, brick, value_range, name))]
+#[allow(clippy::too_many_arguments)]
+pub fn from_array(
+    read: Py<PyAny>,
+    levels: Vec<(u64, u64, u64)>,
+    dtype: &str,
+    spacing: (f64, f64, f64),
+    n: u32,
+    brick: u32,
+    value_range: Option<(f64, f64)>,
+    name: String,
+) -> PyResult<Volume> {
+    let dtype = DType::parse(dtype).ok_or_else(|| {
+        Failure::argument(format!(
+            "unsupported dtype {dtype:?} (use uint8, uint16, int16 or float32)"
+        ))
+    })?;
+    let levels: Vec<LevelSpec> = levels
+        .into_iter()
+        .map(|(z, y, x)| LevelSpec { dims: [x, y, z] })
+        .collect();
+    let producer = ArrayProducer::new(
+        read,
+        levels,
+        dtype,
+        spacing_xyz(spacing),
+        n,
+        brick,
+        value_range.map(|(lo, hi)| [lo, hi]),
+        name,
+    )?;
+    let default_window = producer.info().value_range;
+    let producer = Arc::new(producer);
+    Ok(Volume {
+        producer: producer.clone(),
+        default_tf: "grayscale".into(),
+        default_window,
+        view_direction: THREE_QUARTER,
+        lazy: Some(producer),
+    })
+}
+
+/// An OME-Zarr store made by `gigavox convert` (or another writer): a folder or an http(s):// URL.
+#[pyfunction]
+pub fn open_store(py: Python<'_>, location: String) -> PyResult<Volume> {
+    let store = interrupt::run(
+        py,
+        &AtomicBool::new(false),
+        move || {
+            if !location.starts_with("http://")
+                && !location.starts_with("https://")
+                && !std::path::Path::new(&location).join("zarr.json").is_file()
+            {
+                return Err(Failure::file(format!(
+                    "{location:?} is not an OME-Zarr store (no zarr.json) nor an http(s):// URL"
+                )));
+            }
+            gigavox_store::StoreProducer::open(&location).map_err(|e| Failure::store(&e))
+        },
+        |_| Ok(()),
+    )??;
+    let default_window = store
+        .data_range()
+        .filter(|[lo, hi]| hi > lo)
+        .unwrap_or(store.info().value_range);
+    Ok(Volume {
+        producer: Arc::new(store),
+        default_tf: "grayscale".into(),
+        default_window,
+        view_direction: THREE_QUARTER,
+        lazy: None,
+    })
+}
+
+/// A built-in procedural scene with `gigavox render`'s defaults.
+#[pyfunction]
+#[pyo3(signature = (name, levels=None, n=None, brick=None, seed=1))]
+pub fn scene(
+    name: &str,
+    levels: Option<u32>,
+    n: Option<u32>,
+    brick: Option<u32>,
+    seed: u64,
+) -> PyResult<Volume> {
+    let bad = |e: String| PyErr::from(Failure::argument(e));
+    let unit = [0.0, 1.0];
+    let (producer, tf, view): (Arc<dyn Producer>, &str, Vec3) = match name {
+        "sponge" => {
+            let n = n.unwrap_or(3);
+            if n != 3 {
+                return argument(format!("the Menger sponge needs N=3 (got n={n})"));
+            }
+            let sponge = MengerSponge::new(brick.unwrap_or(27), levels.unwrap_or(7))
+                .map_err(|e| bad(e.to_string()))?;
+            (Arc::new(sponge), "sponge", SPONGE_VIEW)
+        }
+        "noise" => {
+            let cloud = NoiseCloud::new(
+                seed,
+                n.unwrap_or(2),
+                brick.unwrap_or(16),
+                levels.unwrap_or(6),
+            )
+            .map_err(|e| bad(e.to_string()))?;
+            (Arc::new(cloud), "cloud", THREE_QUARTER)
+        }
+        "sphere" | "torus" => {
+            let shape = if name == "sphere" {
+                SdfShape::sphere_shell([0.5; 3], 0.38, 0.04)
+            } else {
+                SdfShape::torus_shell([0.5; 3], 0.3, 0.12, 0.03)
+            }
+            .map_err(|e| bad(e.to_string()))?;
+            let shape = SdfProducer::new(
+                shape,
+                n.unwrap_or(2),
+                brick.unwrap_or(16),
+                levels.unwrap_or(7),
+            )
+            .map_err(|e| bad(e.to_string()))?;
+            (Arc::new(shape), "bone", THREE_QUARTER)
+        }
+        other => {
+            let names: Vec<&str> = SCENES.iter().map(|(n, _)| *n).collect();
+            return argument(format!(
+                "{other:?} is not a built-in scene ({})",
+                names.join(", ")
+            ));
+        }
+    };
+    Ok(Volume {
+        producer,
+        default_tf: tf.into(),
+        default_window: unit,
+        view_direction: view,
+        lazy: None,
+    })
+}
