@@ -6,7 +6,7 @@ use std::path::Path;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 
-use gigavox::backend::{Backend, CpuBackend};
+use gigavox::backend::{Backend, BackendError, CpuBackend};
 use gigavox::brick::Voxel;
 use gigavox::cache::{CacheConfig, CacheStats, FrameBudget, ProductionMode};
 use gigavox::pool::{PoolBudget, PoolLayout};
@@ -65,10 +65,36 @@ impl Producer for Stoppable {
     }
 }
 
+/// A backend that refuses to render once `stop` is set, so an interrupted still ends at the next pass
+/// (the session then reports a backend error, which the interrupt replaces).
+#[derive(Debug)]
+struct Interruptible<B> {
+    inner: B,
+    stop: Arc<AtomicBool>,
+}
+
+impl<B: Backend> Backend for Interruptible<B> {
+    fn description(&self) -> String {
+        self.inner.description()
+    }
+    fn layout(&self) -> &PoolLayout {
+        self.inner.layout()
+    }
+    fn apply(&mut self, updates: &gigavox::pool::PoolUpdates) -> Result<(), BackendError> {
+        self.inner.apply(updates)
+    }
+    fn render(&mut self, view: &View, frame: u32) -> Result<gigavox::backend::Frame, BackendError> {
+        if self.stop.load(Ordering::SeqCst) {
+            return Err(BackendError("interrupted".into()));
+        }
+        self.inner.render(view, frame)
+    }
+}
+
 #[derive(Debug)]
 enum AnySession {
-    Cpu(Session<CpuBackend>),
-    Gpu(Session<GpuBackend>),
+    Cpu(Session<Interruptible<CpuBackend>>),
+    Gpu(Session<Interruptible<GpuBackend>>),
 }
 
 macro_rules! with_session {
@@ -177,12 +203,19 @@ impl Renderer {
             Some(device) => {
                 let backend = GpuBackend::new(info, layout, device)
                     .map_err(|e| Failure::internal(e.to_string()))?;
+                let backend = Interruptible {
+                    inner: backend,
+                    stop: self.stop.clone(),
+                };
                 AnySession::Gpu(Session::new(producer, backend, config).map_err(session_error)?)
             }
-            None => AnySession::Cpu(
-                Session::new(producer, CpuBackend::new(info, layout), config)
-                    .map_err(session_error)?,
-            ),
+            None => {
+                let backend = Interruptible {
+                    inner: CpuBackend::new(info, layout),
+                    stop: self.stop.clone(),
+                };
+                AnySession::Cpu(Session::new(producer, backend, config).map_err(session_error)?)
+            }
         })
     }
 

@@ -1,0 +1,75 @@
+"""Renderer outputs: formats, depth, frames, notebook display, interrupts."""
+
+import _thread
+import threading
+import time
+import zlib
+
+import numpy as np
+import pytest
+
+import gigavox
+from conftest import ramp_volume
+
+
+@pytest.fixture(scope="module")
+def volume():
+    return gigavox.Volume.from_numpy(ramp_volume(), spacing=(1, 1, 1))
+
+
+def test_float_depth_and_png(volume):
+    r = gigavox.Renderer(volume, backend="cpu")
+    u8 = r.render(size=(32, 24), spp=1)
+    f32, depth = r.render(size=(32, 24), spp=1, dtype=np.float32, depth=True)
+    assert f32.dtype == np.float32 and f32.shape == (24, 32, 4) and depth.shape == (24, 32)
+    # Premultiplied: colour never exceeds alpha.
+    assert (f32[..., :3] <= f32[..., 3:4] + 1e-6).all()
+    # The uint8 image is the float one un-premultiplied and quantised.
+    a = np.clip(f32[..., 3], 0, 1)
+    assert np.abs((a * 255 + 0.5).astype(np.uint8).astype(int) - u8[..., 3].astype(int)).max() == 0
+    hit = a > 0.6
+    assert np.isfinite(depth[hit]).all() and np.isinf(depth[a < 0.3]).all()
+    png = u8._repr_png_()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n" and zlib.crc32(png) != 0
+    assert f32._repr_png_()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_frames_converge_to_the_still():
+    vol = gigavox.scene("sphere", levels=4)
+    still = gigavox.Renderer(vol, backend="cpu").render(size=(32, 32), spp=1)
+    r = gigavox.Renderer(vol, backend="cpu")
+    for _ in range(30):
+        img = r.frame(size=(32, 32))
+        if r.stats["convergence"] == "converged":
+            break
+    assert r.stats["convergence"] == "converged"
+    np.testing.assert_array_equal(np.asarray(img), np.asarray(still))
+
+
+def test_camera_orbit_and_framing(volume):
+    cam = gigavox.Camera.orbit((28, 24, 20), 150, azimuth=30, elevation=20)
+    assert abs(np.linalg.norm(np.subtract(cam.eye, cam.target)) - 150) < 1e-6
+    r = gigavox.Renderer(volume, backend="cpu")
+    assert r.render(cam, size=(24, 24), spp=1)[..., 3].any()
+    assert r.render(gigavox.Camera.framing(volume), size=(24, 24), spp=1)[..., 3].any()
+
+
+def test_transfer_functions(volume):
+    r = gigavox.Renderer(volume, backend="cpu")
+    tf = gigavox.TransferFunction.from_points([[0, 0, 0, 0, 0], [1, 1, 0.5, 0, 0.2]])
+    img = r.render(size=(24, 24), spp=1, tf=tf, shading="none")
+    assert img[..., 0].max() > img[..., 2].max()
+    for name in gigavox.PRESETS:
+        r.render(size=(8, 8), spp=1, tf=gigavox.TransferFunction.preset(name))
+
+
+def test_ctrl_c_interrupts_a_long_render_cleanly():
+    r = gigavox.Renderer(gigavox.scene("sponge", levels=6), backend="cpu")
+    timer = threading.Timer(0.5, _thread.interrupt_main)
+    start = time.monotonic()
+    timer.start()
+    with pytest.raises(KeyboardInterrupt):
+        r.render(size=(512, 512), spp=64, max_passes=10_000)
+    assert time.monotonic() - start < 20
+    # The renderer is usable afterwards.
+    assert r.render(size=(16, 16), spp=1)[..., 3].any()
