@@ -1,0 +1,132 @@
+"""Type stubs of the native module ``gigavox._gigavox`` (Rust, PyO3). Users call the wrappers in
+``gigavox`` (``__init__.py``), which normalise arguments and document them; this module takes them
+already normalised, positionally."""
+
+from typing import Any, Callable, List, Optional, Sequence, Tuple, Union
+
+import numpy as np
+import numpy.typing as npt
+
+PRESETS: List[str]
+SCENES: List[str]
+
+class Error(Exception):
+    """Base class of the errors gigavox raises."""
+
+class ArgumentError(Error, ValueError):
+    """A bad argument: wrong dtype, shape, camera, transfer function, pool size, ..."""
+
+class FileError(Error, OSError):
+    """A file, store or URL that cannot be read or written."""
+
+class Volume:
+    """A producer with its default look (transfer function, window, view direction)."""
+
+    @property
+    def shape(self) -> Tuple[int, int, int]:
+        """Voxels per axis (z, y, x)."""
+    @property
+    def spacing(self) -> Tuple[float, float, float]:
+        """Voxel size per axis (z, y, x), world units."""
+    @property
+    def extent(self) -> Tuple[float, float, float]:
+        """World size (x, y, z)."""
+    @property
+    def name(self) -> str: ...
+    @property
+    def value_range(self) -> Tuple[float, float]:
+        """Data values that normalised 0 and 1 stand for."""
+    @property
+    def default_window(self) -> Tuple[float, float]: ...
+    @property
+    def default_tf(self) -> str: ...
+    @property
+    def tree(self) -> dict:
+        """``{"n": N, "brick": M, "levels": D}``."""
+
+_CameraTuple = Tuple[Sequence[float], Sequence[float], Sequence[float], float, Optional[float]]
+
+class Renderer:
+    def __init__(self, volume: Volume, backend: str, node_pool: int, brick_pool: int) -> None:
+        """``backend`` is "auto", "cpu" or "gpu"; pool sizes in bytes. Raises ArgumentError for pools too
+        small for one tile/brick and for an unknown backend (or no GPU adapter with "gpu")."""
+    @property
+    def backend(self) -> str:
+        """Description of the device the rays are cast on."""
+    @property
+    def volume(self) -> Volume: ...
+    @property
+    def stats_json(self) -> Optional[str]:
+        """Statistics of the last render/frame as JSON, keys of ``gigavox render --stats``."""
+    @property
+    def reads(self) -> Optional[int]:
+        """Calls of a lazy volume's read callback so far; None for other volumes."""
+    def reset(self) -> None:
+        """Drops the pools."""
+    def render(
+        self,
+        camera: Optional[_CameraTuple],
+        size: Tuple[int, int],
+        tf: Union[None, str, Sequence[Sequence[float]]],
+        window: Optional[Tuple[float, float]],
+        shading: str,
+        spp: int,
+        lod_bias: float,
+        step: float,
+        termination: float,
+        background: Optional[Sequence[float]],
+        depth_opacity: float,
+        max_passes: int,
+        float: bool,
+        depth: bool,
+        interactive: bool,
+    ) -> Union[npt.NDArray[Any], Tuple[npt.NDArray[Any], npt.NDArray[np.float32]]]:
+        """A converged still (or one pass with ``interactive``): (h, w, 4) uint8 straight alpha, or
+        float32 premultiplied with ``float``; with ``depth`` also (h, w) float32 distances. The GIL is
+        released; Ctrl-C raises KeyboardInterrupt after the current pass."""
+
+def from_numpy(
+    array: npt.NDArray[Any], spacing: Tuple[float, float, float], n: int, brick: int, name: str
+) -> Volume:
+    """Dense volume from a C-contiguous 3-D uint8/uint16/int16/float32 array (z, y, x)."""
+
+def from_array(
+    read: Callable[[int, int, int, int, int, int, int], npt.NDArray[Any]],
+    levels: Sequence[Tuple[int, int, int]],
+    dtype: str,
+    spacing: Tuple[float, float, float],
+    n: int,
+    brick: int,
+    value_range: Optional[Tuple[float, float]],
+    name: str,
+) -> Volume:
+    """Lazy volume: ``read(level, z0, z1, y0, y1, x0, x1)`` returns that box of pyramid level ``level``
+    (0 finest) as a C-contiguous array of ``dtype``; ``levels`` are the levels' shapes (z, y, x)."""
+
+def open_store(location: str) -> Volume:
+    """An OME-Zarr store (folder or http(s):// URL)."""
+
+def scene(name: str, levels: Optional[int] = None, n: Optional[int] = None, brick: Optional[int] = None,
+          seed: int = 1) -> Volume:
+    """A built-in procedural scene with ``gigavox render``'s defaults."""
+
+def convert(
+    input: str,
+    output: str,
+    dims: Optional[Tuple[int, int, int]],
+    dtype: Optional[str],
+    endian: str,
+    spacing: Optional[Tuple[float, float, float]],
+    n: int,
+    brick: int,
+    compression: int,
+    shard: int,
+    threads: Optional[int],
+    force: bool,
+    progress: Optional[Callable[[int, int], None]],
+) -> dict:
+    """``gigavox convert`` of a file or folder into a store; ``progress(done, total)`` is called on the
+    calling thread as slices complete. Returns the summary."""
+
+def encode_png(rgba: npt.NDArray[np.uint8]) -> bytes:
+    """PNG bytes of an (h, w, 4) uint8 RGBA image."""
