@@ -93,15 +93,21 @@ impl<B: Backend> Backend for Interruptible<B> {
 
 #[derive(Debug)]
 enum AnySession {
-    Cpu(Session<Interruptible<CpuBackend>>),
-    Gpu(Session<Interruptible<GpuBackend>>),
+    Cpu(Box<Session<Interruptible<CpuBackend>>>),
+    Gpu(Box<Session<Interruptible<GpuBackend>>>),
 }
 
 macro_rules! with_session {
     ($s:expr, $v:ident => $body:expr) => {
         match $s {
-            AnySession::Cpu($v) => $body,
-            AnySession::Gpu($v) => $body,
+            AnySession::Cpu($v) => {
+                let $v = &mut **$v;
+                $body
+            }
+            AnySession::Gpu($v) => {
+                let $v = &mut **$v;
+                $body
+            }
         }
     };
 }
@@ -207,14 +213,18 @@ impl Renderer {
                     inner: backend,
                     stop: self.stop.clone(),
                 };
-                AnySession::Gpu(Session::new(producer, backend, config).map_err(session_error)?)
+                AnySession::Gpu(Box::new(
+                    Session::new(producer, backend, config).map_err(session_error)?,
+                ))
             }
             None => {
                 let backend = Interruptible {
                     inner: CpuBackend::new(info, layout),
                     stop: self.stop.clone(),
                 };
-                AnySession::Cpu(Session::new(producer, backend, config).map_err(session_error)?)
+                AnySession::Cpu(Box::new(
+                    Session::new(producer, backend, config).map_err(session_error)?,
+                ))
             }
         })
     }
