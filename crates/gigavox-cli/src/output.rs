@@ -6,11 +6,8 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
-use gigavox::cache::CacheStats;
-use gigavox::pool::PoolLayout;
-use gigavox::render::{Image, RenderStats, View};
-use gigavox::session::{Convergence, FrameReport};
-use gigavox::tree::TreeShape;
+use gigavox::render::{Image, View};
+use gigavox::session::FrameReport;
 use gigavox::volume::VolumeInfo;
 
 /// Writes `path` through `write` into a sibling temporary file, then renames it into place.
@@ -90,46 +87,8 @@ pub fn write_json<T: serde::Serialize>(path: &Path, value: &T) -> anyhow::Result
     })
 }
 
-/// `--stats` of a still render.
-#[derive(Debug, serde::Serialize)]
-pub struct StatsFile {
-    pub output: String,
-    pub scene: String,
-    pub width: u32,
-    pub height: u32,
-    pub tree: TreeShape,
-    pub passes: u32,
-    /// Sub-pixel rays per pixel averaged into the image.
-    pub spp: u32,
-    pub convergence: Convergence,
-    pub seconds_total: f64,
-    /// The final pass: rays, samples, nodes visited per level, descents, seconds.
-    pub last_pass: RenderStats,
-    pub rays_per_second: f64,
-    pub samples_per_second: f64,
-    pub bricks_produced: u64,
-    pub bricks_produced_per_pass: Vec<u64>,
-    pub cache: CacheStats,
-    pub hit_rate: f64,
-    pub pool: PoolLayout,
-    pub slots_in_use: u32,
-    pub tiles_in_use: u32,
-    /// World distances that depth 0 and 65534 stand for, when a depth image was written.
-    pub depth_range: Option<[f32; 2]>,
-    /// Bytes the process read through the kernel while rendering (`rchar` of /proc/self/io): for a store,
-    /// the compressed chunks it fetched. `None` where the platform does not say.
-    pub bytes_read: Option<u64>,
-    /// Peak resident memory of the process (VmHWM), when the platform says.
-    pub peak_rss_bytes: Option<u64>,
-}
-
-/// Bytes this process has read so far through read-like system calls (Linux `rchar`).
-pub fn bytes_read_so_far() -> Option<u64> {
-    let io = std::fs::read_to_string("/proc/self/io").ok()?;
-    io.lines()
-        .find_map(|l| l.strip_prefix("rchar:"))
-        .and_then(|v| v.trim().parse().ok())
-}
+/// `--stats` of a still render (defined in the library, so the Python package has the same keys).
+pub use gigavox::stats::{StillStats as StatsFile, bytes_read_so_far};
 
 /// One row of a camera path's frames.csv.
 #[derive(Debug, Clone)]

@@ -260,19 +260,7 @@ pub fn run(a: RenderArgs) -> anyhow::Result<()> {
 /// WSL's `/dev/dxg` — so without one `--backend auto` is the CPU without loading any driver. Elsewhere
 /// only the probe can tell.
 pub(crate) fn hardware_gpu_possible() -> bool {
-    if !cfg!(target_os = "linux") {
-        return true;
-    }
-    let any_named = |dir: &str, prefix: &str| {
-        std::fs::read_dir(dir).is_ok_and(|entries| {
-            entries
-                .flatten()
-                .any(|e| e.file_name().to_string_lossy().starts_with(prefix))
-        })
-    };
-    Path::new("/dev/dxg").exists()
-        || any_named("/dev/dri", "renderD")
-        || any_named("/dev", "nvidia")
+    gigavox_gpu::hardware_gpu_possible()
 }
 
 /// Renders what `a` asks for with `backend`.
@@ -531,7 +519,7 @@ fn still<B: Backend>(
     );
     if let Some(path) = &a.stats {
         let stats = StatsFile {
-            output: a.output.display().to_string(),
+            output: Some(a.output.display().to_string()),
             scene: info.name.clone(),
             width: view.width,
             height: view.height,

@@ -7,22 +7,12 @@ use anyhow::Context;
 use gigavox::mip::DType;
 use gigavox::producer::Producer;
 use gigavox::producer::dense::{DEFAULT_BRICK_SIZE, DenseData, DenseProducer, DenseVolume};
-use gigavox::producer::menger::MengerSponge;
-use gigavox::producer::noise::NoiseCloud;
-use gigavox::producer::sdf::{SdfProducer, SdfShape};
 
 use crate::UserError;
 
-/// Built-in scenes, each in the unit cube.
-pub const SCENES: &[(&str, &str)] = &[
-    (
-        "sponge",
-        "the Menger sponge (N=3), the paper's fractal; 19683³ virtual voxels by default",
-    ),
-    ("noise", "an fBm noise cloud, deterministic from --seed"),
-    ("sphere", "a spherical shell (signed distance field)"),
-    ("torus", "a torus shell (signed distance field)"),
-];
+/// Built-in scenes, each in the unit cube (the library's table, shared with the Python package).
+pub use gigavox::producer::scenes::SCENES;
+use gigavox::producer::scenes::{self as scenes, SceneOptions, THREE_QUARTER};
 
 /// Tree options for procedural scenes and raw volumes.
 #[derive(Debug, Clone, Copy)]
@@ -52,65 +42,25 @@ pub struct Scene {
     pub view_direction: glam::Vec3,
 }
 
-/// Nearly face-on, so the sponge's through-holes show the background and its depth reads.
-const SPONGE_VIEW: glam::Vec3 = glam::Vec3::new(0.42, 0.33, 1.0);
-
-/// The three-quarter view most volumes are shown from.
-const THREE_QUARTER: glam::Vec3 = glam::Vec3::new(0.55, 0.45, 0.7);
-
 pub fn load(source: &str, raw: &RawOptions, tree: TreeOptions) -> anyhow::Result<Scene> {
     let user = |e: String| anyhow::Error::new(UserError(e));
-    let unit = [0.0, 1.0];
+    let options = SceneOptions {
+        n: tree.n,
+        brick: tree.brick,
+        levels: tree.levels,
+        seed: tree.seed,
+    };
+    if let Some(scenes::Scene { producer, look }) =
+        scenes::procedural(source, options).map_err(user)?
+    {
+        return Ok(Scene {
+            producer,
+            default_tf: look.default_tf,
+            default_window: look.default_window,
+            view_direction: look.view_direction,
+        });
+    }
     let scene = match source {
-        "sponge" => {
-            let n = tree.n.unwrap_or(3);
-            if n != 3 {
-                return Err(user(format!("the Menger sponge needs N=3 (got --n {n})")));
-            }
-            let sponge = MengerSponge::new(tree.brick.unwrap_or(27), tree.levels.unwrap_or(7))
-                .map_err(|e| user(e.to_string()))?;
-            Scene {
-                producer: Arc::new(sponge),
-                default_tf: "sponge",
-                default_window: unit,
-                view_direction: SPONGE_VIEW,
-            }
-        }
-        "noise" => {
-            let cloud = NoiseCloud::new(
-                tree.seed,
-                tree.n.unwrap_or(2),
-                tree.brick.unwrap_or(16),
-                tree.levels.unwrap_or(6),
-            )
-            .map_err(|e| user(e.to_string()))?;
-            Scene {
-                producer: Arc::new(cloud),
-                default_tf: "cloud",
-                default_window: unit,
-                view_direction: THREE_QUARTER,
-            }
-        }
-        "sphere" | "torus" => {
-            let (n, m, levels) = (
-                tree.n.unwrap_or(2),
-                tree.brick.unwrap_or(16),
-                tree.levels.unwrap_or(7),
-            );
-            let shape = if source == "sphere" {
-                SdfShape::sphere_shell([0.5; 3], 0.38, 0.04)
-            } else {
-                SdfShape::torus_shell([0.5; 3], 0.3, 0.12, 0.03)
-            }
-            .map_err(|e| user(e.to_string()))?;
-            let shape = SdfProducer::new(shape, n, m, levels).map_err(|e| user(e.to_string()))?;
-            Scene {
-                producer: Arc::new(shape),
-                default_tf: "bone",
-                default_window: unit,
-                view_direction: THREE_QUARTER,
-            }
-        }
         store if is_store(store) => load_store(store)?,
         path => load_raw(Path::new(path), raw, tree)?,
     };

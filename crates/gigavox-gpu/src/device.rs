@@ -264,3 +264,23 @@ impl GpuDevice {
         )
     }
 }
+
+/// Whether this machine may have a hardware GPU, without loading any driver: on Linux a GPU shows as a
+/// device node — a DRM render node (`/dev/dri/renderD*`: AMD, Intel, virtio, Mesa's drivers), an NVIDIA
+/// device (`/dev/nvidia*`) or WSL's `/dev/dxg` — so without one, `backend auto` (CLI and Python) is the
+/// CPU and probing for [`AdapterPreference::HardwareOnly`] is skipped. Elsewhere only the probe can tell.
+pub fn hardware_gpu_possible() -> bool {
+    if !cfg!(target_os = "linux") {
+        return true;
+    }
+    let any_named = |dir: &str, prefix: &str| {
+        std::fs::read_dir(dir).is_ok_and(|entries| {
+            entries
+                .flatten()
+                .any(|e| e.file_name().to_string_lossy().starts_with(prefix))
+        })
+    };
+    std::path::Path::new("/dev/dxg").exists()
+        || any_named("/dev/dri", "renderD")
+        || any_named("/dev", "nvidia")
+}

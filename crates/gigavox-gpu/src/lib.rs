@@ -28,4 +28,6 @@ pub mod shaders;
 pub mod uniforms;
 
 pub use backend::{GpuBackend, UploadCounters};
-pub use device::{AdapterPreference, BrickFormat, GpuDevice, GpuError, catch_device_errors};
+pub use device::{
+    AdapterPreference, BrickFormat, GpuDevice, GpuError, catch_device_errors, hardware_gpu_possible,
+};

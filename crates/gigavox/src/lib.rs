@@ -19,5 +19,6 @@ pub mod pool;
 pub mod producer;
 pub mod render;
 pub mod session;
+pub mod stats;
 pub mod tree;
 pub mod volume;

@@ -33,6 +33,7 @@ pub mod grid;
 pub(crate) mod hash;
 pub mod menger;
 pub mod noise;
+pub mod scenes;
 pub mod sdf;
 pub mod slab;
 

@@ -1,0 +1,50 @@
+//! The statistics of a still render, as `gigavox render --stats` writes them and the Python package's
+//! `Renderer.stats` returns them: one definition, so the two always have the same keys.
+
+use crate::cache::CacheStats;
+use crate::pool::PoolLayout;
+use crate::render::RenderStats;
+use crate::session::Convergence;
+use crate::tree::TreeShape;
+
+/// Statistics of one still (or one interactive frame, with `passes = 1`).
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct StillStats {
+    /// The image file written, when there is one.
+    pub output: Option<String>,
+    pub scene: String,
+    pub width: u32,
+    pub height: u32,
+    pub tree: TreeShape,
+    pub passes: u32,
+    /// Sub-pixel rays per pixel averaged into the image.
+    pub spp: u32,
+    pub convergence: Convergence,
+    pub seconds_total: f64,
+    /// The final pass: rays, samples, nodes visited per level, descents, seconds.
+    pub last_pass: RenderStats,
+    pub rays_per_second: f64,
+    pub samples_per_second: f64,
+    pub bricks_produced: u64,
+    pub bricks_produced_per_pass: Vec<u64>,
+    pub cache: CacheStats,
+    pub hit_rate: f64,
+    pub pool: PoolLayout,
+    pub slots_in_use: u32,
+    pub tiles_in_use: u32,
+    /// World distances that depth 0 and 65534 stand for, when a depth image was written.
+    pub depth_range: Option<[f32; 2]>,
+    /// Bytes the process read through the kernel while rendering (`rchar` of /proc/self/io): for a store,
+    /// the compressed chunks it fetched. `None` where the platform does not say.
+    pub bytes_read: Option<u64>,
+    /// Peak resident memory of the process (VmHWM), when the platform says.
+    pub peak_rss_bytes: Option<u64>,
+}
+
+/// Bytes this process has read so far through read-like system calls (Linux `rchar`).
+pub fn bytes_read_so_far() -> Option<u64> {
+    let io = std::fs::read_to_string("/proc/self/io").ok()?;
+    io.lines()
+        .find_map(|l| l.strip_prefix("rchar:"))
+        .and_then(|v| v.trim().parse().ok())
+}
