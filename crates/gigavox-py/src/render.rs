@@ -15,9 +15,10 @@ use gigavox::render::camera::{Camera, Projection};
 use gigavox::render::transfer::{ControlPoint, PRESETS, TfTables, TransferFunction, Window};
 use gigavox::render::{Image, RenderSettings, RenderStats, Shading, View};
 use gigavox::session::{Convergence, FrameReport, Session, SessionError};
-use gigavox::tree::{NodeKey, TreeShape};
+use gigavox::stats::{StillStats as Stats, bytes_read_so_far};
+use gigavox::tree::NodeKey;
 use gigavox::volume::VolumeInfo;
-use gigavox_gpu::{AdapterPreference, GpuBackend, GpuDevice};
+use gigavox_gpu::{AdapterPreference, GpuBackend, GpuDevice, hardware_gpu_possible};
 use glam::Vec3;
 use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray3, PyUntypedArrayMethods};
 use pyo3::prelude::*;
@@ -110,60 +111,6 @@ macro_rules! with_session {
             }
         }
     };
-}
-
-/// The `--stats` JSON of `gigavox render`, key for key (crates/gigavox-cli/src/output.rs `StatsFile`;
-/// `tests/test_cli_parity.py` checks the keys agree).
-#[derive(Debug, serde::Serialize)]
-struct Stats {
-    output: Option<String>,
-    scene: String,
-    width: u32,
-    height: u32,
-    tree: TreeShape,
-    passes: u32,
-    spp: u32,
-    convergence: Convergence,
-    seconds_total: f64,
-    last_pass: RenderStats,
-    rays_per_second: f64,
-    samples_per_second: f64,
-    bricks_produced: u64,
-    bricks_produced_per_pass: Vec<u64>,
-    cache: CacheStats,
-    hit_rate: f64,
-    pool: PoolLayout,
-    slots_in_use: u32,
-    tiles_in_use: u32,
-    depth_range: Option<[f32; 2]>,
-    bytes_read: Option<u64>,
-    peak_rss_bytes: Option<u64>,
-}
-
-/// Bytes this process has read so far through read-like system calls (Linux `rchar`), as the CLI counts.
-fn bytes_read_so_far() -> Option<u64> {
-    let io = std::fs::read_to_string("/proc/self/io").ok()?;
-    io.lines()
-        .find_map(|l| l.strip_prefix("rchar:"))
-        .and_then(|v| v.trim().parse().ok())
-}
-
-/// Whether this machine may have a hardware GPU (`gigavox render --backend auto`'s rule): on Linux a GPU
-/// shows as a device node, so without one `auto` is the CPU without loading any driver.
-fn hardware_gpu_possible() -> bool {
-    if !cfg!(target_os = "linux") {
-        return true;
-    }
-    let any_named = |dir: &str, prefix: &str| {
-        std::fs::read_dir(dir).is_ok_and(|entries| {
-            entries
-                .flatten()
-                .any(|e| e.file_name().to_string_lossy().starts_with(prefix))
-        })
-    };
-    Path::new("/dev/dxg").exists()
-        || any_named("/dev/dri", "renderD")
-        || any_named("/dev", "nvidia")
 }
 
 /// Renders a volume on the CPU or a GPU.

@@ -1,9 +1,8 @@
 //! `gigavox.Volume`: a producer with the look that suits it (default transfer function, window and view
 //! direction), built from a numpy array, a lazy array-like, a store or a built-in scene.
 //!
-//! The procedural scenes and their defaults mirror `gigavox render`'s (`crates/gigavox-cli/src/scene.rs`);
-//! `tests/test_cli_parity.py` renders each way and compares bit for bit, so the two cannot drift apart
-//! unnoticed.
+//! The procedural scenes and their looks are the library's (`gigavox::producer::scenes`), which
+//! `gigavox render` uses too; `tests/test_cli_parity.py` renders both ways and compares bit for bit.
 
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
@@ -11,9 +10,6 @@ use std::sync::atomic::AtomicBool;
 use gigavox::mip::{DType, Sample};
 use gigavox::producer::Producer;
 use gigavox::producer::dense::{DenseData, DenseProducer, DenseVolume};
-use gigavox::producer::menger::MengerSponge;
-use gigavox::producer::noise::NoiseCloud;
-use gigavox::producer::sdf::{SdfProducer, SdfShape};
 use glam::Vec3;
 use numpy::{PyReadonlyArray3, PyUntypedArrayMethods};
 use pyo3::prelude::*;
@@ -23,18 +19,8 @@ use crate::errors::{Failure, argument};
 use crate::interrupt;
 use crate::lazy::{ArrayProducer, LevelSpec};
 
-/// Built-in scenes (`gigavox render`'s), each in the unit cube.
-pub const SCENES: &[(&str, &str)] = &[
-    ("sponge", "the Menger sponge (N=3), the paper's fractal"),
-    ("noise", "an fBm noise cloud, deterministic from seed"),
-    ("sphere", "a spherical shell (signed distance field)"),
-    ("torus", "a torus shell (signed distance field)"),
-];
-
-/// Nearly face-on, so the sponge's through-holes show the background (the CLI's).
-const SPONGE_VIEW: Vec3 = Vec3::new(0.42, 0.33, 1.0);
-/// The three-quarter view most volumes are shown from (the CLI's).
-const THREE_QUARTER: Vec3 = Vec3::new(0.55, 0.45, 0.7);
+pub use gigavox::producer::scenes::SCENES;
+use gigavox::producer::scenes::{self as scenes, SceneOptions, THREE_QUARTER};
 
 /// A volume ready to render.
 #[pyclass(module = "gigavox._gigavox", frozen)]
@@ -275,7 +261,7 @@ pub fn open_store(py: Python<'_>, location: String) -> PyResult<Volume> {
     })
 }
 
-/// A built-in procedural scene with `gigavox render`'s defaults.
+/// A built-in procedural scene with `gigavox render`'s defaults (one definition in the library).
 #[pyfunction]
 #[pyo3(signature = (name, levels=None, n=None, brick=None, seed=1))]
 pub fn scene(
@@ -285,57 +271,26 @@ pub fn scene(
     brick: Option<u32>,
     seed: u64,
 ) -> PyResult<Volume> {
-    let bad = |e: String| PyErr::from(Failure::argument(e));
-    let unit = [0.0, 1.0];
-    let (producer, tf, view): (Arc<dyn Producer>, &str, Vec3) = match name {
-        "sponge" => {
-            let n = n.unwrap_or(3);
-            if n != 3 {
-                return argument(format!("the Menger sponge needs N=3 (got n={n})"));
-            }
-            let sponge = MengerSponge::new(brick.unwrap_or(27), levels.unwrap_or(7))
-                .map_err(|e| bad(e.to_string()))?;
-            (Arc::new(sponge), "sponge", SPONGE_VIEW)
-        }
-        "noise" => {
-            let cloud = NoiseCloud::new(
-                seed,
-                n.unwrap_or(2),
-                brick.unwrap_or(16),
-                levels.unwrap_or(6),
-            )
-            .map_err(|e| bad(e.to_string()))?;
-            (Arc::new(cloud), "cloud", THREE_QUARTER)
-        }
-        "sphere" | "torus" => {
-            let shape = if name == "sphere" {
-                SdfShape::sphere_shell([0.5; 3], 0.38, 0.04)
-            } else {
-                SdfShape::torus_shell([0.5; 3], 0.3, 0.12, 0.03)
-            }
-            .map_err(|e| bad(e.to_string()))?;
-            let shape = SdfProducer::new(
-                shape,
-                n.unwrap_or(2),
-                brick.unwrap_or(16),
-                levels.unwrap_or(7),
-            )
-            .map_err(|e| bad(e.to_string()))?;
-            (Arc::new(shape), "bone", THREE_QUARTER)
-        }
-        other => {
-            let names: Vec<&str> = SCENES.iter().map(|(n, _)| *n).collect();
-            return argument(format!(
-                "{other:?} is not a built-in scene ({})",
-                names.join(", ")
-            ));
-        }
+    let options = SceneOptions {
+        n,
+        brick,
+        levels,
+        seed,
     };
-    Ok(Volume {
-        producer,
-        default_tf: tf.into(),
-        default_window: unit,
-        view_direction: view,
-        lazy: None,
-    })
+    match scenes::procedural(name, options).map_err(Failure::argument)? {
+        Some(scenes::Scene { producer, look }) => Ok(Volume {
+            producer,
+            default_tf: look.default_tf.into(),
+            default_window: look.default_window,
+            view_direction: look.view_direction,
+            lazy: None,
+        }),
+        None => {
+            let names: Vec<&str> = SCENES.iter().map(|(n, _)| *n).collect();
+            argument(format!(
+                "{name:?} is not a built-in scene ({})",
+                names.join(", ")
+            ))
+        }
+    }
 }
