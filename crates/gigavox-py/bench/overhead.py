@@ -6,7 +6,9 @@ For each case, alternating runs: the CLI (`gigavox render ... --stats`, a fresh 
 the Python call (a fresh Renderer each time, in this process). "render" is the library's own time for
 the converged still (`seconds_total` in the stats, the same counter both ways); "wall" is the whole
 call — for the CLI the process from exec to exit (startup, scene setup, PNG and JSON writes), for
-Python `Renderer(...)` + `render(...)` returning the numpy image. Medians over the runs.
+Python `Renderer(...)` + `render(...)` returning the numpy image (for the numpy case also
+`Volume.from_numpy`, as the CLI's wall includes reading the raw file). "wall − render" is the
+overhead of each path around the same library call (median of the per-run differences).
 """
 
 import argparse
@@ -38,8 +40,8 @@ def main():
          lambda: gigavox.Volume.from_numpy(data)),
     ]
     env = dict(os.environ, XDG_RUNTIME_DIR=os.environ.get("XDG_RUNTIME_DIR", tmp))
-    print("| case | CLI wall | CLI render | Python wall | Python render | Python − CLI (wall) |")
-    print("|---|---|---|---|---|---|")
+    print("| case | CLI wall | CLI render | CLI wall − render | Python wall | Python render | Python wall − render |")
+    print("|---|---|---|---|---|---|---|")
     for name, cli_args, make in cases:
         cw, cr, pw, pr = [], [], [], []
         for _ in range(a.runs):
@@ -57,8 +59,10 @@ def main():
             pw.append(time.perf_counter() - t)
             pr.append(r.stats["seconds_total"])
         m = lambda v: statistics.median(v) * 1e3  # noqa: E731
-        print(f"| {name} | {m(cw):.0f} ms | {m(cr):.0f} ms | {m(pw):.0f} ms | {m(pr):.0f} ms | "
-              f"{m(pw) - m(cw):+.0f} ms |")
+        co = [w - r for w, r in zip(cw, cr)]
+        po = [w - r for w, r in zip(pw, pr)]
+        print(f"| {name} | {m(cw):.0f} ms | {m(cr):.0f} ms | {m(co):.0f} ms | {m(pw):.0f} ms | {m(pr):.0f} ms | "
+              f"{m(po):.0f} ms |")
 
 
 if __name__ == "__main__":
