@@ -1,6 +1,7 @@
 """Renderer outputs: formats, depth, frames, notebook display, interrupts."""
 
 import _thread
+import os
 import threading
 import time
 import zlib
@@ -73,3 +74,18 @@ def test_ctrl_c_interrupts_a_long_render_cleanly():
     assert time.monotonic() - start < 20
     # The renderer is usable afterwards.
     assert r.render(size=(16, 16), spp=1)[..., 3].any()
+
+
+def test_gpu_backend_matches_cpu():
+    vol = gigavox.scene("sphere", levels=4)
+    try:
+        r = gigavox.Renderer(vol, backend="gpu")
+    except gigavox.ArgumentError as e:
+        if os.environ.get("GIGAVOX_REQUIRE_GPU") == "1":
+            raise
+        pytest.skip(f"no GPU adapter: {e}")
+    a = np.asarray(r.render(size=(32, 32), spp=1)).astype(int)
+    b = np.asarray(gigavox.Renderer(vol, backend="cpu").render(size=(32, 32), spp=1)).astype(int)
+    assert r.stats["convergence"] == "converged"
+    diff = np.abs(a - b)
+    assert diff.max() <= 3 and (diff <= 1).mean() > 0.99

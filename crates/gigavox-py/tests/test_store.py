@@ -66,3 +66,15 @@ def test_convert_errors(tmp_path, store):
         gigavox.convert(path.parent / "v.npy", tmp_path / "x.zarr", dtype="u7", progress=False)
     with pytest.raises(OSError, match="not an OME-Zarr store"):
         gigavox.open(tmp_path)
+
+
+def test_convert_raw_with_shape_and_dtype(tmp_path):
+    data = ramp_volume(shape=(20, 24, 28), dtype=np.int16)
+    data.astype(">i2").tofile(tmp_path / "v.raw")
+    summary = gigavox.convert(tmp_path / "v.raw", tmp_path / "v.zarr", shape=data.shape, dtype="i16",
+                              endian="big", brick=16, progress=False)
+    assert summary["shape"] == data.shape and summary["dtype"] == "i16"
+    args = dict(size=(24, 24), spp=1)
+    a = gigavox.Renderer(gigavox.open(tmp_path / "v.zarr"), backend="cpu").render(**args)
+    b = gigavox.Renderer(gigavox.Volume.from_numpy(data, brick=16), backend="cpu").render(**args)
+    np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
