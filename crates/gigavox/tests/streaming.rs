@@ -200,6 +200,23 @@ fn a_twentieth_pool_converges_exactly_noise_n2() {
 }
 
 #[test]
+fn the_minimum_pool_of_three_bricks_converges_exactly() {
+    let p: Arc<dyn Producer> = Arc::new(MengerSponge::new(9, 5).unwrap());
+    let mut view = sponge_view(&*p, 24);
+    view.settings.lod_bias = 0.5;
+    let (unlimited, _) = unlimited_still(&p, &view);
+    let mut s = session_with_slots(
+        p.clone(),
+        gigavox::pool::STILL_MIN_SLOTS,
+        CacheConfig::default(),
+    );
+    let r = s.render_still(&view, 100_000, |_| {}).unwrap();
+    assert_eq!(r.convergence, Convergence::Converged);
+    assert_eq!(r.image.rgba, unlimited.image.rgba, "bit-identical");
+    assert_eq!(r.image.depth, unlimited.image.depth);
+}
+
+#[test]
 fn pools_below_the_still_minimum_are_refused_up_front() {
     let p: Arc<dyn Producer> = Arc::new(MengerSponge::new(9, 6).unwrap());
     let view = sponge_view(&*p, 16);

@@ -615,12 +615,13 @@ impl CacheManager {
         if self.yielding && (0..2).any(|i| want[i] > 0 && room[i] == 0) {
             // The stopped rays' needs fill a pool: the next frame may evict them, least recently used
             // first — the last rays' needs, as the list is in ray order. Serve the first rays first, and
-            // few enough of them that the evictions never reach the first rays' own needs (at most two
-            // bricks each): then the first ray advances, whatever the pool.
+            // leave the most recent entries alone: the first ray's own needs (two bricks; one tile per
+            // level on its path) were touched last. Then the first ray advances, whatever the pool.
             self.protected_since = frame + 1;
+            let keep = [self.tree.depth as usize, 2];
             room = [0, 1].map(|i| match self.room(kinds[i], want[i]) {
                 0 => 0,
-                r => (r / 3).max(1),
+                r => r.saturating_sub(keep[i]).max(1),
             });
         } else {
             wanted.extend(self.wanted(&feedback.prefetch, 1));
