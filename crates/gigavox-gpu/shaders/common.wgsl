@@ -45,8 +45,39 @@ struct FrameUniforms {
     slot_grid_x: u32,
     slot_grid_y: u32,
     shaded: u32,
+    // 1 in a still pass (resumable rays), 0 in an interactive frame.
+    still: u32,
+    // Where the slots' and nodes' records start in a still's first-pixel buffer (tiles' at 0).
+    first_slot_base: u32,
+    first_node_base: u32,
+    pad0: u32,
     // World step length per level, four levels per vec4.
     level_step: array<vec4<f32>, LEVEL_STEP_VEC4S>,
+}
+
+// One ray of a still between passes (`RayState`; the CPU caster's RayState). status: RAY_FRESH (not cast
+// yet; a zeroed buffer), RAY_STOPPED (at t, for data not resident), RAY_DONE (its pixel is final). flags:
+// RAY_HAS_DEPTH, RAY_HAS_PREV, RAY_PREV_ESTIMATED, RAY_HAS_BORDER (border_x is valid).
+struct RayState {
+    colour: vec3<f32>,
+    transmittance: f32,
+    i_prev: vec4<f32>,
+    status: u32,
+    t: f32,
+    depth: f32,
+    flags: u32,
+    t_prev: f32,
+    x_prev: f32,
+    border_x: f32,
+    pad0: u32,
+}
+
+// One gather of a still's feedback order (`GatherParams`, gather.wgsl).
+struct GatherParams {
+    count_index: u32,
+    shift: u32,
+    first_offset: u32,
+    key_offset: u32,
 }
 
 // Parameters of one dispatch of the compaction stages (`ScanParams`).

@@ -6,6 +6,14 @@
 //
 // Feedback: every tile and brick slot a ray uses is stamped with the frame number, and every node it missed
 // gets request bits (REQUEST_SUBDIVIDE, REQUEST_BRICK) — the inputs of the compaction stages.
+//
+// Two kinds of pass, as on the CPU (caster.rs, `Mode`): an interactive frame (frame.still == 0) casts every
+// ray from the eye and samples the finest resident ancestor where data is missing. A still pass
+// (frame.still == 1) continues each ray from its RayState: a ray stops before sampling anything at the
+// first descent whose data is not all resident (all_resident, the CPU's FrameConstants::all_resident),
+// saves its state and resumes there in the next pass; it never samples coarser stand-ins, so a converged
+// still performs exactly the operations of one uninterrupted ray over resident data. Only a stopping ray
+// stamps (its path tiles and located bricks, stamp_stop); finished rays are skipped and stamp nothing.
 
 @group(0) @binding(0) var<uniform> frame: FrameUniforms;
 // Node words exactly as gigavox::node::Node: x = word 0 (child tile, terminal, constant), y = word 1.
@@ -26,6 +34,18 @@
 // The bricks' normals (gigavox::brick::normals), Rgba8Snorm, at the same texel addresses as the values:
 // normal i of a slot sits at brick coordinate i + 1 (the dual grid of voxel corners).
 @group(0) @binding(12) var normals: texture_3d<f32>;
+// One RayState per pixel, kept across the passes of a still (a dummy of one element in interactive frames,
+// which never touch it).
+@group(0) @binding(13) var<storage, read_write> rays: array<RayState>;
+// A still's feedback order: per tile, slot and node (sections at 0, frame.first_slot_base and
+// frame.first_node_base) the smallest pixel index whose stopped ray needed it this pass, NO_PIXEL where
+// none (gather.wgsl reads and resets the entries it lists). The host sorts the compacted lists by it:
+// they then come in ray order, as the CPU lists them, which the cache manager's progress under tiny pools
+// relies on (gigavox::pool::Feedback). Interactive frames never touch it.
+@group(0) @binding(14) var<storage, read_write> first_pixel: array<atomic<u32>>;
+
+// The pixel of this invocation's ray, for the first-pixel records.
+var<private> ray_pixel: u32;
 
 // Counters are summed per workgroup first, so the global atomics see one add per workgroup.
 var<workgroup> wg_stats: array<atomic<u32>, STATS_LEN>;
@@ -62,6 +82,15 @@ struct Descent {
     // Tree-space box of the deepest node reached.
     lo: vec3<f32>,
     size: f32,
+    // Level of the deepest node reached (the length of its path below the root).
+    level: u32,
+    // The descent reached the node the level of detail wants (or a terminal, constant or transparent node
+    // above it) and that node's own brick: nothing coarser stands in.
+    complete: bool,
+    // The deepest node's parent, and whether that has a brick.
+    has_parent: bool,
+    parent_index: u32,
+    parent_has_brick: bool,
 }
 
 struct Segment {
@@ -221,10 +250,45 @@ fn phong(rgb: vec3<f32>, gradient: vec3<f32>, view_dir: vec3<f32>) -> vec3<f32> 
 // Hardware trilinear filtering at brick coordinates c. The clamp to [½, edge − ½] keeps the 2×2×2
 // footprint inside the slot (as sample_trilinear's clamp does on the CPU): neighbouring slots are other
 // nodes' bricks.
+//
+// Still passes filter in software instead (exact_trilinear): the hardware filter works on the normalised
+// pool coordinate, whose rounding depends on where the slot lies in the pool, so the same brick would give
+// different low bits in another slot — and a still must give the same image bit for bit whatever the pool
+// (rays of a small pool meet their bricks in other slots than an unlimited pool's).
 fn sample_brick(b: BrickRef, c: vec3<f32>) -> f32 {
     let e = f32(frame.edge);
     let cc = clamp(c, vec3<f32>(0.5), vec3<f32>(e - 0.5));
+    if frame.still != 0u {
+        return exact_trilinear(bricks, b.origin, cc).r;
+    }
     return textureSampleLevel(bricks, brick_sampler, (b.origin + cc) * frame.inv_texture_extent.xyz, 0.0).r;
+}
+
+// Trilinear filtering at slot-local texel coordinates cc ∈ [½, edge − ½]³ (texel i's centre at i + ½) of
+// the slot whose first texel is `origin`: the weights depend on cc only, never on the slot's position, so
+// a brick filters to the same bits in every slot.
+fn exact_trilinear(tex: texture_3d<f32>, origin: vec3<f32>, cc: vec3<f32>) -> vec4<f32> {
+    let g = cc - vec3<f32>(0.5);
+    let i0 = floor(g);
+    let f = g - i0;
+    let last = vec3<i32>(i32(frame.edge) - 1);
+    let o = vec3<i32>(origin);
+    let a = clamp(vec3<i32>(i0), vec3<i32>(0), last);
+    // At the upper clamp f is 0 and the second texel has no weight: keep it inside the slot.
+    let b = min(a + vec3<i32>(1), last);
+    let c000 = textureLoad(tex, o + vec3<i32>(a.x, a.y, a.z), 0);
+    let c100 = textureLoad(tex, o + vec3<i32>(b.x, a.y, a.z), 0);
+    let c010 = textureLoad(tex, o + vec3<i32>(a.x, b.y, a.z), 0);
+    let c110 = textureLoad(tex, o + vec3<i32>(b.x, b.y, a.z), 0);
+    let c001 = textureLoad(tex, o + vec3<i32>(a.x, a.y, b.z), 0);
+    let c101 = textureLoad(tex, o + vec3<i32>(b.x, a.y, b.z), 0);
+    let c011 = textureLoad(tex, o + vec3<i32>(a.x, b.y, b.z), 0);
+    let c111 = textureLoad(tex, o + vec3<i32>(b.x, b.y, b.z), 0);
+    let x00 = mix(c000, c100, f.x);
+    let x10 = mix(c010, c110, f.x);
+    let x01 = mix(c001, c101, f.x);
+    let x11 = mix(c011, c111, f.x);
+    return mix(mix(x00, x10, f.y), mix(x01, x11, f.y), f.z);
 }
 
 fn brick_coords(b: BrickRef, p: vec3<f32>) -> vec3<f32> {
@@ -235,6 +299,9 @@ fn brick_coords(b: BrickRef, p: vec3<f32>) -> vec3<f32> {
 // (normal i at coordinate i + 1, so texel i's centre i + ½ is at c − ½).
 fn sample_normal(b: BrickRef, c: vec3<f32>) -> vec3<f32> {
     let cc = clamp(c, vec3<f32>(1.0), vec3<f32>(frame.brick_size + 1.0)) - vec3<f32>(0.5);
+    if frame.still != 0u {
+        return exact_trilinear(normals, b.origin, cc).xyz;
+    }
     return textureSampleLevel(normals, brick_sampler, (b.origin + cc) * frame.inv_texture_extent.xyz, 0.0).xyz;
 }
 
@@ -285,6 +352,10 @@ fn request(node: u32, bit: u32) {
     if (atomicLoad(&request_flags[node]) & bit) == 0u {
         atomicOr(&request_flags[node], bit);
     }
+    // A still's requests come only from rays that stop (see all_resident): record the first of them.
+    if frame.still != 0u {
+        atomicMin(&first_pixel[frame.first_node_base + node], ray_pixel);
+    }
 }
 
 // kd-restart: from the root down to the node containing p at the wanted level, or as far as the resident
@@ -304,7 +375,15 @@ fn descend(p: vec3<f32>, level_wanted: f32, x_prev: f32, has_prev: bool) -> Desc
     var parent_index = 0u;
     var parent_has_brick = false;
     atomicAdd(&wg_stats[STAT_DESCENTS], 1u);
-    stamp_tile(0u);
+    // A still pass stamps only where a ray stops (stamp_stop), after the descent.
+    let stamp = frame.still == 0u;
+    if stamp {
+        stamp_tile(0u);
+    }
+    var d: Descent;
+    d.fine = no_brick();
+    d.coarse = no_brick();
+    d.complete = true;
     loop {
         // level ≤ finest < MAX_LEVELS (the host checks the tree depth).
         atomicAdd(&wg_stats[STAT_LEVELS + level], 1u);
@@ -312,15 +391,27 @@ fn descend(p: vec3<f32>, level_wanted: f32, x_prev: f32, has_prev: bool) -> Desc
         let range = ranges[node_index];
         let x_lo = apply_window(f32(range & 0xFFFFu) / 65535.0);
         let x_hi = apply_window(f32(range >> 16u) / 65535.0);
+        d.lo = lo;
+        d.size = size;
+        d.level = level;
+        d.has_parent = has_parent;
+        d.parent_index = parent_index;
+        d.parent_has_brick = parent_has_brick;
         if (node.x & NODE_CONSTANT_BIT) != 0u {
-            return Descent(LOCATED_UNIFORM, apply_window(bitcast<f32>(node.y)), true, no_brick(), no_brick(), lo, size);
+            d.kind = LOCATED_UNIFORM;
+            d.x = apply_window(bitcast<f32>(node.y));
+            d.exact = true;
+            return d;
         }
         if is_transparent(x_lo, x_hi) {
             var x = x_lo;
             if has_prev {
                 x = clamp(x_prev, x_lo, x_hi);
             }
-            return Descent(LOCATED_UNIFORM, x, false, no_brick(), no_brick(), lo, size);
+            d.kind = LOCATED_UNIFORM;
+            d.x = x;
+            d.exact = false;
+            return d;
         }
         deepest_has_brick = node.y != NODE_NO_BRICK;
         if deepest_has_brick {
@@ -339,9 +430,12 @@ fn descend(p: vec3<f32>, level_wanted: f32, x_prev: f32, has_prev: bool) -> Desc
         let tile = node.x & NODE_CHILD_MASK;
         if tile == 0u {
             request(node_index, REQUEST_SUBDIVIDE);
+            d.complete = false;
             break;
         }
-        stamp_tile(tile);
+        if stamp {
+            stamp_tile(tile);
+        }
         let rel = (p - lo) * (f32(n) / size);
         let c = min(vec3<u32>(max(rel, vec3<f32>(0.0))), vec3<u32>(n - 1u));
         size = size / f32(n);
@@ -359,11 +453,9 @@ fn descend(p: vec3<f32>, level_wanted: f32, x_prev: f32, has_prev: bool) -> Desc
     } else if has_parent && !parent_has_brick && level_wanted < f32(level) {
         request(parent_index, REQUEST_BRICK);
     }
-    var d: Descent;
-    d.lo = lo;
-    d.size = size;
+    // lo, size, level and the parent were recorded for the deepest node at the top of its iteration.
+    d.complete = d.complete && deepest_has_brick;
     d.fine = best;
-    d.coarse = no_brick();
     if !best.valid {
         d.kind = LOCATED_NOTHING;
     } else {
@@ -373,12 +465,74 @@ fn descend(p: vec3<f32>, level_wanted: f32, x_prev: f32, has_prev: bool) -> Desc
         if best.level == level {
             d.coarse = parent_of_best;
         }
-        stamp_slot(best.slot);
-        if d.coarse.valid {
-            stamp_slot(d.coarse.slot);
+        if stamp {
+            stamp_slot(best.slot);
+            if d.coarse.valid {
+                stamp_slot(d.coarse.slot);
+            }
         }
     }
     return d;
+}
+
+// In a still pass: whether everything the ray wants at this descent is resident — the node the level of
+// detail asks for, its own brick, and its parent's brick if the blend inside the node uses it (the CPU's
+// FrameConstants::all_resident, rule for rule). A missing parent brick is requested here, so that it
+// arrives with the rest.
+fn all_resident(d: Descent, t: f32, exit: f32) -> bool {
+    if d.kind == LOCATED_NOTHING {
+        return false;
+    }
+    if d.kind == LOCATED_UNIFORM {
+        return true;
+    }
+    let needs_coarse = d.level > 0u && lod_fine_weight(lod_line_level(lod_line(t, exit), exit), d.level) < 1.0;
+    let coarse_missing = needs_coarse && !d.coarse.valid;
+    if coarse_missing && d.has_parent && !d.parent_has_brick {
+        request(d.parent_index, REQUEST_BRICK);
+    }
+    return d.complete && !coarse_missing;
+}
+
+// What a stopping ray of a still needs resident to go on (the CPU's stamp_descent in Still mode): the tiles
+// on the descent's path, root tile first, and the bricks it located. The path is walked again from the
+// root by the same child pointers and the same arithmetic as descend, to the level it reached, so that
+// descend itself carries no path for the interactive frames.
+fn stamp_stop(p: vec3<f32>, d: Descent) {
+    let n = frame.n;
+    var node_index = 0u;
+    var lo = vec3<f32>(0.0);
+    var size = 1.0;
+    stamp_tile(0u);
+    atomicMin(&first_pixel[0u], ray_pixel);
+    for (var level = 0u; level < d.level; level = level + 1u) {
+        let tile = nodes[node_index].x & NODE_CHILD_MASK;
+        stamp_tile(tile);
+        atomicMin(&first_pixel[tile], ray_pixel);
+        let rel = (p - lo) * (f32(n) / size);
+        let c = min(vec3<u32>(max(rel, vec3<f32>(0.0))), vec3<u32>(n - 1u));
+        size = size / f32(n);
+        lo = lo + vec3<f32>(c) * size;
+        node_index = tile * frame.tile_nodes + c.x + n * (c.y + n * c.z);
+    }
+    if d.kind == LOCATED_DATA {
+        stamp_slot(d.fine.slot);
+        atomicMin(&first_pixel[frame.first_slot_base + d.fine.slot], ray_pixel);
+        if d.coarse.valid {
+            stamp_slot(d.coarse.slot);
+            atomicMin(&first_pixel[frame.first_slot_base + d.coarse.slot], ray_pixel);
+        }
+    }
+}
+
+// The CPU's LastData::value: the windowed field at p(t) of the data region the ray left last — its bricks
+// when it still holds them, or border_x, the value they gave where the ray stopped (a resumed ray holds no
+// bricks). One function for both uses, so the stop and an uninterrupted ray compute it alike.
+fn last_data_value(fine: BrickRef, coarse: BrickRef, border_x: f32, p: vec3<f32>, t: f32) -> f32 {
+    if fine.valid {
+        return apply_window(value_at(fine, coarse, p, lod_level(t)));
+    }
+    return border_x;
 }
 
 // Distance at which the ray leaves the box [lo, lo + size] (inv_dir from safe_recip).
@@ -400,10 +554,32 @@ fn composite(acc: ptr<function, Accum>, seg: Segment, t: f32) {
     }
 }
 
+fn write_pixel(pixel: u32, acc: Accum) {
+    let tr = acc.transmittance;
+    let bg = frame.background;
+    // Premultiplied "over" the background.
+    out_rgba[pixel] = vec4<f32>(acc.colour + tr * bg.xyz, (1.0 - tr) + tr * bg.w);
+    out_depth[pixel] = acc.depth;
+}
+
 fn cast_ray(px: u32, py: u32) {
     let pixel = py * frame.width + px;
+    ray_pixel = pixel;
+    let still = frame.still != 0u;
+    // A still's ray continues from its state; a fresh one (and every ray of a frame) starts at the eye.
+    var state: RayState;
+    var resumed = false;
+    if still {
+        state = rays[pixel];
+        if state.status == RAY_DONE {
+            // Locked: its pixel is final, and it reports nothing.
+            write_pixel(pixel, Accum(state.colour, state.transmittance, state.depth, (state.flags & RAY_HAS_DEPTH) != 0u));
+            return;
+        }
+        resumed = state.status == RAY_STOPPED;
+    }
+    atomicAdd(&wg_stats[STAT_RAYS], 1u);
     let ray = camera_ray(px, py);
-    let bg = frame.background;
     // Clip to the real volume [0, world_hi].
     let inv_world = safe_recip(ray.direction);
     let a = (vec3<f32>(0.0) - ray.origin) * inv_world;
@@ -413,8 +589,11 @@ fn cast_ray(px: u32, py: u32) {
     let t_near = max(max(max(near.x, near.y), near.z), 0.0);
     let t_far = min(min(far.x, far.y), far.z);
     if !(t_far > t_near) {
-        out_rgba[pixel] = bg;
-        out_depth[pixel] = NO_DEPTH;
+        let acc = Accum(vec3<f32>(0.0), 1.0, NO_DEPTH, false);
+        write_pixel(pixel, acc);
+        if still {
+            rays[pixel] = RayState(acc.colour, acc.transmittance, vec4<f32>(0.0), RAY_DONE, 0.0, NO_DEPTH, 0u, 0.0, 0.0, 0.0, 0u);
+        }
         return;
     }
     let origin = ray.origin * frame.tree_from_world.xyz;
@@ -431,11 +610,26 @@ fn cast_ray(px: u32, py: u32) {
     var i_prev = vec4<f32>(0.0);
     // x_prev stands in for an unknown value (the end of a skipped transparent node).
     var prev_estimated = false;
-    // The data region the ray just left, whose brick border still covers the next half voxel.
+    // The data region the ray just left, whose brick border still covers the next half voxel: its bricks,
+    // or (has_border) the value they gave where the ray stopped in an earlier pass.
     var last_fine = no_brick();
     var last_coarse = no_brick();
+    var has_border = false;
+    var border_x = 0.0;
     var t = t_near;
+    if resumed {
+        acc = Accum(state.colour, state.transmittance, state.depth, (state.flags & RAY_HAS_DEPTH) != 0u);
+        has_prev = (state.flags & RAY_HAS_PREV) != 0u;
+        t_prev = state.t_prev;
+        x_prev = state.x_prev;
+        i_prev = state.i_prev;
+        prev_estimated = (state.flags & RAY_PREV_ESTIMATED) != 0u;
+        has_border = (state.flags & RAY_HAS_BORDER) != 0u;
+        border_x = state.border_x;
+        t = state.t;
+    }
     var finished = false;
+    var stopped = false;
     var samples = 0u;
     // A bound on the work of one ray: t grows by at least one step per iteration, so this never binds on
     // sane input, but a ray that cannot advance (f32 step below t's resolution) must not hang the device.
@@ -447,17 +641,29 @@ fn cast_ray(px: u32, py: u32) {
         budget = budget - 1u;
         let descent = descend(origin + dir * t, lod_level(t), x_prev, has_prev);
         let exit = min(exit_distance(origin, inv_dir, descent.lo, descent.size), t_far);
+        if still && !all_resident(descent, t, exit) {
+            // Stop before sampling anything here; what the ray needs to go on is stamped as used.
+            let p = origin + dir * t;
+            stamp_stop(p, descent);
+            if last_fine.valid || has_border {
+                border_x = last_data_value(last_fine, last_coarse, border_x, p, t);
+                has_border = true;
+            }
+            stopped = true;
+            break;
+        }
         if descent.kind == LOCATED_NOTHING {
             has_prev = false;
             last_fine = no_brick();
+            has_border = false;
             t = next_sample_after(exit, t, t_near);
         } else if descent.kind == LOCATED_UNIFORM {
             let x = descent.x;
             // Entering a transparent data node: its first sample lies within a step of the region just
             // left, whose brick border holds the true value there.
             var x_here = x;
-            if !descent.exact && last_fine.valid {
-                x_here = apply_window(value_at(last_fine, last_coarse, origin + dir * t, lod_level(t)));
+            if !descent.exact && (last_fine.valid || has_border) {
+                x_here = last_data_value(last_fine, last_coarse, border_x, origin + dir * t, t);
             }
             let i_here = integral_at(x_here);
             if has_prev {
@@ -477,6 +683,7 @@ fn cast_ray(px: u32, py: u32) {
             i_prev = i_x;
             prev_estimated = !descent.exact;
             last_fine = no_brick();
+            has_border = false;
             t = t_next;
         } else {
             let fine = descent.fine;
@@ -540,13 +747,25 @@ fn cast_ray(px: u32, py: u32) {
             }
             last_fine = fine;
             last_coarse = coarse;
+            has_border = false;
         }
     }
     atomicAdd(&wg_stats[STAT_SAMPLES], samples);
-    let tr = acc.transmittance;
-    // Premultiplied "over" the background.
-    out_rgba[pixel] = vec4<f32>(acc.colour + tr * bg.xyz, (1.0 - tr) + tr * bg.w);
-    out_depth[pixel] = acc.depth;
+    // The image of a pass is what every ray has accumulated so far.
+    write_pixel(pixel, acc);
+    if still {
+        var flags = 0u;
+        flags |= select(0u, RAY_HAS_DEPTH, acc.has_depth);
+        flags |= select(0u, RAY_HAS_PREV, has_prev);
+        flags |= select(0u, RAY_PREV_ESTIMATED, prev_estimated);
+        var status = RAY_DONE;
+        if stopped {
+            status = RAY_STOPPED;
+            flags |= select(0u, RAY_HAS_BORDER, has_border);
+            atomicAdd(&wg_stats[STAT_STOPPED], 1u);
+        }
+        rays[pixel] = RayState(acc.colour, acc.transmittance, i_prev, status, t, acc.depth, flags, t_prev, x_prev, border_x, 0u);
+    }
 }
 
 @compute @workgroup_size(RAYCAST_WORKGROUP_X, RAYCAST_WORKGROUP_Y)
@@ -561,7 +780,6 @@ fn main(
     // Invocations past the image edge skip the ray but not the barriers below: every invocation of the
     // workgroup must reach them.
     if gid.x < frame.width && gid.y < frame.height {
-        atomicAdd(&wg_stats[STAT_RAYS], 1u);
         cast_ray(gid.x, gid.y);
     }
     workgroupBarrier();

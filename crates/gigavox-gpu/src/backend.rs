@@ -17,16 +17,20 @@ use crate::compact::{CompactionPlan, Compactor, Predicate};
 use crate::device::{BrickFormat, GpuDevice, GpuError, catch_device_errors};
 use crate::readback::read_buffers;
 use crate::shaders::{
-    LEVEL_STEP_VEC4S, MAX_LEVELS, NO_DEPTH, RAYCAST_WORKGROUP, REQUEST_FLAG_BITS, STAT_DESCENTS,
-    STAT_LEVELS, STAT_RAYS, STAT_SAMPLES, STATS_LEN, Stage,
+    LEVEL_STEP_VEC4S, MAX_LEVELS, NO_DEPTH, NO_PIXEL, RAYCAST_WORKGROUP, REQUEST_FLAG_BITS,
+    SCAN_WORKGROUP_SIZE, STAT_DESCENTS, STAT_LEVELS, STAT_RAYS, STAT_SAMPLES, STAT_STOPPED,
+    STATS_LEN, Stage,
 };
-use crate::uniforms::{CompactKey, FrameUniforms};
+use crate::uniforms::{CompactKey, FrameUniforms, GatherParams, RayState};
 
 impl From<GpuError> for BackendError {
     fn from(e: GpuError) -> Self {
         BackendError(e.to_string())
     }
 }
+
+/// Bytes of one ray's state between the passes of a still.
+const RAY_STATE_BYTES: u64 = std::mem::size_of::<RayState>() as u64;
 
 /// Buffers sized by the image: recreated when the view's size changes.
 #[derive(Debug)]
@@ -36,6 +40,17 @@ struct ImageTargets {
     rgba: wgpu::Buffer,
     depth: wgpu::Buffer,
     staging: wgpu::Buffer,
+    /// Interactive frames: the ray-state binding is the backend's one-element dummy.
+    bind_group: wgpu::BindGroup,
+    /// Still passes: the per-pixel ray states, created by the first still pass at this size (interactive
+    /// use never pays for them) and kept across passes; a new size starts a new still.
+    still: Option<StillTargets>,
+}
+
+/// The ray states of a still (one [`RayState`] per pixel, row-major) and the bind group that binds them.
+#[derive(Debug)]
+struct StillTargets {
+    rays: wgpu::Buffer,
     bind_group: wgpu::BindGroup,
 }
 
@@ -51,6 +66,24 @@ impl FeedbackLists {
     fn plans(&self) -> [&CompactionPlan; 3] {
         [&self.tiles, &self.slots, &self.requests]
     }
+}
+
+/// The ray order of a still's feedback. The compacted lists come out in index order; a still must report
+/// its stopped rays' needs in ray order (first ray first, as the CPU does: [`Feedback`]), or the cache
+/// manager's yield branch serves one ray's requests while evicting that ray's other needs, and a tiny pool
+/// livelocks. The rays record, per tile, slot and node, the smallest pixel index that needed it
+/// (`first`); after the compaction one gather per list writes each listed entry's record to `keys` (and
+/// resets it), and the host sorts each list by it, stably.
+#[derive(Debug)]
+struct StillOrder {
+    /// Sections: tiles at 0, slots at `layout.tiles`, nodes at `layout.tiles + layout.slots()`.
+    first: wgpu::Buffer,
+    /// The keys of the lists' entries, in the same sections.
+    keys: wgpu::Buffer,
+    key_staging: wgpu::Buffer,
+    gather: wgpu::ComputePipeline,
+    /// Per list (tiles, slots, requests): its bind group, dispatch grid and section offset in words.
+    gathers: Vec<(wgpu::BindGroup, [u32; 2], u32)>,
 }
 
 /// What [`Backend::apply`] has written to the device since the backend was created, counted where the
@@ -130,12 +163,15 @@ pub struct GpuBackend {
     slot_used: wgpu::Buffer,
     request_flags: wgpu::Buffer,
     stats: wgpu::Buffer,
+    /// Bound as the ray states in interactive frames, which never touch them.
+    dummy_rays: wgpu::Buffer,
     frame_uniforms: wgpu::Buffer,
     compact_key: wgpu::Buffer,
     raycast_layout: wgpu::BindGroupLayout,
     raycast: wgpu::ComputePipeline,
     compactor: Compactor,
     lists: FeedbackLists,
+    order: StillOrder,
     /// Counts (3 words) then the stats counters.
     meta_staging: wgpu::Buffer,
     /// The three lists, back to back, at their full capacity.
@@ -311,6 +347,7 @@ impl GpuBackend {
         let tile_used = stamps("tile stamps", tiles);
         let slot_used = stamps("slot stamps", slots);
         let stats = buffer("stats", STATS_LEN as u64 * 4);
+        let dummy_rays = buffer("ray states (interactive dummy)", RAY_STATE_BYTES);
         let tf = buffer("tf tables", 2 * TABLE_SIZE as u64 * 16);
         let frame_uniforms = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("frame uniforms"),
@@ -400,6 +437,8 @@ impl GpuBackend {
                         multisampled: false,
                     },
                 ),
+                entry(13, storage(false)),
+                entry(14, storage(false)),
             ],
         });
         let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
@@ -453,6 +492,64 @@ impl GpuBackend {
         };
         let meta_staging = staging("meta staging", (3 + STATS_LEN as u64) * 4);
         let list_staging = staging("list staging", list_staging_bytes);
+        let order = {
+            let words = (tiles + slots + nodes_len) as usize;
+            let first = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("still first pixels"),
+                contents: bytemuck::cast_slice(&vec![NO_PIXEL; words]),
+                usage: usage_rw,
+            });
+            let keys = buffer("still feedback keys", list_staging_bytes);
+            let gather = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+                label: Some("gather"),
+                layout: None,
+                module: &Stage::Gather.module(&device),
+                entry_point: Some("main"),
+                compilation_options: Default::default(),
+                cache: None,
+            });
+            let gather_layout = gather.get_bind_group_layout(0);
+            let sections = [0, tiles as u32, (tiles + slots) as u32];
+            let shifts = [0, 0, REQUEST_FLAG_BITS];
+            let gathers = lists
+                .plans()
+                .into_iter()
+                .zip(sections.into_iter().zip(shifts))
+                .map(|(plan, (section, shift))| {
+                    let (scratch, count_offset) = plan.count();
+                    let params = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                        label: Some("gather params"),
+                        contents: bytemuck::bytes_of(&GatherParams {
+                            count_index: (count_offset / 4) as u32,
+                            shift,
+                            first_offset: section,
+                            key_offset: section,
+                        }),
+                        usage: wgpu::BufferUsages::UNIFORM,
+                    });
+                    let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+                        label: Some("gather"),
+                        layout: &gather_layout,
+                        entries: &[
+                            whole(0, &params),
+                            whole(1, scratch),
+                            whole(2, plan.list()),
+                            whole(3, &first),
+                            whole(4, &keys),
+                        ],
+                    });
+                    let grid = compactor.grid(plan.len().div_ceil(SCAN_WORKGROUP_SIZE));
+                    (bind_group, grid, section)
+                })
+                .collect();
+            StillOrder {
+                first,
+                keys,
+                key_staging: staging("still key staging", list_staging_bytes),
+                gather,
+                gathers,
+            }
+        };
         Ok(Self {
             description: format!("gpu: {}", gpu.description()),
             info,
@@ -471,12 +568,14 @@ impl GpuBackend {
             slot_used,
             request_flags,
             stats,
+            dummy_rays,
             frame_uniforms,
             compact_key,
             raycast_layout,
             raycast,
             compactor,
             lists,
+            order,
             meta_staging,
             list_staging,
             targets: None,
@@ -536,7 +635,49 @@ impl GpuBackend {
             usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
-        let bind_group = self.device.create_bind_group(&wgpu::BindGroupDescriptor {
+        let bind_group = self.raycast_bind_group(&rgba, &depth, &self.dummy_rays);
+        Ok(self.targets.insert(ImageTargets {
+            width,
+            height,
+            rgba,
+            depth,
+            staging,
+            bind_group,
+            still: None,
+        }))
+    }
+
+    /// The ray states of a still at the current targets' size, created zeroed (every ray
+    /// `RAY_FRESH`) on first use.
+    fn still_targets(&mut self) -> Result<(), GpuError> {
+        let targets = self.targets.as_ref().expect("targets() ran first");
+        if targets.still.is_some() {
+            return Ok(());
+        }
+        let pixels = targets.width as u64 * targets.height as u64;
+        let bytes = self
+            .max_binding
+            .check("ray states", pixels * RAY_STATE_BYTES)?;
+        // wgpu zero-initialises new buffers: a still that has not started.
+        let rays = self.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("ray states"),
+            size: bytes,
+            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let bind_group = self.raycast_bind_group(&targets.rgba, &targets.depth, &rays);
+        let targets = self.targets.as_mut().expect("checked above");
+        targets.still = Some(StillTargets { rays, bind_group });
+        Ok(())
+    }
+
+    fn raycast_bind_group(
+        &self,
+        rgba: &wgpu::Buffer,
+        depth: &wgpu::Buffer,
+        rays: &wgpu::Buffer,
+    ) -> wgpu::BindGroup {
+        self.device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("raycast"),
             layout: &self.raycast_layout,
             entries: &[
@@ -555,23 +696,17 @@ impl GpuBackend {
                 whole(6, &self.tile_used),
                 whole(7, &self.slot_used),
                 whole(8, &self.request_flags),
-                whole(9, &rgba),
-                whole(10, &depth),
+                whole(9, rgba),
+                whole(10, depth),
                 whole(11, &self.stats),
                 wgpu::BindGroupEntry {
                     binding: 12,
                     resource: wgpu::BindingResource::TextureView(&self.normal_view),
                 },
+                whole(13, rays),
+                whole(14, &self.order.first),
             ],
-        });
-        Ok(self.targets.insert(ImageTargets {
-            width,
-            height,
-            rgba,
-            depth,
-            staging,
-            bind_group,
-        }))
+        })
     }
 
     fn frame_uniforms(&self, view: &View, frame: u32) -> Result<FrameUniforms, GpuError> {
@@ -625,6 +760,10 @@ impl GpuBackend {
             slot_grid_x: self.layout.slot_grid[0],
             slot_grid_y: self.layout.slot_grid[1],
             shaded: u32::from(view.settings.shading == Shading::Phong),
+            still: 0,
+            first_slot_base: self.layout.tiles,
+            first_node_base: self.layout.tiles + self.layout.slots(),
+            pad0: 0,
             level_step,
         })
     }
@@ -685,9 +824,17 @@ impl GpuBackend {
         Ok(())
     }
 
-    fn render_frame(&mut self, view: &View, frame: u32) -> Result<Frame, GpuError> {
+    /// An interactive frame (`still: None`), or a pass of a still (`Some(restart)`: `true` starts it
+    /// again, every ray fresh).
+    fn render_frame(
+        &mut self,
+        view: &View,
+        frame: u32,
+        still: Option<bool>,
+    ) -> Result<Frame, GpuError> {
         let start = Instant::now();
-        let uniforms = self.frame_uniforms(view, frame)?;
+        let mut uniforms = self.frame_uniforms(view, frame)?;
+        uniforms.still = u32::from(still.is_some());
         self.upload_tf(&view.tf);
         self.queue
             .write_buffer(&self.frame_uniforms, 0, bytemuck::bytes_of(&uniforms));
@@ -703,6 +850,9 @@ impl GpuBackend {
         );
         let (width, height) = (view.width, view.height);
         self.targets(width, height)?;
+        if still.is_some() {
+            self.still_targets()?;
+        }
         let targets = self.targets.as_ref().expect("created by targets()");
         let rgba_bytes = targets.rgba.size();
         let depth_bytes = targets.depth.size();
@@ -710,13 +860,23 @@ impl GpuBackend {
         // Submission 1: rays, compaction, and the copies of everything of known size.
         let mut encoder = self.device.create_command_encoder(&Default::default());
         encoder.clear_buffer(&self.stats, 0, None);
+        let bind_group = match (still, &targets.still) {
+            (Some(restart), Some(still_targets)) => {
+                if restart {
+                    // All RAY_FRESH: the still starts again from the eye.
+                    encoder.clear_buffer(&still_targets.rays, 0, None);
+                }
+                &still_targets.bind_group
+            }
+            _ => &targets.bind_group,
+        };
         {
             let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
                 label: Some("raycast + compaction"),
                 timestamp_writes: None,
             });
             pass.set_pipeline(&self.raycast);
-            pass.set_bind_group(0, &targets.bind_group, &[]);
+            pass.set_bind_group(0, bind_group, &[]);
             pass.dispatch_workgroups(
                 width.div_ceil(RAYCAST_WORKGROUP[0]),
                 height.div_ceil(RAYCAST_WORKGROUP[1]),
@@ -724,6 +884,13 @@ impl GpuBackend {
             );
             for plan in self.lists.plans() {
                 plan.encode(&self.compactor, &mut pass);
+            }
+            if still.is_some() {
+                pass.set_pipeline(&self.order.gather);
+                for (bind_group, grid, _) in &self.order.gathers {
+                    pass.set_bind_group(0, bind_group, &[]);
+                    pass.dispatch_workgroups(grid[0], grid[1], 1);
+                }
             }
         }
         encoder.copy_buffer_to_buffer(&targets.rgba, 0, &targets.staging, 0, rgba_bytes);
@@ -761,15 +928,40 @@ impl GpuBackend {
             let bytes = count as u64 * 4;
             if bytes > 0 {
                 encoder.copy_buffer_to_buffer(plan.list(), 0, &self.list_staging, offset, bytes);
+                if still.is_some() {
+                    let section = self.order.gathers[i].2 as u64 * 4;
+                    encoder.copy_buffer_to_buffer(
+                        &self.order.keys,
+                        section,
+                        &self.order.key_staging,
+                        offset,
+                        bytes,
+                    );
+                }
             }
             spans[i] = (offset, bytes);
             offset += bytes;
         }
         self.queue.submit([encoder.finish()]);
-        let lists = read_buffers(&self.device, &[(&self.list_staging, offset)])?;
+        let mut staged = vec![(&self.list_staging, offset)];
+        if still.is_some() {
+            staged.push((&self.order.key_staging, offset));
+        }
+        let lists = read_buffers(&self.device, &staged)?;
         let list = |i: usize| -> Vec<u32> {
             let (start, bytes) = spans[i];
-            bytemuck::pod_collect_to_vec(&lists[0][start as usize..(start + bytes) as usize])
+            let words = |k: usize| -> Vec<u32> {
+                bytemuck::pod_collect_to_vec(&lists[k][start as usize..(start + bytes) as usize])
+            };
+            let entries = words(0);
+            if still.is_none() {
+                return entries;
+            }
+            // Ray order: by the first pixel that needed the entry; ties (one ray's needs) in index
+            // order, as compacted (the sort is stable).
+            let mut keyed: Vec<(u32, u32)> = words(1).into_iter().zip(entries).collect();
+            keyed.sort_by_key(|&(key, _)| key);
+            keyed.into_iter().map(|(_, entry)| entry).collect()
         };
         let used_tiles = list(0);
         let used_slots = list(1);
@@ -802,8 +994,8 @@ impl GpuBackend {
                 .iter()
                 .map(|&v| v as u64)
                 .collect(),
-            // Interactive frames: no ray stops.
-            rays_stopped: 0,
+            // Zero in interactive frames: only still passes stop rays.
+            rays_stopped: stats_words[STAT_STOPPED as usize] as u64,
             seconds: start.elapsed().as_secs_f64(),
         };
         Ok(Frame {
@@ -819,8 +1011,9 @@ impl GpuBackend {
                 used_slots,
                 requests,
                 prefetch: Vec::new(),
-                // The feedback proper: three counts and the compacted lists.
-                bytes_read_back: 12 + offset,
+                // The feedback proper: three counts and the compacted lists, in a still pass with
+                // one key per entry for their ray order.
+                bytes_read_back: 12 + offset * (1 + u64::from(still.is_some())),
             },
             stats,
         })
@@ -949,8 +1142,29 @@ impl Backend for GpuBackend {
     fn render(&mut self, view: &View, frame: u32) -> Result<Frame, BackendError> {
         let device = self.device.clone();
         Ok(catch_device_errors(&device, "render", || {
-            self.render_frame(view, frame)
+            self.render_frame(view, frame, None)
         })?)
+    }
+
+    /// A pass of a still with resumable rays (see raycast.wgsl and the CPU's `caster::render_pass`).
+    /// `look_ahead` is ignored: the GPU files no prefetch requests, so its stills take more passes
+    /// where the pools have room to spare, and converge all the same.
+    fn render_still_pass(
+        &mut self,
+        view: &View,
+        frame: u32,
+        restart: bool,
+        look_ahead: bool,
+    ) -> Result<Frame, BackendError> {
+        let _ = look_ahead;
+        let device = self.device.clone();
+        Ok(catch_device_errors(&device, "render still pass", || {
+            self.render_frame(view, frame, Some(restart))
+        })?)
+    }
+
+    fn resumes_rays(&self) -> bool {
+        true
     }
 }
 

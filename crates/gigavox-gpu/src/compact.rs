@@ -112,7 +112,7 @@ impl Compactor {
     }
 
     /// A 2D grid of at least `blocks` workgroups (at least one).
-    fn grid(&self, blocks: u32) -> [u32; 2] {
+    pub(crate) fn grid(&self, blocks: u32) -> [u32; 2] {
         let blocks = blocks.max(1);
         let x = blocks.min(self.max_workgroups);
         [x, blocks.div_ceil(x)]

@@ -23,11 +23,13 @@ pub const LEVEL_STEP_VEC4S: usize = MAX_LEVELS as usize / 4;
 /// Bits per node in the request-flag array (RequestKind::flag values); compacted request entries are
 /// `node << REQUEST_FLAG_BITS | flags`.
 pub const REQUEST_FLAG_BITS: u32 = 2;
-/// Layout of the ray caster's counters: rays, samples, descents, then node visits per level.
+/// Layout of the ray caster's counters: rays, samples, descents, rays stopped (still passes), then node
+/// visits per level.
 pub const STAT_RAYS: u32 = 0;
 pub const STAT_SAMPLES: u32 = 1;
 pub const STAT_DESCENTS: u32 = 2;
-pub const STAT_LEVELS: u32 = 3;
+pub const STAT_STOPPED: u32 = 3;
+pub const STAT_LEVELS: u32 = 4;
 pub const STATS_LEN: u32 = STAT_LEVELS + MAX_LEVELS;
 /// Depth written for rays that never reached `depth_opacity` (the host turns it into `f32::INFINITY`).
 pub const NO_DEPTH: f32 = -1.0;
@@ -36,7 +38,22 @@ pub const MAX_RAY_ITERATIONS: u32 = 1 << 22;
 /// Stand-in for 1/0 in ray–box tests (see `safe_recip` in raycast.wgsl).
 pub const HUGE_RECIPROCAL: f32 = 1e30;
 /// Storage buffers bound by the ray caster: a device must allow this many per stage.
-pub const RAYCAST_STORAGE_BUFFERS: u32 = 9;
+pub const RAYCAST_STORAGE_BUFFERS: u32 = 11;
+/// `RayState::status` of a still's ray (WGSL `RayState`, the CPU caster's `RayStatus`). Fresh is 0 so
+/// that a zeroed ray-state buffer is a still that has not started.
+pub const RAY_FRESH: u32 = 0;
+pub const RAY_STOPPED: u32 = 1;
+pub const RAY_DONE: u32 = 2;
+/// `RayState::flags` bits: the ray reached `depth_opacity`; it has a previous sample; that sample's
+/// value was estimated (the end of a skipped transparent node); `border_x` holds the value the last data
+/// region gave where the ray stopped (the CPU's `LastData::Value`).
+pub const RAY_HAS_DEPTH: u32 = 1;
+pub const RAY_HAS_PREV: u32 = 2;
+pub const RAY_PREV_ESTIMATED: u32 = 4;
+pub const RAY_HAS_BORDER: u32 = 8;
+
+/// "No pixel" in the first-pixel records of a still's feedback (raycast.wgsl, gather.wgsl).
+pub const NO_PIXEL: u32 = u32::MAX;
 
 /// `predicate` of compaction: `value == key` (timestamps), or `value != 0` taking and clearing it (flags).
 pub const PREDICATE_EQUALS_KEY: u32 = 0;
@@ -49,10 +66,17 @@ pub enum Stage {
     Scan,
     ScanAdd,
     Scatter,
+    Gather,
 }
 
 impl Stage {
-    pub const ALL: [Stage; 4] = [Stage::Raycast, Stage::Scan, Stage::ScanAdd, Stage::Scatter];
+    pub const ALL: [Stage; 5] = [
+        Stage::Raycast,
+        Stage::Scan,
+        Stage::ScanAdd,
+        Stage::Scatter,
+        Stage::Gather,
+    ];
 
     pub fn name(self) -> &'static str {
         match self {
@@ -60,6 +84,7 @@ impl Stage {
             Stage::Scan => "scan",
             Stage::ScanAdd => "scan_add",
             Stage::Scatter => "scatter",
+            Stage::Gather => "gather",
         }
     }
 
@@ -69,6 +94,7 @@ impl Stage {
             Stage::Scan => include_str!("../shaders/scan.wgsl"),
             Stage::ScanAdd => include_str!("../shaders/scan_add.wgsl"),
             Stage::Scatter => include_str!("../shaders/scatter.wgsl"),
+            Stage::Gather => include_str!("../shaders/gather.wgsl"),
         }
     }
 
@@ -113,13 +139,22 @@ const MIN_GRADIENT_SQUARED: f32 = {MIN_GRADIENT_SQUARED:?};
 const F32_MIN_POSITIVE: f32 = {min_positive:?};
 const HUGE_RECIPROCAL: f32 = {HUGE_RECIPROCAL:?};
 const NO_DEPTH: f32 = {NO_DEPTH:?};
+const NO_PIXEL: u32 = {NO_PIXEL:#x}u;
 const MAX_RAY_ITERATIONS: u32 = {MAX_RAY_ITERATIONS}u;
 const MAX_LEVELS: u32 = {MAX_LEVELS}u;
 const LEVEL_STEP_VEC4S: u32 = {LEVEL_STEP_VEC4S}u;
 const STAT_RAYS: u32 = {STAT_RAYS}u;
 const STAT_SAMPLES: u32 = {STAT_SAMPLES}u;
 const STAT_DESCENTS: u32 = {STAT_DESCENTS}u;
+const STAT_STOPPED: u32 = {STAT_STOPPED}u;
 const STAT_LEVELS: u32 = {STAT_LEVELS}u;
+const RAY_FRESH: u32 = {RAY_FRESH}u;
+const RAY_STOPPED: u32 = {RAY_STOPPED}u;
+const RAY_DONE: u32 = {RAY_DONE}u;
+const RAY_HAS_DEPTH: u32 = {RAY_HAS_DEPTH}u;
+const RAY_HAS_PREV: u32 = {RAY_HAS_PREV}u;
+const RAY_PREV_ESTIMATED: u32 = {RAY_PREV_ESTIMATED}u;
+const RAY_HAS_BORDER: u32 = {RAY_HAS_BORDER}u;
 const STATS_LEN: u32 = {STATS_LEN}u;
 const RAYCAST_WORKGROUP_X: u32 = {wx}u;
 const RAYCAST_WORKGROUP_Y: u32 = {wy}u;

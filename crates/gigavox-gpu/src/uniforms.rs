@@ -61,6 +61,13 @@ gpu_struct! {
         pub slot_grid_x: u32,
         pub slot_grid_y: u32,
         pub shaded: u32,
+        /// 1 in a still pass: rays resume from and save to their `RayState` and stop at data not resident.
+        pub still: u32,
+        /// Where the slots' and the nodes' first-pixel records start in the still's first-pixel buffer
+        /// (the tiles' start at 0).
+        pub first_slot_base: u32,
+        pub first_node_base: u32,
+        pub pad0: u32,
         pub level_step: [[f32; 4]; LEVEL_STEP_VEC4S],
     }
 }
@@ -86,5 +93,38 @@ gpu_struct! {
         pub pad0: u32,
         pub pad1: u32,
         pub pad2: u32,
+    }
+}
+
+gpu_struct! {
+    /// One ray of a still between passes (WGSL `RayState`), the CPU caster's `RayState`: everything the
+    /// march carries from one sample to the next. Only the device reads and writes it; the host allocates
+    /// it zeroed (all rays `RAY_FRESH`) and clears it to restart a still.
+    pub struct RayState {
+        pub colour: [f32; 3],
+        pub transmittance: f32,
+        /// The previous sample's transfer-function integral entry.
+        pub i_prev: [f32; 4],
+        pub status: u32,
+        pub t: f32,
+        pub depth: f32,
+        pub flags: u32,
+        pub t_prev: f32,
+        pub x_prev: f32,
+        pub border_x: f32,
+        pub pad0: u32,
+    }
+}
+
+gpu_struct! {
+    /// One gather of a still's feedback order (WGSL `GatherParams`, shaders/gather.wgsl).
+    pub struct GatherParams {
+        /// Word index of the list's count in the compaction's scratch buffer.
+        pub count_index: u32,
+        /// List entries hold the element index above this many bits (requests: REQUEST_FLAG_BITS).
+        pub shift: u32,
+        /// Where this list's records start in the first-pixel buffer, and its keys in the key buffer.
+        pub first_offset: u32,
+        pub key_offset: u32,
     }
 }

@@ -2,7 +2,7 @@
 //! the same member names, offsets and size in WGSL (as naga lays it out) as its Rust `#[repr(C)]` mirror.
 
 use gigavox_gpu::shaders::{Stage, prelude};
-use gigavox_gpu::uniforms::{CompactKey, FrameUniforms, ScanParams};
+use gigavox_gpu::uniforms::{CompactKey, FrameUniforms, GatherParams, RayState, ScanParams};
 
 fn parse(stage: Stage) -> naga::Module {
     let source = stage.source();
@@ -53,6 +53,19 @@ fn host_structs_match_their_wgsl_layout() {
         "FrameUniforms",
         FrameUniforms::FIELD_OFFSETS,
         std::mem::size_of::<FrameUniforms>(),
+    );
+    // The host only sizes the ray-state buffer by it, but the size must be the WGSL stride.
+    check_struct(
+        &raycast,
+        "RayState",
+        RayState::FIELD_OFFSETS,
+        std::mem::size_of::<RayState>(),
+    );
+    check_struct(
+        &parse(Stage::Gather),
+        "GatherParams",
+        GatherParams::FIELD_OFFSETS,
+        std::mem::size_of::<GatherParams>(),
     );
     let scan = parse(Stage::Scan);
     check_struct(
