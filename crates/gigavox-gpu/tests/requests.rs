@@ -1,14 +1,14 @@
 //! Ray-guided requests on the GPU: from a cold cache, the compacted lists equal the CPU backend's as sets
 //! (frame by frame, with both caches fed the same way); the bytes read back are the counts and the lists;
 //! `apply` writes only what the updates list; and a small brick pool still converges to the CPU's image
-//! while a too-small one terminates.
+//! while one below the still minimum is refused up front.
 
 mod common;
 
 use std::collections::BTreeSet;
 use std::sync::Arc;
 
-use common::{Scene, compare, layout, producer, still, view};
+use common::{Scene, compare, layout, producer, view};
 use gigavox::backend::{Backend, CpuBackend};
 use gigavox::brick::BrickLayout;
 use gigavox::cache::{CacheConfig, CacheManager};
@@ -267,7 +267,7 @@ fn column_view(base: &View, x: f32, y: f32) -> View {
 }
 
 #[test]
-fn a_small_brick_pool_streams_to_the_cpu_image_and_a_tiny_one_terminates() {
+fn a_small_brick_pool_streams_to_the_cpu_image_and_a_tiny_one_is_refused() {
     let Some(gpu) = common::gpu() else { return };
     let scene = Scene::Sponge;
     let producer: Arc<dyn Producer> = producer(scene, 3);
@@ -286,12 +286,11 @@ fn a_small_brick_pool_streams_to_the_cpu_image_and_a_tiny_one_terminates() {
             CacheConfig::default(),
         )
         .unwrap();
-        let result = session
-            .render_still(view, 64, |report| {
-                working_sets[i] = report.working_set_slots
-            })
-            .unwrap();
+        let result = session.render_still(view, 64, |_| {}).unwrap();
         assert_eq!(result.convergence, Convergence::Converged);
+        // A still's last pass reports nothing (its rays finish without stopping): the working set is
+        // what an interactive frame over the converged pools uses.
+        working_sets[i] = session.frame(view).unwrap().working_set_slots;
         reference = Some(result.image);
     }
     let reference = reference.expect("two views rendered");
@@ -332,18 +331,20 @@ fn a_small_brick_pool_streams_to_the_cpu_image_and_a_tiny_one_terminates() {
     assert!(evicted > 0, "the pool never had to evict");
     println!("bricks evicted: {evicted}");
 
-    let tiny = layout(gpu, &info.tree, 3 * brick_bytes);
-    let result = still(
+    // GPU stills resume their rays, so any pool that passes the still minimum converges (tests/stills.rs);
+    // one below it is refused before any pass.
+    let mut tiny = layout(gpu, &info.tree, 3 * brick_bytes);
+    tiny.slot_grid = [gigavox::pool::STILL_MIN_SLOTS - 1, 1, 1];
+    let mut session = Session::new(
         producer,
         GpuBackend::new(info.clone(), tiny, gpu).unwrap(),
-        &first,
-    );
-    assert!(
-        matches!(
-            result.convergence,
-            Convergence::PoolTooSmall | Convergence::PassLimit
-        ),
-        "{:?}",
-        result.convergence
-    );
+        CacheConfig::default(),
+    )
+    .unwrap();
+    let mut passes = 0;
+    let e = session
+        .render_still(&first, 64, |_| passes += 1)
+        .unwrap_err();
+    assert_eq!(passes, 0, "no pass was rendered");
+    assert!(e.to_string().contains("at least 3 bricks"), "{e}");
 }
