@@ -13,7 +13,15 @@
 //!            compact ×3     tile stamps == frame, slot stamps == frame, request flags ≠ 0 (taken: cleared)
 //!                           = scan (per level, bottom up) → scan_add (top down) → scatter
 //!            readback       image, counts and stats; then the first `count` entries of each list
+//!   still:   raycast        + ray states (resumed, saved), first-pixel records of the stopped rays' needs
+//!            compact ×3     as above, then gather ×3: each listed entry's first pixel (record reset)
+//!            readback       as above, plus the keys; the host sorts each list by them (ray order)
 //! ```
+//!
+//! A still pass ([`gigavox::backend::Backend::render_still_pass`]) resumes each unfinished ray where it
+//! stopped, as the CPU caster's still passes do: rays stop before sampling where data is not all resident
+//! and never use coarser stand-ins, and filter bricks in software (slot-independent), so a converged still
+//! is the same image bit for bit whatever the pools. Look-ahead (prefetch) is not implemented on the GPU.
 //!
 //! Device acquisition ([`GpuDevice`]) is apart from GPU work: every function that records GPU work takes
 //! `&wgpu::Device` and `&wgpu::Queue`. Sizes are checked against the adapter's limits before anything is
