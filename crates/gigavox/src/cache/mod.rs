@@ -11,17 +11,20 @@
 //!   dropped (counted in [`CacheStats::failed_allocations`]) and rays keep using coarser data.
 //! - *Never evicts in use*: an entry used in the most recent frame that reported feedback is never evicted.
 //! - *No dangling pointers*: evicting a tile detaches it from its parent and frees its whole subtree
-//!   (tiles and bricks); evicting a brick detaches it from its node. A production result is applied only
+//!   (tiles, and bricks no other node uses); evicting a brick detaches it from every node using it. A production result is applied only
 //!   if its node still exists (tile generations) and still lacks what was produced.
 //! - *No stall*: in [`ProductionMode::Async`] production runs on worker threads and a frame takes only the
 //!   results that are ready.
 //!
 //! Priority: requests are served coarse level first (the level of the data they bring: a brick of level
 //! `l`, or the children of a node of level `l` which are of level `l+1`), subdivisions before bricks of the
-//! same level. Coarse data covers more of the screen and unblocks the finer requests behind it, so under a
+//! same level. Bricks whose content the producer names ([`Producer::brick_content`]) are produced once:
+//! a request for content already resident, or being produced for another node, attaches the node to
+//! that slot without producing or counting against the budget ([`sharing`]). Coarse data covers more of the screen and unblocks the finer requests behind it, so under a
 //! budget this removes the largest errors first; within a level, request order is screen order.
 
 pub mod lru;
+pub mod sharing;
 
 use std::collections::{HashMap, HashSet, VecDeque};
 use std::sync::mpsc::{Receiver, Sender, channel};
@@ -33,9 +36,10 @@ use rayon::prelude::*;
 use crate::brick::{BrickLayout, Normal, Voxel, quantize};
 use crate::node::{Node, pack_range};
 use crate::pool::{Feedback, NodePatch, PoolLayout, PoolUpdates, Request, RequestKind, TileWrite};
-use crate::producer::{Content, NodeClass, ProduceError, Producer};
+use crate::producer::{Content, ContentKey, NodeClass, ProduceError, Producer};
 use crate::tree::{NodeKey, TreeShape};
 use lru::{Allocation, LruAllocator};
+use sharing::SlotSharing;
 
 /// How much the cache manager may do per frame.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
@@ -112,6 +116,8 @@ pub struct CacheStats {
     pub stale_results: u64,
     /// Producer errors (the node keeps showing its parent's data).
     pub produce_errors: u64,
+    /// Brick requests served by pointing the node at a slot holding the same content (no production).
+    pub bricks_shared: u64,
     /// Used-entry reports: slots used that were resident (hits) and requests for bricks (misses).
     pub slot_hits: u64,
     pub brick_misses: u64,
@@ -132,6 +138,7 @@ impl CacheStats {
             failed_allocations: op(self.failed_allocations, other.failed_allocations),
             stale_results: op(self.stale_results, other.stale_results),
             produce_errors: op(self.produce_errors, other.produce_errors),
+            bricks_shared: op(self.bricks_shared, other.bricks_shared),
             slot_hits: op(self.slot_hits, other.slot_hits),
             brick_misses: op(self.brick_misses, other.brick_misses),
         }
@@ -171,12 +178,16 @@ struct Job {
     kind: RequestKind,
     /// Generation of the node's tile at dispatch: the result applies only to the same tile incarnation.
     generation: u32,
+    /// The brick's content key (brick jobs of producers that name contents).
+    content: Option<ContentKey>,
 }
 
 #[derive(Debug)]
 enum Output {
     Children(Vec<NodeClass>),
     Brick(Vec<Voxel>, Vec<Normal>),
+    /// The content is resident (or was when the request came): point the node at its slot.
+    Shared(ContentKey),
 }
 
 #[derive(Debug)]
@@ -210,8 +221,10 @@ pub struct CacheManager {
     /// Pool index of the node pointing to each tile (`NO_NODE` when free or the root tile).
     tile_parent: Vec<u32>,
     tile_generation: Vec<u32>,
-    /// Node owning each brick slot (`NO_NODE` when free).
-    slot_owner: Vec<u32>,
+    /// Nodes using each brick slot and the content each slot holds.
+    sharing: SlotSharing,
+    /// Content keys being produced, with the other jobs (pending too) that wait for the same content.
+    waiting: HashMap<ContentKey, Vec<Job>>,
     tiles: LruAllocator,
     slots: LruAllocator,
     /// Requests dispatched and not yet applied or dropped.
@@ -270,7 +283,8 @@ impl CacheManager {
             tile_parent_key: vec![NodeKey::ROOT; layout.tiles as usize],
             tile_parent: vec![NO_NODE; layout.tiles as usize],
             tile_generation: vec![0; layout.tiles as usize],
-            slot_owner: vec![NO_NODE; layout.slots() as usize],
+            sharing: SlotSharing::new(layout.slots()),
+            waiting: HashMap::new(),
             tiles: LruAllocator::new(layout.tiles, 1),
             slots: LruAllocator::new(layout.slots(), 0),
             pending: HashSet::new(),
@@ -311,7 +325,9 @@ impl CacheManager {
                 .produce_normals(NodeKey::ROOT, &voxels, &mut normals)?;
             let slot = self.slots.allocate(0, 0).map(Allocation::id).unwrap_or(0);
             self.slots.pin(slot);
-            self.slot_owner[slot as usize] = 0;
+            self.sharing
+                .bind(slot, self.producer.brick_content(NodeKey::ROOT));
+            self.sharing.attach(slot, 0);
             let coord = self.layout.slot_coord(slot);
             self.nodes[0] = self.nodes[0].with_brick(coord);
             updates.bricks.push(crate::pool::BrickWrite {
@@ -350,6 +366,24 @@ impl CacheManager {
     /// Slots and tiles holding data now.
     pub fn occupancy(&self) -> (u32, u32) {
         (self.slots.in_use(), self.tiles.in_use())
+    }
+
+    /// Distinct bricks resident (slots in use) and node→brick references (a shared slot counts once per
+    /// node using it).
+    pub fn brick_sharing(&self) -> (u32, u64) {
+        (self.slots.in_use(), self.sharing.references())
+    }
+
+    /// Slots several nodes use now.
+    pub fn shared_slots(&self) -> usize {
+        self.sharing.shared_slots()
+    }
+
+    #[cfg(test)]
+    fn check_sharing(&self) {
+        let layout = self.layout;
+        self.sharing
+            .check(|node| self.nodes[node as usize].brick().map(|c| layout.slot_index(c)));
     }
 
     pub fn pending(&self) -> usize {
@@ -399,6 +433,11 @@ impl CacheManager {
         let mut keep = VecDeque::new();
         while let Some(done) = self.ready.pop_front() {
             let is_brick = done.job.kind == RequestKind::Brick;
+            if matches!(done.output, Ok(Output::Shared(_))) {
+                // An attachment writes one node word: outside the budget.
+                self.apply_result(done, frame, &mut updates);
+                continue;
+            }
             if (is_brick && bricks >= self.config.budget.max_bricks)
                 || (!is_brick && tiles >= self.config.budget.max_tiles)
             {
@@ -423,12 +462,14 @@ impl CacheManager {
             Err(e) => {
                 self.stats.produce_errors += 1;
                 self.failed.insert(job.key, e.to_string());
+                self.release_waiters(job);
                 return false;
             }
         };
         let tile = (job.node / self.layout.tile_nodes) as usize;
-        if !self.node_is_live(job.node) || self.tile_generation[tile] != job.generation {
+        if !self.job_is_current(job) {
             self.stats.stale_results += 1;
+            self.release_waiters(job);
             return false;
         }
         match output {
@@ -461,6 +502,10 @@ impl CacheManager {
                 }
                 let base = new_tile as usize * self.layout.tile_nodes as usize;
                 self.nodes[base..base + nodes.len()].copy_from_slice(&nodes);
+                // Backends apply tiles before patches: a patch made earlier this frame for the tile's
+                // previous nodes would overwrite the new ones (the thrash test with shared slots found it).
+                let tile_nodes = self.layout.tile_nodes;
+                updates.patches.retain(|p| p.node / tile_nodes != new_tile);
                 self.tile_parent[new_tile as usize] = job.node;
                 self.tile_parent_key[new_tile as usize] = job.key;
                 self.tile_generation[new_tile as usize] =
@@ -483,40 +528,99 @@ impl CacheManager {
                 let node = self.nodes[job.node as usize];
                 if node.is_constant() || node.has_brick() {
                     self.stats.stale_results += 1;
+                    self.release_waiters(job);
                     return false;
                 }
                 let Some(allocation) = self.slots.allocate(frame, self.latest_feedback) else {
                     self.stats.failed_allocations += 1;
+                    self.release_waiters(job);
                     return false;
                 };
                 let slot = allocation.id();
                 if let Allocation::Evicted(victim_slot) = allocation {
-                    let owner = self.slot_owner[victim_slot as usize];
-                    if owner != NO_NODE {
-                        let detached = self.nodes[owner as usize].without_brick();
-                        self.nodes[owner as usize] = detached;
+                    // Every node using the victim loses its brick (shared slots have several).
+                    for user in self.sharing.take_users(victim_slot) {
+                        let detached = self.nodes[user as usize].without_brick();
+                        self.nodes[user as usize] = detached;
                         updates.patches.push(NodePatch {
-                            node: owner,
+                            node: user,
                             value: detached,
                         });
                     }
                     self.stats.bricks_evicted += 1;
                 }
                 let coord = self.layout.slot_coord(slot);
-                self.slot_owner[slot as usize] = job.node;
-                let patched = node.with_brick(coord);
-                self.nodes[job.node as usize] = patched;
+                self.sharing.bind(slot, job.content);
+                self.attach(job.node, slot, updates);
                 updates.bricks.push(crate::pool::BrickWrite {
                     slot: coord,
                     voxels: voxels.into(),
                     normals: normals.into(),
                 });
-                updates.patches.push(NodePatch {
-                    node: job.node,
-                    value: patched,
-                });
                 self.stats.bricks_produced += 1;
+                // Jobs that asked for the same content meanwhile use this slot too.
+                if let Some(content) = job.content {
+                    for waiter in self.waiting.remove(&content).unwrap_or_default() {
+                        self.pending.remove(&(waiter.node, waiter.kind));
+                        if self.can_attach(waiter) {
+                            self.attach(waiter.node, slot, updates);
+                            self.stats.bricks_shared += 1;
+                        } else {
+                            self.stats.stale_results += 1;
+                        }
+                    }
+                }
                 true
+            }
+            Output::Shared(content) => match self.sharing.lookup(content) {
+                Some(slot) if self.can_attach(job) => {
+                    // The attached node counts as a use now: the slot is as recent as its user.
+                    self.slots.touch(slot, frame);
+                    self.attach(job.node, slot, updates);
+                    self.stats.bricks_shared += 1;
+                    true
+                }
+                // Evicted since the request, or the node changed: rays ask again.
+                _ => {
+                    self.stats.stale_results += 1;
+                    false
+                }
+            },
+        }
+    }
+
+    /// The job's node is still the one it was dispatched for (same tile incarnation).
+    fn job_is_current(&self, job: Job) -> bool {
+        let tile = (job.node / self.layout.tile_nodes) as usize;
+        self.node_is_live(job.node) && self.tile_generation[tile] == job.generation
+    }
+
+    /// The job's node is current and still a data node without a brick.
+    fn can_attach(&self, job: Job) -> bool {
+        let word = self.nodes[job.node as usize];
+        self.job_is_current(job) && !word.is_constant() && !word.has_brick()
+    }
+
+    /// Points `node` at `slot` (whose content is written or resident) and records the use.
+    fn attach(&mut self, node: u32, slot: u32, updates: &mut PoolUpdates) {
+        let patched = self.nodes[node as usize].with_brick(self.layout.slot_coord(slot));
+        self.nodes[node as usize] = patched;
+        self.sharing.attach(slot, node);
+        updates.patches.push(NodePatch {
+            node,
+            value: patched,
+        });
+    }
+
+    /// A production for `job`'s content will not land: the jobs waiting for it stop pending, so rays
+    /// ask again.
+    fn release_waiters(&mut self, job: Job) {
+        if job.kind != RequestKind::Brick {
+            return;
+        }
+        if let Some(content) = job.content {
+            for waiter in self.waiting.remove(&content).unwrap_or_default() {
+                self.pending.remove(&(waiter.node, waiter.kind));
             }
         }
     }
@@ -541,9 +645,11 @@ impl CacheManager {
             let word = self.nodes[node as usize];
             if word.has_brick() {
                 let slot = self.layout.slot_index(word.brick().expect("has_brick"));
-                self.slot_owner[slot as usize] = NO_NODE;
-                self.slots.release(slot);
-                self.stats.bricks_evicted += 1;
+                // A shared slot stays while another node uses it.
+                if self.sharing.detach(slot, node) {
+                    self.slots.release(slot);
+                    self.stats.bricks_evicted += 1;
+                }
             }
             let child = word.child_tile();
             if !word.is_constant() && child != 0 {
@@ -594,6 +700,10 @@ impl CacheManager {
                 key,
                 kind,
                 generation: self.tile_generation[tile as usize],
+                content: match kind {
+                    RequestKind::Brick => self.producer.brick_content(key),
+                    RequestKind::Subdivide => None,
+                },
             };
             // Subdivisions sort before bricks of the same level (see the module docs).
             wanted.push((
@@ -606,7 +716,27 @@ impl CacheManager {
         let actionable = wanted.len();
         let (mut bricks, mut tiles) = (0usize, 0usize);
         let mut jobs = Vec::new();
+        let mut served = 0usize;
         for (_, job) in wanted {
+            if let Some(content) = job.content {
+                // Resident content: attach at the next begin_frame. Content in production: wait for it.
+                // Neither produces anything, so neither counts against the budget.
+                if self.sharing.lookup(content).is_some() {
+                    self.pending.insert((job.node, job.kind));
+                    self.ready.push_back(Finished {
+                        job,
+                        output: Ok(Output::Shared(content)),
+                    });
+                    served += 1;
+                    continue;
+                }
+                if let Some(waiters) = self.waiting.get_mut(&content) {
+                    self.pending.insert((job.node, job.kind));
+                    waiters.push(job);
+                    served += 1;
+                    continue;
+                }
+            }
             let count = if job.kind == RequestKind::Brick {
                 &mut bricks
             } else {
@@ -622,9 +752,12 @@ impl CacheManager {
             }
             *count += 1;
             self.pending.insert((job.node, job.kind));
+            if let Some(content) = job.content {
+                self.waiting.insert(content, Vec::new());
+            }
             jobs.push(job);
         }
-        let dispatched = jobs.len();
+        let dispatched = jobs.len() + served;
         self.stats.dispatched += dispatched as u64;
         self.stats.deferred += (actionable - dispatched) as u64;
         self.dispatch(jobs);
@@ -682,6 +815,7 @@ impl CacheManager {
                     if !produced.contains(&(job.node, job.kind)) {
                         // Cut by the time budget: no longer pending, rays will ask again.
                         self.pending.remove(&(job.node, job.kind));
+                        self.release_waiters(*job);
                         self.stats.deferred += 1;
                     }
                 }
@@ -693,7 +827,12 @@ impl CacheManager {
     /// Blocks until every dispatched production has finished (async mode), so the next
     /// [`CacheManager::begin_frame`] applies them all. Used when a camera path stops and for tests.
     pub fn wait_for_pending(&mut self) {
-        let expected = self.pending.len().saturating_sub(self.ready.len());
+        // Jobs waiting for another job's content produce no result of their own.
+        let waiters: usize = self.waiting.values().map(Vec::len).sum();
+        let expected = self
+            .pending
+            .len()
+            .saturating_sub(self.ready.len() + waiters);
         for _ in 0..expected {
             match self.results.recv() {
                 Ok(done) => self.ready.push_back(done),

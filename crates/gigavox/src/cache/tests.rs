@@ -14,6 +14,8 @@ use crate::volume::VolumeInfo;
 struct Counting {
     info: VolumeInfo,
     produced: AtomicUsize,
+    /// Name contents so nodes share slots: bricks of one level (and one x parity) are equal.
+    share: bool,
 }
 
 impl Counting {
@@ -21,6 +23,15 @@ impl Counting {
         Arc::new(Self {
             info: VolumeInfo::unit_cube("counting", TreeShape::new(n, m, depth).unwrap()),
             produced: AtomicUsize::new(0),
+            share: false,
+        })
+    }
+
+    fn sharing(n: u32, m: u32, depth: u32) -> Arc<Self> {
+        Arc::new(Self {
+            info: VolumeInfo::unit_cube("sharing", TreeShape::new(n, m, depth).unwrap()),
+            produced: AtomicUsize::new(0),
+            share: true,
         })
     }
 }
@@ -38,8 +49,13 @@ impl Producer for Counting {
     }
     fn produce_brick(&self, key: NodeKey, brick: &mut [Voxel]) -> Result<(), ProduceError> {
         self.produced.fetch_add(1, Ordering::Relaxed);
-        brick.fill(key.level as u16 * 1000 + 1);
+        let parity = if self.share { key.x as u16 % 2 } else { 0 };
+        brick.fill(key.level as u16 * 1000 + 1 + parity);
         Ok(())
+    }
+    fn brick_content(&self, key: NodeKey) -> Option<ContentKey> {
+        self.share
+            .then(|| ContentKey(u128::from(key.level) * 2 + u128::from(key.x % 2)))
     }
 }
 
@@ -348,4 +364,105 @@ fn stale_results_are_dropped_not_applied() {
     frame(&mut m, &mut pools, 4, &[0], &[0, t1], &[brick(a)]);
     assert_eq!(m.stats().bricks_produced, 2, "root + a, once");
     assert!(pools.nodes[a as usize].has_brick());
+}
+
+#[test]
+fn nodes_with_equal_content_share_one_slot_produced_once() {
+    let p = Counting::sharing(2, 4, 3);
+    let (mut m, mut pools) = manager(p.clone(), 8, 8, FrameBudget::UNLIMITED);
+    let kids = load_children(&mut m, &mut pools, 4);
+    // Children 0..4 of the root have x parity 0,1,0,1: two contents, produced once each (+ the root).
+    assert_eq!(p.produced.load(Ordering::Relaxed), 3);
+    let slots: Vec<u32> = kids.iter().map(|&k| slot_of(&pools, k).unwrap()).collect();
+    assert_eq!(slots[0], slots[2]);
+    assert_eq!(slots[1], slots[3]);
+    assert_ne!(slots[0], slots[1]);
+    assert_eq!(pools.brick(pools.layout.slot_coord(slots[0]))[0], 1001);
+    assert_eq!(pools.brick(pools.layout.slot_coord(slots[1]))[0], 1002);
+    assert_eq!(m.brick_sharing(), (3, 5), "3 distinct bricks, 5 nodes using them");
+    assert_eq!(m.stats().bricks_shared, 2);
+    assert_eq!(m.shared_slots(), 2);
+    m.check_sharing();
+    // A later request for resident content attaches without producing.
+    let tile = pools.nodes[0].child_tile();
+    let fifth = tile * m.layout().tile_nodes + 4;
+    frame(&mut m, &mut pools, 5, &[0], &[0, tile], &[brick(fifth)]);
+    frame(&mut m, &mut pools, 6, &[0], &[0, tile], &[]);
+    assert_eq!(slot_of(&pools, fifth), Some(slots[0]));
+    assert_eq!(p.produced.load(Ordering::Relaxed), 3);
+    assert_live_nodes_mirrored(&m, &pools);
+    m.check_sharing();
+}
+
+#[test]
+fn evicting_a_shared_slot_detaches_every_node_using_it() {
+    let p = Counting::sharing(2, 4, 3);
+    // The root's pinned slot + one more: the children's shared slot is the only evictable one.
+    let (mut m, mut pools) = manager(p.clone(), 2, 8, FrameBudget::UNLIMITED);
+    let tile = {
+        frame(&mut m, &mut pools, 1, &[0], &[0], &[sub(0)]);
+        frame(&mut m, &mut pools, 2, &[0], &[0], &[]);
+        pools.nodes[0].child_tile()
+    };
+    let kids: Vec<u32> = [0, 2, 4].iter().map(|c| tile * 8 + c).collect();
+    let reqs: Vec<Request> = kids.iter().map(|&k| brick(k)).collect();
+    frame(&mut m, &mut pools, 3, &[0], &[0, tile], &reqs);
+    frame(&mut m, &mut pools, 4, &[0], &[0, tile], &[sub(kids[0])]);
+    let shared = slot_of(&pools, kids[0]).unwrap();
+    assert!(kids.iter().all(|&k| slot_of(&pools, k) == Some(shared)));
+    // Frame 5 uses the grandchild tile but not the shared slot; a new content evicts it.
+    frame(&mut m, &mut pools, 5, &[0], &[0, tile], &[]);
+    let grand = pools.nodes[kids[0] as usize].child_tile();
+    assert_ne!(grand, 0);
+    frame(&mut m, &mut pools, 6, &[0], &[0, tile, grand], &[brick(grand * 8)]);
+    frame(&mut m, &mut pools, 7, &[0], &[0, tile, grand], &[]);
+    for &k in &kids {
+        assert_eq!(slot_of(&pools, k), None, "node {k} detached");
+    }
+    assert_eq!(slot_of(&pools, grand * 8), Some(shared));
+    assert_eq!(pools.brick(pools.layout.slot_coord(shared))[0], 2001);
+    assert_eq!(m.stats().bricks_evicted, 1, "one slot evicted, three nodes detached");
+    assert_live_nodes_mirrored(&m, &pools);
+    m.check_sharing();
+}
+
+#[test]
+fn thrashing_with_shared_slots_leaves_no_dangling_pointer() {
+    let p = Counting::sharing(2, 4, 4);
+    let (mut m, mut pools) = manager(p.clone(), 4, 4, FrameBudget::UNLIMITED);
+    let mut rng = crate::producer::hash::SplitMix64(7);
+    for f in 1..400u32 {
+        // Random requests and uses over every node word currently in the pool.
+        let nodes = m.nodes().len() as u32;
+        let mut requests = Vec::new();
+        for _ in 0..6 {
+            let node = (rng.next_u64() % nodes as u64) as u32;
+            requests.push(if rng.next_u64() % 2 == 0 { sub(node) } else { brick(node) });
+        }
+        let used_slots: Vec<u32> = (0..2).map(|_| (rng.next_u64() % 4) as u32).collect();
+        let used_tiles: Vec<u32> = (0..2).map(|_| (rng.next_u64() % 4) as u32).collect();
+        frame(&mut m, &mut pools, f, &used_slots, &used_tiles, &requests);
+        assert_live_nodes_mirrored(&m, &pools);
+        m.check_sharing();
+        // Every brick pointer of a live node holds the content its key names.
+        for (i, word) in pools.nodes.iter().enumerate() {
+            if let Some(coord) = word.brick()
+                && m.node_is_live(i as u32)
+            {
+                let key = m.node_key(i as u32);
+                let expected = key.level as u16 * 1000 + 1 + key.x as u16 % 2;
+                assert_eq!(pools.brick(coord)[0], expected, "frame {f}, node {i} ({key})");
+            }
+        }
+    }
+    assert!(m.stats().bricks_shared > 0 && m.stats().bricks_evicted > 0, "{:?}", m.stats());
+}
+
+/// The backend's pool holds the manager's word for every live node (free tiles may hold old words).
+fn assert_live_nodes_mirrored(m: &CacheManager, pools: &CpuPools) {
+    for (i, word) in m.nodes().iter().enumerate() {
+        if m.node_is_live(i as u32) {
+            assert_eq!(pools.nodes[i], *word, "node {i}");
+        }
+    }
 }

@@ -26,11 +26,17 @@
 //! - [`Producer::produce_normals`] gives the brick's normal grid ([`crate::brick::normals`]): by default
 //!   derived from the brick's own voxels; a producer that knows its field's gradient exactly (an SDF) may
 //!   give that instead, on the same grid of corners, with the same encoding.
+//! - [`Producer::brick_content`] (optional, default `None`): a [`ContentKey`] naming the brick's content.
+//!   Two nodes with the same key have bit-identical bricks and normals, so the cache manager points both
+//!   at one brick slot and produces the brick once (instances, a fractal's recurring brick). A key is a
+//!   promise about voxels only: the nodes' classes and levels may differ.
 
 pub mod conformance;
 pub mod dense;
+pub mod fractal;
 pub mod grid;
 pub(crate) mod hash;
+pub mod instance;
 pub mod menger;
 pub mod noise;
 pub mod sdf;
@@ -55,6 +61,12 @@ pub enum Content {
     /// included) lies within `[min, max]`.
     Data { min: f32, max: f32 },
 }
+
+/// Names a brick's content within one producer: equal keys mean bit-identical bricks (voxels, border
+/// and normals). Producers pack what determines the brick into the 128 bits exactly (no hashing), so
+/// equal keys never come from different contents.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct ContentKey(pub u128);
 
 /// A producer's answer for one node.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -143,6 +155,14 @@ pub trait Producer: Send + Sync + fmt::Debug {
             normals,
         );
         Ok(())
+    }
+
+    /// The content key of `key`'s brick, when the producer knows that other nodes share it (see the
+    /// module docs). Called on the frame loop's thread for every brick request, so it must be cheap.
+    /// The default, `None`, makes every brick its own.
+    fn brick_content(&self, key: NodeKey) -> Option<ContentKey> {
+        let _ = key;
+        None
     }
 }
 
