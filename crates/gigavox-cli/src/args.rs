@@ -67,6 +67,23 @@ pub fn size(s: &str) -> Result<(u32, u32), String> {
     Ok((w, h))
 }
 
+/// An instance grid `AxBxC` (each 1..=4096).
+pub fn grid(s: &str) -> Result<[u32; 3], String> {
+    let err = || format!("expected AxBxC such as 2x2x2, got {s:?}");
+    let parts: Vec<&str> = s.split(['x', 'X']).collect();
+    if parts.len() != 3 {
+        return Err(err());
+    }
+    let mut out = [0u32; 3];
+    for (o, p) in out.iter_mut().zip(&parts) {
+        *o = p.trim().parse().map_err(|_| err())?;
+        if !(1..=4096).contains(o) {
+            return Err(format!("instance counts must be 1 to 4096, got {s:?}"));
+        }
+    }
+    Ok(out)
+}
+
 /// Byte sizes: `4096`, `64KiB`, `16MiB`, `2GiB` (also `KB`/`MB`/`GB`, taken as binary).
 pub fn bytes(s: &str) -> Result<u64, String> {
     let t = s.trim();

@@ -114,6 +114,9 @@ pub struct StatsFile {
     pub pool: PoolLayout,
     pub slots_in_use: u32,
     pub tiles_in_use: u32,
+    /// Bricks resident (distinct contents) and nodes pointing at them (shared bricks count once per node).
+    pub distinct_bricks: u32,
+    pub brick_references: u64,
     /// World distances that depth 0 and 65534 stand for, when a depth image was written.
     pub depth_range: Option<[f32; 2]>,
     /// Bytes the process read through the kernel while rendering (`rchar` of /proc/self/io): for a store,

@@ -36,6 +36,9 @@ pub enum ShadingArg {
 pub enum PathArg {
     /// Circle the target at the camera's distance and height, one turn over --frames.
     Orbit,
+    /// Dive towards --target: the eye's distance to it shrinks exponentially, by --zoom over --frames
+    /// (frame i at distance d₀·zoom^(−i/(frames−1))), direction and up unchanged.
+    Zoom,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -152,9 +155,21 @@ pub struct RenderArgs {
     /// keeps the tree it was converted with.
     #[arg(long)]
     pub brick: Option<u32>,
-    /// Tree depth of procedural scenes (virtual resolution M·N^(levels−1)).
+    /// Tree depth of procedural scenes (virtual resolution M·N^(levels−1)); the fractal takes 1 to 21
+    /// (81·3^20 voxels per axis).
     #[arg(long)]
     pub levels: Option<u32>,
+    /// The fractal scene's 81³ brick: raw, x fastest, u8 (531441 bytes) or u16 little-endian (1062882
+    /// bytes), normalised by the type's range. Default: the level-4 Menger sponge.
+    #[arg(long, value_name = "FILE")]
+    pub brick_file: Option<PathBuf>,
+    /// Repeat the source A·B·C times on a grid (each copy padded to its tree's cube; see README).
+    /// Bricks equal in every copy are produced once and shared.
+    #[arg(long, value_parser = args::grid, value_name = "AxBxC")]
+    pub instance: Option<[u32; 3]>,
+    /// Zoom factor of --path zoom over its frames (> 1 dives in).
+    #[arg(long, default_value_t = 1000.0)]
+    pub zoom: f32,
     /// Seed of the noise scene.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
@@ -295,7 +310,7 @@ fn drive<B: Backend>(
     );
     match a.path {
         None => still(a, producer, backend, view, info),
-        Some(PathArg::Orbit) => orbit(a, producer, backend, view),
+        Some(path) => camera_path(a, path, producer, backend, view),
     }
 }
 
@@ -306,6 +321,7 @@ pub(crate) fn load_scene(a: &RenderArgs) -> anyhow::Result<scene::Scene> {
         dtype: a.dtype.clone(),
         spacing: a.spacing,
         big_endian: a.endian == EndianArg::Big,
+        brick_file: a.brick_file.clone(),
     };
     let tree = TreeOptions {
         n: a.n,
@@ -313,7 +329,11 @@ pub(crate) fn load_scene(a: &RenderArgs) -> anyhow::Result<scene::Scene> {
         levels: a.levels,
         seed: a.seed,
     };
-    scene::load(&a.source, &raw, tree)
+    let scene = scene::load(&a.source, &raw, tree)?;
+    match a.instance {
+        None => Ok(scene),
+        Some(grid) => scene::instanced(scene, grid),
+    }
 }
 
 pub(crate) fn validate_numbers(a: &RenderArgs) -> anyhow::Result<()> {
@@ -338,6 +358,9 @@ pub(crate) fn validate_numbers(a: &RenderArgs) -> anyhow::Result<()> {
         return Err(anyhow::Error::new(UserError(
             "--path needs --out-dir DIR for its frames".into(),
         )));
+    }
+    if !(a.zoom > 0.0 && a.zoom.is_finite()) {
+        return bad("--zoom", a.zoom);
     }
     if a.frames == 0 {
         return Err(anyhow::Error::new(UserError(
@@ -550,6 +573,8 @@ fn still<B: Backend>(
             pool: *session.cache().layout(),
             slots_in_use: session.cache().occupancy().0,
             tiles_in_use: session.cache().occupancy().1,
+            distinct_bricks: session.cache().brick_sharing().0,
+            brick_references: session.cache().brick_sharing().1,
             depth_range,
             bytes_read: read_before
                 .zip(output::bytes_read_so_far())
@@ -561,8 +586,9 @@ fn still<B: Backend>(
     Ok(())
 }
 
-fn orbit<B: Backend>(
+fn camera_path<B: Backend>(
     a: &RenderArgs,
+    path: PathArg,
     producer: Arc<dyn Producer>,
     backend: B,
     view: &View,
@@ -583,11 +609,24 @@ fn orbit<B: Backend>(
         },
     };
     let mut session = Session::new(producer, backend, config)?;
-    let bar = progress_bar(a.frames as u64, "orbit");
+    let bar = progress_bar(
+        a.frames as u64,
+        match path {
+            PathArg::Orbit => "orbit",
+            PathArg::Zoom => "zoom",
+        },
+    );
     let mut rows = Vec::with_capacity(a.frames as usize);
     for i in 0..a.frames {
         let mut v = view.clone();
-        v.camera = orbit_camera(&view.camera, i as f32 / a.frames as f32);
+        v.camera = match path {
+            PathArg::Orbit => orbit_camera(&view.camera, i as f32 / a.frames as f32),
+            PathArg::Zoom => zoom_camera(
+                &view.camera,
+                a.zoom,
+                i as f32 / (a.frames.max(2) - 1) as f32,
+            ),
+        };
         let report = session.frame(&v)?;
         output::write_png(&dir.join(format!("frame_{i:04}.png")), &report.image)?;
         rows.push(output::FrameRow::from_report(i, &report));
@@ -605,6 +644,23 @@ fn orbit<B: Backend>(
     // Wait for producers to finish so nothing is left running behind the process.
     session.cache_mut().wait_for_pending();
     Ok(())
+}
+
+/// The camera moved towards its target so that its distance is divided by `zoom^fraction` (an
+/// exponential dive: equal zoom ratios per frame). An orthographic frame width shrinks alike.
+pub fn zoom_camera(camera: &Camera, zoom: f32, fraction: f32) -> Camera {
+    let scale = zoom.powf(-fraction);
+    let projection = match camera.projection {
+        Projection::Orthographic { width } => Projection::Orthographic {
+            width: width * scale,
+        },
+        p => p,
+    };
+    Camera {
+        eye: camera.target + (camera.eye - camera.target) * scale,
+        projection,
+        ..*camera
+    }
 }
 
 /// The camera turned by `fraction` of a full circle about the vertical axis (`up`) through its target.

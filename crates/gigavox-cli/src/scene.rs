@@ -7,6 +7,8 @@ use anyhow::Context;
 use gigavox::mip::DType;
 use gigavox::producer::Producer;
 use gigavox::producer::dense::{DEFAULT_BRICK_SIZE, DenseData, DenseProducer, DenseVolume};
+use gigavox::producer::fractal::{FRACTAL_BRICK, FractalProducer};
+use gigavox::producer::instance::InstanceProducer;
 use gigavox::producer::menger::MengerSponge;
 use gigavox::producer::noise::NoiseCloud;
 use gigavox::producer::sdf::{SdfProducer, SdfShape};
@@ -18,6 +20,10 @@ pub const SCENES: &[(&str, &str)] = &[
     (
         "sponge",
         "the Menger sponge (N=3), the paper's fractal; 19683³ virtual voxels by default",
+    ),
+    (
+        "fractal",
+        "one 81³ brick used recursively (N=3; the Menger brick or --brick-file): any depth via --levels",
     ),
     ("noise", "an fBm noise cloud, deterministic from --seed"),
     ("sphere", "a spherical shell (signed distance field)"),
@@ -40,6 +46,8 @@ pub struct RawOptions {
     pub dtype: Option<String>,
     pub spacing: [f64; 3],
     pub big_endian: bool,
+    /// The `fractal` scene's brick (raw 81³ u8 or u16 little-endian; see `gigavox::producer::fractal`).
+    pub brick_file: Option<std::path::PathBuf>,
 }
 
 /// A producer with the look that suits it.
@@ -71,6 +79,31 @@ pub fn load(source: &str, raw: &RawOptions, tree: TreeOptions) -> anyhow::Result
                 .map_err(|e| user(e.to_string()))?;
             Scene {
                 producer: Arc::new(sponge),
+                default_tf: "sponge",
+                default_window: unit,
+                view_direction: SPONGE_VIEW,
+            }
+        }
+        "fractal" => {
+            if tree.n.is_some_and(|n| n != 3) || tree.brick.is_some_and(|m| m != FRACTAL_BRICK) {
+                return Err(user(format!(
+                    "the fractal scene is a 27-tree of 81³ bricks (--n 3 --brick {FRACTAL_BRICK})"
+                )));
+            }
+            let levels = tree.levels.unwrap_or(7);
+            let fractal = match &raw.brick_file {
+                None => FractalProducer::menger(levels).map_err(|e| user(e.to_string()))?,
+                Some(path) => {
+                    let bytes = std::fs::read(path)
+                        .map_err(|e| user(format!("cannot read {}: {e}", path.display())))?;
+                    let brick = FractalProducer::brick_from_bytes(&bytes)
+                        .map_err(|e| user(format!("{}: {e}", path.display())))?;
+                    FractalProducer::from_brick(brick, levels, "fractal")
+                        .map_err(|e| user(e.to_string()))?
+                }
+            };
+            Scene {
+                producer: Arc::new(fractal),
                 default_tf: "sponge",
                 default_window: unit,
                 view_direction: SPONGE_VIEW,
@@ -117,6 +150,16 @@ pub fn load(source: &str, raw: &RawOptions, tree: TreeOptions) -> anyhow::Result
     Ok(scene)
 }
 
+/// `scene` repeated on a `grid` (`--instance`): bricks equal in every copy are produced once.
+pub fn instanced(scene: Scene, grid: [u32; 3]) -> anyhow::Result<Scene> {
+    let producer = InstanceProducer::new(scene.producer, grid)
+        .map_err(|e| anyhow::Error::new(UserError(format!("--instance: {e}"))))?;
+    Ok(Scene {
+        producer: Arc::new(producer),
+        ..scene
+    })
+}
+
 /// Whether `name` is one of the built-in [`SCENES`].
 pub fn is_scene(name: &str) -> bool {
     SCENES.iter().any(|(n, _)| *n == name)
@@ -130,6 +173,7 @@ pub fn load_covering(name: &str, tree: TreeOptions, resolution: u64) -> anyhow::
         dtype: None,
         spacing: [1.0; 3],
         big_endian: false,
+        brick_file: None,
     };
     if tree.levels.is_some() {
         return load(name, &raw, tree);

@@ -79,6 +79,32 @@ impl TreeShape {
         })
     }
 
+    /// A tree deeper than [`MAX_VIRTUAL_RESOLUTION`] allows, for self-similar scenes (the recursive
+    /// fractal): only node coordinates must fit their `u32` (`N^(depth−1) < 2³²`). Tree-space
+    /// coordinates are still `f32`, so away from the origin a view resolves about `2^-22` of the cube;
+    /// views zooming towards the corner `(0,0,0)` keep full relative precision at every level (the
+    /// casters descend with `lo + c·size`, exact there).
+    pub fn deep(n: u32, brick_size: u32, depth: u32) -> Result<Self, TreeError> {
+        Self::new(n, brick_size, 1)?;
+        if depth == 0 {
+            return Err(TreeError::BadDepth(depth));
+        }
+        let nodes = (n as u64).checked_pow(depth - 1).unwrap_or(u64::MAX);
+        if nodes > u32::MAX as u64 {
+            return Err(TreeError::TooDeep {
+                m: brick_size,
+                n,
+                depth,
+                resolution: nodes.saturating_mul(brick_size as u64),
+            });
+        }
+        Ok(Self {
+            n,
+            brick_size,
+            depth,
+        })
+    }
+
     /// The shallowest tree with branching `n` and bricks of `brick_size` whose finest level has at least
     /// `max_dim` voxels per axis.
     pub fn covering(n: u32, brick_size: u32, max_dim: u64) -> Result<Self, TreeError> {

@@ -382,8 +382,11 @@ impl CacheManager {
     #[cfg(test)]
     fn check_sharing(&self) {
         let layout = self.layout;
-        self.sharing
-            .check(|node| self.nodes[node as usize].brick().map(|c| layout.slot_index(c)));
+        self.sharing.check(|node| {
+            self.nodes[node as usize]
+                .brick()
+                .map(|c| layout.slot_index(c))
+        });
     }
 
     pub fn pending(&self) -> usize {

@@ -108,7 +108,10 @@ impl SlotSharing {
                 assert_eq!(points_at(u), Some(s as u32), "node {u} listed on slot {s}");
             }
             if users.is_empty() {
-                assert!(self.content[s].is_none(), "slot {s} unused but holds content");
+                assert!(
+                    self.content[s].is_none(),
+                    "slot {s} unused but holds content"
+                );
             }
             if self.content[s].is_none() {
                 assert!(users.len() <= 1, "unkeyed slot {s} shared by {users:?}");

@@ -379,7 +379,11 @@ fn nodes_with_equal_content_share_one_slot_produced_once() {
     assert_ne!(slots[0], slots[1]);
     assert_eq!(pools.brick(pools.layout.slot_coord(slots[0]))[0], 1001);
     assert_eq!(pools.brick(pools.layout.slot_coord(slots[1]))[0], 1002);
-    assert_eq!(m.brick_sharing(), (3, 5), "3 distinct bricks, 5 nodes using them");
+    assert_eq!(
+        m.brick_sharing(),
+        (3, 5),
+        "3 distinct bricks, 5 nodes using them"
+    );
     assert_eq!(m.stats().bricks_shared, 2);
     assert_eq!(m.shared_slots(), 2);
     m.check_sharing();
@@ -414,14 +418,25 @@ fn evicting_a_shared_slot_detaches_every_node_using_it() {
     frame(&mut m, &mut pools, 5, &[0], &[0, tile], &[]);
     let grand = pools.nodes[kids[0] as usize].child_tile();
     assert_ne!(grand, 0);
-    frame(&mut m, &mut pools, 6, &[0], &[0, tile, grand], &[brick(grand * 8)]);
+    frame(
+        &mut m,
+        &mut pools,
+        6,
+        &[0],
+        &[0, tile, grand],
+        &[brick(grand * 8)],
+    );
     frame(&mut m, &mut pools, 7, &[0], &[0, tile, grand], &[]);
     for &k in &kids {
         assert_eq!(slot_of(&pools, k), None, "node {k} detached");
     }
     assert_eq!(slot_of(&pools, grand * 8), Some(shared));
     assert_eq!(pools.brick(pools.layout.slot_coord(shared))[0], 2001);
-    assert_eq!(m.stats().bricks_evicted, 1, "one slot evicted, three nodes detached");
+    assert_eq!(
+        m.stats().bricks_evicted,
+        1,
+        "one slot evicted, three nodes detached"
+    );
     assert_live_nodes_mirrored(&m, &pools);
     m.check_sharing();
 }
@@ -437,7 +452,11 @@ fn thrashing_with_shared_slots_leaves_no_dangling_pointer() {
         let mut requests = Vec::new();
         for _ in 0..6 {
             let node = (rng.next_u64() % nodes as u64) as u32;
-            requests.push(if rng.next_u64() % 2 == 0 { sub(node) } else { brick(node) });
+            requests.push(if rng.next_u64() % 2 == 0 {
+                sub(node)
+            } else {
+                brick(node)
+            });
         }
         let used_slots: Vec<u32> = (0..2).map(|_| (rng.next_u64() % 4) as u32).collect();
         let used_tiles: Vec<u32> = (0..2).map(|_| (rng.next_u64() % 4) as u32).collect();
@@ -451,11 +470,19 @@ fn thrashing_with_shared_slots_leaves_no_dangling_pointer() {
             {
                 let key = m.node_key(i as u32);
                 let expected = key.level as u16 * 1000 + 1 + key.x as u16 % 2;
-                assert_eq!(pools.brick(coord)[0], expected, "frame {f}, node {i} ({key})");
+                assert_eq!(
+                    pools.brick(coord)[0],
+                    expected,
+                    "frame {f}, node {i} ({key})"
+                );
             }
         }
     }
-    assert!(m.stats().bricks_shared > 0 && m.stats().bricks_evicted > 0, "{:?}", m.stats());
+    assert!(
+        m.stats().bricks_shared > 0 && m.stats().bricks_evicted > 0,
+        "{:?}",
+        m.stats()
+    );
 }
 
 /// The backend's pool holds the manager's word for every live node (free tiles may hold old words).

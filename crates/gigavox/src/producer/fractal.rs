@@ -1,0 +1,412 @@
+//! The recursive fractal (GigaVoxels §7): one 81³ brick `B` used at every level of a 27-tree (N = 3).
+//!
+//! **Recursion rule.** The root is `B` over the unit cube. A data node's child `c = (cx,cy,cz)` (each
+//! 0..3) is `Empty` exactly when `B`'s 27³ sub-block at `27·c` is all zero, and a data node again
+//! otherwise; a data node's brick is `B` at the node's own scale. Nodes of level `levels − 1` are
+//! terminal. So a node at level `l` with base-3 coordinate digits `(x_j, y_j, z_j)` is data iff every
+//! digit triple names a non-zero sub-block of `B`, and the subtree of any data node is the whole tree one
+//! level down: the scene is exactly self-similar (a corner sub-cube scaled by 3^k is the cube).
+//!
+//! **Borders** follow the producer contract: a border voxel is the neighbouring node's voxel at the
+//! same level (`B`'s opposite layer when the neighbour is data, 0 when it is empty) or, at the edge of
+//! the cube, the nearest voxel inside (clamp-to-edge). A brick is thus `B` plus one of a few border
+//! patterns, and [`Producer::brick_content`] names the pattern exactly: the cache produces each pattern
+//! once, and a dive, after its first frames, produces nothing.
+//!
+//! **Not a mip pyramid.** A child's `B`, box-filtered, is not its parent's sub-block (for the Menger
+//! brick the mean drops by 20/27 per level; the finite sponge of [`crate::producer::menger`] models
+//! that exactly instead). This is the paper's construction: detail is added at every level without end.
+//! The conformance suite runs with the prefilter check at the tolerance [`menger_mean_gap`] states.
+//!
+//! **Brick files** (`--brick-file`): raw 81³ voxels, x fastest, either u8 (531 441 bytes) or u16
+//! little-endian (1 062 882 bytes), told apart by the file's size and normalised by the type's range.
+
+use thiserror::Error;
+
+use crate::brick::{BrickLayout, Voxel, quantize};
+use crate::producer::{ContentKey, NodeClass, ProduceError, Producer, check_request};
+use crate::tree::{NodeKey, TreeError, TreeShape};
+use crate::volume::VolumeInfo;
+
+/// The fractal's brick edge: 81 = 3⁴ voxels, four Menger iterations.
+pub const FRACTAL_BRICK: u32 = 81;
+const M: usize = FRACTAL_BRICK as usize;
+/// Edge of one child's sub-block of `B`.
+const SUB: usize = M / 3;
+
+#[derive(Debug, Error)]
+pub enum FractalError {
+    #[error(
+        "a fractal brick file holds 81³ voxels, x fastest: {u8} bytes (u8) or {u16} bytes (u16 little-endian); this one has {got}",
+        u8 = M * M * M,
+        u16 = 2 * M * M * M
+    )]
+    BadBrickFile { got: usize },
+    #[error("fractal levels must be 1 to 21 (3^20 nodes per axis fit the node keys), got {0}")]
+    BadLevels(u32),
+    #[error("no fractal tree of {levels} levels: {source}")]
+    Tree {
+        levels: u32,
+        #[source]
+        source: TreeError,
+    },
+}
+
+#[derive(Debug, Clone)]
+pub struct FractalProducer {
+    info: VolumeInfo,
+    /// `B`'s 81³ voxels, x fastest.
+    brick: Vec<Voxel>,
+    /// Which of the 27 children of a data node are data (x fastest).
+    child_is_data: [bool; 27],
+    /// Per direction (index as in `border_sources`) and source (`source_index`): a small id, equal for
+    /// two sources exactly when they give that border region the same voxels (the Menger brick's
+    /// opposite faces are equal, so "data neighbour" and "clamped" read alike there).
+    region_ids: [[u8; 28]; 27],
+    min: f32,
+    max: f32,
+}
+
+/// Whether voxel `(i,j,k)` of the level-4 Menger sponge at 81³ is solid: no base-3 digit position has
+/// two or more coordinates equal to 1.
+fn menger_solid(mut i: usize, mut j: usize, mut k: usize) -> bool {
+    for _ in 0..4 {
+        let ones = (i % 3 == 1) as u32 + (j % 3 == 1) as u32 + (k % 3 == 1) as u32;
+        if ones >= 2 {
+            return false;
+        }
+        i /= 3;
+        j /= 3;
+        k /= 3;
+    }
+    true
+}
+
+/// The mean gap between a Menger brick and its children's mean: `(20/27)^4·(1 − 20/27)` ≈ 0.078. The
+/// conformance suite's prefilter check must allow it (see the module docs).
+pub fn menger_mean_gap() -> f32 {
+    let d = 20.0f64 / 27.0;
+    (d.powi(4) * (1.0 - d)) as f32
+}
+
+impl FractalProducer {
+    /// The Menger brick (level-4 sponge, solid 1, holes 0) used recursively for `levels` levels.
+    pub fn menger(levels: u32) -> Result<Self, FractalError> {
+        let mut brick = vec![0; M * M * M];
+        for k in 0..M {
+            for j in 0..M {
+                for i in 0..M {
+                    if menger_solid(i, j, k) {
+                        brick[i + M * (j + M * k)] = u16::MAX;
+                    }
+                }
+            }
+        }
+        Self::from_brick(brick, levels, "fractal")
+    }
+
+    /// Reads a brick file's bytes (see the module docs for the format).
+    pub fn brick_from_bytes(bytes: &[u8]) -> Result<Vec<Voxel>, FractalError> {
+        let n = M * M * M;
+        if bytes.len() == n {
+            Ok(bytes.iter().map(|&b| quantize(b as f32 / 255.0)).collect())
+        } else if bytes.len() == 2 * n {
+            Ok(bytes
+                .chunks_exact(2)
+                .map(|c| u16::from_le_bytes([c[0], c[1]]))
+                .collect())
+        } else {
+            Err(FractalError::BadBrickFile { got: bytes.len() })
+        }
+    }
+
+    /// `brick` (81³ normalised unorm16 voxels, x fastest) used recursively for `levels` levels.
+    pub fn from_brick(brick: Vec<Voxel>, levels: u32, name: &str) -> Result<Self, FractalError> {
+        if brick.len() != M * M * M {
+            return Err(FractalError::BadBrickFile {
+                got: brick.len() * 2,
+            });
+        }
+        if !(1..=21).contains(&levels) {
+            return Err(FractalError::BadLevels(levels));
+        }
+        let tree = TreeShape::deep(3, FRACTAL_BRICK, levels)
+            .map_err(|source| FractalError::Tree { levels, source })?;
+        let mut child_is_data = [false; 27];
+        for (c, data) in child_is_data.iter_mut().enumerate() {
+            let (cx, cy, cz) = (c % 3, (c / 3) % 3, c / 9);
+            *data = (0..SUB).any(|k| {
+                (0..SUB).any(|j| {
+                    (0..SUB)
+                        .any(|i| brick[cx * SUB + i + M * (cy * SUB + j + M * (cz * SUB + k))] != 0)
+                })
+            });
+        }
+        let lo = brick.iter().copied().min().unwrap_or(0);
+        let hi = brick.iter().copied().max().unwrap_or(0);
+        // Borders next to empty neighbours are 0.
+        let min = if child_is_data.iter().all(|&d| d) {
+            lo
+        } else {
+            0
+        };
+        let mut producer = Self {
+            info: VolumeInfo::unit_cube(name, tree),
+            brick,
+            child_is_data,
+            region_ids: [[0; 28]; 27],
+            min: min as f32 / 65535.0,
+            max: hi as f32 / 65535.0,
+        };
+        producer.region_ids = producer.canonical_region_ids();
+        Ok(producer)
+    }
+
+    /// The voxels border region `d` gets from `source` (see `border_sources`).
+    fn region_voxels(&self, d: [i32; 3], source: Option<[i32; 3]>) -> Vec<Voxel> {
+        let range = |da: i32| match da {
+            -1 => 0..1,
+            0 => 1..M + 1,
+            _ => M + 1..M + 2,
+        };
+        let mut out = Vec::new();
+        for z in range(d[2]) {
+            for y in range(d[1]) {
+                for x in range(d[0]) {
+                    out.push(match source {
+                        Some([cx, cy, cz]) => {
+                            let (i, j, k) =
+                                (axis_source(x, cx), axis_source(y, cy), axis_source(z, cz));
+                            self.brick[i + M * (j + M * k)]
+                        }
+                        None => 0,
+                    });
+                }
+            }
+        }
+        out
+    }
+
+    fn canonical_region_ids(&self) -> [[u8; 28]; 27] {
+        let mut ids = [[0u8; 28]; 27];
+        for (index, row) in ids.iter_mut().enumerate() {
+            let d = direction(index);
+            let mut distinct: Vec<Vec<Voxel>> = Vec::new();
+            for (s, id) in row.iter_mut().enumerate() {
+                let source = (s < 27).then(|| direction(s));
+                // Only sources `d'` that clamp some axes of `d` to 0 occur; others keep id 0.
+                if source.is_some_and(|c| (0..3).any(|a| c[a] != d[a] && c[a] != 0)) {
+                    continue;
+                }
+                let voxels = self.region_voxels(d, source);
+                let found = distinct.iter().position(|v| *v == voxels);
+                *id = match found {
+                    Some(i) => i as u8,
+                    None => {
+                        distinct.push(voxels);
+                        (distinct.len() - 1) as u8
+                    }
+                };
+            }
+        }
+        ids
+    }
+
+    /// Whether the node at `level`, `coords` (inside the level's grid) is data under the recursion rule.
+    fn is_data(&self, level: u32, coords: [u32; 3]) -> bool {
+        if self.max == 0.0 {
+            return false;
+        }
+        (0..level).all(|j| {
+            let shift = 3u32.pow(level - 1 - j);
+            let [x, y, z] = coords.map(|c| ((c / shift) % 3) as usize);
+            self.child_is_data[x + 3 * (y + 3 * z)]
+        })
+    }
+
+    /// For each of the 27 directions `d ∈ {-1,0,1}³` (index `(dx+1) + 3(dy+1) + 9(dz+1)`), what a border
+    /// voxel in that direction reads: `Some(d')` — `B` seen from the data node at `d'` (the direction with
+    /// the axes that leave the cube clamped to 0) — or `None`, an empty neighbour (0).
+    fn border_sources(&self, key: NodeKey) -> [Option<[i32; 3]>; 27] {
+        let per_axis = self.info.tree.nodes_per_axis(key.level) as i64;
+        let mut sources = [None; 27];
+        for (index, source) in sources.iter_mut().enumerate() {
+            let d = direction(index);
+            let coords = key.coords();
+            let clamped: [i32; 3] = std::array::from_fn(|a| {
+                let c = coords[a] as i64 + d[a] as i64;
+                if (0..per_axis).contains(&c) { d[a] } else { 0 }
+            });
+            let neighbour = std::array::from_fn(|a| (coords[a] as i64 + clamped[a] as i64) as u32);
+            *source = self.is_data(key.level, neighbour).then_some(clamped);
+        }
+        sources
+    }
+}
+
+/// The direction `d ∈ {-1,0,1}³` of index `(dx+1) + 3(dy+1) + 9(dz+1)`.
+fn direction(index: usize) -> [i32; 3] {
+    let i = index as i32;
+    [i % 3 - 1, (i / 3) % 3 - 1, i / 9 - 1]
+}
+
+fn source_index(source: Option<[i32; 3]>) -> usize {
+    match source {
+        Some([x, y, z]) => ((x + 1) + 3 * (y + 1) + 9 * (z + 1)) as usize,
+        None => 27,
+    }
+}
+
+/// Per axis, the direction a brick coordinate `-1..=M` lies in, and `B`'s coordinate it reads when the
+/// neighbour in that direction is data (`clamped` says that the axis leaves the cube: own edge voxel).
+#[inline]
+fn axis_source(i: usize, clamped_direction: i32) -> usize {
+    // `i` is the brick coordinate with the border: 0 and M+1 are the border layers.
+    match (i, clamped_direction) {
+        (0, -1) => M - 1,
+        (0, _) => 0,
+        (i, 1) if i == M + 1 => 0,
+        (i, _) if i == M + 1 => M - 1,
+        (i, _) => i - 1,
+    }
+}
+
+#[inline]
+fn axis_direction(i: usize) -> i32 {
+    if i == 0 {
+        -1
+    } else if i == M + 1 {
+        1
+    } else {
+        0
+    }
+}
+
+impl Producer for FractalProducer {
+    fn info(&self) -> &VolumeInfo {
+        &self.info
+    }
+
+    fn classify(&self, key: NodeKey) -> Result<NodeClass, ProduceError> {
+        check_request(&self.info, key, None)?;
+        if !self.is_data(key.level, key.coords()) {
+            return Ok(NodeClass::EMPTY);
+        }
+        let terminal = key.level + 1 == self.info.tree.depth;
+        Ok(NodeClass::data(self.min, self.max, terminal))
+    }
+
+    fn produce_brick(&self, key: NodeKey, brick: &mut [Voxel]) -> Result<(), ProduceError> {
+        check_request(&self.info, key, Some(brick.len()))?;
+        // Empty nodes too: interior 0 (their own source is empty), borders by the same rule.
+        let sources = self.border_sources(key);
+        let layout = BrickLayout::new(FRACTAL_BRICK);
+        let e = layout.edge();
+        for z in 0..e {
+            let dz = axis_direction(z);
+            for y in 0..e {
+                let dy = axis_direction(y);
+                for x in 0..e {
+                    let dx = axis_direction(x);
+                    let index = ((dx + 1) + 3 * (dy + 1) + 9 * (dz + 1)) as usize;
+                    brick[layout.index(x, y, z)] = match sources[index] {
+                        Some([cx, cy, cz]) => {
+                            let (i, j, k) =
+                                (axis_source(x, cx), axis_source(y, cy), axis_source(z, cz));
+                            self.brick[i + M * (j + M * k)]
+                        }
+                        None => 0,
+                    };
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The border pattern, packed exactly: per direction (26 of them) the region's canonical id (< 28:
+    /// at most 9 sources per region) in base 28 (28^26 < 2^125).
+    fn brick_content(&self, key: NodeKey) -> Option<ContentKey> {
+        if key.level >= self.info.tree.depth || !self.is_data(key.level, key.coords()) {
+            return None;
+        }
+        let code = self
+            .border_sources(key)
+            .iter()
+            .enumerate()
+            .filter(|&(i, _)| i != 13)
+            .fold(0u128, |acc, (i, s)| {
+                acc * 28 + u128::from(self.region_ids[i][source_index(*s)])
+            });
+        Some(ContentKey(code))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::producer::conformance::{self, ConformanceOptions};
+
+    #[test]
+    fn the_menger_fractal_passes_conformance_with_its_stated_mean_gap() {
+        let fractal = FractalProducer::menger(4).unwrap();
+        let options = ConformanceOptions {
+            constant_border_exact: false,
+            mip_tolerance: None,
+            prefilter_tolerance: menger_mean_gap() + 0.002,
+            full_levels: 2,
+            descents: 4,
+            ..ConformanceOptions::default()
+        };
+        let report = conformance::check(&fractal, &options);
+        assert!(
+            report.data_nodes >= 20 && report.mip_nodes > 0,
+            "{report:?}"
+        );
+    }
+
+    #[test]
+    fn the_rule_follows_the_brick_and_goes_as_deep_as_asked() {
+        let f = FractalProducer::menger(21).unwrap();
+        assert_eq!(f.info().tree.virtual_resolution(), 81 * 3u64.pow(20));
+        // Children with two or more middle coordinates are the sponge's holes.
+        let empty = f.child_is_data.iter().filter(|d| !**d).count();
+        assert_eq!(empty, 7);
+        // The corner path is data at every level; a centre is empty.
+        assert!(f.is_data(20, [0, 0, 0]));
+        assert!(!f.is_data(20, [1, 1, 0]));
+        assert!(f.classify(NodeKey::new(20, 0, 0, 0)).unwrap().terminal);
+        assert!(FractalProducer::menger(22).is_err());
+        assert!(FractalProducer::brick_from_bytes(&[0; 10]).is_err());
+    }
+
+    #[test]
+    fn equal_content_keys_mean_equal_bricks_and_there_are_few() {
+        let f = FractalProducer::menger(5).unwrap();
+        let layout = BrickLayout::new(FRACTAL_BRICK);
+        let mut seen: std::collections::HashMap<ContentKey, Vec<Voxel>> = Default::default();
+        let picks = [0u32, 1, 2, 3, 5, 8];
+        for level in 0..3u32 {
+            let per = 3u32.pow(level);
+            for &z in picks.iter().filter(|&&c| c < per) {
+                for &y in picks.iter().filter(|&&c| c < per) {
+                    for &x in picks.iter().filter(|&&c| c < per) {
+                        let key = NodeKey::new(level, x, y, z);
+                        let Some(k) = f.brick_content(key) else {
+                            continue;
+                        };
+                        let mut b = vec![0; layout.voxels()];
+                        f.produce_brick(key, &mut b).unwrap();
+                        if let Some(prev) = seen.get(&k) {
+                            assert!(prev == &b, "content key {k:?} names two bricks");
+                        } else {
+                            seen.insert(k, b);
+                        }
+                    }
+                }
+            }
+        }
+        // Far fewer patterns than nodes (border patterns repeat); the count is bounded by 28^26 only in
+        // principle: the sponge's 26-neighbourhoods are few.
+        assert!(seen.len() < 100, "{} distinct bricks", seen.len());
+    }
+}

@@ -1,0 +1,330 @@
+//! Instancing: any producer's volume repeated `A×B×C` times on a grid, its bricks shared between copies.
+//!
+//! **Layout.** Each copy occupies its source's tree cube (`R = M·N^(D−1)` finest voxels per axis): copy
+//! `(a,b,c)` starts at `(a·R, b·R, c·R)`, so a copy whose dims are smaller than `R` is followed by
+//! empty padding (the last copy on each axis is not padded: the volume ends with its data). With copies
+//! on the tree cube's grid, every node of level `l ≥ j` (`N^j ≥ max(A,B,C)`) lies in one copy and *is*
+//! the source's node of level `l − j`: instancing is exact at brick granularity at every level the
+//! source has. The `j` coarser levels span several copies; their bricks are box filters of the source's
+//! root brick tiled over the grid (`M` must be a multiple of `N^j`).
+//!
+//! **Borders and sharing.** A node's brick border reads its neighbours at the same level. Inside a copy
+//! that is the source's own brick, so a node away from its copy's faces has its source node's brick and
+//! content key: it is produced once for all copies. A node at a face towards another copy or towards the
+//! padding reads the neighbouring copy's voxels (or zeros) there; its key adds which faces do, so such
+//! bricks are produced once per face pattern (at most 2 per face: first/last copy on that axis or not).
+//! Producing them reads the neighbouring source bricks too.
+//!
+//! **Classes** are the source's, except at such faces, where the bounds are widened by the source
+//! root's bounds (and 0 for padding) and a constant node stays constant only when that adds nothing. The
+//! same volume materialised as one dense volume (copies and padding written out) therefore has the same
+//! voxels in every brick; it may call a face node `Constant` where this producer says `Data` with the
+//! same voxels (when only the adjacent layer of the neighbour is uniform).
+
+use std::collections::HashMap;
+use std::sync::Arc;
+
+use thiserror::Error;
+
+use crate::brick::{BrickLayout, Voxel};
+use crate::producer::grid::{BrickAxes, beyond_dims, level_dims};
+use crate::producer::{Content, ContentKey, NodeClass, ProduceError, Producer, check_request};
+use crate::tree::{NodeKey, TreeError, TreeShape};
+use crate::volume::VolumeInfo;
+
+#[derive(Debug, Error)]
+pub enum InstanceError {
+    #[error("an instance grid needs at least one copy per axis (got {0:?})")]
+    EmptyGrid([u32; 3]),
+    #[error(
+        "a {grid:?} grid needs {j} more level(s) above the source, and brick size {m} is not a multiple of {n}^{j}"
+    )]
+    BrickTooSmall {
+        grid: [u32; 3],
+        j: u32,
+        n: u32,
+        m: u32,
+    },
+    #[error("no tree holds a {grid:?} grid of this source: {source}")]
+    Tree {
+        grid: [u32; 3],
+        #[source]
+        source: TreeError,
+    },
+    #[error("cannot classify the source's root: {0}")]
+    Root(#[from] ProduceError),
+}
+
+#[derive(Debug)]
+pub struct InstanceProducer {
+    inner: Arc<dyn Producer>,
+    info: VolumeInfo,
+    grid: [u32; 3],
+    /// Levels above the source's root: `N^j ≥ max(grid)`.
+    j: u32,
+    /// The source root's class (bounds every source voxel).
+    root: NodeClass,
+}
+
+impl InstanceProducer {
+    pub fn new(inner: Arc<dyn Producer>, grid: [u32; 3]) -> Result<Self, InstanceError> {
+        if grid.contains(&0) {
+            return Err(InstanceError::EmptyGrid(grid));
+        }
+        let source = inner.info().clone();
+        let (n, m) = (source.tree.n, source.tree.brick_size);
+        let widest = *grid.iter().max().unwrap_or(&1);
+        let mut j = 0;
+        while (n as u64).pow(j) < widest as u64 {
+            j += 1;
+        }
+        if m % n.pow(j) != 0 {
+            return Err(InstanceError::BrickTooSmall { grid, j, n, m });
+        }
+        let tree = TreeShape::new(n, m, source.tree.depth + j)
+            .map_err(|source| InstanceError::Tree { grid, source })?;
+        let r = source.tree.virtual_resolution();
+        let dims = std::array::from_fn(|a| (grid[a] as u64 - 1) * r + source.dims[a]);
+        let root = inner.classify(NodeKey::ROOT)?;
+        let info = VolumeInfo {
+            name: format!("{} ×{}x{}x{}", source.name, grid[0], grid[1], grid[2]),
+            tree,
+            dims,
+            spacing: source.spacing,
+            value_range: source.value_range,
+        };
+        Ok(Self {
+            inner,
+            info,
+            grid,
+            j,
+            root,
+        })
+    }
+
+    fn source(&self) -> &VolumeInfo {
+        self.inner.info()
+    }
+
+    /// For a node of level `≥ j`: its copy, its source key, and per axis whether its brick reaches the
+    /// previous copy (bit `2a`) or the next copy / the padding (bit `2a+1`).
+    fn locate(&self, key: NodeKey) -> ([u32; 3], NodeKey, u8) {
+        let li = key.level - self.j;
+        let per_copy = self.source().tree.nodes_per_axis(li);
+        let m = self.info.tree.brick_size as u64;
+        let inner_dims = level_dims(self.source(), li);
+        let coords = key.coords();
+        let copy: [u32; 3] = std::array::from_fn(|a| (coords[a] as u64 / per_copy) as u32);
+        let local: [u32; 3] = std::array::from_fn(|a| (coords[a] as u64 % per_copy) as u32);
+        let mut faces = 0u8;
+        for a in 0..3 {
+            if local[a] == 0 && copy[a] > 0 {
+                faces |= 1 << (2 * a);
+            }
+            if (local[a] as u64 + 1) * m >= inner_dims[a] && copy[a] + 1 < self.grid[a] {
+                faces |= 1 << (2 * a + 1);
+            }
+        }
+        let inner_key = NodeKey::new(li, local[0], local[1], local[2]);
+        (copy, inner_key, faces)
+    }
+
+    /// The source's level-`li` voxel at `p` (in its level grid), zero beyond its dims (padding).
+    fn source_voxel(
+        &self,
+        li: u32,
+        p: [u64; 3],
+        cache: &mut HashMap<NodeKey, Vec<Voxel>>,
+    ) -> Result<Voxel, ProduceError> {
+        let dims = level_dims(self.source(), li);
+        if (0..3).any(|a| p[a] >= dims[a]) {
+            return Ok(0);
+        }
+        let m = self.info.tree.brick_size as u64;
+        let key = NodeKey::new(li, (p[0] / m) as u32, (p[1] / m) as u32, (p[2] / m) as u32);
+        let layout = BrickLayout::new(self.info.tree.brick_size);
+        if !cache.contains_key(&key) {
+            let mut b = vec![0; layout.voxels()];
+            self.inner.produce_brick(key, &mut b)?;
+            cache.insert(key, b);
+        }
+        let b = &cache[&key];
+        let [x, y, z] = p.map(|c| (c % m) as usize + 1);
+        Ok(b[layout.index(x, y, z)])
+    }
+
+    fn produce_fine(&self, key: NodeKey, brick: &mut [Voxel]) -> Result<(), ProduceError> {
+        let (copy, inner_key, faces) = self.locate(key);
+        let mut cache = HashMap::new();
+        let layout = BrickLayout::new(self.info.tree.brick_size);
+        let mut own = vec![0; layout.voxels()];
+        self.inner.produce_brick(inner_key, &mut own)?;
+        if faces == 0 {
+            brick.copy_from_slice(&own);
+            return Ok(());
+        }
+        let li = inner_key.level;
+        let r = self.source().tree.level_resolution(li);
+        let m = self.info.tree.brick_size as i64;
+        let inner_dims = level_dims(self.source(), li);
+        let axes = BrickAxes::new(
+            key,
+            self.info.tree.brick_size,
+            level_dims(&self.info, key.level),
+        );
+        let e = layout.edge();
+        for z in 0..e {
+            for y in 0..e {
+                for x in 0..e {
+                    // Outer level voxel (clamped to the volume), then its copy and source position.
+                    let p = [axes.axis(0)[x], axes.axis(1)[y], axes.axis(2)[z]];
+                    let c: [u64; 3] = std::array::from_fn(|a| p[a] / r);
+                    let s: [u64; 3] = std::array::from_fn(|a| p[a] % r);
+                    let same_copy = (0..3).all(|a| c[a] == copy[a] as u64);
+                    let in_dims = (0..3).all(|a| s[a] < inner_dims[a]);
+                    let b: [i64; 3] =
+                        std::array::from_fn(|a| s[a] as i64 - inner_key.coords()[a] as i64 * m + 1);
+                    let in_own = (0..3).all(|a| (0..=m + 1).contains(&b[a]));
+                    brick[layout.index(x, y, z)] = if same_copy && in_dims && in_own {
+                        own[layout.index(b[0] as usize, b[1] as usize, b[2] as usize)]
+                    } else {
+                        self.source_voxel(li, s, &mut cache)?
+                    };
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// A node of level `< j`: box filter of the level-`j` grid of source roots (zero in the padding).
+    fn produce_coarse(&self, key: NodeKey, brick: &mut [Voxel]) -> Result<(), ProduceError> {
+        let layout = BrickLayout::new(self.info.tree.brick_size);
+        let mut root = vec![0; layout.voxels()];
+        self.inner.produce_brick(NodeKey::ROOT, &mut root)?;
+        let m = self.info.tree.brick_size as u64;
+        let root_dims = level_dims(self.source(), 0);
+        let s = (self.info.tree.n as u64).pow(self.j - key.level);
+        let level_j = |q: [u64; 3]| -> u64 {
+            let copy: [u64; 3] = q.map(|c| c / m);
+            let x: [u64; 3] = q.map(|c| c % m);
+            if (0..3).any(|a| copy[a] >= self.grid[a] as u64 || x[a] >= root_dims[a]) {
+                0
+            } else {
+                root[layout.index(x[0] as usize + 1, x[1] as usize + 1, x[2] as usize + 1)] as u64
+            }
+        };
+        let axes = BrickAxes::new(
+            key,
+            self.info.tree.brick_size,
+            level_dims(&self.info, key.level),
+        );
+        let e = layout.edge();
+        for z in 0..e {
+            for y in 0..e {
+                for x in 0..e {
+                    let p = [axes.axis(0)[x], axes.axis(1)[y], axes.axis(2)[z]];
+                    let mut sum = 0u64;
+                    for dz in 0..s {
+                        for dy in 0..s {
+                            for dx in 0..s {
+                                sum += level_j([p[0] * s + dx, p[1] * s + dy, p[2] * s + dz]);
+                            }
+                        }
+                    }
+                    let count = s * s * s;
+                    brick[layout.index(x, y, z)] = ((sum + count / 2) / count) as Voxel;
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The bounds of a class (`Empty` is `[0,0]`).
+fn bounds(class: &NodeClass) -> (f32, f32) {
+    match class.content {
+        Content::Empty => (0.0, 0.0),
+        Content::Constant(v) => (v, v),
+        Content::Data { min, max } => (min, max),
+    }
+}
+
+impl Producer for InstanceProducer {
+    fn info(&self) -> &VolumeInfo {
+        &self.info
+    }
+
+    fn classify(&self, key: NodeKey) -> Result<NodeClass, ProduceError> {
+        check_request(&self.info, key, None)?;
+        let m = self.info.tree.brick_size;
+        if beyond_dims(key, m, level_dims(&self.info, key.level))
+            || self.root.content == Content::Empty
+        {
+            return Ok(NodeClass::EMPTY);
+        }
+        if key.level < self.j {
+            let (lo, hi) = bounds(&self.root);
+            return Ok(NodeClass::data(lo.min(0.0), hi, false));
+        }
+        let (_, inner_key, faces) = self.locate(key);
+        let class = self.inner.classify(inner_key)?;
+        if faces == 0 {
+            return Ok(class);
+        }
+        // The border reaches another copy or the padding: widen by what those can hold.
+        let (lo, hi) = bounds(&class);
+        let (rlo, rhi) = bounds(&self.root);
+        let (wlo, whi) = (lo.min(rlo).min(0.0), hi.max(rhi));
+        if class.constant_value().is_some() && wlo == lo && whi == hi {
+            return Ok(class);
+        }
+        let terminal = key.level + 1 == self.info.tree.depth;
+        Ok(NodeClass::data(wlo, whi, terminal))
+    }
+
+    fn produce_brick(&self, key: NodeKey, brick: &mut [Voxel]) -> Result<(), ProduceError> {
+        check_request(&self.info, key, Some(brick.len()))?;
+        let m = self.info.tree.brick_size;
+        if beyond_dims(key, m, level_dims(&self.info, key.level)) {
+            brick.fill(0);
+            return Ok(());
+        }
+        if key.level < self.j {
+            self.produce_coarse(key, brick)
+        } else {
+            self.produce_fine(key, brick)
+        }
+    }
+
+    fn produce_normals(
+        &self,
+        key: NodeKey,
+        brick: &[Voxel],
+        normals: &mut Vec<crate::brick::Normal>,
+    ) -> Result<(), ProduceError> {
+        if key.level >= self.j && key.level < self.info.tree.depth {
+            let (_, inner_key, faces) = self.locate(key);
+            if faces == 0 {
+                // The source's own brick: its own normals (exact ones for SDF sources).
+                return self.inner.produce_normals(inner_key, brick, normals);
+            }
+        }
+        crate::brick::normals(brick, BrickLayout::new(self.info.tree.brick_size), normals);
+        Ok(())
+    }
+
+    /// Source key (level, coords) and face pattern, packed: 5 + 3·32 + 6 bits.
+    fn brick_content(&self, key: NodeKey) -> Option<ContentKey> {
+        if key.level < self.j || key.level >= self.info.tree.depth {
+            return None;
+        }
+        let (_, k, faces) = self.locate(key);
+        Some(ContentKey(
+            u128::from(k.level)
+                | u128::from(k.x) << 5
+                | u128::from(k.y) << 37
+                | u128::from(k.z) << 69
+                | u128::from(faces) << 101,
+        ))
+    }
+}
