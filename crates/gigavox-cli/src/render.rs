@@ -180,8 +180,9 @@ pub struct RenderArgs {
     /// Brick pool capacity (fixed; independent of the data size).
     #[arg(long, value_parser = args::bytes, default_value = "256MiB")]
     pub brick_pool: u64,
-    /// Most passes a still image may take to converge.
-    #[arg(long, default_value_t = 64)]
+    /// Most passes a still image may take to converge. Each pass continues only the rays that stopped
+    /// where data was missing, so small pools take many cheap passes.
+    #[arg(long, default_value_t = 100_000)]
     pub max_passes: u32,
     /// Write every pass of a still image into this folder (pass_000.png, …).
     #[arg(long, value_name = "DIR")]
@@ -254,6 +255,11 @@ pub fn run(a: RenderArgs) -> anyhow::Result<()> {
         GpuDevice::max_texture_edge,
     );
     let layout = PoolLayout::new(&info.tree, budget, max_edge).map_err(|e| user(e.to_string()))?;
+    if a.path.is_none() {
+        layout
+            .check_still_minimum(&info.tree)
+            .map_err(|e| user(e.to_string()))?;
+    }
     match gpu {
         Some(device) => {
             let backend =
@@ -275,19 +281,7 @@ pub fn run(a: RenderArgs) -> anyhow::Result<()> {
 /// WSL's `/dev/dxg` — so without one `--backend auto` is the CPU without loading any driver. Elsewhere
 /// only the probe can tell.
 pub(crate) fn hardware_gpu_possible() -> bool {
-    if !cfg!(target_os = "linux") {
-        return true;
-    }
-    let any_named = |dir: &str, prefix: &str| {
-        std::fs::read_dir(dir).is_ok_and(|entries| {
-            entries
-                .flatten()
-                .any(|e| e.file_name().to_string_lossy().starts_with(prefix))
-        })
-    };
-    Path::new("/dev/dxg").exists()
-        || any_named("/dev/dri", "renderD")
-        || any_named("/dev", "nvidia")
+    gigavox_gpu::hardware_gpu_possible()
 }
 
 /// Renders what `a` asks for with `backend`.
@@ -505,14 +499,31 @@ fn still<B: Backend>(
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     }
     let read_before = output::bytes_read_so_far();
-    let bar = progress_bar(a.max_passes as u64, "converging");
+    // Resumed rays finish pixel by pixel: the bar counts finished rays (all sub-pixel positions). A
+    // backend whose rays cannot resume re-renders every pixel per pass: its bar counts passes.
+    let resumes = session.backend().resumes_rays();
+    let rays_total = u64::from(view.width) * u64::from(view.height) * u64::from(view.settings.spp);
+    let bar = if resumes {
+        progress_bar(rays_total, "converging")
+    } else {
+        progress_bar(a.max_passes as u64, "converging")
+    };
     let mut pass_error = None;
     let mut bricks_per_pass = Vec::new();
     let result = session.render_still(view, a.max_passes, |report: &FrameReport| {
-        bar.inc(1);
+        if resumes {
+            bar.inc(
+                report
+                    .render
+                    .rays
+                    .saturating_sub(report.render.rays_stopped),
+            );
+        } else {
+            bar.inc(1);
+        }
         bar.set_message(format!(
-            "pass {}: {} requests",
-            report.frame, report.decision.actionable
+            "pass {}: {} rays waiting for {} requests",
+            report.frame, report.render.rays_stopped, report.decision.actionable
         ));
         bricks_per_pass.push(report.cache.bricks_produced);
         if let Some(dir) = &a.progressive {
@@ -532,29 +543,32 @@ fn still<B: Backend>(
         None => None,
     };
     let s = &result.last_pass;
-    let rays_per_s = s.rays as f64 / s.seconds.max(1e-9);
-    let samples_per_s = s.samples as f64 / s.seconds.max(1e-9);
+    // Over all passes: a resumed ray's work is spread over the passes it took.
+    let all = &result.rendered;
+    let rays_per_s = all.rays as f64 / all.seconds.max(1e-9);
+    let samples_per_s = all.samples as f64 / all.seconds.max(1e-9);
     let verdict = match result.convergence {
         Convergence::Converged => "converged".to_string(),
         Convergence::PoolTooSmall => "stopped: the brick or node pool is smaller than this view's working set (coarser data shown)".to_string(),
         Convergence::PassLimit => format!("stopped at --max-passes {} with requests left", a.max_passes),
     };
     eprintln!(
-        "gigavox: wrote {} ({}x{}) in {:.2} s, {} passes, {} spp, {verdict}; last pass {:.1} ms, {:.2} Mrays/s, {:.1} Msamples/s; {} bricks produced",
+        "gigavox: wrote {} ({}x{}) in {:.2} s, {} passes, {} spp, {verdict}; rendering {:.1} ms, {:.2} Mrays/s, {:.1} Msamples/s; {} bricks produced ({} again after eviction)",
         a.output.display(),
         view.width,
         view.height,
         result.seconds,
         result.passes,
         result.spp,
-        s.seconds * 1e3,
+        all.seconds * 1e3,
         rays_per_s / 1e6,
         samples_per_s / 1e6,
-        result.cache.bricks_produced
+        result.cache.bricks_produced,
+        result.cache.bricks_reproduced
     );
     if let Some(path) = &a.stats {
         let stats = StatsFile {
-            output: a.output.display().to_string(),
+            output: Some(a.output.display().to_string()),
             scene: info.name.clone(),
             width: view.width,
             height: view.height,
@@ -564,10 +578,12 @@ fn still<B: Backend>(
             convergence: result.convergence,
             seconds_total: result.seconds,
             last_pass: s.clone(),
+            rendered: all.clone(),
             rays_per_second: rays_per_s,
             samples_per_second: samples_per_s,
             bricks_produced: result.cache.bricks_produced,
             bricks_produced_per_pass: bricks_per_pass,
+            rays_finished_per_pass: result.rays_finished_per_pass.clone(),
             cache: result.cache,
             hit_rate: result.cache.hit_rate(),
             pool: *session.cache().layout(),

@@ -7,28 +7,13 @@ use anyhow::Context;
 use gigavox::mip::DType;
 use gigavox::producer::Producer;
 use gigavox::producer::dense::{DEFAULT_BRICK_SIZE, DenseData, DenseProducer, DenseVolume};
-use gigavox::producer::fractal::{FRACTAL_BRICK, FractalProducer};
 use gigavox::producer::instance::InstanceProducer;
-use gigavox::producer::menger::MengerSponge;
-use gigavox::producer::noise::NoiseCloud;
-use gigavox::producer::sdf::{SdfProducer, SdfShape};
 
 use crate::UserError;
 
-/// Built-in scenes, each in the unit cube.
-pub const SCENES: &[(&str, &str)] = &[
-    (
-        "sponge",
-        "the Menger sponge (N=3), the paper's fractal; 19683³ virtual voxels by default",
-    ),
-    (
-        "fractal",
-        "one 81³ brick used recursively (N=3; the Menger brick or --brick-file): any depth via --levels",
-    ),
-    ("noise", "an fBm noise cloud, deterministic from --seed"),
-    ("sphere", "a spherical shell (signed distance field)"),
-    ("torus", "a torus shell (signed distance field)"),
-];
+/// Built-in scenes, each in the unit cube (the library's table, shared with the Python package).
+pub use gigavox::producer::scenes::SCENES;
+use gigavox::producer::scenes::{self as scenes, SceneOptions, THREE_QUARTER};
 
 /// Tree options for procedural scenes and raw volumes.
 #[derive(Debug, Clone, Copy)]
@@ -60,90 +45,35 @@ pub struct Scene {
     pub view_direction: glam::Vec3,
 }
 
-/// Nearly face-on, so the sponge's through-holes show the background and its depth reads.
-const SPONGE_VIEW: glam::Vec3 = glam::Vec3::new(0.42, 0.33, 1.0);
-
-/// The three-quarter view most volumes are shown from.
-const THREE_QUARTER: glam::Vec3 = glam::Vec3::new(0.55, 0.45, 0.7);
-
 pub fn load(source: &str, raw: &RawOptions, tree: TreeOptions) -> anyhow::Result<Scene> {
     let user = |e: String| anyhow::Error::new(UserError(e));
-    let unit = [0.0, 1.0];
-    let scene = match source {
-        "sponge" => {
-            let n = tree.n.unwrap_or(3);
-            if n != 3 {
-                return Err(user(format!("the Menger sponge needs N=3 (got --n {n})")));
-            }
-            let sponge = MengerSponge::new(tree.brick.unwrap_or(27), tree.levels.unwrap_or(7))
-                .map_err(|e| user(e.to_string()))?;
-            Scene {
-                producer: Arc::new(sponge),
-                default_tf: "sponge",
-                default_window: unit,
-                view_direction: SPONGE_VIEW,
-            }
-        }
-        "fractal" => {
-            if tree.n.is_some_and(|n| n != 3) || tree.brick.is_some_and(|m| m != FRACTAL_BRICK) {
-                return Err(user(format!(
-                    "the fractal scene is a 27-tree of 81³ bricks (--n 3 --brick {FRACTAL_BRICK})"
-                )));
-            }
-            let levels = tree.levels.unwrap_or(7);
-            let fractal = match &raw.brick_file {
-                None => FractalProducer::menger(levels).map_err(|e| user(e.to_string()))?,
-                Some(path) => {
-                    let bytes = std::fs::read(path)
-                        .map_err(|e| user(format!("cannot read {}: {e}", path.display())))?;
-                    let brick = FractalProducer::brick_from_bytes(&bytes)
-                        .map_err(|e| user(format!("{}: {e}", path.display())))?;
-                    FractalProducer::from_brick(brick, levels, "fractal")
-                        .map_err(|e| user(e.to_string()))?
-                }
-            };
-            Scene {
-                producer: Arc::new(fractal),
-                default_tf: "sponge",
-                default_window: unit,
-                view_direction: SPONGE_VIEW,
-            }
-        }
-        "noise" => {
-            let cloud = NoiseCloud::new(
-                tree.seed,
-                tree.n.unwrap_or(2),
-                tree.brick.unwrap_or(16),
-                tree.levels.unwrap_or(6),
+    let options = SceneOptions {
+        n: tree.n,
+        brick: tree.brick,
+        levels: tree.levels,
+        seed: tree.seed,
+    };
+    let procedural = match (&raw.brick_file, source) {
+        (Some(path), "fractal") => {
+            let bytes = std::fs::read(path)
+                .map_err(|e| user(format!("cannot read {}: {e}", path.display())))?;
+            Some(
+                scenes::fractal_from_brick(&bytes, options)
+                    .map_err(|e| user(format!("--brick-file {}: {e}", path.display())))?,
             )
-            .map_err(|e| user(e.to_string()))?;
-            Scene {
-                producer: Arc::new(cloud),
-                default_tf: "cloud",
-                default_window: unit,
-                view_direction: THREE_QUARTER,
-            }
         }
-        "sphere" | "torus" => {
-            let (n, m, levels) = (
-                tree.n.unwrap_or(2),
-                tree.brick.unwrap_or(16),
-                tree.levels.unwrap_or(7),
-            );
-            let shape = if source == "sphere" {
-                SdfShape::sphere_shell([0.5; 3], 0.38, 0.04)
-            } else {
-                SdfShape::torus_shell([0.5; 3], 0.3, 0.12, 0.03)
-            }
-            .map_err(|e| user(e.to_string()))?;
-            let shape = SdfProducer::new(shape, n, m, levels).map_err(|e| user(e.to_string()))?;
-            Scene {
-                producer: Arc::new(shape),
-                default_tf: "bone",
-                default_window: unit,
-                view_direction: THREE_QUARTER,
-            }
-        }
+        (Some(_), _) => return Err(user("--brick-file is for the fractal scene".into())),
+        (None, _) => scenes::procedural(source, options).map_err(user)?,
+    };
+    if let Some(scenes::Scene { producer, look }) = procedural {
+        return Ok(Scene {
+            producer,
+            default_tf: look.default_tf,
+            default_window: look.default_window,
+            view_direction: look.view_direction,
+        });
+    }
+    let scene = match source {
         store if is_store(store) => load_store(store)?,
         path => load_raw(Path::new(path), raw, tree)?,
     };

@@ -802,6 +802,8 @@ impl GpuBackend {
                 .iter()
                 .map(|&v| v as u64)
                 .collect(),
+            // Interactive frames: no ray stops.
+            rays_stopped: 0,
             seconds: start.elapsed().as_secs_f64(),
         };
         Ok(Frame {
@@ -816,6 +818,7 @@ impl GpuBackend {
                 used_tiles,
                 used_slots,
                 requests,
+                prefetch: Vec::new(),
                 // The feedback proper: three counts and the compacted lists.
                 bytes_read_back: 12 + offset,
             },

@@ -39,6 +39,7 @@ pub(crate) mod hash;
 pub mod instance;
 pub mod menger;
 pub mod noise;
+pub mod scenes;
 pub mod sdf;
 pub mod slab;
 
