@@ -46,30 +46,52 @@ fn tf() -> TransferFunction {
 
 #[test]
 fn an_instanced_grid_renders_like_the_materialised_volume_from_one_copys_bricks() {
-    let copy = dense([32; 3], field);
+    // 64³ copies of 8³ bricks: most nodes in view lie inside one copy (away from the faces between
+    // copies), so all eight copies share their bricks.
+    let copy = dense([64; 3], field);
     let instanced: Arc<dyn Producer> =
         Arc::new(InstanceProducer::new(copy.clone(), [2, 2, 2]).unwrap());
-    let materialised: Arc<dyn Producer> = dense([64; 3], |x, y, z| field(x % 32, y % 32, z % 32));
+    let materialised: Arc<dyn Producer> = dense([128; 3], |x, y, z| field(x % 64, y % 64, z % 64));
     assert_eq!(instanced.info().tree, materialised.info().tree);
     assert_eq!(instanced.info().dims, materialised.info().dims);
-    let view = view_of(&*materialised, 64, 64, &tf(), settings(1.0, Shading::Phong));
+    // A low lod bias takes the finest level (8 nodes per copy and axis), where nodes lie inside a copy.
+    let view = view_of(
+        &*materialised,
+        64,
+        64,
+        &tf(),
+        settings(0.25, Shading::Phong),
+    );
     let a = common::converge(instanced.clone(), &view, BIG);
     let b = common::converge(materialised, &view, BIG);
     assert_eq!(
         a.image.rgba, b.image.rgba,
         "bit-identical on the CPU backend"
     );
+    // One copy alone at half the image size: the same voxels per pixel, so the same levels.
     let one = common::converge(
         copy.clone(),
-        &view_of(&*copy, 64, 64, &tf(), view.settings),
+        &view_of(&*copy, 32, 32, &tf(), view.settings),
         BIG,
     );
     eprintln!(
-        "bricks produced: instanced {}, materialised {}, one copy alone {}",
-        a.cache.bricks_produced, b.cache.bricks_produced, one.cache.bricks_produced
+        "bricks produced: instanced {} (shared {}), materialised {}, one copy alone {}",
+        a.cache.bricks_produced,
+        a.cache.bricks_shared,
+        b.cache.bricks_produced,
+        one.cache.bricks_produced
     );
-    // Not yet met (issue 12): with 32³ copies of 8³ bricks nearly every node touches a copy face, so
-    // this view shares nothing (74 bricks produced either way). Needs copies with interior nodes in view.
+    // Measured: instanced 1267 (3295 attachments shared), materialised 4544, one copy alone 563. The
+    // excess over one copy is the nodes on a face between copies (1 − (7/8)³ = 33% of each copy's finest
+    // nodes here): their borders read the neighbouring copy, as the materialised volume's do — which is
+    // what makes the image bit-identical — so they are produced once per face pattern (module docs of
+    // `producer::instance`). Their share falls as copies grow relative to bricks.
+    assert!(a.cache.bricks_shared > 2 * a.cache.bricks_produced);
+    assert!(3 * a.cache.bricks_produced < b.cache.bricks_produced);
+    assert!(
+        a.cache.bricks_produced * 2 <= one.cache.bricks_produced * 5,
+        "at most 2.5 copies' bricks"
+    );
 }
 
 #[test]
@@ -116,7 +138,6 @@ fn fractal_view(camera: Camera, extinction: f32, lod_bias: f32) -> View {
 }
 
 #[test]
-#[ignore = "issue 12, open: new border patterns still appear late in the dive (1–2 bricks at frames 43, 53)"]
 fn a_fractal_dive_produces_nothing_after_its_first_frames() {
     let fractal: Arc<dyn Producer> = Arc::new(FractalProducer::menger(12).unwrap());
     let budget = PoolBudget {
@@ -135,7 +156,7 @@ fn a_fractal_dive_produces_nothing_after_its_first_frames() {
     };
     let frames = 60;
     let mut produced = Vec::new();
-    let mut slots = Vec::new();
+    let (mut slots, mut tiles, mut deepest) = (Vec::new(), Vec::new(), Vec::new());
     for i in 0..frames {
         let t = i as f32 / (frames - 1) as f32;
         let scale = 3f32.powf(-7.0 * t);
@@ -148,9 +169,17 @@ fn a_fractal_dive_produces_nothing_after_its_first_frames() {
             .unwrap();
         produced.push(report.cache.bricks_produced);
         slots.push(session.cache().occupancy().0);
+        tiles.push(session.cache().occupancy().1);
+        deepest.push(report.render.nodes_visited.iter().rposition(|&v| v > 0));
     }
-    eprintln!("bricks per frame {produced:?}\nslots {slots:?}");
-    let settle = 8;
+    eprintln!(
+        "bricks per frame {produced:?}\nslots {slots:?}\ntiles {tiles:?}\ndeepest level {deepest:?}"
+    );
+    // The dive goes down the levels (a factor 3 of zoom per level)...
+    assert!(deepest[frames - 1] >= Some(8), "{deepest:?}");
+    // ...from one brick, the root's: every data node of the Menger fractal shares it (module docs of
+    // `producer::fractal`). Node tiles are not shared: they grow with the levels in view.
+    let settle = 1;
     assert!(produced[settle..].iter().all(|&p| p == 0), "{produced:?}");
     assert!(
         slots[settle..].windows(2).all(|w| w[0] == w[1]),
@@ -179,9 +208,12 @@ fn converge(view: &View) -> Image {
 }
 
 #[test]
-#[ignore = "issue 12, open: k=1 gives 94% of channels within 2/255, max 111 (cause not yet found)"]
 fn a_corner_sub_cube_scaled_by_3_to_the_k_is_the_whole_cube() {
-    // Extinction scales with 3^k so the optical depth of the scaled cube is the cube's; the level of
+    // Bound: 2/255 per channel, every channel. The scaled view is the same image in exact arithmetic
+    // (same bricks, every level shifted by k); f32 rounding of the scaled positions, steps and levels
+    // leaves 1–2 quanta (measured: max 1 at k=1, 2 at k=2 and k=5). Before the merge of resumable
+    // stills the k=1 view disagreed in 5.6% of channels (max 111); with rays that resume until the
+    // image is exact at full detail it does not. Extinction scales with 3^k so the optical depth of the scaled cube is the cube's; the level of
     // detail follows the footprint, so every level shifts by exactly k (lod bias keeps the whole view
     // below the root).
     let whole = converge(&fractal_view(top_view(1.0), 8.0, 0.06));
@@ -190,6 +222,6 @@ fn a_corner_sub_cube_scaled_by_3_to_the_k_is_the_whole_cube() {
         let part = converge(&fractal_view(top_view(h), 8.0 / h, 0.06));
         let (within, max) = common::compare(&whole, &part, 2);
         eprintln!("k={k}: {within} of channels within 2/255, max {max}");
-        assert!(within >= 0.995 && max <= 8, "k={k}: {within}, max {max}");
+        assert!(within == 1.0 && max <= 2, "k={k}: {within}, max {max}");
     }
 }

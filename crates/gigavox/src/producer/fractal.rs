@@ -7,11 +7,19 @@
 //! digit triple names a non-zero sub-block of `B`, and the subtree of any data node is the whole tree one
 //! level down: the scene is exactly self-similar (a corner sub-cube scaled by 3^k is the cube).
 //!
-//! **Borders** follow the producer contract: a border voxel is the neighbouring node's voxel at the
-//! same level (`B`'s opposite layer when the neighbour is data, 0 when it is empty) or, at the edge of
-//! the cube, the nearest voxel inside (clamp-to-edge). A brick is thus `B` plus one of a few border
-//! patterns, and [`Producer::brick_content`] names the pattern exactly: the cache produces each pattern
-//! once, and a dive, after its first frames, produces nothing.
+//! **Borders: one brick (the paper's).** Every data node's brick is `B` with the border a data neighbour
+//! would give it: `B`'s opposite layer (edge line, corner voxel) in each of the 26 directions, whether
+//! that neighbour is data or empty; at the edge of the cube, the nearest voxel inside (clamp-to-edge).
+//! So every data node away from the cube's faces shares one brick, and [`Producer::brick_content`] names
+//! at most 64 contents (which of a node's sides lie on the cube's faces) — for the Menger brick, whose opposite faces are
+//! equal to its own, exactly one: a dive produces the root's brick and nothing else. This is what §7 of
+//! the paper builds ("one 81³ brick used recursively"). The cost is in the outermost half voxel of a
+//! node next to an *empty* neighbour (a hole): trilinear filtering there reads `B`'s layer instead of 0,
+//! so the solid keeps its density up to the node's face instead of falling to half of it there; the
+//! surface stays at the face. Exact borders (the producer contract that [`crate::producer::conformance`]
+//! checks: 0 next to an empty neighbour) are [`FractalProducer::with_exact_borders`]; they make the
+//! brick depend on the node's 26-neighbourhood, and the Menger sponge has 312 distinct ones (4 levels
+//! and deeper), each produced when a view first sees it, so an exact dive keeps producing now and then.
 //!
 //! **Not a mip pyramid.** A child's `B`, box-filtered, is not its parent's sub-block (for the Menger
 //! brick the mean drops by 20/27 per level; the finite sponge of [`crate::producer::menger`] models
@@ -65,6 +73,8 @@ pub struct FractalProducer {
     region_ids: [[u8; 28]; 27],
     min: f32,
     max: f32,
+    /// Borders next to empty neighbours are 0 (the producer contract) instead of `B`'s (module docs).
+    exact_borders: bool,
 }
 
 /// Whether voxel `(i,j,k)` of the level-4 Menger sponge at 81³ is solid: no base-3 digit position has
@@ -144,7 +154,7 @@ impl FractalProducer {
         }
         let lo = brick.iter().copied().min().unwrap_or(0);
         let hi = brick.iter().copied().max().unwrap_or(0);
-        // Borders next to empty neighbours are 0.
+        // Borders next to empty neighbours are 0 (with exact borders).
         let min = if child_is_data.iter().all(|&d| d) {
             lo
         } else {
@@ -157,6 +167,7 @@ impl FractalProducer {
             region_ids: [[0; 28]; 27],
             min: min as f32 / 65535.0,
             max: hi as f32 / 65535.0,
+            exact_borders: false,
         };
         producer.region_ids = producer.canonical_region_ids();
         Ok(producer)
@@ -212,6 +223,13 @@ impl FractalProducer {
         ids
     }
 
+    /// The same fractal with exact borders: 0 next to an empty neighbour, as the producer contract says,
+    /// at the price of one brick per distinct 26-neighbourhood (see the module docs).
+    pub fn with_exact_borders(mut self) -> Self {
+        self.exact_borders = true;
+        self
+    }
+
     /// Whether the node at `level`, `coords` (inside the level's grid) is data under the recursion rule.
     fn is_data(&self, level: u32, coords: [u32; 3]) -> bool {
         if self.max == 0.0 {
@@ -226,7 +244,8 @@ impl FractalProducer {
 
     /// For each of the 27 directions `d ∈ {-1,0,1}³` (index `(dx+1) + 3(dy+1) + 9(dz+1)`), what a border
     /// voxel in that direction reads: `Some(d')` — `B` seen from the data node at `d'` (the direction with
-    /// the axes that leave the cube clamped to 0) — or `None`, an empty neighbour (0).
+    /// the axes that leave the cube clamped to 0) — or `None`, an empty neighbour (0; only with exact
+    /// borders, and for the node itself, direction 0, when it is empty).
     fn border_sources(&self, key: NodeKey) -> [Option<[i32; 3]>; 27] {
         let per_axis = self.info.tree.nodes_per_axis(key.level) as i64;
         let mut sources = [None; 27];
@@ -238,7 +257,12 @@ impl FractalProducer {
                 if (0..per_axis).contains(&c) { d[a] } else { 0 }
             });
             let neighbour = std::array::from_fn(|a| (coords[a] as i64 + clamped[a] as i64) as u32);
-            *source = self.is_data(key.level, neighbour).then_some(clamped);
+            let data = if self.exact_borders || index == 13 {
+                self.is_data(key.level, neighbour)
+            } else {
+                true
+            };
+            *source = data.then_some(clamped);
         }
         sources
     }
@@ -343,12 +367,15 @@ impl Producer for FractalProducer {
 
 #[cfg(test)]
 mod tests {
+    use std::collections::HashSet;
+
     use super::*;
     use crate::producer::conformance::{self, ConformanceOptions};
 
     #[test]
     fn the_menger_fractal_passes_conformance_with_its_stated_mean_gap() {
-        let fractal = FractalProducer::menger(4).unwrap();
+        // Exact borders: the contract's face check holds next to empty neighbours too.
+        let fractal = FractalProducer::menger(4).unwrap().with_exact_borders();
         let options = ConformanceOptions {
             constant_border_exact: false,
             mip_tolerance: None,
@@ -381,7 +408,7 @@ mod tests {
 
     #[test]
     fn equal_content_keys_mean_equal_bricks_and_there_are_few() {
-        let f = FractalProducer::menger(5).unwrap();
+        let f = FractalProducer::menger(5).unwrap().with_exact_borders();
         let layout = BrickLayout::new(FRACTAL_BRICK);
         let mut seen: std::collections::HashMap<ContentKey, Vec<Voxel>> = Default::default();
         let picks = [0u32, 1, 2, 3, 5, 8];
@@ -408,5 +435,56 @@ mod tests {
         // Far fewer patterns than nodes (border patterns repeat); the count is bounded by 28^26 only in
         // principle: the sponge's 26-neighbourhoods are few.
         assert!(seen.len() < 100, "{} distinct bricks", seen.len());
+    }
+
+    #[test]
+    fn the_menger_fractal_is_one_brick_that_differs_from_the_exact_ones_only_next_to_holes() {
+        let (one, exact) = (
+            FractalProducer::menger(5).unwrap(),
+            FractalProducer::menger(5).unwrap().with_exact_borders(),
+        );
+        let layout = BrickLayout::new(FRACTAL_BRICK);
+        let (mut keys, mut differ, mut nodes) = (HashSet::new(), 0, 0);
+        let mut first: Option<Vec<Voxel>> = None;
+        for level in 0..3u32 {
+            let per = 3u32.pow(level);
+            for z in 0..per {
+                for y in 0..per {
+                    for x in 0..per.min(5) {
+                        let key = NodeKey::new(level, x, y, z);
+                        let Some(k) = one.brick_content(key) else {
+                            assert!(!one.is_data(level, key.coords()));
+                            continue;
+                        };
+                        keys.insert(k);
+                        let (mut a, mut b) = (vec![0; layout.voxels()], vec![0; layout.voxels()]);
+                        one.produce_brick(key, &mut a).unwrap();
+                        exact.produce_brick(key, &mut b).unwrap();
+                        // One brick everywhere (the Menger brick's faces are its opposite faces).
+                        match &first {
+                            Some(f) => assert!(f == &a, "{key} differs from the root's brick"),
+                            None => first = Some(a.clone()),
+                        }
+                        // The exact brick differs only in the border, where a neighbour is empty (0).
+                        let e = layout.edge();
+                        for (i, (p, q)) in a.iter().zip(&b).enumerate() {
+                            let c = [i % e, (i / e) % e, i / (e * e)];
+                            if c.iter().all(|&c| c > 0 && c < e - 1) {
+                                assert_eq!(p, q, "{key}: interior voxel {c:?}");
+                            } else {
+                                assert!(p == q || *q == 0, "{key}: border voxel {c:?}");
+                            }
+                        }
+                        differ += usize::from(a != b);
+                        nodes += 1;
+                    }
+                }
+            }
+        }
+        // Every data node below the root has an empty neighbour (a hole among its siblings); the root has
+        // no neighbours at all.
+        assert_eq!(differ, nodes - 1);
+        assert_eq!(keys.len(), 1, "{keys:?}");
+        assert!(nodes > 100, "{nodes}");
     }
 }

@@ -81,7 +81,8 @@ pub fn procedural(name: &str, options: SceneOptions) -> Result<Option<Scene>, St
             (Arc::new(sponge), look("sponge", SPONGE_VIEW))
         }
         "fractal" => {
-            let fractal = FractalProducer::menger(fractal_levels(options)?).map_err(|e| e.to_string())?;
+            let fractal =
+                FractalProducer::menger(fractal_levels(options)?).map_err(|e| e.to_string())?;
             (Arc::new(fractal), look("sponge", SPONGE_VIEW))
         }
         "noise" => {
@@ -133,7 +134,8 @@ pub fn fractal_levels(options: SceneOptions) -> Result<u32, String> {
 pub fn fractal_from_brick(bytes: &[u8], options: SceneOptions) -> Result<Scene, String> {
     let levels = fractal_levels(options)?;
     let brick = FractalProducer::brick_from_bytes(bytes).map_err(|e| e.to_string())?;
-    let fractal = FractalProducer::from_brick(brick, levels, "fractal").map_err(|e| e.to_string())?;
+    let fractal =
+        FractalProducer::from_brick(brick, levels, "fractal").map_err(|e| e.to_string())?;
     Ok(Scene {
         producer: Arc::new(fractal),
         look: Look {
