@@ -681,3 +681,177 @@ fn convert_streams_a_procedural_scene_into_a_store() {
         assert!(help.contains(needle), "convert --help lacks {needle}");
     }
 }
+
+#[test]
+fn fractal_instance_and_zoom_refuse_bad_input() {
+    assert_user_error(&["render", "fractal", "--n", "2", "-o", "x.png"], "27-tree");
+    assert_user_error(&["render", "fractal", "--brick", "16", "-o", "x.png"], "81");
+    assert_user_error(
+        &["render", "fractal", "--levels", "22", "-o", "x.png"],
+        "1 to 21",
+    );
+    let dir = scratch("brickfile");
+    std::fs::write(dir.join("short.raw"), [0u8; 1000]).unwrap();
+    let short = dir.join("short.raw");
+    let short = short.to_str().unwrap();
+    assert_user_error(
+        &["render", "fractal", "--brick-file", short, "-o", "x.png"],
+        "531441 bytes",
+    );
+    assert_user_error(
+        &[
+            "render",
+            "fractal",
+            "--brick-file",
+            "missing.raw",
+            "-o",
+            "x.png",
+        ],
+        "cannot read",
+    );
+    assert_user_error(
+        &["render", "noise", "--brick-file", short, "-o", "x.png"],
+        "--brick-file is for the fractal scene",
+    );
+    assert_user_error(
+        &["render", "noise", "--instance", "0x1x1", "-o", "x.png"],
+        "1 to 4096",
+    );
+    assert_user_error(
+        &["render", "noise", "--instance", "2x2", "-o", "x.png"],
+        "AxBxC",
+    );
+    assert_user_error(
+        &[
+            "render",
+            "noise",
+            "--path",
+            "zoom",
+            "--zoom",
+            "0",
+            "--out-dir",
+            "f",
+        ],
+        "--zoom",
+    );
+    assert_user_error(
+        &[
+            "render",
+            "noise",
+            "--path",
+            "zoom",
+            "--zoom",
+            "nan",
+            "--out-dir",
+            "f",
+        ],
+        "--zoom",
+    );
+}
+
+fn csv_column(csv: &str, name: &str) -> Vec<u64> {
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let i = header.iter().position(|h| *h == name).unwrap();
+    lines
+        .map(|l| l.split(',').nth(i).unwrap().parse().unwrap())
+        .collect()
+}
+
+#[test]
+fn a_fractal_zoom_produces_nothing_after_its_first_frame() {
+    let dir = scratch("fractal-zoom");
+    let out = gigavox(
+        &[
+            "render",
+            "fractal",
+            "--levels",
+            "12",
+            "--size",
+            "32x32",
+            "--path",
+            "zoom",
+            "--frames",
+            "6",
+            "--target",
+            "0,0,0",
+            "--zoom",
+            "100",
+            "--out-dir",
+            "frames",
+        ],
+        &dir,
+    );
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    let csv = std::fs::read_to_string(dir.join("frames/frames.csv")).unwrap();
+    let bricks = csv_column(&csv, "bricks_produced");
+    let slots = csv_column(&csv, "slots_in_use");
+    assert_eq!(bricks.len(), 6, "{csv}");
+    assert!(bricks[1..].iter().all(|&b| b == 0), "{csv}");
+    assert!(slots.iter().all(|&s| s == slots[0]), "{csv}");
+    // A user's brick: any 81³ u8 file.
+    let brick: Vec<u8> = (0..81usize.pow(3)).map(|i| (i % 7 * 40) as u8).collect();
+    std::fs::write(dir.join("b.raw"), brick).unwrap();
+    let out = gigavox(
+        &[
+            "render",
+            "fractal",
+            "--brick-file",
+            "b.raw",
+            "--levels",
+            "3",
+            "--size",
+            "24x24",
+            "-o",
+            "b.png",
+        ],
+        &dir,
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(dir.join("b.png").exists());
+}
+
+#[test]
+fn an_instanced_render_reports_distinct_and_referenced_bricks() {
+    let dir = scratch("instance");
+    let out = gigavox(
+        &[
+            "render",
+            "noise",
+            "--levels",
+            "4",
+            "--brick",
+            "8",
+            "--instance",
+            "2x2x2",
+            "--size",
+            "96x96",
+            "--lod-bias",
+            "0.25",
+            "--stats",
+            "s.json",
+            "-o",
+            "i.png",
+        ],
+        &dir,
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let stats: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("s.json")).unwrap()).unwrap();
+    let distinct = stats["distinct_bricks"].as_u64().unwrap();
+    let references = stats["brick_references"].as_u64().unwrap();
+    assert!(distinct > 0 && references >= distinct, "{stats}");
+    assert!(
+        stats["cache"]["bricks_shared"].as_u64().unwrap() > 0,
+        "{stats}"
+    );
+}

@@ -213,7 +213,8 @@ fn a_corner_sub_cube_scaled_by_3_to_the_k_is_the_whole_cube() {
     // (same bricks, every level shifted by k); f32 rounding of the scaled positions, steps and levels
     // leaves 1–2 quanta (measured: max 1 at k=1, 2 at k=2 and k=5). Before the merge of resumable
     // stills the k=1 view disagreed in 5.6% of channels (max 111); with rays that resume until the
-    // image is exact at full detail it does not. Extinction scales with 3^k so the optical depth of the scaled cube is the cube's; the level of
+    // image is exact at full detail it does not (the cause was outside the
+    // fractal; main's still changes are where it went, not bisected further). Extinction scales with 3^k so the optical depth of the scaled cube is the cube's; the level of
     // detail follows the footprint, so every level shifts by exactly k (lod bias keeps the whole view
     // below the root).
     let whole = converge(&fractal_view(top_view(1.0), 8.0, 0.06));
