@@ -7,6 +7,7 @@ use anyhow::Context;
 use gigavox::mip::DType;
 use gigavox::producer::Producer;
 use gigavox::producer::dense::{DEFAULT_BRICK_SIZE, DenseData, DenseProducer, DenseVolume};
+use gigavox::producer::instance::InstanceProducer;
 
 use crate::UserError;
 
@@ -30,6 +31,8 @@ pub struct RawOptions {
     pub dtype: Option<String>,
     pub spacing: [f64; 3],
     pub big_endian: bool,
+    /// The `fractal` scene's brick (raw 81³ u8 or u16 little-endian; see `gigavox::producer::fractal`).
+    pub brick_file: Option<std::path::PathBuf>,
 }
 
 /// A producer with the look that suits it.
@@ -50,9 +53,19 @@ pub fn load(source: &str, raw: &RawOptions, tree: TreeOptions) -> anyhow::Result
         levels: tree.levels,
         seed: tree.seed,
     };
-    if let Some(scenes::Scene { producer, look }) =
-        scenes::procedural(source, options).map_err(user)?
-    {
+    let procedural = match (&raw.brick_file, source) {
+        (Some(path), "fractal") => {
+            let bytes = std::fs::read(path)
+                .map_err(|e| user(format!("cannot read {}: {e}", path.display())))?;
+            Some(
+                scenes::fractal_from_brick(&bytes, options)
+                    .map_err(|e| user(format!("--brick-file {}: {e}", path.display())))?,
+            )
+        }
+        (Some(_), _) => return Err(user("--brick-file is for the fractal scene".into())),
+        (None, _) => scenes::procedural(source, options).map_err(user)?,
+    };
+    if let Some(scenes::Scene { producer, look }) = procedural {
         return Ok(Scene {
             producer,
             default_tf: look.default_tf,
@@ -65,6 +78,16 @@ pub fn load(source: &str, raw: &RawOptions, tree: TreeOptions) -> anyhow::Result
         path => load_raw(Path::new(path), raw, tree)?,
     };
     Ok(scene)
+}
+
+/// `scene` repeated on a `grid` (`--instance`): bricks equal in every copy are produced once.
+pub fn instanced(scene: Scene, grid: [u32; 3]) -> anyhow::Result<Scene> {
+    let producer = InstanceProducer::new(scene.producer, grid)
+        .map_err(|e| anyhow::Error::new(UserError(format!("--instance: {e}"))))?;
+    Ok(Scene {
+        producer: Arc::new(producer),
+        ..scene
+    })
 }
 
 /// Whether `name` is one of the built-in [`SCENES`].
@@ -80,6 +103,7 @@ pub fn load_covering(name: &str, tree: TreeOptions, resolution: u64) -> anyhow::
         dtype: None,
         spacing: [1.0; 3],
         big_endian: false,
+        brick_file: None,
     };
     if tree.levels.is_some() {
         return load(name, &raw, tree);

@@ -7,6 +7,7 @@ use std::sync::Arc;
 use glam::Vec3;
 
 use crate::producer::Producer;
+use crate::producer::fractal::{FRACTAL_BRICK, FractalProducer};
 use crate::producer::menger::MengerSponge;
 use crate::producer::noise::NoiseCloud;
 use crate::producer::sdf::{SdfProducer, SdfShape};
@@ -16,6 +17,10 @@ pub const SCENES: &[(&str, &str)] = &[
     (
         "sponge",
         "the Menger sponge (N=3), the paper's fractal; 19683³ virtual voxels by default",
+    ),
+    (
+        "fractal",
+        "one 81³ brick used recursively (N=3; the Menger brick or --brick-file): any depth via --levels",
     ),
     ("noise", "an fBm noise cloud, deterministic from --seed"),
     ("sphere", "a spherical shell (signed distance field)"),
@@ -75,6 +80,11 @@ pub fn procedural(name: &str, options: SceneOptions) -> Result<Option<Scene>, St
                     .map_err(|e| e.to_string())?;
             (Arc::new(sponge), look("sponge", SPONGE_VIEW))
         }
+        "fractal" => {
+            let fractal =
+                FractalProducer::menger(fractal_levels(options)?).map_err(|e| e.to_string())?;
+            (Arc::new(fractal), look("sponge", SPONGE_VIEW))
+        }
         "noise" => {
             let cloud = NoiseCloud::new(
                 options.seed,
@@ -107,4 +117,31 @@ pub fn procedural(name: &str, options: SceneOptions) -> Result<Option<Scene>, St
         producer: scene.0,
         look: scene.1,
     }))
+}
+
+/// The depth of the `fractal` scene (default 7), after checking that `options` ask for its own tree (N = 3,
+/// 81³ bricks) if they ask for one at all.
+pub fn fractal_levels(options: SceneOptions) -> Result<u32, String> {
+    if options.n.is_some_and(|n| n != 3) || options.brick.is_some_and(|m| m != FRACTAL_BRICK) {
+        return Err(format!(
+            "the fractal scene is a 27-tree of {FRACTAL_BRICK}³ bricks (N=3, M={FRACTAL_BRICK})"
+        ));
+    }
+    Ok(options.levels.unwrap_or(7))
+}
+
+/// The `fractal` scene built from a user's brick (`bytes`: raw 81³ u8 or u16 little-endian).
+pub fn fractal_from_brick(bytes: &[u8], options: SceneOptions) -> Result<Scene, String> {
+    let levels = fractal_levels(options)?;
+    let brick = FractalProducer::brick_from_bytes(bytes).map_err(|e| e.to_string())?;
+    let fractal =
+        FractalProducer::from_brick(brick, levels, "fractal").map_err(|e| e.to_string())?;
+    Ok(Scene {
+        producer: Arc::new(fractal),
+        look: Look {
+            default_tf: "sponge",
+            default_window: [0.0, 1.0],
+            view_direction: SPONGE_VIEW,
+        },
+    })
 }
