@@ -143,12 +143,14 @@ impl InstanceProducer {
         let m = self.info.tree.brick_size as u64;
         let key = NodeKey::new(li, (p[0] / m) as u32, (p[1] / m) as u32, (p[2] / m) as u32);
         let layout = BrickLayout::new(self.info.tree.brick_size);
-        if !cache.contains_key(&key) {
-            let mut b = vec![0; layout.voxels()];
-            self.inner.produce_brick(key, &mut b)?;
-            cache.insert(key, b);
-        }
-        let b = &cache[&key];
+        let b = match cache.entry(key) {
+            std::collections::hash_map::Entry::Occupied(e) => e.into_mut(),
+            std::collections::hash_map::Entry::Vacant(e) => {
+                let mut b = vec![0; layout.voxels()];
+                self.inner.produce_brick(key, &mut b)?;
+                e.insert(b)
+            }
+        };
         let [x, y, z] = p.map(|c| (c % m) as usize + 1);
         Ok(b[layout.index(x, y, z)])
     }
