@@ -9,7 +9,7 @@ use std::sync::atomic::AtomicBool;
 
 use gigavox::mip::{DType, Sample};
 use gigavox::producer::Producer;
-use gigavox::producer::dense::{DenseData, DenseProducer, DenseVolume};
+use gigavox::producer::dense::{DenseData, DenseProducer, DenseVolume, SharedData, SharedSlice};
 use glam::Vec3;
 use numpy::{PyReadonlyArray3, PyUntypedArrayMethods};
 use pyo3::prelude::*;
@@ -119,9 +119,45 @@ fn finite_range<T: Sample>(v: &[T]) -> (f64, f64) {
     if lo.is_finite() { (lo, hi) } else { (0.0, 1.0) }
 }
 
-fn copy_array<T: Sample + numpy::Element>(
+/// A read-only, C-contiguous numpy array's voxels, read in place by the producer.
+struct BorrowedArray<T> {
+    /// Keeps the array (and so its buffer) alive.
+    _owner: Py<PyAny>,
+    ptr: *const T,
+    len: usize,
+}
+
+// SAFETY: the buffer is only read, through `as_ref`. It stays valid and unchanged while `_owner` holds
+// the array: the array is read-only (numpy refuses writes through it, and `resize` while another
+// reference exists), which `from_numpy` documents as the condition for reading in place.
+#[allow(unsafe_code)]
+unsafe impl<T: Sync> Send for BorrowedArray<T> {}
+// SAFETY: as for `Send`: shared reads only.
+#[allow(unsafe_code)]
+unsafe impl<T: Sync> Sync for BorrowedArray<T> {}
+
+impl<T> AsRef<[T]> for BorrowedArray<T> {
+    fn as_ref(&self) -> &[T] {
+        // SAFETY: `ptr` and `len` describe the live array's contiguous buffer (see `Send`).
+        #[allow(unsafe_code)]
+        unsafe {
+            std::slice::from_raw_parts(self.ptr, self.len)
+        }
+    }
+}
+
+/// An array's voxels: borrowed where the array allows it (read-only and C-contiguous), else copied.
+enum Voxels<T> {
+    Copied(Vec<T>),
+    Borrowed(SharedSlice<T>),
+}
+
+/// An array's voxels, its dims (x, y, z) and its finite value range.
+type ArrayVoxels<T> = (Voxels<T>, [u64; 3], (f64, f64));
+
+fn array_voxels<T: Sample + numpy::Element + Sync>(
     array: &Bound<'_, PyAny>,
-) -> PyResult<Option<(Vec<T>, [u64; 3])>> {
+) -> PyResult<Option<ArrayVoxels<T>>> {
     let Ok(a) = array.extract::<PyReadonlyArray3<'_, T>>() else {
         return Ok(None);
     };
@@ -130,7 +166,18 @@ fn copy_array<T: Sample + numpy::Element>(
     let slice = a.as_slice().map_err(|_| {
         Failure::argument("the array is not C-contiguous (use numpy.ascontiguousarray)")
     })?;
-    Ok(Some((slice.to_vec(), dims)))
+    let range = finite_range(slice);
+    let writeable: bool = array.getattr("flags")?.getattr("writeable")?.extract()?;
+    let voxels = if writeable {
+        Voxels::Copied(slice.to_vec())
+    } else {
+        Voxels::Borrowed(Arc::new(BorrowedArray {
+            _owner: array.clone().unbind(),
+            ptr: slice.as_ptr(),
+            len: slice.len(),
+        }))
+    };
+    Ok(Some((voxels, dims, range)))
 }
 
 /// A dense in-memory volume from a C-contiguous 3-D numpy array of u8, u16, i16 or f32 (z, y, x): the
@@ -145,19 +192,28 @@ pub fn from_numpy(
     brick: u32,
     name: String,
 ) -> PyResult<Volume> {
-    let (data, dims, (lo, hi)) = if let Some((v, d)) = copy_array::<u8>(array)? {
-        let r = finite_range(&v);
-        (DenseData::U8(v), d, r)
-    } else if let Some((v, d)) = copy_array::<u16>(array)? {
-        let r = finite_range(&v);
-        (DenseData::U16(v), d, r)
-    } else if let Some((v, d)) = copy_array::<i16>(array)? {
-        let r = finite_range(&v);
-        (DenseData::I16(v), d, r)
-    } else if let Some((v, d)) = copy_array::<f32>(array)? {
-        let r = finite_range(&v);
-        (DenseData::F32(v), d, r)
-    } else {
+    macro_rules! typed {
+        ($t:ty, $owned:ident, $shared:ident) => {
+            array_voxels::<$t>(array)?.map(|(v, d, r)| {
+                let data = match v {
+                    Voxels::Copied(v) => Ok(DenseData::$owned(v)),
+                    Voxels::Borrowed(v) => Err(SharedData::$shared(v)),
+                };
+                (data, d, r)
+            })
+        };
+    }
+    let found = match typed!(u8, U8, U8) {
+        Some(f) => Some(f),
+        None => match typed!(u16, U16, U16) {
+            Some(f) => Some(f),
+            None => match typed!(i16, I16, I16) {
+                Some(f) => Some(f),
+                None => typed!(f32, F32, F32),
+            },
+        },
+    };
+    let Some((data, dims, (lo, hi))) = found else {
         return argument("expected a 3-D numpy array (z, y, x) of uint8, uint16, int16 or float32");
     };
     let spacing = spacing_xyz(spacing);
@@ -165,9 +221,12 @@ pub fn from_numpy(
         py,
         &AtomicBool::new(false),
         move || -> Result<DenseProducer, Failure> {
-            let volume = DenseVolume::new(data, dims, spacing)
-                .map_err(|e| Failure::argument(e.to_string()))?;
-            DenseProducer::new(volume, n, brick)
+            let produced = match data {
+                Ok(owned) => DenseVolume::new(owned, dims, spacing)
+                    .and_then(|volume| DenseProducer::new(volume, n, brick)),
+                Err(shared) => DenseProducer::from_shared(shared, dims, spacing, n, brick),
+            };
+            produced
                 .map(|p| p.named(name))
                 .map_err(|e| Failure::argument(e.to_string()))
         },

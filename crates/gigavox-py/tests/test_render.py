@@ -89,3 +89,26 @@ def test_gpu_backend_matches_cpu():
     assert r.stats["convergence"] == "converged"
     diff = np.abs(a - b)
     assert diff.max() <= 3 and (diff <= 1).mean() > 0.99
+
+
+def _rss_bytes():
+    with open("/proc/self/statm") as f:
+        return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
+
+
+def test_a_read_only_array_is_read_in_place_and_renders_like_a_copy():
+    rng = np.random.default_rng(7)
+    # 32 MiB of voxels: large against what the pyramid's coarse levels add (1/7 of it).
+    data = (rng.random((256, 256, 256)) * 60000).astype(np.uint16)
+    writable = gigavox.Volume.from_numpy(data.copy())
+    data.setflags(write=False)
+    before = _rss_bytes()
+    borrowed = gigavox.Volume.from_numpy(data)
+    grown = _rss_bytes() - before
+    assert grown < data.nbytes // 2, f"RSS grew by {grown} bytes for a {data.nbytes}-byte array"
+    # The volume keeps the array alive: dropping the caller's reference changes nothing.
+    del data
+    cam = gigavox.Camera.framing(writable)
+    a = gigavox.Renderer(writable, backend="cpu").render(cam, size=(24, 24), spp=1)
+    b = gigavox.Renderer(borrowed, backend="cpu").render(cam, size=(24, 24), spp=1)
+    assert np.array_equal(a, b)

@@ -116,8 +116,11 @@ class Volume:
                    brick: int = _DEFAULT_BRICK, name: str = "numpy array") -> "Volume":
         """A dense in-memory volume from a 3-D array (z, y, x) of uint8, uint16, int16 or float32.
 
-        The voxels are copied once into the renderer's pyramid (as ``gigavox render`` does with a raw
-        file, whose image this one equals bit for bit); a non-contiguous array is made contiguous first.
+        A read-only C-contiguous array (``np.load(path, mmap_mode="r")``, or after
+        ``a.setflags(write=False)``) is read in place, never copied: only the coarser levels of the
+        pyramid (1/7 of its size for ``n=2``) are made. A writable array is copied once (a renderer must
+        not see voxels change under it); a non-contiguous one is made contiguous first. The image equals
+        ``gigavox render`` of the same bytes as a raw file, bit for bit.
         ``spacing`` is the voxel size per array axis (z, y, x) in world units; ``n`` the tree's branching
         factor, ``brick`` the brick edge M.
         """

@@ -17,6 +17,7 @@
 //! is `Constant(v)` even when `v == 0`. Memory for ranges is 8 bytes per node.
 
 use std::fmt;
+use std::sync::Arc;
 
 use rayon::prelude::*;
 use thiserror::Error;
@@ -94,6 +95,61 @@ impl DenseData {
 }
 
 /// Shows type and length only: the voxels themselves run to hundreds of megabytes.
+/// Voxels owned elsewhere that a producer reads in place (x fastest), such as a read-only numpy array:
+/// the finest level is then never copied.
+pub type SharedSlice<T> = Arc<dyn AsRef<[T]> + Send + Sync>;
+
+/// A volume's voxels by type, borrowed ([`DenseProducer::from_shared`]).
+#[derive(Clone)]
+pub enum SharedData {
+    U8(SharedSlice<u8>),
+    U16(SharedSlice<u16>),
+    I16(SharedSlice<i16>),
+    F32(SharedSlice<f32>),
+}
+
+impl SharedData {
+    fn len(&self) -> usize {
+        match self {
+            SharedData::U8(v) => (**v).as_ref().len(),
+            SharedData::U16(v) => (**v).as_ref().len(),
+            SharedData::I16(v) => (**v).as_ref().len(),
+            SharedData::F32(v) => (**v).as_ref().len(),
+        }
+    }
+
+    fn dtype(&self) -> DType {
+        match self {
+            SharedData::U8(_) => DType::U8,
+            SharedData::U16(_) => DType::U16,
+            SharedData::I16(_) => DType::I16,
+            SharedData::F32(_) => DType::F32,
+        }
+    }
+}
+
+impl fmt::Debug for SharedData {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "SharedData::{}({} voxels)", self.dtype(), self.len())
+    }
+}
+
+/// One pyramid level's voxels: the coarse levels the producer made, or the source's own.
+enum LevelBuf<T> {
+    Owned(Vec<T>),
+    Shared(SharedSlice<T>),
+}
+
+impl<T> std::ops::Deref for LevelBuf<T> {
+    type Target = [T];
+    fn deref(&self) -> &[T] {
+        match self {
+            LevelBuf::Owned(v) => v,
+            LevelBuf::Shared(s) => (**s).as_ref(),
+        }
+    }
+}
+
 impl fmt::Debug for DenseData {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         write!(f, "DenseData::{}({} voxels)", self.dtype(), self.len())
@@ -112,26 +168,11 @@ pub struct DenseVolume {
 
 impl DenseVolume {
     pub fn new(data: DenseData, dims: [u64; 3], spacing: [f64; 3]) -> Result<Self, DenseError> {
-        let expected = voxel_count(dims)?;
-        if data.len() != expected {
-            return Err(DenseError::LengthMismatch {
-                dims,
-                dtype: data.dtype(),
-                expected,
-                got: data.len(),
-            });
-        }
-        if spacing.iter().any(|&s| !(s.is_finite() && s > 0.0)) {
-            return Err(DenseError::BadSpacing { spacing });
-        }
-        if let DenseData::F32(values) = &data
-            && let Some(index) = values.iter().position(|v| !v.is_finite())
-        {
-            return Err(DenseError::NonFinite {
-                index,
-                value: values[index],
-            });
-        }
+        let f32_values = match &data {
+            DenseData::F32(values) => Some(values.as_slice()),
+            _ => None,
+        };
+        check_volume(data.len(), data.dtype(), f32_values, dims, spacing)?;
         Ok(Self {
             data,
             dims,
@@ -173,6 +214,37 @@ impl DenseVolume {
     }
 }
 
+/// The invariants of [`DenseVolume`], for owned and borrowed voxels alike.
+fn check_volume(
+    len: usize,
+    dtype: DType,
+    f32_values: Option<&[f32]>,
+    dims: [u64; 3],
+    spacing: [f64; 3],
+) -> Result<(), DenseError> {
+    let expected = voxel_count(dims)?;
+    if len != expected {
+        return Err(DenseError::LengthMismatch {
+            dims,
+            dtype,
+            expected,
+            got: len,
+        });
+    }
+    if spacing.iter().any(|&s| !(s.is_finite() && s > 0.0)) {
+        return Err(DenseError::BadSpacing { spacing });
+    }
+    if let Some(values) = f32_values
+        && let Some(index) = values.iter().position(|v| !v.is_finite())
+    {
+        return Err(DenseError::NonFinite {
+            index,
+            value: values[index],
+        });
+    }
+    Ok(())
+}
+
 fn voxel_count(dims: [u64; 3]) -> Result<usize, DenseError> {
     if dims.contains(&0) {
         return Err(DenseError::EmptyDims { dims });
@@ -203,26 +275,73 @@ impl fmt::Debug for DenseProducer {
 impl DenseProducer {
     /// Builds the pyramid and the node ranges for a tree of branching `n` and bricks of `brick_size`.
     pub fn new(volume: DenseVolume, n: u32, brick_size: u32) -> Result<Self, DenseError> {
-        let dims = volume.dims;
+        let (dims, spacing, dtype) = (volume.dims, volume.spacing, volume.dtype());
+        Self::build(
+            dims,
+            spacing,
+            dtype,
+            n,
+            brick_size,
+            |udims, tree| match volume.data {
+                DenseData::U8(v) => typed(LevelBuf::Owned(v), udims, tree),
+                DenseData::U16(v) => typed(LevelBuf::Owned(v), udims, tree),
+                DenseData::I16(v) => typed(LevelBuf::Owned(v), udims, tree),
+                DenseData::F32(v) => typed(LevelBuf::Owned(v), udims, tree),
+            },
+        )
+    }
+
+    /// Like [`DenseProducer::new`] over voxels owned elsewhere, read in place: the finest level is
+    /// never copied (the coarser levels, `1/(N³−1)` of it together, are made as always). The same
+    /// checks as [`DenseVolume::new`] apply.
+    pub fn from_shared(
+        data: SharedData,
+        dims: [u64; 3],
+        spacing: [f64; 3],
+        n: u32,
+        brick_size: u32,
+    ) -> Result<Self, DenseError> {
+        let f32_values = match &data {
+            SharedData::F32(values) => Some((**values).as_ref()),
+            _ => None,
+        };
+        check_volume(data.len(), data.dtype(), f32_values, dims, spacing)?;
+        let dtype = data.dtype();
+        Self::build(
+            dims,
+            spacing,
+            dtype,
+            n,
+            brick_size,
+            |udims, tree| match data {
+                SharedData::U8(v) => typed(LevelBuf::Shared(v), udims, tree),
+                SharedData::U16(v) => typed(LevelBuf::Shared(v), udims, tree),
+                SharedData::I16(v) => typed(LevelBuf::Shared(v), udims, tree),
+                SharedData::F32(v) => typed(LevelBuf::Shared(v), udims, tree),
+            },
+        )
+    }
+
+    fn build(
+        dims: [u64; 3],
+        spacing: [f64; 3],
+        dtype: DType,
+        n: u32,
+        brick_size: u32,
+        pyramid: impl FnOnce([usize; 3], TreeShape) -> (Box<dyn Pyramid>, [f64; 2]),
+    ) -> Result<Self, DenseError> {
         let tree_error = |source| DenseError::Tree { dims, source };
         // Validates N and M before `covering` iterates on them.
         TreeShape::new(n, brick_size, 1).map_err(tree_error)?;
         let max_dim = dims.iter().copied().max().unwrap_or(1);
         let tree = TreeShape::covering(n, brick_size, max_dim).map_err(tree_error)?;
-        let dtype = volume.dtype();
         let name = format!("dense {}x{}x{} {dtype}", dims[0], dims[1], dims[2]);
-        let udims = dims.map(|d| d as usize);
-        let (pyramid, value_range): (Box<dyn Pyramid>, [f64; 2]) = match volume.data {
-            DenseData::U8(v) => typed(v, udims, tree),
-            DenseData::U16(v) => typed(v, udims, tree),
-            DenseData::I16(v) => typed(v, udims, tree),
-            DenseData::F32(v) => typed(v, udims, tree),
-        };
+        let (pyramid, value_range) = pyramid(dims.map(|d| d as usize), tree);
         let info = VolumeInfo {
             name,
             tree,
             dims,
-            spacing: volume.spacing,
+            spacing,
             value_range,
         };
         let ranges = build_ranges(pyramid.as_ref(), &tree);
@@ -330,13 +449,13 @@ trait Pyramid: Send + Sync {
 
 /// Levels coarsest first; level `D−1` is the source data itself.
 struct Levels<T> {
-    levels: Vec<Vec<T>>,
+    levels: Vec<LevelBuf<T>>,
     dims: Vec<[usize; 3]>,
     norm: Normaliser,
 }
 
 fn typed<T: Sample>(
-    data: Vec<T>,
+    data: LevelBuf<T>,
     dims: [usize; 3],
     tree: TreeShape,
 ) -> (Box<dyn Pyramid>, [f64; 2]) {
@@ -351,7 +470,7 @@ fn typed<T: Sample>(
         let (finer, finer_dims) = (&levels[levels.len() - 1], all_dims[all_dims.len() - 1]);
         let coarser = reduce_parallel(finer, finer_dims, n);
         all_dims.push(mip::reduced_dims(finer_dims, n));
-        levels.push(coarser);
+        levels.push(LevelBuf::Owned(coarser));
     }
     levels.reverse();
     all_dims.reverse();
@@ -536,6 +655,48 @@ mod tests {
 
     const DIMS: [u64; 3] = [20, 7, 13];
     const SPACING: [f64; 3] = [0.5, 1.0, 2.5];
+
+    #[test]
+    fn borrowed_voxels_make_the_same_producer_as_owned_ones() {
+        let n = (DIMS[0] * DIMS[1] * DIMS[2]) as usize;
+        let values: Vec<u16> = (0..n).map(|i| ((i * 7919) % 65536) as u16).collect();
+        let owned = DenseProducer::new(
+            DenseVolume::new(DenseData::U16(values.clone()), DIMS, SPACING).unwrap(),
+            2,
+            4,
+        )
+        .unwrap();
+        let shared: SharedSlice<u16> = Arc::new(values);
+        let borrowed =
+            DenseProducer::from_shared(SharedData::U16(shared.clone()), DIMS, SPACING, 2, 4)
+                .unwrap();
+        assert_eq!(owned.info(), borrowed.info());
+        let layout = BrickLayout::new(4);
+        let tree = owned.info().tree;
+        for level in 0..tree.depth {
+            let side = tree.n.pow(level);
+            for z in 0..side.min(3) {
+                for x in 0..side.min(3) {
+                    let key = NodeKey::new(level, x, 0, z);
+                    assert_eq!(
+                        owned.classify(key).unwrap(),
+                        borrowed.classify(key).unwrap()
+                    );
+                    let (mut a, mut b) = (vec![0; layout.voxels()], vec![0; layout.voxels()]);
+                    owned.produce_brick(key, &mut a).unwrap();
+                    borrowed.produce_brick(key, &mut b).unwrap();
+                    assert_eq!(a, b, "{key}");
+                }
+            }
+        }
+        // Read in place: the producer holds the caller's buffer, no copy of it.
+        assert_eq!(Arc::strong_count(&shared), 2);
+        let short: SharedSlice<u16> = Arc::new(vec![0u16; 5]);
+        assert!(matches!(
+            DenseProducer::from_shared(SharedData::U16(short), DIMS, SPACING, 2, 4),
+            Err(DenseError::LengthMismatch { .. })
+        ));
+    }
 
     /// A field in `[0,1]` with structure at every scale and a uniform slab (`x < 9`, value ¼), so the
     /// suite meets constant nodes inside the volume as well as data nodes.
