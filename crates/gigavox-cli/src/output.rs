@@ -53,11 +53,7 @@ pub fn write_depth(
     view: &View,
     info: &VolumeInfo,
 ) -> anyhow::Result<[f32; 2]> {
-    let extent = info.world_extent();
-    let centre = extent * 0.5;
-    let radius = extent.length() * 0.5;
-    let distance = (centre - view.camera.eye).length();
-    let (near, far) = ((distance - radius).max(0.0), distance + radius);
+    let [near, far] = gigavox::stats::depth_range(view, info);
     let pixels: Vec<u16> = image
         .depth
         .iter()

@@ -1,7 +1,7 @@
 //! `gigavox render`: a still image that converges to full detail, or a camera path rendered frame by
 //! frame with a per-frame budget (an interactive session in miniature).
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::sync::Arc;
 
 use anyhow::Context;
@@ -11,11 +11,11 @@ use gigavox::cache::{CacheConfig, FrameBudget, ProductionMode};
 use gigavox::pool::{PoolBudget, PoolLayout};
 use gigavox::producer::Producer;
 use gigavox::render::camera::{Camera, Projection};
-use gigavox::render::transfer::{PRESETS, TfTables, TransferFunction, Window};
+use gigavox::render::transfer::{TfTables, TransferError, TransferFunction, Window};
 use gigavox::render::{RenderSettings, Shading, View};
 use gigavox::session::{Convergence, FrameReport, Session};
 use gigavox::volume::VolumeInfo;
-use gigavox_gpu::{AdapterPreference, GpuBackend, GpuDevice};
+use gigavox_gpu::{BackendChoice, GpuBackend, GpuDevice};
 use glam::Vec3;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
@@ -219,42 +219,13 @@ pub struct RenderArgs {
 
 pub fn run(a: RenderArgs) -> anyhow::Result<()> {
     let user = |msg: String| anyhow::Error::new(UserError(msg));
-    if let Some(threads) = a.threads {
-        if threads == 0 {
-            return Err(user("--threads must be at least 1".into()));
-        }
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build_global()
-            .context("cannot start render threads")?;
-    }
+    start_render_threads(a.threads)?;
     validate_numbers(&a)?;
     check_outputs(&a)?;
     let scene = load_scene(&a)?;
     let info = scene.producer.info().clone();
     let view = build_view(&a, &info, &scene)?;
-    let budget = PoolBudget {
-        node_pool_bytes: a.node_pool,
-        brick_pool_bytes: a.brick_pool,
-    };
-    let gpu = match a.backend {
-        BackendArg::Cpu => None,
-        // Only where a hardware GPU could exist: elsewhere the probe would load every Vulkan driver
-        // (lavapipe included, which `auto` refuses anyway) for nothing.
-        BackendArg::Auto if hardware_gpu_possible() => {
-            GpuDevice::new(AdapterPreference::HardwareOnly).ok()
-        }
-        BackendArg::Auto => None,
-        BackendArg::Gpu => Some(
-            GpuDevice::new(AdapterPreference::Any)
-                .map_err(|e| user(format!("--backend gpu: {e}")))?,
-        ),
-    };
-    let max_edge = gpu.as_ref().map_or(
-        gigavox::pool::CPU_MAX_TEXTURE_EDGE,
-        GpuDevice::max_texture_edge,
-    );
-    let layout = PoolLayout::new(&info.tree, budget, max_edge).map_err(|e| user(e.to_string()))?;
+    let (gpu, layout) = open_backend(&a, &info)?;
     if a.path.is_none() {
         layout
             .check_still_minimum(&info.tree)
@@ -276,12 +247,45 @@ pub fn run(a: RenderArgs) -> anyhow::Result<()> {
     }
 }
 
-/// Whether this machine may have a hardware GPU. On Linux a GPU shows as a device node — a DRM render
-/// node (`/dev/dri/renderD*`: AMD, Intel, virtio, Mesa's drivers), an NVIDIA device (`/dev/nvidia*`) or
-/// WSL's `/dev/dxg` — so without one `--backend auto` is the CPU without loading any driver. Elsewhere
-/// only the probe can tell.
-pub(crate) fn hardware_gpu_possible() -> bool {
-    gigavox_gpu::hardware_gpu_possible()
+/// `--threads`: the size of rayon's global pool (the CPU caster's threads), when given.
+pub(crate) fn start_render_threads(threads: Option<usize>) -> anyhow::Result<()> {
+    if let Some(threads) = threads {
+        if threads == 0 {
+            return Err(UserError("--threads must be at least 1".into()).into());
+        }
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build_global()
+            .context("cannot start render threads")?;
+    }
+    Ok(())
+}
+
+/// The GPU `--backend` asks for (`None`: the CPU) and the pool layout for it (the GPU's 3D-texture
+/// limit, or the CPU's equal one) from `--node-pool` and `--brick-pool`.
+pub(crate) fn open_backend(
+    a: &RenderArgs,
+    info: &VolumeInfo,
+) -> anyhow::Result<(Option<GpuDevice>, PoolLayout)> {
+    let user = |msg: String| anyhow::Error::new(UserError(msg));
+    let choice = match a.backend {
+        BackendArg::Auto => BackendChoice::Auto,
+        BackendArg::Gpu => BackendChoice::Gpu,
+        BackendArg::Cpu => BackendChoice::Cpu,
+    };
+    let gpu = choice
+        .open()
+        .map_err(|e| user(format!("--backend gpu: {e}")))?;
+    let max_edge = gpu.as_ref().map_or(
+        gigavox::pool::CPU_MAX_TEXTURE_EDGE,
+        GpuDevice::max_texture_edge,
+    );
+    let budget = PoolBudget {
+        node_pool_bytes: a.node_pool,
+        brick_pool_bytes: a.brick_pool,
+    };
+    let layout = PoolLayout::new(&info.tree, budget, max_edge).map_err(|e| user(e.to_string()))?;
+    Ok((gpu, layout))
 }
 
 /// Renders what `a` asks for with `backend`.
@@ -454,20 +458,14 @@ pub(crate) fn resolve_tf(
     info: &VolumeInfo,
     scene: &scene::Scene,
 ) -> anyhow::Result<TransferFunction> {
-    let user = |msg: String| anyhow::Error::new(UserError(msg));
-    let scene_size = info.world_extent().max_element();
     let tf_name = spec.unwrap_or(scene.default_tf);
-    if PRESETS.contains(&tf_name) {
-        TransferFunction::preset(tf_name, scene_size)
-    } else if Path::new(tf_name).exists() {
-        TransferFunction::from_file(Path::new(tf_name))
-    } else {
-        return Err(user(format!(
-            "--tf {tf_name:?} is neither a preset ({}) nor a readable file",
-            PRESETS.join(", ")
-        )));
-    }
-    .map_err(|e| user(e.to_string()))
+    TransferFunction::named(tf_name, info.world_extent().max_element()).map_err(|e| {
+        let message = match e {
+            TransferError::NeitherPresetNorFile(_) => format!("--tf {e}"),
+            e => e.to_string(),
+        };
+        anyhow::Error::new(UserError(message))
+    })
 }
 
 fn progress_bar(len: u64, what: &str) -> ProgressBar {

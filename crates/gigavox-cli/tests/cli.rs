@@ -13,6 +13,17 @@ fn gigavox(args: &[&str], dir: &Path) -> Output {
         .expect("the binary runs")
 }
 
+/// Runs the binary and asserts it succeeded (its stderr on failure).
+fn gigavox_ok(args: &[&str], dir: &Path) -> Output {
+    let out = gigavox(args, dir);
+    assert!(
+        out.status.success(),
+        "{args:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
 /// A fresh folder per call (tests run in parallel threads of one process).
 fn scratch(name: &str) -> PathBuf {
     static NEXT: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
@@ -157,17 +168,12 @@ fn an_unreadable_transfer_function_file_is_a_user_error() {
 #[test]
 fn renders_a_png_depth_and_stats() {
     let dir = scratch("ok");
-    let out = gigavox(
+    let out = gigavox_ok(
         &[
             "render", "noise", "--levels", "4", "--brick", "8", "--size", "48x32", "-o", "n.png",
             "--depth", "d.png", "--stats", "s.json",
         ],
         &dir,
-    );
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
     );
     let img = image::open(dir.join("n.png")).unwrap();
     assert_eq!((img.width(), img.height()), (48, 32));
@@ -310,7 +316,7 @@ fn renders_a_raw_volume_and_an_orbit_with_its_csv() {
         }
     }
     std::fs::write(dir.join("ramp.raw"), bytes).unwrap();
-    let out = gigavox(
+    gigavox_ok(
         &[
             "render",
             "ramp.raw",
@@ -329,13 +335,8 @@ fn renders_a_raw_volume_and_an_orbit_with_its_csv() {
         ],
         &dir,
     );
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
     assert!(dir.join("r.png").exists());
-    let out = gigavox(
+    gigavox_ok(
         &[
             "render",
             "noise",
@@ -353,11 +354,6 @@ fn renders_a_raw_volume_and_an_orbit_with_its_csv() {
             "frames",
         ],
         &dir,
-    );
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
     );
     let csv = std::fs::read_to_string(dir.join("frames/frames.csv")).unwrap();
     let lines: Vec<&str> = csv.lines().collect();
@@ -456,14 +452,9 @@ fn a_raw_volume_and_its_store_render_the_same_image_with_default_options() {
         "--spacing",
         "0.957,0.957,1.5",
     ];
-    let out = gigavox(
+    gigavox_ok(
         &[&["convert", "ct.raw", "ct.zarr"][..], &raw].concat(),
         &dir,
-    );
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
     );
     // Small images, so rays sample and blend the coarser levels, where the two trees differed (with
     // the old defaults 32² and 36² differ by up to 13/255; at 96² both show only the finest level).
@@ -793,7 +784,7 @@ fn a_fractal_zoom_produces_nothing_after_its_first_frame() {
     // A user's brick: any 81³ u8 file.
     let brick: Vec<u8> = (0..81usize.pow(3)).map(|i| (i % 7 * 40) as u8).collect();
     std::fs::write(dir.join("b.raw"), brick).unwrap();
-    let out = gigavox(
+    gigavox_ok(
         &[
             "render",
             "fractal",
@@ -808,18 +799,13 @@ fn a_fractal_zoom_produces_nothing_after_its_first_frame() {
         ],
         &dir,
     );
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
     assert!(dir.join("b.png").exists());
 }
 
 #[test]
 fn an_instanced_render_reports_distinct_and_referenced_bricks() {
     let dir = scratch("instance");
-    let out = gigavox(
+    gigavox_ok(
         &[
             "render",
             "noise",
@@ -839,11 +825,6 @@ fn an_instanced_render_reports_distinct_and_referenced_bricks() {
             "i.png",
         ],
         &dir,
-    );
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
     );
     let stats: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("s.json")).unwrap()).unwrap();

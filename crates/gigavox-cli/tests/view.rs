@@ -216,50 +216,57 @@ fn parse_vec3(line: &str, option: &str) -> [f32; 3] {
     [v[0], v[1], v[2]]
 }
 
+/// Plays `script` (JSON steps) in the viewer on a small sphere seen from (0.5, 0.5, 3) towards the
+/// centre, up +y, until it converges; returns the final camera's `gigavox render` line. `extra` adds
+/// options.
+fn final_camera_after_script(xvfb: &str, dir: &Path, script: &str, extra: &[&str]) -> String {
+    let path = dir.join("script.json");
+    std::fs::write(&path, script).unwrap();
+    let mut args = vec![
+        "sphere",
+        "--size",
+        "32x32",
+        "--backend",
+        "cpu",
+        "--levels",
+        "3",
+        "--spp",
+        "1",
+        "--eye",
+        "0.5,0.5,3",
+        "--target",
+        "0.5,0.5,0.5",
+        "--up",
+        "0,1,0",
+        "--script",
+        path.to_str().unwrap(),
+        "--exit-when-converged",
+        "--max-frames",
+        "500",
+    ];
+    args.extend_from_slice(extra);
+    let out = view_under_xvfb(xvfb, &args);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    stdout
+        .lines()
+        .rfind(|l| l.starts_with("gigavox render "))
+        .unwrap_or_else(|| panic!("no final camera on stdout: {stdout}"))
+        .to_string()
+}
+
 #[test]
 fn a_scripted_orbit_ends_at_the_analytic_camera_and_records_every_frame() {
     let Some(xvfb) = xvfb_run() else { return };
     let dir = tempfile::tempdir().unwrap();
-    let script = dir.path().join("orbit.json");
-    std::fs::write(
-        &script,
+    let csv = dir.path().join("frames.csv");
+    let line = final_camera_after_script(
+        xvfb,
+        dir.path(),
         r#"[{"at_frame": 0, "orbit": [30, 0]}, {"at_frame": 2, "orbit": [60, 0]},
             {"at_frame": 4, "orbit": [0, 20]}, {"at_frame": 6, "zoom": 1.25}]"#,
-    )
-    .unwrap();
-    let csv = dir.path().join("frames.csv");
-    let out = view_under_xvfb(
-        xvfb,
-        &[
-            "sphere",
-            "--size",
-            "32x32",
-            "--backend",
-            "cpu",
-            "--levels",
-            "3",
-            "--spp",
-            "1",
-            "--eye",
-            "0.5,0.5,3",
-            "--target",
-            "0.5,0.5,0.5",
-            "--up",
-            "0,1,0",
-            "--script",
-            script.to_str().unwrap(),
-            "--exit-when-converged",
-            "--max-frames",
-            "500",
-            "--record",
-            csv.to_str().unwrap(),
-        ],
+        &["--record", csv.to_str().unwrap()],
     );
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    let line = stdout
-        .lines()
-        .rfind(|l| l.starts_with("gigavox render "))
-        .unwrap_or_else(|| panic!("no final camera on stdout: {stdout}"));
+    let line = line.as_str();
     // Yaw 90° about +y takes (0, 0, 2.5) to (2.5, 0, 0); pitch 20° raises it; zoom 1.25 leaves distance 2.
     let (s, c) = 20f32.to_radians().sin_cos();
     let expected = [0.5 + 2.0 * c, 0.5 + 2.0 * s, 0.5];
@@ -287,44 +294,15 @@ fn a_scripted_orbit_ends_at_the_analytic_camera_and_records_every_frame() {
 fn a_scripted_fly_through_ends_at_the_analytic_camera() {
     let Some(xvfb) = xvfb_run() else { return };
     let dir = tempfile::tempdir().unwrap();
-    let script = dir.path().join("fly.json");
     // Fly mode on, forward 1 and up 0.25 (looking down −z with up +y), then turn 90° left and fly 0.5.
-    std::fs::write(
-        &script,
+    let line = final_camera_after_script(
+        xvfb,
+        dir.path(),
         r#"[{"at_frame": 0, "key": "F"}, {"at_frame": 1, "fly": [1, 0, 0.25]},
             {"at_frame": 3, "look": [90, 0]}, {"at_frame": 5, "fly": [0.5, 0, 0]}]"#,
-    )
-    .unwrap();
-    let out = view_under_xvfb(
-        xvfb,
-        &[
-            "sphere",
-            "--size",
-            "32x32",
-            "--backend",
-            "cpu",
-            "--levels",
-            "3",
-            "--spp",
-            "1",
-            "--eye",
-            "0.5,0.5,3",
-            "--target",
-            "0.5,0.5,0.5",
-            "--up",
-            "0,1,0",
-            "--script",
-            script.to_str().unwrap(),
-            "--exit-when-converged",
-            "--max-frames",
-            "500",
-        ],
+        &[],
     );
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    let line = stdout
-        .lines()
-        .rfind(|l| l.starts_with("gigavox render "))
-        .unwrap_or_else(|| panic!("no final camera on stdout: {stdout}"));
+    let line = line.as_str();
     // After the first flight the eye is (0.5, 0.75, 2) looking at (0.5, 0.75, −0.5); turning left faces −x
     // at distance 2.5, and flying 0.5 moves both along −x.
     let close = |a: [f32; 3], b: [f32; 3]| (0..3).all(|i| (a[i] - b[i]).abs() < 1e-4);

@@ -265,6 +265,34 @@ impl GpuDevice {
     }
 }
 
+/// Where a user asks the rays to be cast (`--backend`, `Renderer(backend=...)`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BackendChoice {
+    /// A hardware GPU if there is one, else the CPU.
+    Auto,
+    /// Any GPU adapter, software ones (lavapipe) included; an error if there is none.
+    Gpu,
+    /// The CPU ray caster.
+    Cpu,
+}
+
+impl BackendChoice {
+    /// The GPU this choice renders on, or `None` for the CPU. `Auto` probes only where a hardware GPU
+    /// could exist ([`hardware_gpu_possible`]: elsewhere the probe would load every Vulkan driver,
+    /// lavapipe included, which `Auto` refuses anyway) and falls back to the CPU when none opens; `Gpu`
+    /// fails when no adapter opens.
+    pub fn open(self) -> Result<Option<GpuDevice>, GpuError> {
+        match self {
+            BackendChoice::Cpu => Ok(None),
+            BackendChoice::Auto if hardware_gpu_possible() => {
+                Ok(GpuDevice::new(AdapterPreference::HardwareOnly).ok())
+            }
+            BackendChoice::Auto => Ok(None),
+            BackendChoice::Gpu => GpuDevice::new(AdapterPreference::Any).map(Some),
+        }
+    }
+}
+
 /// Whether this machine may have a hardware GPU, without loading any driver: on Linux a GPU shows as a
 /// device node — a DRM render node (`/dev/dri/renderD*`: AMD, Intel, virtio, Mesa's drivers), an NVIDIA
 /// device (`/dev/nvidia*`) or WSL's `/dev/dxg` — so without one, `backend auto` (CLI and Python) is the

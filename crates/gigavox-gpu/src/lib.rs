@@ -37,5 +37,6 @@ pub mod uniforms;
 
 pub use backend::{GpuBackend, UploadCounters};
 pub use device::{
-    AdapterPreference, BrickFormat, GpuDevice, GpuError, catch_device_errors, hardware_gpu_possible,
+    AdapterPreference, BackendChoice, BrickFormat, GpuDevice, GpuError, catch_device_errors,
+    hardware_gpu_possible,
 };

@@ -2,7 +2,6 @@
 //! `frame()` after `frame()` streams like the interactive viewer), and the view built from Python
 //! arguments the way `gigavox render` builds it from flags.
 
-use std::path::Path;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 
@@ -12,13 +11,13 @@ use gigavox::cache::{CacheConfig, CacheStats, FrameBudget, ProductionMode};
 use gigavox::pool::{PoolBudget, PoolLayout};
 use gigavox::producer::{NodeClass, ProduceError, Producer};
 use gigavox::render::camera::{Camera, Projection};
-use gigavox::render::transfer::{ControlPoint, PRESETS, TfTables, TransferFunction, Window};
+use gigavox::render::transfer::{ControlPoint, TfTables, TransferError, TransferFunction, Window};
 use gigavox::render::{Image, RenderSettings, RenderStats, Shading, View};
 use gigavox::session::{Convergence, FrameReport, Session, SessionError};
-use gigavox::stats::{StillStats as Stats, bytes_read_so_far};
+use gigavox::stats::{StillStats as Stats, bytes_read_so_far, depth_range};
 use gigavox::tree::NodeKey;
 use gigavox::volume::VolumeInfo;
-use gigavox_gpu::{AdapterPreference, GpuBackend, GpuDevice, hardware_gpu_possible};
+use gigavox_gpu::{BackendChoice, GpuBackend, GpuDevice};
 use glam::Vec3;
 use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray3, PyUntypedArrayMethods};
 use pyo3::prelude::*;
@@ -256,16 +255,10 @@ fn resolve_tf(spec: Option<&Bound<'_, PyAny>>, volume: &Volume) -> PyResult<Tran
             return TransferFunction::new(cps).map_err(|e| bad(e.to_string()));
         }
     };
-    if PRESETS.contains(&name.as_str()) {
-        TransferFunction::preset(&name, scene_size).map_err(|e| bad(e.to_string()))
-    } else if Path::new(&name).is_file() {
-        TransferFunction::from_file(Path::new(&name)).map_err(|e| bad(e.to_string()))
-    } else {
-        Err(bad(format!(
-            "tf {name:?} is neither a preset ({}) nor a readable file",
-            PRESETS.join(", ")
-        )))
-    }
+    TransferFunction::named(&name, scene_size).map_err(|e| match e {
+        TransferError::NeitherPresetNorFile(_) => bad(format!("tf {e}")),
+        e => bad(e.to_string()),
+    })
 }
 
 /// A `(eye, target, up, fov, ortho)` tuple, or `None` for the volume's default camera.
@@ -374,13 +367,6 @@ struct Rendered {
     stats: Stats,
 }
 
-fn depth_range(view: &View, info: &VolumeInfo) -> [f32; 2] {
-    let extent = info.world_extent();
-    let radius = extent.length() * 0.5;
-    let distance = (extent * 0.5 - view.camera.eye).length();
-    [(distance - radius).max(0.0), distance + radius]
-}
-
 fn to_python<'py>(
     py: Python<'py>,
     rendered: Rendered,
@@ -418,25 +404,19 @@ impl Renderer {
         node_pool: u64,
         brick_pool: u64,
     ) -> PyResult<Self> {
-        let device = match backend {
-            "cpu" => None,
-            "auto" => {
-                if hardware_gpu_possible() {
-                    py.detach(|| GpuDevice::new(AdapterPreference::HardwareOnly).ok())
-                } else {
-                    None
-                }
-            }
-            "gpu" => Some(
-                py.detach(|| GpuDevice::new(AdapterPreference::Any))
-                    .map_err(|e| Failure::argument(format!("backend=\"gpu\": {e}")))?,
-            ),
+        let choice = match backend {
+            "auto" => BackendChoice::Auto,
+            "cpu" => BackendChoice::Cpu,
+            "gpu" => BackendChoice::Gpu,
             other => {
                 return argument(format!(
                     "backend must be \"auto\", \"cpu\" or \"gpu\" (got {other:?})"
                 ));
             }
         };
+        let device = py
+            .detach(|| choice.open())
+            .map_err(|e| Failure::argument(format!("backend=\"gpu\": {e}")))?;
         let description = match &device {
             Some(d) => d.description(),
             None => format!("cpu ({} threads)", rayon_threads()),

@@ -48,7 +48,7 @@ fn store_of(dir: &Path, vol: &common::Vol, dtype: DType, n: u32) -> PathBuf {
     out
 }
 
-fn view_of(info: &gigavox::volume::VolumeInfo) -> View {
+fn view_of(info: &gigavox::volume::VolumeInfo, lod_bias: f32) -> View {
     let tf = TransferFunction::preset("bone", info.world_extent().max_element()).expect("preset");
     View {
         camera: Camera::framing(info.world_extent()),
@@ -58,17 +58,22 @@ fn view_of(info: &gigavox::volume::VolumeInfo) -> View {
         window: Window::IDENTITY,
         settings: RenderSettings {
             shading: Shading::Phong,
-            lod_bias: 0.5,
+            lod_bias,
             ..Default::default()
         },
     }
 }
 
-/// A converged still of `producer` with a brick pool of `brick_pool_bytes`, and the working set of the
-/// converged view (bricks an interactive frame over the converged pools uses).
-fn still_with_pool(producer: Arc<dyn Producer>, brick_pool_bytes: u64) -> (Image, usize, u64) {
+/// A converged still of `producer` at `lod_bias` with a brick pool of `brick_pool_bytes`, the working set
+/// of the converged view (bricks an interactive frame over the converged pools uses), and the bricks
+/// produced again after eviction.
+fn still_with_pool(
+    producer: Arc<dyn Producer>,
+    lod_bias: f32,
+    brick_pool_bytes: u64,
+) -> (Image, usize, u64) {
     let info = producer.info().clone();
-    let view = view_of(&info);
+    let view = view_of(&info, lod_bias);
     let budget = PoolBudget {
         node_pool_bytes: 1 << 20,
         brick_pool_bytes,
@@ -101,49 +106,23 @@ fn a_store_through_a_twentieth_of_its_working_set_renders_exactly_the_unlimited_
     let open = || -> Arc<dyn Producer> {
         Arc::new(StoreProducer::open(&store.display().to_string()).expect("open"))
     };
-    let (unlimited, working_set, _) = still_with_pool(open(), 64 << 20);
+    let (unlimited, working_set, _) = still_with_pool(open(), 0.5, 64 << 20);
     assert!(
         working_set >= 60,
         "the view needs many bricks ({working_set})"
     );
     let brick = gigavox::brick::BrickLayout::new(8).bytes() as u64;
     let slots = (working_set as u64 / 20).max(u64::from(gigavox::pool::STILL_MIN_SLOTS));
-    let (small, _, reproduced) = still_with_pool(open(), slots * brick);
+    let (small, _, reproduced) = still_with_pool(open(), 0.5, slots * brick);
     assert!(reproduced > 0, "the small pool had to read bricks again");
     assert_eq!(small.rgba, unlimited.rgba, "bit-identical colour");
     assert_eq!(small.depth, unlimited.depth, "bit-identical depth");
 }
 
+/// A converged still at the default level of detail through a brick pool far smaller than the volume:
+/// bricks stream in as rays ask for them.
 fn render(producer: Arc<dyn Producer>) -> Image {
-    let info = producer.info().clone();
-    let tf = TransferFunction::preset("bone", info.world_extent().max_element()).expect("preset");
-    let view = View {
-        camera: Camera::framing(info.world_extent()),
-        width: 48,
-        height: 40,
-        tf: Arc::new(TfTables::new(&tf)),
-        window: Window::IDENTITY,
-        settings: RenderSettings {
-            shading: Shading::Phong,
-            ..Default::default()
-        },
-    };
-    // A brick pool far smaller than the volume: bricks stream in as rays ask for them.
-    let budget = PoolBudget {
-        node_pool_bytes: 1 << 20,
-        brick_pool_bytes: 4 << 20,
-    };
-    let layout =
-        PoolLayout::new(&info.tree, budget, gigavox::pool::CPU_MAX_TEXTURE_EDGE).expect("layout");
-    let mut session = Session::new(
-        producer,
-        CpuBackend::new(info, layout),
-        CacheConfig::default(),
-    )
-    .expect("session");
-    let still = session.render_still(&view, 100, |_| {}).expect("render");
-    assert_eq!(still.convergence, Convergence::Converged);
-    still.image
+    still_with_pool(producer, 1.0, 4 << 20).0
 }
 
 #[test]

@@ -49,6 +49,15 @@ pub struct StillStats {
     pub peak_rss_bytes: Option<u64>,
 }
 
+/// The world distances that 16-bit depth 0 and 65534 stand for: the span of the volume's bounding sphere
+/// along the view (the eye's distance to its centre ∓ its radius, never before the eye).
+pub fn depth_range(view: &crate::render::View, info: &crate::volume::VolumeInfo) -> [f32; 2] {
+    let extent = info.world_extent();
+    let radius = extent.length() * 0.5;
+    let distance = (extent * 0.5 - view.camera.eye).length();
+    [(distance - radius).max(0.0), distance + radius]
+}
+
 /// Bytes this process has read so far through read-like system calls (Linux `rchar`).
 pub fn bytes_read_so_far() -> Option<u64> {
     let io = std::fs::read_to_string("/proc/self/io").ok()?;

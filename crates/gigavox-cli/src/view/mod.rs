@@ -20,17 +20,15 @@ use std::path::PathBuf;
 use std::rc::Rc;
 use std::sync::Arc;
 
-use anyhow::Context;
 use clap::Args;
 use gigavox::backend::{Backend, CpuBackend};
 use gigavox::cache::{CacheConfig, FrameBudget, ProductionMode};
-use gigavox::pool::{PoolBudget, PoolLayout};
 use gigavox::producer::Producer;
 use gigavox::session::Session;
-use gigavox_gpu::{AdapterPreference, GpuBackend, GpuDevice};
+use gigavox_gpu::GpuBackend;
 
 use crate::UserError;
-use crate::render::{self, BackendArg, RenderArgs};
+use crate::render::{self, RenderArgs};
 
 #[derive(Debug, Args)]
 pub struct ViewArgs {
@@ -81,15 +79,7 @@ pub fn run(a: ViewArgs) -> anyhow::Result<()> {
     if a.max_frames == Some(0) {
         return Err(user("--max-frames must be at least 1".into()));
     }
-    if let Some(threads) = r.threads {
-        if threads == 0 {
-            return Err(user("--threads must be at least 1".into()));
-        }
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build_global()
-            .context("cannot start render threads")?;
-    }
+    render::start_render_threads(r.threads)?;
     render::validate_numbers(r)?;
     let script = match &a.script {
         Some(path) => script::load(path)?,
@@ -108,26 +98,7 @@ pub fn run(a: ViewArgs) -> anyhow::Result<()> {
         info.world_extent().max_element(),
         histogram::ValueSample::of(&*scene.producer),
     );
-    let budget = PoolBudget {
-        node_pool_bytes: r.node_pool,
-        brick_pool_bytes: r.brick_pool,
-    };
-    let gpu = match r.backend {
-        BackendArg::Cpu => None,
-        BackendArg::Auto if render::hardware_gpu_possible() => {
-            GpuDevice::new(AdapterPreference::HardwareOnly).ok()
-        }
-        BackendArg::Auto => None,
-        BackendArg::Gpu => Some(
-            GpuDevice::new(AdapterPreference::Any)
-                .map_err(|e| user(format!("--backend gpu: {e}")))?,
-        ),
-    };
-    let max_edge = gpu.as_ref().map_or(
-        gigavox::pool::CPU_MAX_TEXTURE_EDGE,
-        GpuDevice::max_texture_edge,
-    );
-    let layout = PoolLayout::new(&info.tree, budget, max_edge).map_err(|e| user(e.to_string()))?;
+    let (gpu, layout) = render::open_backend(r, &info)?;
     check_display()?;
     let setup = app::Setup {
         view,

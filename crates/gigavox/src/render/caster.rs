@@ -518,9 +518,12 @@ impl FrameConstants<'_> {
             let p = origin + dir * t;
             let descent = self.descend(p, level_wanted, prev.map(|q| q.x), mode, scratch);
             let exit = exit_distance(origin, inv_dir, descent.lo, descent.size).min(t_far);
+            // The level along the ray inside a data node: its chord, exact at entry and exit.
+            let line =
+                matches!(descent.located, Located::Data { .. }).then(|| self.lod.line(t, exit));
             match mode {
                 Mode::Frame => self.stamp_descent(&descent, mode, scratch),
-                Mode::Still if !self.all_resident(&descent, t, exit, scratch) => {
+                Mode::Still if !self.all_resident(&descent, line.as_ref(), exit, scratch) => {
                     // Stop before sampling anything here; what the ray needs to go on stays protected.
                     self.stamp_descent(&descent, mode, scratch);
                     *state = RayState {
@@ -589,8 +592,7 @@ impl FrameConstants<'_> {
                 }
                 Located::Data { fine, coarse } => {
                     let step = self.lod.step(fine.level);
-                    // The level along the ray inside this node: its chord, exact at entry and exit.
-                    let line = self.lod.line(t, exit);
+                    let line = line.unwrap_or_else(|| self.lod.line(t, exit));
                     // The level of detail only coarsens along a ray: if the fine level's weight is still 1
                     // where the ray leaves the node, no sample here blends, and the coarse brick is idle.
                     let coarse = coarse.filter(|_| fine_weight(line.level(exit), fine.level) < 1.0);
@@ -704,14 +706,22 @@ impl FrameConstants<'_> {
     /// In a still pass: whether everything the ray wants at this descent is resident — the node the level
     /// of detail asks for, its own brick, and its parent's brick if the blend inside the node uses it.
     /// When the parent's brick is missing it is requested here, with the rest, so both arrive together.
-    fn all_resident(&self, descent: &Descent, t: f32, exit: f32, scratch: &mut Scratch) -> bool {
+    /// `line` is the node's level line, made once per data descent for this check and the march.
+    fn all_resident(
+        &self,
+        descent: &Descent,
+        line: Option<&LodLine>,
+        exit: f32,
+        scratch: &mut Scratch,
+    ) -> bool {
         match &descent.located {
             Located::Nothing => false,
             Located::Uniform { .. } => true,
             Located::Data { coarse, .. } => {
                 let level = descent.level;
+                // `line` is the data node's level line (the caller makes one for every data descent).
                 let needs_coarse =
-                    level > 0 && fine_weight(self.lod.line(t, exit).level(exit), level) < 1.0;
+                    level > 0 && line.is_some_and(|l| fine_weight(l.level(exit), level) < 1.0);
                 let coarse_missing = needs_coarse && coarse.is_none();
                 if coarse_missing && let Some((parent, false)) = descent.parent {
                     self.request(parent, RequestKind::Brick, Mode::Still, scratch);

@@ -45,6 +45,8 @@ pub enum TransferError {
     },
     #[error("unknown transfer function preset {0:?} (presets: {presets})", presets = PRESETS.join(", "))]
     UnknownPreset(String),
+    #[error("{0:?} is neither a preset ({presets}) nor a readable file", presets = PRESETS.join(", "))]
+    NeitherPresetNorFile(String),
     #[error("window {lo},{hi} is empty: lo must be below hi")]
     EmptyWindow { lo: f64, hi: f64 },
 }
@@ -128,6 +130,18 @@ impl TransferFunction {
             source,
         })?;
         Self::from_json(&text, &path.display().to_string())
+    }
+
+    /// What a user names with `spec` (`--tf`, `Renderer.render(tf=...)`): a preset, scaled by
+    /// `scene_size` as [`TransferFunction::preset`] does, or else a JSON file.
+    pub fn named(spec: &str, scene_size: f32) -> Result<Self, TransferError> {
+        if PRESETS.contains(&spec) {
+            Self::preset(spec, scene_size)
+        } else if std::path::Path::new(spec).is_file() {
+            Self::from_file(std::path::Path::new(spec))
+        } else {
+            Err(TransferError::NeitherPresetNorFile(spec.to_string()))
+        }
     }
 
     /// A named preset. Preset extinctions are given per `1/scene_size` — `scene_size` is the volume's largest
