@@ -130,6 +130,11 @@ fn numbers<T: std::str::FromStr + Copy + Into<f64>>(
         .collect()
 }
 
+/// `--amplify AMPLITUDE[,SCALE[,OCTAVES]]`.
+pub fn amplify(s: &str) -> Result<gigavox::render::amplify::Amplify, String> {
+    gigavox::render::amplify::Amplify::parse(s).map_err(|e| e.to_string())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -115,6 +115,13 @@ pub struct RenderArgs {
     /// Step length in voxels of the level being sampled.
     #[arg(long, default_value_t = 0.5, allow_negative_numbers = true)]
     pub step: f32,
+    /// Perlin-noise detail below the data's finest level (GigaVoxels' noise amplification):
+    /// AMPLITUDE[,SCALE[,OCTAVES]]. Rays whose pixels are finer than the finest voxels go on into up to
+    /// OCTAVES (default 3) virtual levels, each adding an octave of noise (amplitude halving, period SCALE
+    /// finest voxels (default 1) divided by N per octave) where the transfer function is in transition —
+    /// air and solid stay as they are. Distant views are unchanged; stills still converge exactly.
+    #[arg(long, value_parser = args::amplify, value_name = "A[,SCALE[,OCTAVES]]")]
+    pub amplify: Option<gigavox::render::amplify::Amplify>,
     /// Background colour r,g,b,a in [0,1] (default transparent black).
     #[arg(long, value_parser = args::rgba, value_name = "R,G,B,A")]
     pub background: Option<[f32; 4]>,
@@ -426,6 +433,11 @@ pub(crate) fn build_view(
     if let Some(width) = a.ortho {
         camera.projection = Projection::Orthographic { width };
     }
+    if let Some(amplify) = &a.amplify {
+        amplify
+            .check_tree(&info.tree)
+            .map_err(|e| user(e.to_string()))?;
+    }
     let (width, height) = a.size;
     camera
         .rays(width, height)
@@ -448,6 +460,7 @@ pub(crate) fn build_view(
             depth_opacity: a.depth_opacity,
             subpixel: [0.5, 0.5],
             spp: a.spp,
+            amplify: a.amplify.unwrap_or_default(),
         },
     })
 }

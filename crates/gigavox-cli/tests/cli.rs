@@ -836,3 +836,58 @@ fn an_instanced_render_reports_distinct_and_referenced_bricks() {
         "{stats}"
     );
 }
+
+#[test]
+fn amplify_refuses_bad_input_and_amplitude_zero_changes_nothing() {
+    assert_user_error(
+        &["render", "noise", "--amplify", "x", "-o", "x.png"],
+        "AMPLITUDE",
+    );
+    assert_user_error(
+        &["render", "noise", "--amplify", "0.3,0", "-o", "x.png"],
+        "scale",
+    );
+    assert_user_error(
+        &["render", "noise", "--amplify", "0.3,1,9", "-o", "x.png"],
+        "octaves",
+    );
+    assert_user_error(
+        &[
+            "render",
+            "fractal",
+            "--levels",
+            "21",
+            "--amplify",
+            "0.3,1,4",
+            "-o",
+            "x.png",
+        ],
+        "levels of detail",
+    );
+    let dir = scratch("amplify");
+    let render = |extra: &[&str], out: &str| {
+        let mut args = vec![
+            "render",
+            "noise",
+            "--levels",
+            "4",
+            "--brick",
+            "8",
+            "--size",
+            "48x48",
+            "--lod-bias",
+            "0.1",
+            "--spp",
+            "1",
+            "-o",
+            out,
+        ];
+        args.extend_from_slice(extra);
+        gigavox_ok(&args, &dir);
+        std::fs::read(dir.join(out)).unwrap()
+    };
+    let plain = render(&[], "plain.png");
+    assert_eq!(render(&["--amplify", "0"], "zero.png"), plain);
+    // A small lod bias asks for levels past the finest: the noise shows.
+    assert_ne!(render(&["--amplify", "0.4"], "noisy.png"), plain);
+}

@@ -50,7 +50,13 @@ struct FrameUniforms {
     // Where the slots' and nodes' records start in a still's first-pixel buffer (tiles' at 0).
     first_slot_base: u32,
     first_node_base: u32,
-    pad0: u32,
+    // Lod::cap: lod_level never exceeds it (past `finest` with amplification).
+    level_cap: u32,
+    // amplify::AmplifyConstants (amplify_octaves = 0: off); finest, n and brick_size are above.
+    amplify_amplitude: f32,
+    amplify_bound: f32,
+    amplify_octaves: u32,
+    amplify_cells: u32,
     // World step length per level, four levels per vec4.
     level_step: array<vec4<f32>, LEVEL_STEP_VEC4S>,
 }

@@ -69,6 +69,8 @@ struct BrickRef {
     inv_size: f32,
     level: u32,
     valid: bool,
+    // Integer coordinates of the node within its level (the noise lattice's address).
+    node: vec3<u32>,
 }
 
 struct Descent {
@@ -106,7 +108,7 @@ struct Accum {
 }
 
 fn no_brick() -> BrickRef {
-    return BrickRef(vec3<f32>(0.0), 0u, vec3<f32>(0.0), 0.0, 0u, false);
+    return BrickRef(vec3<f32>(0.0), 0u, vec3<f32>(0.0), 0.0, 0u, false, vec3<u32>(0u));
 }
 
 fn level_step(level: u32) -> f32 {
@@ -139,9 +141,9 @@ fn cone(t: f32) -> f32 {
 fn lod_level(t: f32) -> f32 {
     let c = cone(t);
     if c <= 0.0 {
-        return f32(frame.finest);
+        return f32(frame.level_cap);
     }
-    return min(frame.level_offset - log(c) * frame.inv_ln_n, f32(frame.finest));
+    return min(frame.level_offset - log(c) * frame.inv_ln_n, f32(frame.level_cap));
 }
 
 // lod::target_of.
@@ -179,6 +181,116 @@ fn lod_line_level(line: LodLine, t: f32) -> f32 {
 // lod::fine_weight.
 fn lod_fine_weight(level: f32, fine_level: u32) -> f32 {
     return clamp(level - (f32(fine_level) - 1.0), 0.0, 1.0);
+}
+
+// lod::Lod::march_step: the step inside a data node of node_level entered at continuous level `level`.
+fn lod_march_step(node_level: u32, level: f32) -> f32 {
+    if node_level == frame.finest && level > f32(frame.finest) {
+        return level_step(min(lod_target_of(level), frame.level_cap));
+    }
+    return level_step(node_level);
+}
+
+// Noise detail past the finest level: gigavox::render::amplify, function for function.
+
+// amplify::pcg3d (Jarzynski & Olano 2020), the x word only.
+fn pcg3d(v_in: vec3<u32>) -> u32 {
+    var v = v_in * 1664525u + vec3<u32>(1013904223u);
+    v.x = v.x + v.y * v.z;
+    v.y = v.y + v.z * v.x;
+    v.z = v.z + v.x * v.y;
+    v = v ^ (v >> vec3<u32>(16u));
+    return v.x + v.y * v.z;
+}
+
+fn amplify_lerp(a: f32, b: f32, t: f32) -> f32 {
+    return a + (b - a) * t;
+}
+
+fn amplify_fade(t: f32) -> f32 {
+    return t * t * t * (t * (t * 6.0 - 15.0) + 10.0);
+}
+
+// amplify::gradient: Perlin's improved-noise gradient set.
+fn amplify_gradient(hash: u32, d: vec3<f32>) -> f32 {
+    let h = hash & 15u;
+    var u = d.y;
+    if h < 8u {
+        u = d.x;
+    }
+    var v = d.z;
+    if h < 4u {
+        v = d.y;
+    } else if h == 12u || h == 14u {
+        v = d.x;
+    }
+    if (h & 1u) != 0u {
+        u = -u;
+    }
+    if (h & 2u) != 0u {
+        v = -v;
+    }
+    return u + v;
+}
+
+fn perlin_corner(corner: vec3<u32>, f: vec3<f32>, d: vec3<u32>) -> f32 {
+    return amplify_gradient(pcg3d(corner + d), f - vec3<f32>(d));
+}
+
+// amplify::perlin.
+fn perlin(corner_in: vec3<u32>, f: vec3<f32>, seed: u32) -> f32 {
+    let u = vec3<f32>(amplify_fade(f.x), amplify_fade(f.y), amplify_fade(f.z));
+    let corner = vec3<u32>(corner_in.x, corner_in.y, corner_in.z + seed);
+    let x00 = amplify_lerp(perlin_corner(corner, f, vec3<u32>(0u, 0u, 0u)), perlin_corner(corner, f, vec3<u32>(1u, 0u, 0u)), u.x);
+    let x10 = amplify_lerp(perlin_corner(corner, f, vec3<u32>(0u, 1u, 0u)), perlin_corner(corner, f, vec3<u32>(1u, 1u, 0u)), u.x);
+    let x01 = amplify_lerp(perlin_corner(corner, f, vec3<u32>(0u, 0u, 1u)), perlin_corner(corner, f, vec3<u32>(1u, 0u, 1u)), u.x);
+    let x11 = amplify_lerp(perlin_corner(corner, f, vec3<u32>(0u, 1u, 1u)), perlin_corner(corner, f, vec3<u32>(1u, 1u, 1u)), u.x);
+    let y0 = amplify_lerp(x00, x10, u.y);
+    let y1 = amplify_lerp(x01, x11, u.y);
+    return clamp(amplify_lerp(y0, y1, u.z), -1.0, 1.0);
+}
+
+// AmplifyConstants::active.
+fn amplify_active(node_level: u32, level: f32) -> bool {
+    return frame.amplify_octaves > 0u && node_level == frame.finest && level > f32(frame.finest);
+}
+
+// AmplifyConstants::apply: x plus the noise octaves the level asks for, at brick coordinates c of the
+// finest-level node at integer coordinates `node`.
+fn amplify_apply(x: f32, c: vec3<f32>, node: vec3<u32>, level: f32) -> f32 {
+    let over = level - f32(frame.finest);
+    let m = 4.0 * x * (1.0 - x);
+    if frame.amplify_octaves == 0u || over <= 0.0 || m <= 0.0 {
+        return x;
+    }
+    let local = c - vec3<f32>(1.0);
+    var sum = 0.0;
+    var amplitude = frame.amplify_amplitude;
+    var cells = frame.amplify_cells;
+    for (var k = 0u; k < frame.amplify_octaves; k = k + 1u) {
+        let w = clamp(over - f32(k), 0.0, 1.0);
+        if w <= 0.0 {
+            break;
+        }
+        let g = local * (f32(cells) / frame.brick_size);
+        let i = floor(g);
+        let f = g - i;
+        let corner = node * cells + bitcast<vec3<u32>>(vec3<i32>(i));
+        sum = sum + w * amplitude * perlin(corner, f, k * AMPLIFY_OCTAVE_SEED);
+        amplitude = amplitude * AMPLIFY_GAIN;
+        cells = cells * frame.n;
+    }
+    return clamp(x + m * sum, 0.0, 1.0);
+}
+
+// AmplifyConstants::widen: a range of windowed values widened by the most the noise can change them.
+fn amplify_widen(x_lo: f32, x_hi: f32) -> vec2<f32> {
+    var m = max(4.0 * x_lo * (1.0 - x_lo), 4.0 * x_hi * (1.0 - x_hi));
+    if x_lo <= 0.5 && 0.5 <= x_hi {
+        m = 1.0;
+    }
+    let d = frame.amplify_bound * m;
+    return vec2<f32>(x_lo - d, x_hi + d);
 }
 
 // The first sample after a region ending at `exit` entered at `t`, on the step grid (from the volume entry
@@ -334,6 +446,16 @@ fn value_at(fine: BrickRef, coarse: BrickRef, p: vec3<f32>, level: f32) -> f32 {
     return v;
 }
 
+// The CPU's field_at: the windowed field at p at continuous level `level`, with the noise detail where it
+// applies.
+fn field_at(fine: BrickRef, coarse: BrickRef, p: vec3<f32>, level: f32) -> f32 {
+    let x = apply_window(value_at(fine, coarse, p, level));
+    if amplify_active(fine.level, level) {
+        return amplify_apply(x, brick_coords(fine, p), fine.node, level);
+    }
+    return x;
+}
+
 // Stamps are written only when they change: most rays of a frame hit tiles already stamped, and a load is
 // cheaper than a store to a contended line. Concurrent writers all store the same value.
 fn stamp_tile(tile: u32) {
@@ -380,6 +502,9 @@ fn descend(p: vec3<f32>, level_wanted: f32, x_prev: f32, has_prev: bool) -> Desc
     if stamp {
         stamp_tile(0u);
     }
+    var coords = vec3<u32>(0u);
+    // Noise may apply below this point: value ranges widen by what it can add (amplify_widen).
+    let noisy = frame.amplify_octaves > 0u && level_wanted > f32(frame.finest);
     var d: Descent;
     d.fine = no_brick();
     d.coarse = no_brick();
@@ -403,7 +528,11 @@ fn descend(p: vec3<f32>, level_wanted: f32, x_prev: f32, has_prev: bool) -> Desc
             d.exact = true;
             return d;
         }
-        if is_transparent(x_lo, x_hi) {
+        var w_range = vec2<f32>(x_lo, x_hi);
+        if noisy {
+            w_range = amplify_widen(x_lo, x_hi);
+        }
+        if is_transparent(w_range.x, w_range.y) {
             var x = x_lo;
             if has_prev {
                 x = clamp(x_prev, x_lo, x_hi);
@@ -422,7 +551,7 @@ fn descend(p: vec3<f32>, level_wanted: f32, x_prev: f32, has_prev: bool) -> Desc
             } else {
                 parent_of_best = no_brick();
             }
-            best = BrickRef(vec3<f32>(slot) * f32(frame.edge), slot_index, lo, 1.0 / size, level, true);
+            best = BrickRef(vec3<f32>(slot) * f32(frame.edge), slot_index, lo, 1.0 / size, level, true, coords);
         }
         if level >= target_lvl || (node.x & NODE_TERMINAL_BIT) != 0u {
             break;
@@ -440,6 +569,7 @@ fn descend(p: vec3<f32>, level_wanted: f32, x_prev: f32, has_prev: bool) -> Desc
         let c = min(vec3<u32>(max(rel, vec3<f32>(0.0))), vec3<u32>(n - 1u));
         size = size / f32(n);
         lo = lo + vec3<f32>(c) * size;
+        coords = coords * n + c;
         has_parent = true;
         parent_index = node_index;
         parent_has_brick = deepest_has_brick;
@@ -530,7 +660,7 @@ fn stamp_stop(p: vec3<f32>, d: Descent) {
 // bricks). One function for both uses, so the stop and an uninterrupted ray compute it alike.
 fn last_data_value(fine: BrickRef, coarse: BrickRef, border_x: f32, p: vec3<f32>, t: f32) -> f32 {
     if fine.valid {
-        return apply_window(value_at(fine, coarse, p, lod_level(t)));
+        return field_at(fine, coarse, p, lod_level(t));
     }
     return border_x;
 }
@@ -687,9 +817,11 @@ fn cast_ray(px: u32, py: u32) {
             t = t_next;
         } else {
             let fine = descent.fine;
-            let step = level_step(fine.level);
             // The level along the ray inside this node: its chord, exact at entry and exit.
             let line = lod_line(t, exit);
+            let step = lod_march_step(fine.level, lod_line_level(line, t));
+            // Noise may apply somewhere inside (the level only coarsens along the ray).
+            let noisy = amplify_active(fine.level, lod_line_level(line, t));
             // No blend at the exit means none inside (the level only coarsens along a ray).
             var coarse = descent.coarse;
             if lod_fine_weight(lod_line_level(line, exit), fine.level) >= 1.0 {
@@ -699,7 +831,7 @@ fn cast_ray(px: u32, py: u32) {
             let coarse_line = brick_line(coarse, origin, dir);
             // The previous sample ended a skipped node: read its true value from this brick's border.
             if has_prev && prev_estimated {
-                x_prev = apply_window(value_at(fine, coarse, origin + dir * t_prev, lod_level(t_prev)));
+                x_prev = field_at(fine, coarse, origin + dir * t_prev, lod_level(t_prev));
                 i_prev = integral_at(x_prev);
                 prev_estimated = false;
             }
@@ -717,7 +849,10 @@ fn cast_ray(px: u32, py: u32) {
                     }
                 }
                 samples = samples + 1u;
-                let x = apply_window(value);
+                var x = apply_window(value);
+                if noisy {
+                    x = amplify_apply(x, c_fine, fine.node, lod_line_level(line, t));
+                }
                 let i_x = integral_at(x);
                 if has_prev {
                     var seg = segment(x_prev, i_prev, x, i_x, t - t_prev);

@@ -6,6 +6,7 @@ use std::time::Instant;
 use gigavox::backend::{Backend, BackendError, Frame};
 use gigavox::node::Node;
 use gigavox::pool::{Feedback, PoolLayout, PoolUpdates, Request, RequestKind};
+use gigavox::render::amplify::AmplifyConstants;
 use gigavox::render::lod::Lod;
 use gigavox::render::transfer::{TABLE_SIZE, TfTables};
 use gigavox::render::{Image, RenderStats, Shading, View};
@@ -715,6 +716,7 @@ impl GpuBackend {
         let tree = info.tree;
         // The one level-of-detail rule, as the CPU caster uses it.
         let lod = Lod::new(info, &view.settings, &rays);
+        let amplify = AmplifyConstants::new(&view.settings.amplify, &tree);
         let v4 = |v: Vec3| [v.x, v.y, v.z, 0.0];
         let extent = self.layout.texture_extent();
         let mut level_step = [[0.0f32; 4]; LEVEL_STEP_VEC4S];
@@ -763,7 +765,11 @@ impl GpuBackend {
             still: 0,
             first_slot_base: self.layout.tiles,
             first_node_base: self.layout.tiles + self.layout.slots(),
-            pad0: 0,
+            level_cap: lod.cap,
+            amplify_amplitude: amplify.amplitude,
+            amplify_bound: amplify.bound,
+            amplify_octaves: amplify.octaves,
+            amplify_cells: amplify.cells,
             level_step,
         })
     }

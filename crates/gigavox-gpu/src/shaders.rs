@@ -9,6 +9,7 @@ use gigavox::node::{
     CHILD_MASK, CONSTANT_BIT, MAX_SLOT_COORD, NO_BRICK, NODE_LAYOUT_VERSION, TERMINAL_BIT,
 };
 use gigavox::pool::RequestKind;
+use gigavox::render::amplify::{GAIN, OCTAVE_SEED};
 use gigavox::render::shading::{AMBIENT, DIFFUSE, MIN_GRADIENT_SQUARED, SHININESS, SPECULAR};
 use gigavox::render::transfer::TABLE_SIZE;
 
@@ -162,6 +163,8 @@ const RAYCAST_INVOCATIONS: u32 = {invocations}u;
 const SCAN_WORKGROUP_SIZE: u32 = {SCAN_WORKGROUP_SIZE}u;
 const PREDICATE_EQUALS_KEY: u32 = {PREDICATE_EQUALS_KEY}u;
 const PREDICATE_TAKE_NONZERO: u32 = {PREDICATE_TAKE_NONZERO}u;
+const AMPLIFY_GAIN: f32 = {GAIN:?};
+const AMPLIFY_OCTAVE_SEED: u32 = {OCTAVE_SEED:#x}u;
 ",
         slot_bits = MAX_SLOT_COORD.count_ones(),
         subdivide = RequestKind::Subdivide.flag(),

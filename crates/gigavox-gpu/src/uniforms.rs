@@ -67,7 +67,13 @@ gpu_struct! {
         /// (the tiles' start at 0).
         pub first_slot_base: u32,
         pub first_node_base: u32,
-        pub pad0: u32,
+        /// `Lod::cap`: the level `λ` never exceeds (past `finest` with amplification).
+        pub level_cap: u32,
+        /// `gigavox::render::amplify::AmplifyConstants`, field for field (no octaves when off).
+        pub amplify_amplitude: f32,
+        pub amplify_bound: f32,
+        pub amplify_octaves: u32,
+        pub amplify_cells: u32,
         pub level_step: [[f32; 4]; LEVEL_STEP_VEC4S],
     }
 }

@@ -1,26 +1,39 @@
 //! The GPU image equals the CPU backend's (the oracle) for the same producer, scene, camera, transfer
 //! function and level of detail, both converged with `Session::render_still`: gigavox's sponge, noise
 //! cloud, SDF shells and a raw integer volume, N=2 and N=3, perspective and orthographic, shading on and
-//! off.
+//! off; noise amplification past the finest level; an instanced grid.
 
 mod common;
 
+use std::sync::Arc;
+
 use common::{Scene, assert_converged, compare, layout, producer, still, view};
 use gigavox::backend::CpuBackend;
-use gigavox::render::Shading;
+use gigavox::producer::Producer;
+use gigavox::producer::instance::InstanceProducer;
+use gigavox::render::amplify::Amplify;
+use gigavox::render::{Shading, View};
 use gigavox_gpu::GpuBackend;
 
 fn agree(scene: Scene, n: u32, lod_bias: f32) {
+    agree_with(scene, producer(scene, n), &format!("N={n}"), |view| {
+        view.settings.lod_bias = lod_bias
+    });
+}
+
+/// `agree` for any producer of `scene`'s kind, with `adjust` applied to every view.
+fn agree_with(scene: Scene, producer: Arc<dyn Producer>, name: &str, adjust: impl Fn(&mut View)) {
     let Some(gpu) = common::gpu() else { return };
-    let producer = producer(scene, n);
     let info = producer.info().clone();
     let layout = layout(gpu, &info.tree, 16 << 20);
     for orthographic in [false, true] {
         for shading in [Shading::None, Shading::Phong] {
             let mut view = view(scene, &info, orthographic, shading);
-            view.settings.lod_bias = lod_bias;
-            let what =
-                format!("{scene:?} N={n} lod_bias={lod_bias} ortho={orthographic} {shading:?}");
+            adjust(&mut view);
+            let what = format!(
+                "{scene:?} {name} lod_bias={} {:?} ortho={orthographic} {shading:?}",
+                view.settings.lod_bias, view.settings.amplify
+            );
             let cpu = still(
                 producer.clone(),
                 CpuBackend::new(info.clone(), layout),
@@ -79,4 +92,61 @@ fn raw_u16_n2() {
 #[test]
 fn raw_i16_n3() {
     agree(Scene::Raw, 3, 1.0);
+}
+
+/// Noise detail past the finest level: a small lod bias makes every pixel want up to 3 virtual levels.
+#[test]
+fn amplified_noise_n2_and_sdf_n3() {
+    let amplify = Amplify {
+        amplitude: 0.4,
+        scale: 2.0,
+        octaves: 3,
+    };
+    for (scene, n) in [(Scene::Noise, 2), (Scene::Sdf, 3)] {
+        // The noise is there: the CPU's amplified still differs from its plain one.
+        let p = producer(scene, n);
+        let info = p.info().clone();
+        let mut plain = view(scene, &info, false, Shading::None);
+        plain.settings.lod_bias = 0.08;
+        let mut amplified = plain.clone();
+        amplified.settings.amplify = amplify;
+        let Some(gpu) = common::gpu() else { return };
+        let layout = layout(gpu, &info.tree, 16 << 20);
+        let cpu = |v: &View| still(p.clone(), CpuBackend::new(info.clone(), layout), v).image;
+        let (a, b) = (cpu(&plain), cpu(&amplified));
+        let differ = a
+            .rgba
+            .iter()
+            .zip(&b.rgba)
+            .filter(|(x, y)| (0..4).any(|c| (x[c] - y[c]).abs() > 2.0 / 255.0))
+            .count();
+        let worst = a
+            .rgba
+            .iter()
+            .zip(&b.rgba)
+            .map(|(x, y)| (0..4).map(|c| (x[c] - y[c]).abs()).fold(0.0, f32::max))
+            .fold(0.0, f32::max);
+        println!(
+            "{scene:?}: {differ} of {} pixels changed, by up to {:.1}/255",
+            a.rgba.len(),
+            worst * 255.0
+        );
+        // Measured: 6 % of the noise cloud's pixels (the rest is empty or faint), by up to 54/255.
+        assert!(
+            differ * 25 > a.rgba.len() && worst > 20.0 / 255.0,
+            "{scene:?}: only {differ} pixels changed"
+        );
+        agree_with(scene, p, &format!("N={n}"), |view| {
+            view.settings.lod_bias = 0.08;
+            view.settings.amplify = amplify;
+        });
+    }
+}
+
+/// `--instance 2x2x2`: shared bricks render on the GPU as on the CPU.
+#[test]
+fn instanced_noise_n2() {
+    let source = producer(Scene::Noise, 2);
+    let instanced = InstanceProducer::new(source, [2, 2, 2]).expect("instance grid");
+    agree_with(Scene::Noise, Arc::new(instanced), "N=2 ×2×2", |_| {});
 }

@@ -355,6 +355,7 @@ fn build_request(
                 depth_opacity,
                 subpixel: [0.5, 0.5],
                 spp,
+                amplify: gigavox::render::amplify::Amplify::OFF,
             },
         },
         max_passes,

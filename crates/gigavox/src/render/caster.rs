@@ -37,9 +37,10 @@
 use std::collections::HashSet;
 use std::sync::atomic::Ordering;
 
-use glam::{Vec3, Vec4};
+use glam::{UVec3, Vec3, Vec4};
 use rayon::prelude::*;
 
+use super::amplify::AmplifyConstants;
 use super::camera::{RayGenerator, intersect_box};
 use super::lod::{Lod, LodLine, MAX_LEVELS, fine_weight, target_of};
 use super::shading::phong;
@@ -71,6 +72,8 @@ struct FrameConstants<'a> {
     tree_from_world: Vec3,
     /// The level-of-detail rule: levels, blend weights, steps, the gradient scale.
     lod: Lod,
+    /// Noise detail past the finest level ([`super::amplify`]); no octaves when off.
+    amplify: AmplifyConstants,
     n: u32,
     brick_size: f32,
     edge: usize,
@@ -195,6 +198,8 @@ struct BrickRef<'a> {
     lo: Vec3,
     inv_size: f32,
     level: u32,
+    /// Integer coordinates of the node within its level (the noise lattice's address).
+    node: UVec3,
 }
 
 /// Where a descent ended.
@@ -252,6 +257,17 @@ impl BrickLine {
     }
 }
 
+/// Where a data node's march stands, for empty-space skipping inside its brick.
+#[derive(Clone, Copy)]
+struct Span {
+    /// The current sample, the node's exit and the step.
+    t: f32,
+    exit: f32,
+    step: f32,
+    /// Noise detail may apply in this node: cell ranges are widened by what it can add.
+    noisy: bool,
+}
+
 /// The data region a ray left last, for the first value of a transparent node entered next.
 #[derive(Clone, Copy)]
 enum LastData<'a> {
@@ -266,9 +282,7 @@ impl LastData<'_> {
     fn value(&self, frame: &FrameConstants, p: Vec3, t: f32) -> f32 {
         match self {
             LastData::Bricks(fine, coarse) => {
-                frame
-                    .window
-                    .apply(frame.value_at(fine, coarse.as_ref(), p, frame.lod.level(t)))
+                frame.field_at(fine, coarse.as_ref(), p, frame.lod.level(t))
             }
             LastData::Value(x) => *x,
         }
@@ -351,6 +365,7 @@ fn render_with(
         world_hi: info.world_extent(),
         tree_from_world: info.tree_extent().recip(),
         lod: Lod::new(info, &view.settings, &rays),
+        amplify: AmplifyConstants::new(&view.settings.amplify, &tree),
         n: tree.n,
         brick_size: tree.brick_size as f32,
         edge: BrickLayout::new(tree.brick_size).edge(),
@@ -591,8 +606,10 @@ impl FrameConstants<'_> {
                     t = t_next;
                 }
                 Located::Data { fine, coarse } => {
-                    let step = self.lod.step(fine.level);
                     let line = line.unwrap_or_else(|| self.lod.line(t, exit));
+                    let step = self.lod.march_step(fine.level, line.level(t));
+                    // Noise may apply somewhere inside (the level only coarsens along the ray).
+                    let noisy = self.amplify.active(fine.level, line.level(t));
                     // The level of detail only coarsens along a ray: if the fine level's weight is still 1
                     // where the ray leaves the node, no sample here blends, and the coarse brick is idle.
                     let coarse = coarse.filter(|_| fine_weight(line.level(exit), fine.level) < 1.0);
@@ -602,12 +619,7 @@ impl FrameConstants<'_> {
                     let mut visible_cell = usize::MAX;
                     if let Some(q) = prev.as_mut().filter(|q| q.estimated) {
                         let at = origin + dir * q.t;
-                        q.x = self.window.apply(self.value_at(
-                            &fine,
-                            coarse.as_ref(),
-                            at,
-                            self.lod.level(q.t),
-                        ));
+                        q.x = self.field_at(&fine, coarse.as_ref(), at, self.lod.level(q.t));
                         q.integral = self.tf.integral_at(q.x);
                         q.estimated = false;
                         prev_transparent = self.tf.point_at(q.x).w <= 0.0;
@@ -619,7 +631,12 @@ impl FrameConstants<'_> {
                                 &fine_line,
                                 coarse.is_some().then_some(&line),
                                 prev.as_ref(),
-                                (t, exit, step),
+                                Span {
+                                    t,
+                                    exit,
+                                    step,
+                                    noisy,
+                                },
                                 &mut visible_cell,
                             )
                         {
@@ -640,7 +657,10 @@ impl FrameConstants<'_> {
                             }
                         }
                         scratch.stats.samples += 1;
-                        let x = self.window.apply(value);
+                        let mut x = self.window.apply(value);
+                        if noisy {
+                            x = self.amplify.apply(x, c_fine, fine.node, line.level(t));
+                        }
                         let i_x = self.tf.integral_at(x);
                         if let Some(q) = prev {
                             let mut seg = self.tf.segment(q.x, q.integral, x, i_x, t - q.t);
@@ -801,6 +821,9 @@ impl FrameConstants<'_> {
         let mut path = [0u32; MAX_LEVELS];
         let mut path_len = 1;
         let mut subdivided = true;
+        let mut coords = UVec3::ZERO;
+        // Noise may apply below this point: value ranges widen by what it can add (amplify::widen).
+        let noisy = self.amplify.octaves > 0 && level_wanted > self.amplify.finest as f32;
         scratch.stats.descents += 1;
         loop {
             if scratch.stats.nodes_visited.len() <= level as usize {
@@ -811,12 +834,17 @@ impl FrameConstants<'_> {
             let (r_lo, r_hi) = unpack_range(pools.ranges[node_index as usize]);
             let x_lo = self.window.apply(r_lo as f32 / 65535.0);
             let x_hi = self.window.apply(r_hi as f32 / 65535.0);
+            let (w_lo, w_hi) = if noisy {
+                self.amplify.widen(x_lo, x_hi)
+            } else {
+                (x_lo, x_hi)
+            };
             let uniform = if node.is_constant() {
                 Some(Located::Uniform {
                     x: self.window.apply(node.constant_value()),
                     exact: true,
                 })
-            } else if self.tf.is_transparent(x_lo, x_hi) {
+            } else if self.tf.is_transparent(w_lo, w_hi) {
                 Some(Located::Uniform {
                     x: x_prev.map_or(x_lo, |x| x.clamp(x_lo, x_hi)),
                     exact: false,
@@ -844,6 +872,7 @@ impl FrameConstants<'_> {
                 lo,
                 inv_size: 1.0 / size,
                 level,
+                node: coords,
             });
             deepest_has_brick = here.is_some();
             if let Some(b) = here {
@@ -875,6 +904,9 @@ impl FrameConstants<'_> {
             ];
             size /= n as f32;
             lo += Vec3::new(c[0] as f32, c[1] as f32, c[2] as f32) * size;
+            coords = coords
+                .wrapping_mul(UVec3::splat(n))
+                .wrapping_add(UVec3::from(c));
             parent_index = Some((node_index, deepest_has_brick));
             node_index = tile * pools.layout.tile_nodes + child_index(n, c);
             level += 1;
@@ -928,7 +960,12 @@ impl FrameConstants<'_> {
         fine_line: &BrickLine,
         blend_line: Option<&LodLine>,
         prev: Option<&Prev>,
-        (t, exit, step): (f32, f32, f32),
+        Span {
+            t,
+            exit,
+            step,
+            noisy,
+        }: Span,
         visible_cell: &mut usize,
     ) -> Option<f32> {
         let c = fine_line.at(t);
@@ -945,6 +982,9 @@ impl FrameConstants<'_> {
             self.window.apply(lo as f32 / 65535.0),
             self.window.apply(hi as f32 / 65535.0),
         );
+        if noisy {
+            (x_lo, x_hi) = self.amplify.widen(x_lo, x_hi);
+        }
         if !self.tf.is_transparent(x_lo, x_hi) {
             *visible_cell = cell;
             return None;
@@ -1003,6 +1043,19 @@ impl FrameConstants<'_> {
                 }
             }
             None => v,
+        }
+    }
+
+    /// The windowed field at `p` at continuous level `level`, with the noise detail where it applies:
+    /// what a sample at `p` would composite, for the ends of skipped regions.
+    #[inline]
+    fn field_at(&self, fine: &BrickRef, coarse: Option<&BrickRef>, p: Vec3, level: f32) -> f32 {
+        let x = self.window.apply(self.value_at(fine, coarse, p, level));
+        if self.amplify.active(fine.level, level) {
+            self.amplify
+                .apply(x, self.brick_coords(fine, p), fine.node, level)
+        } else {
+            x
         }
     }
 

@@ -57,9 +57,13 @@ pub struct Lod {
     pub inv_ln_n: f32,
     pub cone_base: f32,
     pub cone_slope: f32,
-    /// The finest level of the tree: `λ` never exceeds it.
+    /// The finest level of the tree's data.
     pub finest: u32,
-    /// World step length of each level: `step_voxels` times the level's voxel width.
+    /// `λ` never exceeds it: `finest`, or `finest + octaves` with amplification ([`super::amplify`]),
+    /// whose virtual levels have steps of their own.
+    pub cap: u32,
+    /// World step length of each level (virtual ones included): `step_voxels` times the level's voxel
+    /// width.
     pub level_step: [f32; MAX_LEVELS],
     /// Brick-space gradient → world-space gradient direction (1/spacing, up to a common factor).
     pub gradient_scale: Vec3,
@@ -91,9 +95,17 @@ impl Lod {
         } else {
             UNBOUNDED_LEVEL
         };
+        let cap = tree.finest_level() + settings.amplify.virtual_levels(&tree);
         let mut level_step = [0.0; MAX_LEVELS];
-        for (level, step) in level_step.iter_mut().enumerate().take(tree.depth as usize) {
-            *step = settings.step_voxels * info.voxel_world_size(level as u32);
+        let finest_voxel = info.voxel_world_size(tree.finest_level());
+        for (level, step) in level_step.iter_mut().enumerate().take(cap as usize + 1) {
+            let level = level as u32;
+            let voxel = if level <= tree.finest_level() {
+                info.voxel_world_size(level)
+            } else {
+                finest_voxel / (tree.n as f32).powi((level - tree.finest_level()) as i32)
+            };
+            *step = settings.step_voxels * voxel;
         }
         let spacing = Vec3::new(
             info.spacing[0] as f32,
@@ -106,19 +118,20 @@ impl Lod {
             cone_base: rays.cone_base,
             cone_slope: rays.cone_slope,
             finest: tree.finest_level(),
+            cap,
             level_step,
             gradient_scale: spacing.recip() * spacing.max_element(),
         }
     }
 
-    /// The continuous level `λ(t)` (see the module docs); the finest level where the cone is empty.
+    /// The continuous level `λ(t)` (see the module docs); the cap where the cone is empty.
     #[inline]
     pub fn level(&self, t: f32) -> f32 {
         let cone = self.cone_base + self.cone_slope * t;
         if cone <= 0.0 {
-            return self.finest as f32;
+            return self.cap as f32;
         }
-        (self.level_offset - cone.ln() * self.inv_ln_n).min(self.finest as f32)
+        (self.level_offset - cone.ln() * self.inv_ln_n).min(self.cap as f32)
     }
 
     /// The level a descent at distance `t` aims for: the fine level `⌈λ(t)⌉` (≥ 0).
@@ -147,6 +160,18 @@ impl Lod {
     #[inline]
     pub fn step(&self, level: u32) -> f32 {
         self.level_step[level as usize]
+    }
+
+    /// The step inside a data node of `node_level` entered at continuous level `level`: the node's own
+    /// level's, or, for a finest-level node sampled past the finest level (amplification), the virtual
+    /// level's the entry wants. The level only coarsens along a ray, so the entry's is the finest needed.
+    #[inline]
+    pub fn march_step(&self, node_level: u32, level: f32) -> f32 {
+        if node_level == self.finest && level > self.finest as f32 {
+            self.step(target_of(level).min(self.cap))
+        } else {
+            self.step(node_level)
+        }
     }
 }
 

@@ -2,6 +2,7 @@
 //! ([`Image`], [`RenderStats`]). The CPU ray caster lives in [`caster`], the brute-force dense reference in
 //! [`dense`]; both share the camera and transfer-function conventions defined here and in the submodules.
 
+pub mod amplify;
 pub mod camera;
 pub mod caster;
 pub mod dense;
@@ -46,6 +47,8 @@ pub struct RenderSettings {
     /// Rays per pixel of a still ([`crate::session::Session::render_still`] averages this many jittered
     /// passes once the data has converged); 1 for interactive frames.
     pub spp: u32,
+    /// Perlin-noise detail below the data's finest level ([`amplify`]); off by default.
+    pub amplify: amplify::Amplify,
 }
 
 impl Default for RenderSettings {
@@ -59,6 +62,7 @@ impl Default for RenderSettings {
             depth_opacity: 0.5,
             subpixel: [0.5, 0.5],
             spp: 1,
+            amplify: amplify::Amplify::OFF,
         }
     }
 }
