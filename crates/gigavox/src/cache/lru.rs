@@ -65,6 +65,11 @@ impl LruAllocator {
         self.capacity() - self.free.len() as u32
     }
 
+    /// Whether `id` is on the free list (not allocated; reserved ids never are). Linear: for checks.
+    pub fn is_free(&self, id: u32) -> bool {
+        self.free.contains(&id)
+    }
+
     pub fn last_used(&self, id: u32) -> u32 {
         self.last_used[id as usize]
     }

@@ -16,20 +16,28 @@
 //! - *Only what fits*: a frame dispatches no more productions than its pools have entries to receive
 //!   them (free, or evictable under the protection rule), so no producer works for a result that would
 //!   be dropped.
-//! - *No dangling pointers*: evicting a tile detaches it from its parent and frees its whole subtree
-//!   (tiles, and bricks no other node uses); evicting a brick detaches it from every node using it. A production result is applied only
-//!   if its node still exists (tile generations) and still lacks what was produced.
+//! - *No dangling pointers*: evicting a tile detaches it from every parent and frees its subtree: the
+//!   bricks and child tiles that no node outside it uses (a shared child tile stays while another
+//!   parent points at it); evicting a brick detaches it from every node using it. A production result
+//!   is applied only if its node still exists (tile generations) and still lacks what was produced.
 //! - *No stall*: in [`ProductionMode::Async`] production runs on worker threads and a frame takes only the
 //!   results that are ready.
 //!
 //! Priority: requests are served coarse level first (the level of the data they bring: a brick of level
 //! `l`, or the children of a node of level `l` which are of level `l+1`), subdivisions before bricks of the
-//! same level. Bricks whose content the producer names ([`Producer::brick_content`]) are produced once:
-//! a request for content already resident, or being produced for another node, attaches the node to
-//! that slot without producing, counting against the budget or needing room in the pool ([`sharing`]).
-//! Coarse data covers more of the screen and unblocks the finer requests behind it, so under a
+//! same level. Coarse data covers more of the screen and unblocks the finer requests behind it, so under a
 //! budget this removes the largest errors first; within a level, request order is screen order. A still's
 //! look-ahead requests ([`Feedback::prefetch`]) come after all of the rays' own requests.
+//!
+//! Sharing ([`sharing`]): bricks whose content the producer names ([`Producer::brick_content`]) and node
+//! tiles whose subtree it names ([`Producer::subtree_content`]) are produced once. A request for a
+//! content already resident, or being produced for another node, points the node at that slot or tile
+//! without producing, counting against the budget or needing room in the pool (`tiles_shared`,
+//! `bricks_shared`). So the pools hold a DAG: a tile has a set of parents, all of one level, and is
+//! freed when its last parent goes. A tile's nodes are named to producers (their brick and subdivision
+//! jobs) by one representative key, the first parent's children: any parent's would do, as the
+//! producer promises identical subtrees. Renderers follow node words and compute positions and levels
+//! from their own descent, so a shared tile looks to every path like its own.
 
 pub mod lru;
 pub mod sharing;
@@ -47,7 +55,7 @@ use crate::pool::{Feedback, NodePatch, PoolLayout, PoolUpdates, Request, Request
 use crate::producer::{Content, ContentKey, NodeClass, ProduceError, Producer};
 use crate::tree::{NodeKey, TreeShape};
 use lru::{Allocation, LruAllocator};
-use sharing::SlotSharing;
+use sharing::{SlotSharing, SubtreeKey, TileSharing};
 
 /// How much the cache manager may do per frame.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
@@ -129,6 +137,9 @@ pub struct CacheStats {
     pub produce_errors: u64,
     /// Brick requests served by pointing the node at a slot holding the same content (no production).
     pub bricks_shared: u64,
+    /// Subdivision requests served by pointing the node at a tile holding the same subtree's children
+    /// (no production).
+    pub tiles_shared: u64,
     /// Used-entry reports: slots used that were resident (hits) and requests for bricks (misses).
     pub slot_hits: u64,
     pub brick_misses: u64,
@@ -151,6 +162,7 @@ impl CacheStats {
             stale_results: op(self.stale_results, other.stale_results),
             produce_errors: op(self.produce_errors, other.produce_errors),
             bricks_shared: op(self.bricks_shared, other.bricks_shared),
+            tiles_shared: op(self.tiles_shared, other.tiles_shared),
             slot_hits: op(self.slot_hits, other.slot_hits),
             brick_misses: op(self.brick_misses, other.brick_misses),
         }
@@ -182,6 +194,22 @@ impl std::ops::Sub for CacheStats {
     }
 }
 
+/// The content a job brings, when the producer names it: what other jobs can share.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+enum ShareKey {
+    Brick(ContentKey),
+    Tile(SubtreeKey),
+}
+
+impl ShareKey {
+    fn kind(self) -> RequestKind {
+        match self {
+            ShareKey::Brick(_) => RequestKind::Brick,
+            ShareKey::Tile(_) => RequestKind::Subdivide,
+        }
+    }
+}
+
 /// A unit of production: what a request turns into on a worker.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 struct Job {
@@ -190,16 +218,16 @@ struct Job {
     kind: RequestKind,
     /// Generation of the node's tile at dispatch: the result applies only to the same tile incarnation.
     generation: u32,
-    /// The brick's content key (brick jobs of producers that name contents).
-    content: Option<ContentKey>,
+    /// The brick's content key or the subtree's key (producers that name contents).
+    share: Option<ShareKey>,
 }
 
 #[derive(Debug)]
 enum Output {
     Children(Vec<NodeClass>),
     Brick(Vec<Voxel>, Vec<Normal>),
-    /// The content is resident (or was when the request came): point the node at its slot.
-    Shared(ContentKey),
+    /// The content is resident (or was when the request came): point the node at its slot or tile.
+    Shared(ShareKey),
 }
 
 #[derive(Debug)]
@@ -217,8 +245,6 @@ pub struct FrameDecision {
     pub deferred: usize,
 }
 
-const NO_NODE: u32 = u32::MAX;
-
 #[derive(Debug)]
 pub struct CacheManager {
     producer: Arc<dyn Producer>,
@@ -228,15 +254,17 @@ pub struct CacheManager {
     config: CacheConfig,
     /// The manager's copy of every node word; the backend's pool equals it after each apply.
     nodes: Vec<Node>,
-    /// Key of the node each tile's nodes are children of (tile 0: the root tile).
+    /// Key of the node each tile's nodes are children of (tile 0: the root tile): for a shared tile, its
+    /// first parent's, which stands for every parent's (module docs). Meaningful while the tile is used.
     tile_parent_key: Vec<NodeKey>,
-    /// Pool index of the node pointing to each tile (`NO_NODE` when free or the root tile).
-    tile_parent: Vec<u32>,
     tile_generation: Vec<u32>,
     /// Nodes using each brick slot and the content each slot holds.
-    sharing: SlotSharing,
-    /// Content keys being produced, with the other jobs (pending too) that wait for the same content.
-    waiting: HashMap<ContentKey, Vec<Job>>,
+    slot_sharing: SlotSharing,
+    /// Nodes pointing at each tile (its parents; none for the root tile and free tiles) and the subtree
+    /// each tile holds.
+    tile_sharing: TileSharing,
+    /// Contents being produced, with the other jobs (pending too) that wait for the same content.
+    waiting: HashMap<ShareKey, Vec<Job>>,
     tiles: LruAllocator,
     slots: LruAllocator,
     /// Requests dispatched and not yet applied or dropped.
@@ -252,6 +280,8 @@ pub struct CacheManager {
     protected_since: u32,
     /// See [`CacheManager::set_yielding`].
     yielding: bool,
+    /// See [`CacheManager::set_self_check`].
+    self_check: bool,
     /// Every node whose brick was ever produced, to count re-productions (one key per distinct brick).
     produced_bricks: HashSet<NodeKey>,
     stats: CacheStats,
@@ -298,9 +328,9 @@ impl CacheManager {
             config,
             nodes: vec![Node::constant(0.0); layout.nodes()],
             tile_parent_key: vec![NodeKey::ROOT; layout.tiles as usize],
-            tile_parent: vec![NO_NODE; layout.tiles as usize],
             tile_generation: vec![0; layout.tiles as usize],
-            sharing: SlotSharing::new(layout.slots()),
+            slot_sharing: SlotSharing::new(layout.slots()),
+            tile_sharing: TileSharing::new(layout.tiles),
             waiting: HashMap::new(),
             tiles: LruAllocator::new(layout.tiles, 1),
             slots: LruAllocator::new(layout.slots(), 0),
@@ -312,6 +342,7 @@ impl CacheManager {
             workers,
             protected_since: 0,
             yielding: false,
+            self_check: false,
             produced_bricks: HashSet::new(),
             stats: CacheStats::default(),
             stats_at_frame_start: CacheStats::default(),
@@ -344,9 +375,9 @@ impl CacheManager {
                 .produce_normals(NodeKey::ROOT, &voxels, &mut normals)?;
             let slot = self.slots.allocate(0, 0).map(Allocation::id).unwrap_or(0);
             self.slots.pin(slot);
-            self.sharing
+            self.slot_sharing
                 .bind(slot, self.producer.brick_content(NodeKey::ROOT));
-            self.sharing.attach(slot, 0);
+            self.slot_sharing.attach(slot, 0);
             let coord = self.layout.slot_coord(slot);
             self.nodes[0] = self.nodes[0].with_brick(coord);
             updates.bricks.push(crate::pool::BrickWrite {
@@ -399,22 +430,97 @@ impl CacheManager {
     /// Distinct bricks resident (slots in use) and node→brick references (a shared slot counts once per
     /// node using it).
     pub fn brick_sharing(&self) -> (u32, u64) {
-        (self.slots.in_use(), self.sharing.references())
+        (self.slots.in_use(), self.slot_sharing.references())
+    }
+
+    /// Distinct node tiles resident (tiles in use, the root tile included) and tile references: node→tile
+    /// pointers plus one for the root tile, so that the two are equal when no tile is shared (a shared
+    /// tile counts once per parent).
+    pub fn tile_sharing(&self) -> (u32, u64) {
+        (self.tiles.in_use(), self.tile_sharing.references() + 1)
     }
 
     /// Slots several nodes use now.
     pub fn shared_slots(&self) -> usize {
-        self.sharing.shared_slots()
+        self.slot_sharing.shared_entries()
     }
 
-    #[cfg(test)]
-    fn check_sharing(&self) {
-        let layout = self.layout;
-        self.sharing.check(|node| {
-            self.nodes[node as usize]
-                .brick()
-                .map(|c| layout.slot_index(c))
-        });
+    /// Tiles several parents point at now.
+    pub fn shared_tiles(&self) -> usize {
+        self.tile_sharing.shared_entries()
+    }
+
+    /// Panics unless the pools hold a consistent DAG: every tile in use is reachable from the root tile
+    /// through live node words and every one reached is in use (no leak, no dangling child pointer);
+    /// every brick pointer of a live node names a slot in use and every slot in use is pointed at; each
+    /// tile's parents and each slot's users are exactly the live nodes pointing at it, and reference
+    /// counts equal those; tiles are shared between parents of one level only. Linear in the pools: for
+    /// tests and diagnostics ([`CacheManager::set_self_check`]).
+    pub fn check_invariants(&self) {
+        let tile_nodes = self.layout.tile_nodes;
+        let mut reached = vec![false; self.layout.tiles as usize];
+        reached[0] = true;
+        let mut stack = vec![0u32];
+        let (mut tile_pointers, mut slot_pointers) = (Vec::new(), Vec::new());
+        let mut slot_used = vec![false; self.layout.slots() as usize];
+        let mut level_of_tile = vec![None; self.layout.tiles as usize];
+        while let Some(tile) = stack.pop() {
+            let nodes = if tile == 0 { 0..1 } else { 0..tile_nodes };
+            for c in nodes {
+                let node = tile * tile_nodes + c;
+                assert!(self.node_is_live(node), "node {node} reached but not live");
+                let word = self.nodes[node as usize];
+                if let Some(coord) = word.brick() {
+                    let slot = self.layout.slot_index(coord);
+                    assert!(
+                        !self.slots.is_free(slot),
+                        "node {node} points at free slot {slot}"
+                    );
+                    slot_pointers.push((node, slot));
+                    slot_used[slot as usize] = true;
+                }
+                let child = word.child_tile();
+                if !word.is_constant() && child != 0 {
+                    assert!(
+                        !self.tiles.is_free(child),
+                        "node {node} points at free tile {child}"
+                    );
+                    tile_pointers.push((node, child));
+                    let level = self.node_key(node).level;
+                    let first = *level_of_tile[child as usize].get_or_insert(level);
+                    assert_eq!(first, level, "tile {child} has parents of two levels");
+                    assert_eq!(
+                        self.tile_parent_key[child as usize].level, level,
+                        "tile {child}'s representative key"
+                    );
+                    if !reached[child as usize] {
+                        reached[child as usize] = true;
+                        stack.push(child);
+                    }
+                }
+            }
+        }
+        for t in 1..self.layout.tiles {
+            assert_eq!(
+                reached[t as usize],
+                !self.tiles.is_free(t),
+                "tile {t}: reached from the root exactly when in use"
+            );
+            assert_eq!(
+                reached[t as usize],
+                self.tile_sharing.is_used(t),
+                "tile {t}: has parents exactly when reached"
+            );
+        }
+        for s in 0..self.layout.slots() {
+            assert_eq!(
+                slot_used[s as usize],
+                !self.slots.is_free(s),
+                "slot {s}: pointed at exactly when in use"
+            );
+        }
+        self.slot_sharing.check(slot_pointers);
+        self.tile_sharing.check(tile_pointers);
     }
 
     pub fn pending(&self) -> usize {
@@ -448,7 +554,7 @@ impl CacheManager {
             && if tile == 0 {
                 node == 0
             } else {
-                self.tile_parent[tile as usize] != NO_NODE
+                self.tile_sharing.is_used(tile)
             }
     }
 
@@ -481,6 +587,9 @@ impl CacheManager {
         }
         self.ready = keep;
         self.stats.bytes_uploaded += updates.bytes();
+        if self.self_check {
+            self.check_invariants();
+        }
         updates
     }
 
@@ -497,7 +606,6 @@ impl CacheManager {
                 return false;
             }
         };
-        let tile = (job.node / self.layout.tile_nodes) as usize;
         if !self.job_is_current(job) {
             self.stats.stale_results += 1;
             self.release_waiters(job);
@@ -505,23 +613,25 @@ impl CacheManager {
         }
         match output {
             Output::Children(classes) => {
-                let parent = self.nodes[job.node as usize];
-                if parent.is_constant() || parent.child_tile() != 0 {
+                if !self.can_subdivide(job) {
                     self.stats.stale_results += 1;
+                    self.release_waiters(job);
                     return false;
                 }
                 let Some(allocation) = self.tiles.allocate(frame, self.protected_since) else {
                     self.stats.failed_allocations += 1;
+                    self.release_waiters(job);
                     return false;
                 };
                 let new_tile = allocation.id();
                 if let Allocation::Evicted(victim) = allocation {
-                    self.evict_tile(victim, updates, false);
+                    self.evict_tile(victim, updates);
                 }
                 // The eviction may have removed the requesting node itself (it was unused); check again.
-                if !self.node_is_live(job.node) || self.tile_generation[tile] != job.generation {
+                if !self.job_is_current(job) {
                     self.tiles.release(new_tile);
                     self.stats.stale_results += 1;
+                    self.release_waiters(job);
                     return false;
                 }
                 let mut nodes = Vec::with_capacity(classes.len());
@@ -537,7 +647,6 @@ impl CacheManager {
                 // previous nodes would overwrite the new ones (the thrash test with shared slots found it).
                 let tile_nodes = self.layout.tile_nodes;
                 updates.patches.retain(|p| p.node / tile_nodes != new_tile);
-                self.tile_parent[new_tile as usize] = job.node;
                 self.tile_parent_key[new_tile as usize] = job.key;
                 self.tile_generation[new_tile as usize] =
                     self.tile_generation[new_tile as usize].wrapping_add(1);
@@ -546,18 +655,29 @@ impl CacheManager {
                     nodes,
                     ranges,
                 });
-                let patched = self.nodes[job.node as usize].with_children(new_tile);
-                self.nodes[job.node as usize] = patched;
-                updates.patches.push(NodePatch {
-                    node: job.node,
-                    value: patched,
-                });
+                let subtree = match job.share {
+                    Some(ShareKey::Tile(k)) => Some(k),
+                    _ => None,
+                };
+                self.tile_sharing.bind(new_tile, subtree);
+                self.attach_tile(job.node, new_tile, updates);
                 self.stats.tiles_produced += 1;
+                // Nodes that asked for the same subtree meanwhile point at this tile too.
+                if let Some(share) = job.share {
+                    for waiter in self.waiting.remove(&share).unwrap_or_default() {
+                        self.pending.remove(&(waiter.node, waiter.kind));
+                        if self.can_subdivide(waiter) {
+                            self.attach_tile(waiter.node, new_tile, updates);
+                            self.stats.tiles_shared += 1;
+                        } else {
+                            self.stats.stale_results += 1;
+                        }
+                    }
+                }
                 true
             }
             Output::Brick(voxels, normals) => {
-                let node = self.nodes[job.node as usize];
-                if node.is_constant() || node.has_brick() {
+                if !self.can_attach(job) {
                     self.stats.stale_results += 1;
                     self.release_waiters(job);
                     return false;
@@ -570,7 +690,7 @@ impl CacheManager {
                 let slot = allocation.id();
                 if let Allocation::Evicted(victim_slot) = allocation {
                     // Every node using the victim loses its brick (shared slots have several).
-                    for user in self.sharing.take_users(victim_slot) {
+                    for user in self.slot_sharing.take_users(victim_slot) {
                         let detached = self.nodes[user as usize].without_brick();
                         self.nodes[user as usize] = detached;
                         updates.patches.push(NodePatch {
@@ -581,7 +701,11 @@ impl CacheManager {
                     self.stats.bricks_evicted += 1;
                 }
                 let coord = self.layout.slot_coord(slot);
-                self.sharing.bind(slot, job.content);
+                let content = match job.share {
+                    Some(ShareKey::Brick(k)) => Some(k),
+                    _ => None,
+                };
+                self.slot_sharing.bind(slot, content);
                 self.attach(job.node, slot, updates);
                 updates.bricks.push(crate::pool::BrickWrite {
                     slot: coord,
@@ -593,8 +717,8 @@ impl CacheManager {
                     self.stats.bricks_reproduced += 1;
                 }
                 // Jobs that asked for the same content meanwhile use this slot too.
-                if let Some(content) = job.content {
-                    for waiter in self.waiting.remove(&content).unwrap_or_default() {
+                if let Some(share) = job.share {
+                    for waiter in self.waiting.remove(&share).unwrap_or_default() {
                         self.pending.remove(&(waiter.node, waiter.kind));
                         if self.can_attach(waiter) {
                             self.attach(waiter.node, slot, updates);
@@ -606,12 +730,19 @@ impl CacheManager {
                 }
                 true
             }
-            Output::Shared(content) => match self.sharing.lookup(content) {
-                Some(slot) if self.can_attach(job) => {
+            Output::Shared(share) => match (share, self.lookup(share)) {
+                (ShareKey::Brick(_), Some(slot)) if self.can_attach(job) => {
                     // The attached node counts as a use now: the slot is as recent as its user.
                     self.slots.touch(slot, frame);
                     self.attach(job.node, slot, updates);
                     self.stats.bricks_shared += 1;
+                    true
+                }
+                (ShareKey::Tile(_), Some(tile)) if self.can_subdivide(job) => {
+                    // Likewise the tile (its subtree keeps its own stamps).
+                    self.tiles.touch(tile, frame);
+                    self.attach_tile(job.node, tile, updates);
+                    self.stats.tiles_shared += 1;
                     true
                 }
                 // Evicted since the request, or the node changed: rays ask again.
@@ -620,6 +751,14 @@ impl CacheManager {
                     false
                 }
             },
+        }
+    }
+
+    /// The resident slot or tile holding `share`'s content.
+    fn lookup(&self, share: ShareKey) -> Option<u32> {
+        match share {
+            ShareKey::Brick(k) => self.slot_sharing.lookup(k),
+            ShareKey::Tile(k) => self.tile_sharing.lookup(k),
         }
     }
 
@@ -635,11 +774,32 @@ impl CacheManager {
         self.job_is_current(job) && !word.is_constant() && !word.has_brick()
     }
 
+    /// The job's node is current and still a data node that has children in the full tree but none
+    /// resident.
+    fn can_subdivide(&self, job: Job) -> bool {
+        let word = self.nodes[job.node as usize];
+        self.job_is_current(job)
+            && !word.is_constant()
+            && !word.is_terminal()
+            && word.child_tile() == 0
+    }
+
     /// Points `node` at `slot` (whose content is written or resident) and records the use.
     fn attach(&mut self, node: u32, slot: u32, updates: &mut PoolUpdates) {
         let patched = self.nodes[node as usize].with_brick(self.layout.slot_coord(slot));
         self.nodes[node as usize] = patched;
-        self.sharing.attach(slot, node);
+        self.slot_sharing.attach(slot, node);
+        updates.patches.push(NodePatch {
+            node,
+            value: patched,
+        });
+    }
+
+    /// Points `node` at `tile` (written this frame or resident) as its children and records the parent.
+    fn attach_tile(&mut self, node: u32, tile: u32, updates: &mut PoolUpdates) {
+        let patched = self.nodes[node as usize].with_children(tile);
+        self.nodes[node as usize] = patched;
+        self.tile_sharing.attach(tile, node);
         updates.patches.push(NodePatch {
             node,
             value: patched,
@@ -649,21 +809,18 @@ impl CacheManager {
     /// A production for `job`'s content will not land: the jobs waiting for it stop pending, so rays
     /// ask again.
     fn release_waiters(&mut self, job: Job) {
-        if job.kind != RequestKind::Brick {
-            return;
-        }
-        if let Some(content) = job.content {
-            for waiter in self.waiting.remove(&content).unwrap_or_default() {
+        if let Some(share) = job.share {
+            for waiter in self.waiting.remove(&share).unwrap_or_default() {
                 self.pending.remove(&(waiter.node, waiter.kind));
             }
         }
     }
 
-    /// Frees `tile` and everything below it, detaching it from its parent. `recursive` is true for tiles
-    /// below the evicted one, whose parents are freed too and need no patch.
-    fn evict_tile(&mut self, tile: u32, updates: &mut PoolUpdates, recursive: bool) {
-        let parent = self.tile_parent[tile as usize];
-        if !recursive && parent != NO_NODE {
+    /// Evicts `tile` for reuse: detaches it from every parent (patching their words) and frees what
+    /// only it used below ([`Self::free_tile_contents`]). The caller reuses the tile, so it is not
+    /// released here.
+    fn evict_tile(&mut self, tile: u32, updates: &mut PoolUpdates) {
+        for parent in self.tile_sharing.take_users(tile) {
             let detached = self.nodes[parent as usize].without_children();
             self.nodes[parent as usize] = detached;
             updates.patches.push(NodePatch {
@@ -671,7 +828,15 @@ impl CacheManager {
                 value: detached,
             });
         }
-        self.tile_parent[tile as usize] = NO_NODE;
+        self.free_tile_contents(tile);
+    }
+
+    /// Frees the nodes of `tile`, which no node points at any more: their bricks that no other node
+    /// uses, and their child tiles whose last parent they were, recursively (those tiles' parents are
+    /// freed with them and need no patch). Child tiles with a parent elsewhere stay, as do bricks with
+    /// another user.
+    fn free_tile_contents(&mut self, tile: u32) {
+        debug_assert!(!self.tile_sharing.is_used(tile));
         self.tile_generation[tile as usize] = self.tile_generation[tile as usize].wrapping_add(1);
         self.stats.tiles_evicted += 1;
         let base = tile * self.layout.tile_nodes;
@@ -680,19 +845,25 @@ impl CacheManager {
             if word.has_brick() {
                 let slot = self.layout.slot_index(word.brick().expect("has_brick"));
                 // A shared slot stays while another node uses it.
-                if self.sharing.detach(slot, node) {
+                if self.slot_sharing.detach(slot, node) {
                     self.slots.release(slot);
                     self.stats.bricks_evicted += 1;
                 }
             }
             let child = word.child_tile();
-            if !word.is_constant() && child != 0 {
-                self.evict_tile(child, updates, true);
+            // A shared child tile stays while another parent points at it.
+            if !word.is_constant() && child != 0 && self.tile_sharing.detach(child, node) {
+                self.free_tile_contents(child);
                 self.tiles.release(child);
             }
             self.nodes[node as usize] = Node::constant(0.0);
         }
-        // The caller reuses `tile` itself (or releases it), so it is not released here.
+    }
+
+    /// Checks [`CacheManager::check_invariants`] after every [`CacheManager::begin_frame`] and
+    /// [`CacheManager::end_frame`] (panicking on a violation): for tests that drive a session.
+    pub fn set_self_check(&mut self, on: bool) {
+        self.self_check = on;
     }
 
     /// Whether protection may yield (see the module docs): on for a still whose backend resumes rays,
@@ -756,19 +927,19 @@ impl CacheManager {
             if self.pending.contains(&(job.node, job.kind)) {
                 continue;
             }
-            if let Some(content) = job.content {
+            if let Some(share) = job.share {
                 // Resident content: attach at the next begin_frame. Content in production: wait for it.
                 // Neither produces anything, so neither counts against the budget or the room.
-                if self.sharing.lookup(content).is_some() {
+                if self.lookup(share).is_some() {
                     self.pending.insert((job.node, job.kind));
                     self.ready.push_back(Finished {
                         job,
-                        output: Ok(Output::Shared(content)),
+                        output: Ok(Output::Shared(share)),
                     });
                     served += 1;
                     continue;
                 }
-                if let Some(waiters) = self.waiting.get_mut(&content) {
+                if let Some(waiters) = self.waiting.get_mut(&share) {
                     self.pending.insert((job.node, job.kind));
                     waiters.push(job);
                     served += 1;
@@ -785,8 +956,8 @@ impl CacheManager {
             }
             *count += 1;
             self.pending.insert((job.node, job.kind));
-            if let Some(content) = job.content {
-                self.waiting.insert(content, Vec::new());
+            if let Some(share) = job.share {
+                self.waiting.insert(share, Vec::new());
             }
             jobs.push(job);
         }
@@ -794,6 +965,9 @@ impl CacheManager {
         self.stats.dispatched += dispatched as u64;
         self.stats.deferred += (actionable - dispatched) as u64;
         self.dispatch(jobs);
+        if self.self_check {
+            self.check_invariants();
+        }
         FrameDecision {
             actionable,
             dispatched,
@@ -830,9 +1004,14 @@ impl CacheManager {
                 key,
                 kind,
                 generation: self.tile_generation[tile as usize],
-                content: match kind {
-                    RequestKind::Brick => self.producer.brick_content(key),
-                    RequestKind::Subdivide => None,
+                share: match kind {
+                    RequestKind::Brick => self.producer.brick_content(key).map(ShareKey::Brick),
+                    RequestKind::Subdivide => self.producer.subtree_content(key).map(|content| {
+                        ShareKey::Tile(SubtreeKey {
+                            level: key.level,
+                            content,
+                        })
+                    }),
                 },
             };
             let priority = level_brought * 2 + u32::from(kind == RequestKind::Brick);
@@ -841,11 +1020,11 @@ impl CacheManager {
         wanted
     }
 
-    /// Whether serving `job` shares a slot (its content is resident or being produced): no production,
-    /// no budget, no room.
+    /// Whether serving `job` shares a slot or tile (its content is resident or being produced): no
+    /// production, no budget, no room.
     fn is_shared(&self, job: &Job) -> bool {
-        job.content
-            .is_some_and(|c| self.sharing.lookup(c).is_some() || self.waiting.contains_key(&c))
+        job.share
+            .is_some_and(|k| self.lookup(k).is_some() || self.waiting.contains_key(&k))
     }
 
     /// Entries of the pool that `kind` fills that the next frame could allocate (counting up to
@@ -854,17 +1033,20 @@ impl CacheManager {
         if wanted == 0 {
             return 0;
         }
-        let mut waiting = self.pending.iter().filter(|(_, k)| *k == kind).count();
-        if kind == RequestKind::Brick {
-            // Pending attachments to a shared slot take no entry.
-            let attaching = self.waiting.values().map(Vec::len).sum::<usize>()
-                + self
-                    .ready
-                    .iter()
-                    .filter(|f| matches!(f.output, Ok(Output::Shared(_))))
-                    .count();
-            waiting = waiting.saturating_sub(attaching);
-        }
+        let waiting = self.pending.iter().filter(|(_, k)| *k == kind).count();
+        // Pending attachments to a shared slot or tile take no entry.
+        let attaching = self
+            .waiting
+            .iter()
+            .filter(|(share, _)| share.kind() == kind)
+            .map(|(_, waiters)| waiters.len())
+            .sum::<usize>()
+            + self
+                .ready
+                .iter()
+                .filter(|f| matches!(f.output, Ok(Output::Shared(s)) if s.kind() == kind))
+                .count();
+        let waiting = waiting.saturating_sub(attaching);
         let allocator = match kind {
             RequestKind::Subdivide => &self.tiles,
             RequestKind::Brick => &self.slots,

@@ -16,6 +16,11 @@ struct Counting {
     produced: AtomicUsize,
     /// Name contents so nodes share slots: bricks of one level (and one x parity) are equal.
     share: bool,
+    /// Name subtrees so nodes share tiles: every node's subtree depends on its level only (its
+    /// children's bricks on their x parity, which is their index's), and the key also names the node's y
+    /// parity, so that a level has two tiles' worth of subtrees (a key may be finer than the promise
+    /// needs).
+    subtrees: bool,
 }
 
 impl Counting {
@@ -24,6 +29,7 @@ impl Counting {
             info: VolumeInfo::unit_cube("counting", TreeShape::new(n, m, depth).unwrap()),
             produced: AtomicUsize::new(0),
             share: false,
+            subtrees: false,
         })
     }
 
@@ -32,6 +38,17 @@ impl Counting {
             info: VolumeInfo::unit_cube("sharing", TreeShape::new(n, m, depth).unwrap()),
             produced: AtomicUsize::new(0),
             share: true,
+            subtrees: false,
+        })
+    }
+
+    /// Shares slots and tiles.
+    fn sharing_all(n: u32, m: u32, depth: u32) -> Arc<Self> {
+        Arc::new(Self {
+            info: VolumeInfo::unit_cube("sharing", TreeShape::new(n, m, depth).unwrap()),
+            produced: AtomicUsize::new(0),
+            share: true,
+            subtrees: true,
         })
     }
 }
@@ -56,6 +73,10 @@ impl Producer for Counting {
     fn brick_content(&self, key: NodeKey) -> Option<ContentKey> {
         self.share
             .then(|| ContentKey(u128::from(key.level) * 2 + u128::from(key.x % 2)))
+    }
+    fn subtree_content(&self, key: NodeKey) -> Option<ContentKey> {
+        self.subtrees
+            .then(|| ContentKey(u128::from(key.level) * 2 + u128::from(key.y % 2)))
     }
 }
 
@@ -393,7 +414,7 @@ fn nodes_with_equal_content_share_one_slot_produced_once() {
     );
     assert_eq!(m.stats().bricks_shared, 2);
     assert_eq!(m.shared_slots(), 2);
-    m.check_sharing();
+    m.check_invariants();
     // A later request for resident content attaches without producing.
     let tile = pools.nodes[0].child_tile();
     let fifth = tile * m.layout().tile_nodes + 4;
@@ -402,7 +423,7 @@ fn nodes_with_equal_content_share_one_slot_produced_once() {
     assert_eq!(slot_of(&pools, fifth), Some(slots[0]));
     assert_eq!(p.produced.load(Ordering::Relaxed), 3);
     assert_live_nodes_mirrored(&m, &pools);
-    m.check_sharing();
+    m.check_invariants();
 }
 
 #[test]
@@ -445,14 +466,209 @@ fn evicting_a_shared_slot_detaches_every_node_using_it() {
         "one slot evicted, three nodes detached"
     );
     assert_live_nodes_mirrored(&m, &pools);
-    m.check_sharing();
+    m.check_invariants();
+}
+
+/// The tile node `node` points at (0: none).
+fn tile_of(pools: &CpuPools, node: u32) -> u32 {
+    pools.nodes[node as usize].child_tile()
 }
 
 #[test]
-fn thrashing_with_shared_slots_leaves_no_dangling_pointer() {
-    let p = Counting::sharing(2, 4, 4);
-    let (mut m, mut pools) = manager(p.clone(), 4, 4, FrameBudget::UNLIMITED);
-    let mut rng = crate::producer::hash::SplitMix64(7);
+fn nodes_with_equal_subtrees_share_one_tile_produced_once_without_budget_or_room() {
+    let p = Counting::sharing_all(2, 4, 4);
+    // The root tile, the root's children, and one more: room for one produced tile only.
+    let (mut m, mut pools) = manager(p.clone(), 8, 3, FrameBudget::UNLIMITED);
+    frame(&mut m, &mut pools, 1, &[0], &[0], &[sub(0)]);
+    frame(&mut m, &mut pools, 2, &[0], &[0], &[]);
+    let t1 = tile_of(&pools, 0);
+    // Children 0 and 1 of the root have y = 0 (one subtree key), child 2 has y = 1.
+    let (c0, c1, c2, c4) = (t1 * 8, t1 * 8 + 1, t1 * 8 + 2, t1 * 8 + 4);
+    let before = m.stats();
+    frame(
+        &mut m,
+        &mut pools,
+        3,
+        &[0],
+        &[0, t1],
+        &[sub(c0), sub(c1), sub(c2)],
+    );
+    let decision = m.stats() - before;
+    assert_eq!(
+        (decision.dispatched, decision.deferred),
+        (2, 1),
+        "c0 produced, c1 waits for it (no room needed), c2 has no room"
+    );
+    frame(&mut m, &mut pools, 4, &[0], &[0, t1], &[sub(c4), sub(c2)]);
+    let shared = tile_of(&pools, c0);
+    assert_ne!(shared, 0);
+    assert_eq!(
+        tile_of(&pools, c1),
+        shared,
+        "the waiter points at the produced tile"
+    );
+    assert_eq!(tile_of(&pools, c2), 0, "no room for another subtree");
+    // Frame 4's request for c4 (same key, resident) attaches in frame 5 although the pool is full and
+    // every tile is protected.
+    frame(&mut m, &mut pools, 5, &[0], &[0, t1, shared], &[]);
+    assert_eq!(tile_of(&pools, c4), shared);
+    assert_eq!(tile_of(&pools, c2), 0);
+    let stats = m.stats();
+    assert_eq!(
+        stats.tiles_produced, 2,
+        "the root's children and one shared tile"
+    );
+    assert_eq!(stats.tiles_shared, 2);
+    assert_eq!(stats.failed_allocations, 0);
+    assert_eq!(
+        m.tile_sharing(),
+        (3, 5),
+        "3 tiles; the root tile, the root's pointer and 3 parents of the shared tile"
+    );
+    assert_eq!(m.shared_tiles(), 1);
+    // The shared tile's nodes are named by its first parent's children.
+    assert_eq!(
+        m.node_key(shared * 8),
+        NodeKey::ROOT.child(2, 0).child(2, 0)
+    );
+    assert_live_nodes_mirrored(&m, &pools);
+    m.check_invariants();
+}
+
+#[test]
+fn evicting_a_shared_tile_detaches_every_parent() {
+    let p = Counting::sharing_all(2, 4, 4);
+    let (mut m, mut pools) = manager(p.clone(), 8, 3, FrameBudget::UNLIMITED);
+    frame(&mut m, &mut pools, 1, &[0], &[0], &[sub(0)]);
+    frame(&mut m, &mut pools, 2, &[0], &[0], &[]);
+    let t1 = tile_of(&pools, 0);
+    let parents = [t1 * 8, t1 * 8 + 1, t1 * 8 + 4];
+    let requests: Vec<Request> = parents.iter().map(|&c| sub(c)).collect();
+    frame(&mut m, &mut pools, 3, &[0], &[0, t1], &requests);
+    frame(&mut m, &mut pools, 4, &[0], &[0, t1], &[]);
+    let shared = tile_of(&pools, parents[0]);
+    assert!(parents.iter().all(|&c| tile_of(&pools, c) == shared));
+    // The shared tile goes unused; a node with another subtree key takes it.
+    let other = t1 * 8 + 2;
+    frame(&mut m, &mut pools, 10, &[0], &[0, t1], &[sub(other)]);
+    frame(&mut m, &mut pools, 11, &[0], &[0, t1], &[]);
+    assert_eq!(tile_of(&pools, other), shared, "the unused tile was reused");
+    for &c in &parents {
+        assert_eq!(tile_of(&pools, c), 0, "parent {c} detached");
+    }
+    assert_eq!(m.stats().tiles_evicted, 1);
+    assert_eq!(m.tile_sharing(), (3, 3));
+    assert_live_nodes_mirrored(&m, &pools);
+    m.check_invariants();
+}
+
+#[test]
+fn freeing_a_subtree_keeps_a_child_tile_another_parent_uses_until_its_last_parent_goes() {
+    let p = Counting::sharing_all(2, 4, 5);
+    // Root tile, the root's children, two level-2 tiles and the tile they share: full.
+    let (mut m, mut pools) = manager(p.clone(), 8, 5, FrameBudget::UNLIMITED);
+    frame(&mut m, &mut pools, 1, &[0], &[0], &[sub(0)]);
+    frame(&mut m, &mut pools, 2, &[0], &[0], &[]);
+    let t1 = tile_of(&pools, 0);
+    // c0 (y = 0) and c2 (y = 1): two subtrees, two tiles.
+    let (c0, c2) = (t1 * 8, t1 * 8 + 2);
+    frame(&mut m, &mut pools, 3, &[0], &[0, t1], &[sub(c0), sub(c2)]);
+    frame(&mut m, &mut pools, 4, &[0], &[0, t1], &[]);
+    let (ta, tb) = (tile_of(&pools, c0), tile_of(&pools, c2));
+    assert!(ta != 0 && tb != 0 && ta != tb);
+    // Child 0 of each: level 2, y = 0 and y = 2: one subtree key, one tile with parents in two tiles.
+    let (a, b) = (ta * 8, tb * 8);
+    frame(
+        &mut m,
+        &mut pools,
+        5,
+        &[0],
+        &[0, t1, ta, tb],
+        &[sub(a), sub(b)],
+    );
+    frame(&mut m, &mut pools, 6, &[0], &[0, t1, ta, tb], &[]);
+    let shared = tile_of(&pools, a);
+    assert!(shared != 0 && tile_of(&pools, b) == shared);
+    // A brick below the shared tile.
+    let below = shared * 8 + 1;
+    frame(
+        &mut m,
+        &mut pools,
+        7,
+        &[0],
+        &[0, t1, ta, tb, shared],
+        &[brick(below)],
+    );
+    frame(&mut m, &mut pools, 8, &[0], &[0, t1, ta, tb, shared], &[]);
+    assert!(pools.nodes[below as usize].has_brick());
+    assert_eq!(m.tile_sharing(), (5, 6));
+    // ta alone goes unused (listed so that tb is touched first: the least recent after ta). A new
+    // subtree below the shared tile (level 3, y = 1) evicts ta: its parent c0 is detached, and its node
+    // a lets go of the shared tile, which b still uses.
+    let deeper = shared * 8 + 2;
+    frame(
+        &mut m,
+        &mut pools,
+        10,
+        &[0],
+        &[0, t1, shared, tb],
+        &[sub(deeper)],
+    );
+    frame(&mut m, &mut pools, 11, &[0], &[0, t1, shared, tb], &[]);
+    let d = tile_of(&pools, deeper);
+    assert_eq!(d, ta, "ta was evicted and reused");
+    assert_eq!(tile_of(&pools, c0), 0);
+    assert_eq!(tile_of(&pools, b), shared, "the shared tile stays for b");
+    assert!(
+        pools.nodes[below as usize].has_brick(),
+        "and so does its brick"
+    );
+    assert_eq!(m.stats().tiles_evicted, 1);
+    m.check_invariants();
+    // Listed so that tb is the least recently used.
+    frame(&mut m, &mut pools, 12, &[0], &[0, t1, d, shared, tb], &[]);
+    // Now only the top is used: c1 (y = 0, the key ta had, forgotten with it) evicts tb, the least
+    // recent; the shared tile loses its last parent and goes with everything below it.
+    let c1 = t1 * 8 + 1;
+    frame(&mut m, &mut pools, 20, &[0], &[0, t1], &[sub(c1)]);
+    frame(&mut m, &mut pools, 21, &[0], &[0, t1], &[]);
+    assert_eq!(tile_of(&pools, c1), tb);
+    assert_eq!(tile_of(&pools, c2), 0);
+    assert_eq!(
+        m.stats().tiles_evicted,
+        4,
+        "ta; then tb, the shared tile and d"
+    );
+    assert_eq!(
+        m.occupancy(),
+        (1, 3),
+        "the root's brick; the root tile, t1 and c1's tile"
+    );
+    assert_eq!(m.tile_sharing(), (3, 3));
+    assert_live_nodes_mirrored(&m, &pools);
+    m.check_invariants();
+}
+
+#[test]
+fn thrashing_with_shared_slots_and_tiles_leaves_no_dangling_pointer() {
+    // Six tiles let a shared tile have parents in two tiles (root, its children, two parent tiles, the
+    // shared one, one more).
+    for (p, seed, tiles) in [
+        (Counting::sharing(2, 4, 4), 7, 4),
+        (Counting::sharing_all(2, 4, 4), 7, 4),
+        (Counting::sharing_all(2, 4, 5), 11, 6),
+        (Counting::sharing_all(2, 4, 6), 13, 6),
+    ] {
+        thrash(p, seed, tiles);
+    }
+}
+
+fn thrash(p: Arc<Counting>, seed: u64, tiles: u64) {
+    let (mut m, mut pools) = manager(p.clone(), 4, tiles, FrameBudget::UNLIMITED);
+    let mut rng = crate::producer::hash::SplitMix64(seed);
+    // Frames after which some tile had parents in two tiles (the case where freeing one parent's tile
+    // must keep the child).
+    let mut spread = 0;
     for f in 1..400u32 {
         // Random requests and uses over every node word currently in the pool.
         let nodes = m.nodes().len() as u32;
@@ -466,10 +682,17 @@ fn thrashing_with_shared_slots_leaves_no_dangling_pointer() {
             });
         }
         let used_slots: Vec<u32> = (0..2).map(|_| (rng.next_u64() % 4) as u32).collect();
-        let used_tiles: Vec<u32> = (0..2).map(|_| (rng.next_u64() % 4) as u32).collect();
+        let used_tiles: Vec<u32> = (0..2).map(|_| (rng.next_u64() % tiles) as u32).collect();
         frame(&mut m, &mut pools, f, &used_slots, &used_tiles, &requests);
         assert_live_nodes_mirrored(&m, &pools);
-        m.check_sharing();
+        m.check_invariants();
+        let tile_nodes = m.layout().tile_nodes;
+        spread += usize::from((0..m.layout().tiles).any(|t| {
+            let users = m.tile_sharing.users(t);
+            users
+                .iter()
+                .any(|&u| u / tile_nodes != users[0] / tile_nodes)
+        }));
         // Every brick pointer of a live node holds the content its key names.
         for (i, word) in pools.nodes.iter().enumerate() {
             if let Some(coord) = word.brick()
@@ -485,10 +708,22 @@ fn thrashing_with_shared_slots_leaves_no_dangling_pointer() {
             }
         }
     }
+    let stats = m.stats();
     assert!(
-        m.stats().bricks_shared > 0 && m.stats().bricks_evicted > 0,
-        "{:?}",
-        m.stats()
+        stats.bricks_shared > 0 && stats.bricks_evicted > 0,
+        "{stats:?}"
+    );
+    if p.subtrees {
+        assert!(
+            stats.tiles_shared > 0 && stats.tiles_evicted > 0,
+            "{stats:?}"
+        );
+    }
+    if tiles >= 6 {
+        assert!(spread > 0, "no tile ever had parents in two tiles");
+    }
+    eprintln!(
+        "thrash over {tiles} tiles: {spread} frames with a tile's parents in two tiles, {stats:?}"
     );
 }
 

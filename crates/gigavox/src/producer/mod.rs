@@ -30,6 +30,17 @@
 //!   Two nodes with the same key have bit-identical bricks and normals, so the cache manager points both
 //!   at one brick slot and produces the brick once (instances, a fractal's recurring brick). A key is a
 //!   promise about voxels only: the nodes' classes and levels may differ.
+//! - [`Producer::subtree_content`] (optional, default `None`): a [`ContentKey`] naming what lies *below*
+//!   a node. Two nodes with the same key have identical subtrees: child by child (same index in the
+//!   tile), their children have equal classes (content with its bounds, `terminal`), the same
+//!   `brick_content` (both `None` or the same key), bit-identical bricks and normals (also where no
+//!   brick content is named: the promise covers the voxels themselves), and again the same
+//!   `subtree_content`, recursively. So the cache manager points both nodes at one node tile and
+//!   produces it once (instances, a fractal's recurring subtree); the tile's nodes are asked for by one
+//!   representative key (either node's children, which are interchangeable by the promise). A key is a
+//!   promise about what is below only: the two nodes' own classes and bricks may differ. The key space
+//!   is separate from `brick_content`'s (equal numbers name unrelated things), and the manager shares
+//!   tiles between nodes of the same level only.
 
 pub mod conformance;
 pub mod dense;
@@ -65,7 +76,8 @@ pub enum Content {
 
 /// Names a brick's content within one producer: equal keys mean bit-identical bricks (voxels, border
 /// and normals). Producers pack what determines the brick into the 128 bits exactly (no hashing), so
-/// equal keys never come from different contents.
+/// equal keys never come from different contents. [`Producer::subtree_content`] names subtrees with the
+/// same type, in a key space of its own.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub struct ContentKey(pub u128);
 
@@ -162,6 +174,15 @@ pub trait Producer: Send + Sync + fmt::Debug {
     /// module docs). Called on the frame loop's thread for every brick request, so it must be cheap.
     /// The default, `None`, makes every brick its own.
     fn brick_content(&self, key: NodeKey) -> Option<ContentKey> {
+        let _ = key;
+        None
+    }
+
+    /// The content key of the subtree below `key` (its children and everything under them), when the
+    /// producer knows that other nodes have the same one (see the module docs). Called on the frame
+    /// loop's thread for every subdivision request, so it must be cheap. The default, `None`, makes
+    /// every node tile its own.
+    fn subtree_content(&self, key: NodeKey) -> Option<ContentKey> {
         let _ = key;
         None
     }
