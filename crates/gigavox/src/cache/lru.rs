@@ -65,9 +65,10 @@ impl LruAllocator {
         self.capacity() - self.free.len() as u32
     }
 
-    /// Whether `id` is on the free list (not allocated; reserved ids never are). Linear: for checks.
+    /// Whether `id` is on the free list (not allocated; reserved ids never are): allocated entries are
+    /// linked into the LRU list or pinned.
     pub fn is_free(&self, id: u32) -> bool {
-        self.free.contains(&id)
+        !self.linked[id as usize] && !self.pinned[id as usize]
     }
 
     pub fn last_used(&self, id: u32) -> u32 {

@@ -19,7 +19,10 @@
 //! - **mip**: a data brick's interior voxel equals the box filter of the finer voxels it covers in its
 //!   children's bricks ([`ConformanceOptions::mip_tolerance`]), or, for producers that prefilter
 //!   procedurally, the brick's mean equals its children's mean within
-//!   [`ConformanceOptions::prefilter_tolerance`].
+//!   [`ConformanceOptions::prefilter_tolerance`];
+//! - **shared subtrees**: sampled nodes with the same [`Producer::subtree_content`] have, child by child,
+//!   equal classes, brick content keys and subtree keys, and bit-identical bricks and normals
+//!   ([`check_subtree_keys`], at most [`ConformanceOptions::subtree_pairs`] pairs).
 //!
 //! Failures panic with the producer's name, the node, the brick voxel and the values involved, so the
 //! suite reads as a test (`check` is meant to be called from `#[test]` functions).
@@ -32,7 +35,7 @@ use rayon::prelude::*;
 use crate::brick::{BrickLayout, Voxel, dequantize};
 use crate::producer::grid::{beyond_dims, clamp_to_edge, level_dims};
 use crate::producer::hash::SplitMix64;
-use crate::producer::{Content, NodeClass, ProduceError, Producer};
+use crate::producer::{Content, ContentKey, NodeClass, ProduceError, Producer};
 use crate::tree::{NodeKey, TreeShape};
 use crate::volume::VolumeInfo;
 
@@ -60,6 +63,8 @@ pub struct ConformanceOptions {
     pub descents: u32,
     /// Seed of the descents.
     pub seed: u64,
+    /// Pairs of sampled nodes with equal subtree keys whose children are compared.
+    pub subtree_pairs: usize,
 }
 
 impl Default for ConformanceOptions {
@@ -73,6 +78,7 @@ impl Default for ConformanceOptions {
             max_full_level_nodes: 512,
             descents: 12,
             seed: 0x5EED_C0DE_F00D_BEEF,
+            subtree_pairs: 8,
         }
     }
 }
@@ -87,6 +93,8 @@ pub struct ConformanceReport {
     pub faces: usize,
     /// Data nodes whose brick was compared with its children's.
     pub mip_nodes: usize,
+    /// Pairs of nodes with equal subtree keys whose children were compared.
+    pub shared_subtrees: usize,
 }
 
 /// Runs the conformance suite on `producer`; panics on the first violation. See the module docs.
@@ -99,7 +107,109 @@ pub fn check(producer: &dyn Producer, options: &ConformanceOptions) -> Conforman
     for &key in &keys {
         checker.check_node(key);
     }
+    checker.report.shared_subtrees = check_subtree_keys(producer, &keys, options.subtree_pairs);
     checker.report
+}
+
+/// Checks the promise of [`Producer::subtree_content`] on `keys`: nodes among them with the same key are
+/// compared with the first of them, one pair per key in turn, at most `max_pairs` pairs: child by child
+/// (same index), equal classes, equal `brick_content` and `subtree_content`, and for data children
+/// bit-identical bricks and normals (equal subtree keys of the children carry the promise further down).
+/// Returns the pairs compared; panics on a violation.
+pub fn check_subtree_keys(producer: &dyn Producer, keys: &[NodeKey], max_pairs: usize) -> usize {
+    let info = producer.info();
+    let tree = info.tree;
+    let layout = BrickLayout::new(tree.brick_size);
+    let mut groups: std::collections::BTreeMap<ContentKey, Vec<NodeKey>> = Default::default();
+    for &key in keys {
+        if let Some(k) = producer.subtree_content(key) {
+            groups.entry(k).or_default().push(key);
+        }
+    }
+    let mut pairs = Vec::new();
+    let mut round = 1;
+    while pairs.len() < max_pairs {
+        let before = pairs.len();
+        for members in groups.values().filter(|m| m.len() > round) {
+            if pairs.len() < max_pairs {
+                pairs.push((members[0], members[round]));
+            }
+        }
+        if pairs.len() == before {
+            break;
+        }
+        round += 1;
+    }
+    let fail = |a: NodeKey, b: NodeKey, what: String| -> ! {
+        panic!(
+            "conformance of producer '{}' ({tree}) failed: nodes {a} and {b} have subtree key {:?} but {what}",
+            info.name,
+            producer.subtree_content(a)
+        )
+    };
+    let produce = |key: NodeKey| {
+        let mut brick = vec![0; layout.voxels()];
+        let mut normals = Vec::new();
+        producer
+            .produce_brick(key, &mut brick)
+            .and_then(|()| producer.produce_normals(key, &brick, &mut normals))
+            .unwrap_or_else(|e| panic!("producing {key} failed: {e}"));
+        (brick, normals)
+    };
+    for &(a, b) in &pairs {
+        if a.level + 1 >= tree.depth {
+            fail(
+                a,
+                b,
+                format!("{a} is at the finest level: it has no subtree"),
+            );
+        }
+        for c in 0..tree.tile_nodes() {
+            let (ca, cb) = (a.child(tree.n, c), b.child(tree.n, c));
+            let class = |k: NodeKey| {
+                producer
+                    .classify(k)
+                    .unwrap_or_else(|e| panic!("classify {k} failed: {e}"))
+            };
+            let (class_a, class_b) = (class(ca), class(cb));
+            if class_a != class_b {
+                fail(a, b, format!("child {c} is {class_a:?} and {class_b:?}"));
+            }
+            let (ka, kb) = (producer.brick_content(ca), producer.brick_content(cb));
+            if ka != kb {
+                fail(
+                    a,
+                    b,
+                    format!("child {c} has brick contents {ka:?} and {kb:?}"),
+                );
+            }
+            let (sa, sb) = (producer.subtree_content(ca), producer.subtree_content(cb));
+            if sa != sb {
+                fail(
+                    a,
+                    b,
+                    format!("child {c} has subtree keys {sa:?} and {sb:?}"),
+                );
+            }
+            if matches!(class_a.content, Content::Data { .. }) {
+                let ((va, na), (vb, nb)) = (produce(ca), produce(cb));
+                if let Some(i) = first_difference(&va, &vb) {
+                    fail(
+                        a,
+                        b,
+                        format!(
+                            "child {c}'s bricks differ at voxel {i}: {} and {}",
+                            va[i], vb[i]
+                        ),
+                    );
+                }
+                if na != nb {
+                    fail(a, b, format!("child {c}'s normals differ"));
+                }
+            }
+        }
+    }
+    pairs.len()
 }
 
 struct Checker<'a> {
@@ -671,6 +781,8 @@ mod tests {
         BeyondIsData,
         /// Calls a node constant when its own brick is, ignoring its subtree.
         OwnRangeConstancy,
+        /// Names every subtree of a level alike.
+        SubtreeByLevel,
     }
 
     #[derive(Debug)]
@@ -783,6 +895,11 @@ mod tests {
             }
             Ok(())
         }
+
+        fn subtree_content(&self, key: NodeKey) -> Option<ContentKey> {
+            (self.fault == Fault::SubtreeByLevel && key.level + 1 < self.info().tree.depth)
+                .then_some(ContentKey(key.level.into()))
+        }
     }
 
     fn run(fault: Fault) -> ConformanceReport {
@@ -792,6 +909,12 @@ mod tests {
             ..ConformanceOptions::default()
         };
         check(&producer, &options)
+    }
+
+    #[test]
+    #[should_panic(expected = "have subtree key")]
+    fn a_subtree_key_shared_by_different_subtrees_is_caught() {
+        run(Fault::SubtreeByLevel);
     }
 
     #[test]

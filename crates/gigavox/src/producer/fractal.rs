@@ -21,6 +21,18 @@
 //! brick depend on the node's 26-neighbourhood, and the Menger sponge has 312 distinct ones (4 levels
 //! and deeper), each produced when a view first sees it, so an exact dive keeps producing now and then.
 //!
+//! **Shared subtrees.** Below a data node, the recursion rule makes every child's class depend on its
+//! index and level only, and the border rule makes every data child's brick depend on which of the
+//! cube's faces it touches (a child touches the faces its parent touches on the axes where it is the
+//! first or last child), so the whole subtree of a data node is determined by its level and its face
+//! mask. [`Producer::subtree_content`] names it by the level and a canonical id of the mask: masks
+//! whose subtrees cannot be told apart (equal brick contents and equal ids child by child, level by
+//! level, computed once from the brick) get one id. For the Menger brick, whose bricks are all one,
+//! every data node of a level has the same subtree: a dive holds one node tile per level. With exact
+//! borders a brick depends on which of its 26 neighbours are data too; a child's neighbours are its
+//! siblings or children of its parent's neighbours, so the subtree is determined by the level, the face
+//! mask and the data-ness of the 26 neighbours, which the key packs instead (no canonical merging).
+//!
 //! **Not a mip pyramid.** A child's `B`, box-filtered, is not its parent's sub-block (for the Menger
 //! brick the mean drops by 20/27 per level; the finite sponge of [`crate::producer::menger`] models
 //! that exactly instead). This is the paper's construction: detail is added at every level without end.
@@ -75,6 +87,9 @@ pub struct FractalProducer {
     max: f32,
     /// Borders next to empty neighbours are 0 (the producer contract) instead of `B`'s (module docs).
     exact_borders: bool,
+    /// Per level and face mask ([`FractalProducer::faces`]): the canonical id of a data node's subtree
+    /// with `B`'s borders (module docs). Zero at the finest level, which has no subtree.
+    subtree_ids: Vec<[u8; 64]>,
 }
 
 /// Whether voxel `(i,j,k)` of the level-4 Menger sponge at 81³ is solid: no base-3 digit position has
@@ -168,9 +183,78 @@ impl FractalProducer {
             min: min as f32 / 65535.0,
             max: hi as f32 / 65535.0,
             exact_borders: false,
+            subtree_ids: Vec::new(),
         };
         producer.region_ids = producer.canonical_region_ids();
+        producer.subtree_ids = producer.canonical_subtree_ids(levels);
         Ok(producer)
+    }
+
+    /// Which faces of the cube the node touches: bit `2a` the low face of axis `a`, bit `2a+1` the high
+    /// one (the root touches all six).
+    fn faces(&self, key: NodeKey) -> u8 {
+        let last = self.info.tree.nodes_per_axis(key.level) - 1;
+        let coords = key.coords();
+        (0..3).fold(0, |mask, a| {
+            mask | u8::from(coords[a] == 0) << (2 * a)
+                | u8::from(coords[a] as u64 == last) << (2 * a + 1)
+        })
+    }
+
+    /// The border sources (as [`Self::border_sources`]) of a data node with `B`'s borders touching the
+    /// faces `mask`: each direction with the axes that leave the cube clamped to 0.
+    fn sources_of_faces(mask: u8) -> [Option<[i32; 3]>; 27] {
+        std::array::from_fn(|index| {
+            let d = direction(index);
+            Some(std::array::from_fn(|a| {
+                let leaves = (d[a] == -1 && mask & 1 << (2 * a) != 0)
+                    || (d[a] == 1 && mask & 2 << (2 * a) != 0);
+                if leaves { 0 } else { d[a] }
+            }))
+        })
+    }
+
+    /// The canonical subtree ids of [`Self::subtree_ids`], finest level first: two masks of a level get
+    /// one id when child by child their data children have equal brick contents and equal ids at the
+    /// next level (the children's classes depend on the index and level only).
+    fn canonical_subtree_ids(&self, levels: u32) -> Vec<[u8; 64]> {
+        let codes: Vec<u128> = (0..64u8)
+            .map(|mask| self.border_code(&Self::sources_of_faces(mask)))
+            .collect();
+        let mut ids = vec![[0u8; 64]; levels as usize];
+        for level in (0..levels as usize - 1).rev() {
+            let mut distinct: Vec<Vec<(u128, u8)>> = Vec::new();
+            for mask in 0..64u8 {
+                let signature: Vec<(u128, u8)> = (0..27)
+                    .filter(|&c| self.child_is_data[c])
+                    .map(|c| {
+                        let child = child_faces(mask, [c % 3, (c / 3) % 3, c / 9]);
+                        (codes[child as usize], ids[level + 1][child as usize])
+                    })
+                    .collect();
+                let id = match distinct.iter().position(|s| *s == signature) {
+                    Some(i) => i,
+                    None => {
+                        distinct.push(signature);
+                        distinct.len() - 1
+                    }
+                };
+                ids[level][mask as usize] = id as u8;
+            }
+        }
+        ids
+    }
+
+    /// The brick content code of border sources: per direction (26 of them) the region's canonical id
+    /// (< 28: at most 9 sources per region) in base 28 (28^26 < 2^125).
+    fn border_code(&self, sources: &[Option<[i32; 3]>; 27]) -> u128 {
+        sources
+            .iter()
+            .enumerate()
+            .filter(|&(i, _)| i != 13)
+            .fold(0u128, |acc, (i, s)| {
+                acc * 28 + u128::from(self.region_ids[i][source_index(*s)])
+            })
     }
 
     /// The voxels border region `d` gets from `source` (see `border_sources`).
@@ -347,22 +431,50 @@ impl Producer for FractalProducer {
         Ok(())
     }
 
-    /// The border pattern, packed exactly: per direction (26 of them) the region's canonical id (< 28:
-    /// at most 9 sources per region) in base 28 (28^26 < 2^125).
+    /// The border pattern, packed exactly ([`FractalProducer::border_code`]).
     fn brick_content(&self, key: NodeKey) -> Option<ContentKey> {
         if key.level >= self.info.tree.depth || !self.is_data(key.level, key.coords()) {
             return None;
         }
-        let code = self
-            .border_sources(key)
-            .iter()
-            .enumerate()
-            .filter(|&(i, _)| i != 13)
-            .fold(0u128, |acc, (i, s)| {
-                acc * 28 + u128::from(self.region_ids[i][source_index(*s)])
-            });
-        Some(ContentKey(code))
+        Some(ContentKey(self.border_code(&self.border_sources(key))))
     }
+
+    /// Packed exactly (module docs): the level (5 bits), then with `B`'s borders the canonical subtree
+    /// id of the node's face mask (6 bits); with exact borders the face mask (6 bits) and, per
+    /// direction other than the node's own, whether the neighbour there is data (26 bits, 0 beyond the
+    /// cube). `None` for empty and terminal nodes, which have no subtree.
+    fn subtree_content(&self, key: NodeKey) -> Option<ContentKey> {
+        if key.level + 1 >= self.info.tree.depth || !self.is_data(key.level, key.coords()) {
+            return None;
+        }
+        let faces = self.faces(key);
+        let level = u128::from(key.level);
+        if !self.exact_borders {
+            let id = self.subtree_ids[key.level as usize][faces as usize];
+            return Some(ContentKey(level | u128::from(id) << 5));
+        }
+        let per_axis = self.info.tree.nodes_per_axis(key.level) as i64;
+        let coords = key.coords();
+        let neighbours = (0..27).filter(|&i| i != 13).fold(0u128, |bits, index| {
+            let d = direction(index);
+            let p: [i64; 3] = std::array::from_fn(|a| coords[a] as i64 + d[a] as i64);
+            let data = p.iter().all(|c| (0..per_axis).contains(c))
+                && self.is_data(key.level, p.map(|c| c as u32));
+            bits << 1 | u128::from(data)
+        });
+        Some(ContentKey(
+            level | u128::from(faces) << 5 | neighbours << 11,
+        ))
+    }
+}
+
+/// The face mask of child `c` (per axis 0..3) of a node touching the faces `mask`: it keeps the low face
+/// of an axis where it is the first child and the high face where it is the last.
+fn child_faces(mask: u8, c: [usize; 3]) -> u8 {
+    (0..3).fold(0, |m, a| {
+        let keep = u8::from(c[a] == 0) | u8::from(c[a] == 2) << 1;
+        m | (mask >> (2 * a) & 3 & keep) << (2 * a)
+    })
 }
 
 #[cfg(test)]
@@ -382,11 +494,13 @@ mod tests {
             prefilter_tolerance: menger_mean_gap() + 0.002,
             full_levels: 2,
             descents: 4,
+            // 81³ bricks are slow to compare: the subtree tests below compare more.
+            subtree_pairs: 2,
             ..ConformanceOptions::default()
         };
         let report = conformance::check(&fractal, &options);
         assert!(
-            report.data_nodes >= 20 && report.mip_nodes > 0,
+            report.data_nodes >= 20 && report.mip_nodes > 0 && report.shared_subtrees == 2,
             "{report:?}"
         );
     }
@@ -435,6 +549,105 @@ mod tests {
         // Far fewer patterns than nodes (border patterns repeat); the count is bounded by 28^26 only in
         // principle: the sponge's 26-neighbourhoods are few.
         assert!(seen.len() < 100, "{} distinct bricks", seen.len());
+    }
+
+    /// The data nodes of levels 0..=3 of `f` (level 3: the first 9 per axis).
+    fn data_nodes(f: &FractalProducer) -> Vec<NodeKey> {
+        let mut keys = Vec::new();
+        for level in 0..4u32 {
+            let per = 3u32.pow(level).min(9);
+            for z in 0..per {
+                for y in 0..per {
+                    for x in 0..per {
+                        if f.is_data(level, [x, y, z]) {
+                            keys.push(NodeKey::new(level, x, y, z));
+                        }
+                    }
+                }
+            }
+        }
+        keys
+    }
+
+    #[test]
+    fn a_menger_level_has_one_subtree_and_equal_keys_mean_equal_subtrees() {
+        let f = FractalProducer::menger(6).unwrap();
+        let keys = data_nodes(&f);
+        // The face code the subtree ids are built from is the brick content key.
+        for &key in &keys {
+            let code = f.border_code(&FractalProducer::sources_of_faces(f.faces(key)));
+            assert_eq!(f.brick_content(key), Some(ContentKey(code)), "{key}");
+        }
+        let mut per_level: Vec<HashSet<ContentKey>> = vec![HashSet::new(); 6];
+        for &key in &keys {
+            per_level[key.level as usize].insert(f.subtree_content(key).expect("data node"));
+        }
+        assert!(per_level[..4].iter().all(|k| k.len() == 1), "{per_level:?}");
+        assert_eq!(
+            f.subtree_content(NodeKey::new(5, 0, 0, 0)),
+            None,
+            "terminal"
+        );
+        assert_eq!(f.subtree_content(NodeKey::new(1, 1, 1, 0)), None, "empty");
+        let pairs = conformance::check_subtree_keys(&f, &keys, 6);
+        assert_eq!(pairs, 6);
+    }
+
+    #[test]
+    fn with_exact_borders_subtrees_follow_the_neighbourhood_and_equal_keys_mean_equal_subtrees() {
+        let f = FractalProducer::menger(6).unwrap().with_exact_borders();
+        let keys = data_nodes(&f);
+        let distinct: HashSet<ContentKey> =
+            keys.iter().filter_map(|&k| f.subtree_content(k)).collect();
+        // More than one per level (neighbourhoods differ), fewer than nodes (measured: 476 for 821).
+        assert!(
+            distinct.len() > 4 && distinct.len() < keys.len(),
+            "{} keys for {} nodes",
+            distinct.len(),
+            keys.len()
+        );
+        let pairs = conformance::check_subtree_keys(&f, &keys, 6);
+        assert_eq!(pairs, 6);
+    }
+
+    #[test]
+    fn a_key_that_ignored_the_faces_would_be_caught() {
+        // Two level-2 data nodes with different faces: (0,0,0) touches three, (2,0,0) (inside the first
+        // level-1 child, its last child on x) touches the low faces of y and z only. With B's borders
+        // the Menger bricks agree anyway; a brick whose faces differ from their opposite ones does not.
+        let mut brick = FractalProducer::menger(4).unwrap().brick;
+        brick[0] = 1; // the low corner only: opposite faces differ now
+        let f = FractalProducer::from_brick(brick, 4, "asymmetric").unwrap();
+        let (a, b) = (NodeKey::new(1, 0, 0, 0), NodeKey::new(1, 2, 0, 0));
+        assert_ne!(f.subtree_content(a), f.subtree_content(b));
+        let result = std::panic::catch_unwind(|| {
+            #[derive(Debug)]
+            struct SameKeys(FractalProducer);
+            impl Producer for SameKeys {
+                fn info(&self) -> &VolumeInfo {
+                    self.0.info()
+                }
+                fn classify(&self, key: NodeKey) -> Result<NodeClass, ProduceError> {
+                    self.0.classify(key)
+                }
+                fn produce_brick(&self, key: NodeKey, b: &mut [Voxel]) -> Result<(), ProduceError> {
+                    self.0.produce_brick(key, b)
+                }
+                fn brick_content(&self, key: NodeKey) -> Option<ContentKey> {
+                    self.0.brick_content(key)
+                }
+                fn subtree_content(&self, key: NodeKey) -> Option<ContentKey> {
+                    self.0
+                        .subtree_content(key)
+                        .map(|_| ContentKey(key.level.into()))
+                }
+            }
+            conformance::check_subtree_keys(&SameKeys(f.clone()), &[a, b], 1)
+        });
+        let message = result.expect_err("a level-only key is caught");
+        let message = message.downcast_ref::<String>().expect("a formatted panic");
+        assert!(message.contains("bricks differ"), "{message}");
+        assert_eq!(conformance::check_subtree_keys(&f, &[a, b], 1), 0);
     }
 
     #[test]

@@ -15,6 +15,16 @@
 //! bricks are produced once per face pattern (at most 2 per face: first/last copy on that axis or not).
 //! Producing them reads the neighbouring source bricks too.
 //!
+//! **Shared subtrees.** Below a node of level `≥ j`, every descendant lies in the same copy and is the
+//! source's descendant of the same relative position; whether it is a face node (and towards which
+//! sides) follows from its source key and the node's own face pattern: a descendant can reach the
+//! previous copy on an axis only if the node does, and the next copy or the padding only if the node's
+//! brick does (a node that ends inside the source's data has descendants that do too). So its whole
+//! subtree — classes, bricks, content keys — is a function of the source key and the face pattern, and
+//! [`Producer::subtree_content`] packs those (as `brick_content` does, in the subtree key space): the
+//! subtrees of nodes away from the faces between copies are produced once for all copies. Nodes of the
+//! `j` coarser levels span several copies and name no subtree.
+//!
 //! **Classes** are the source's, except at such faces, where the bounds are widened by the source
 //! root's bounds (and 0 for padding) and a constant node stays constant only when that adds nothing. The
 //! same volume materialised as one dense volume (copies and padding written out) therefore has the same
@@ -321,12 +331,105 @@ impl Producer for InstanceProducer {
             return None;
         }
         let (_, k, faces) = self.locate(key);
-        Some(ContentKey(
-            u128::from(k.level)
-                | u128::from(k.x) << 5
-                | u128::from(k.y) << 37
-                | u128::from(k.z) << 69
-                | u128::from(faces) << 101,
-        ))
+        Some(pack_source(k, faces))
+    }
+
+    /// The same packing as `brick_content`, for the subtree below (module docs): `None` for the
+    /// levels spanning several copies, the finest level and nodes beyond the volume.
+    fn subtree_content(&self, key: NodeKey) -> Option<ContentKey> {
+        let m = self.info.tree.brick_size;
+        if key.level < self.j
+            || key.level + 1 >= self.info.tree.depth
+            || self.root.content == Content::Empty
+            || beyond_dims(key, m, level_dims(&self.info, key.level))
+        {
+            return None;
+        }
+        let (_, k, faces) = self.locate(key);
+        Some(pack_source(k, faces))
+    }
+}
+
+/// A source key and face pattern packed exactly: 5 + 3·32 + 6 bits.
+fn pack_source(k: NodeKey, faces: u8) -> ContentKey {
+    ContentKey(
+        u128::from(k.level)
+            | u128::from(k.x) << 5
+            | u128::from(k.y) << 37
+            | u128::from(k.z) << 69
+            | u128::from(faces) << 101,
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use std::collections::{HashMap, HashSet};
+
+    use super::*;
+    use crate::producer::conformance;
+    use crate::producer::dense::{DenseProducer, DenseVolume};
+
+    /// A 3×2×1 grid of a 40×24×32 source (bricks of 4, so copies are padded to 64³ on every axis).
+    fn grid() -> InstanceProducer {
+        let volume = DenseVolume::from_fn([40, 24, 32], [1.0; 3], |x, y, z| {
+            ((x * 7 + y * 3 + z * 5) % 11) as f32 + if x < 6 { 0.0 } else { 20.0 }
+        })
+        .expect("valid volume");
+        let source = DenseProducer::new(volume, 2, 4).expect("valid tree");
+        InstanceProducer::new(Arc::new(source), [3, 2, 1]).expect("valid grid")
+    }
+
+    #[test]
+    fn equal_subtree_keys_mean_equal_subtrees_across_copies_faces_and_padding() {
+        let p = grid();
+        assert_eq!(p.j, 2);
+        let tree = p.info().tree;
+        let mut keys = Vec::new();
+        for level in 0..tree.depth - 1 {
+            let per = tree.nodes_per_axis(level) as u32;
+            for z in 0..per {
+                for y in 0..per {
+                    for x in 0..per {
+                        keys.push(NodeKey::new(level, x, y, z));
+                    }
+                }
+            }
+        }
+        let mut nodes_per_key: HashMap<ContentKey, usize> = HashMap::new();
+        for &key in &keys {
+            match p.subtree_content(key) {
+                Some(k) => *nodes_per_key.entry(k).or_default() += 1,
+                None => assert!(
+                    key.level < p.j
+                        || !matches!(p.classify(key).unwrap().content, Content::Data { .. }),
+                    "{key} is a data node of a level inside one copy without a key"
+                ),
+            }
+        }
+        let mut histogram = [0usize; 8];
+        for &n in nodes_per_key.values() {
+            histogram[n.min(7)] += 1;
+        }
+        eprintln!("keys by nodes sharing them (1..=6, 7+): {histogram:?}");
+        // Nodes away from the faces between copies share one key across the six copies (measured: 12
+        // keys, [0, 108, 230, 120, 20, 0, 12, 0]); nodes on a face between two copies or next to the
+        // padding are shared by fewer.
+        assert_eq!(
+            histogram[7], 0,
+            "no key is shared by more nodes than there are copies"
+        );
+        assert!(histogram[6] >= 10, "{histogram:?}");
+        let pairs = conformance::check_subtree_keys(&p, &keys, 2000);
+        let expected: usize = nodes_per_key.values().map(|n| n - 1).sum();
+        assert_eq!(
+            pairs, expected,
+            "every node compared with the first of its key"
+        );
+        // Faces and copies tell keys apart: the first node of copy (0,0,0) at level j+1 ends before the
+        // data edge and has no neighbour copy on its low sides; copy (1,0,0)'s has one on x.
+        let (a, b) = (NodeKey::new(3, 0, 0, 0), NodeKey::new(3, 2, 0, 0));
+        assert_ne!(p.subtree_content(a), p.subtree_content(b));
+        let distinct: HashSet<_> = keys.iter().filter_map(|&k| p.subtree_content(k)).collect();
+        assert_eq!(distinct.len(), nodes_per_key.len());
     }
 }
