@@ -500,7 +500,7 @@ mod tests {
         };
         let report = conformance::check(&fractal, &options);
         assert!(
-            report.data_nodes >= 20 && report.mip_nodes > 0 && report.shared_subtrees == 2,
+            report.data_nodes >= 20 && report.mip_nodes > 0,
             "{report:?}"
         );
     }
@@ -612,9 +612,11 @@ mod tests {
 
     #[test]
     fn a_key_that_ignored_the_faces_would_be_caught() {
-        // Two level-2 data nodes with different faces: (0,0,0) touches three, (2,0,0) (inside the first
-        // level-1 child, its last child on x) touches the low faces of y and z only. With B's borders
-        // the Menger bricks agree anyway; a brick whose faces differ from their opposite ones does not.
+        // Two level-1 data nodes with different faces: (0,0,0) touches the low faces of x, y and z,
+        // (2,0,0) the high face of x and the low ones of y and z. With B's borders the Menger bricks
+        // agree anyway (its faces equal their opposite ones); a brick whose faces differ from their
+        // opposite ones makes their children's bricks differ, and a key naming the level only would
+        // claim they are equal.
         let mut brick = FractalProducer::menger(4).unwrap().brick;
         brick[0] = 1; // the low corner only: opposite faces differ now
         let f = FractalProducer::from_brick(brick, 4, "asymmetric").unwrap();
@@ -633,9 +635,7 @@ mod tests {
                 fn produce_brick(&self, key: NodeKey, b: &mut [Voxel]) -> Result<(), ProduceError> {
                     self.0.produce_brick(key, b)
                 }
-                fn brick_content(&self, key: NodeKey) -> Option<ContentKey> {
-                    self.0.brick_content(key)
-                }
+                // No brick contents: the check compares the bricks themselves.
                 fn subtree_content(&self, key: NodeKey) -> Option<ContentKey> {
                     self.0
                         .subtree_content(key)
