@@ -537,7 +537,9 @@ impl CacheManager {
         &self.nodes
     }
 
-    /// The tree key of the node at pool index `node`.
+    /// The tree key of the node at pool index `node`. For a node of a shared tile, one of the keys it
+    /// stands for: the child of the tile's representative parent key (module docs), which names the
+    /// same content as every other parent's child.
     pub fn node_key(&self, node: u32) -> NodeKey {
         let tile = node / self.layout.tile_nodes;
         let child = node % self.layout.tile_nodes;
