@@ -40,6 +40,11 @@ pub struct StillStats {
     /// Bricks resident (distinct contents) and nodes pointing at them (a shared brick counts once per node).
     pub distinct_bricks: u32,
     pub brick_references: u64,
+    /// Node tiles resident (distinct subtrees, the root tile included) and references to them: parents
+    /// pointing at them plus one for the root tile (a shared tile counts once per parent; equal to
+    /// `distinct_tiles` when no tile is shared). [`crate::cache::CacheManager::tile_sharing`].
+    pub distinct_tiles: u32,
+    pub tile_references: u64,
     /// World distances that depth 0 and 65534 stand for, when a depth image was written.
     pub depth_range: Option<[f32; 2]>,
     /// Bytes the process read through the kernel while rendering (`rchar` of /proc/self/io): for a store,
