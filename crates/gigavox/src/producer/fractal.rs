@@ -431,7 +431,7 @@ impl Producer for FractalProducer {
         Ok(())
     }
 
-    /// The border pattern, packed exactly ([`FractalProducer::border_code`]).
+    /// The border pattern, packed exactly (`FractalProducer::border_code`).
     fn brick_content(&self, key: NodeKey) -> Option<ContentKey> {
         if key.level >= self.info.tree.depth || !self.is_data(key.level, key.coords()) {
             return None;
