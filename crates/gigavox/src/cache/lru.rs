@@ -65,6 +65,12 @@ impl LruAllocator {
         self.capacity() - self.free.len() as u32
     }
 
+    /// Whether `id` is on the free list (not allocated; reserved ids never are): allocated entries are
+    /// linked into the LRU list or pinned.
+    pub fn is_free(&self, id: u32) -> bool {
+        !self.linked[id as usize] && !self.pinned[id as usize]
+    }
+
     pub fn last_used(&self, id: u32) -> u32 {
         self.last_used[id as usize]
     }
