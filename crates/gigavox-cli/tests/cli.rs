@@ -781,6 +781,9 @@ fn a_fractal_zoom_produces_nothing_after_its_first_frame() {
     assert_eq!(bricks.len(), 6, "{csv}");
     assert!(bricks[1..].iter().all(|&b| b == 0), "{csv}");
     assert!(slots.iter().all(|&s| s == slots[0]), "{csv}");
+    // One node tile per level at most (shared subtrees), whatever the screen shows.
+    let tiles = csv_column(&csv, "tiles_in_use");
+    assert!(tiles.iter().all(|&t| t <= 13), "{csv}");
     // A user's brick: any 81³ u8 file.
     let brick: Vec<u8> = (0..81usize.pow(3)).map(|i| (i % 7 * 40) as u8).collect();
     std::fs::write(dir.join("b.raw"), brick).unwrap();
@@ -831,6 +834,10 @@ fn an_instanced_render_reports_distinct_and_referenced_bricks() {
     let distinct = stats["distinct_bricks"].as_u64().unwrap();
     let references = stats["brick_references"].as_u64().unwrap();
     assert!(distinct > 0 && references >= distinct, "{stats}");
+    // Copies away from the grid's faces share node tiles too.
+    let tiles = stats["distinct_tiles"].as_u64().unwrap();
+    let tile_references = stats["tile_references"].as_u64().unwrap();
+    assert!(tiles > 0 && tile_references > tiles, "{stats}");
     assert!(
         stats["cache"]["bricks_shared"].as_u64().unwrap() > 0,
         "{stats}"

@@ -583,6 +583,8 @@ fn run<B: Backend>(
             tiles_in_use: session.cache().occupancy().1,
             distinct_bricks: session.cache().brick_sharing().0,
             brick_references: session.cache().brick_sharing().1,
+            distinct_tiles: session.cache().tile_sharing().0,
+            tile_references: session.cache().tile_sharing().1,
             depth_range: depth.then(|| depth_range(view, info)),
             bytes_read: read_before
                 .zip(bytes_read_so_far())
