@@ -666,15 +666,7 @@ impl CacheManager {
                 self.stats.tiles_produced += 1;
                 // Nodes that asked for the same subtree meanwhile point at this tile too.
                 if let Some(share) = job.share {
-                    for waiter in self.waiting.remove(&share).unwrap_or_default() {
-                        self.pending.remove(&(waiter.node, waiter.kind));
-                        if self.can_subdivide(waiter) {
-                            self.attach_tile(waiter.node, new_tile, updates);
-                            self.stats.tiles_shared += 1;
-                        } else {
-                            self.stats.stale_results += 1;
-                        }
-                    }
+                    self.serve_waiters(share, new_tile, updates);
                 }
                 true
             }
@@ -720,39 +712,59 @@ impl CacheManager {
                 }
                 // Jobs that asked for the same content meanwhile use this slot too.
                 if let Some(share) = job.share {
-                    for waiter in self.waiting.remove(&share).unwrap_or_default() {
-                        self.pending.remove(&(waiter.node, waiter.kind));
-                        if self.can_attach(waiter) {
-                            self.attach(waiter.node, slot, updates);
-                            self.stats.bricks_shared += 1;
-                        } else {
-                            self.stats.stale_results += 1;
-                        }
-                    }
+                    self.serve_waiters(share, slot, updates);
                 }
                 true
             }
-            Output::Shared(share) => match (share, self.lookup(share)) {
-                (ShareKey::Brick(_), Some(slot)) if self.can_attach(job) => {
-                    // The attached node counts as a use now: the slot is as recent as its user.
-                    self.slots.touch(slot, frame);
-                    self.attach(job.node, slot, updates);
-                    self.stats.bricks_shared += 1;
-                    true
+            Output::Shared(share) => {
+                let shared = self
+                    .lookup(share)
+                    .filter(|&entry| self.share_with(share, job, entry, updates));
+                match (shared, share) {
+                    // The attached node counts as a use now: the entry is as recent as its user (a
+                    // tile's subtree keeps its own stamps).
+                    (Some(slot), ShareKey::Brick(_)) => self.slots.touch(slot, frame),
+                    (Some(tile), ShareKey::Tile(_)) => self.tiles.touch(tile, frame),
+                    // Evicted since the request, or the node changed: rays ask again.
+                    (None, _) => self.stats.stale_results += 1,
                 }
-                (ShareKey::Tile(_), Some(tile)) if self.can_subdivide(job) => {
-                    // Likewise the tile (its subtree keeps its own stamps).
-                    self.tiles.touch(tile, frame);
-                    self.attach_tile(job.node, tile, updates);
-                    self.stats.tiles_shared += 1;
-                    true
-                }
-                // Evicted since the request, or the node changed: rays ask again.
-                _ => {
-                    self.stats.stale_results += 1;
-                    false
-                }
-            },
+                shared.is_some()
+            }
+        }
+    }
+
+    /// Points `job`'s node at `entry`, the resident slot or tile holding `share`'s content, if the node
+    /// still wants it (counted as shared); false if it does not.
+    fn share_with(
+        &mut self,
+        share: ShareKey,
+        job: Job,
+        entry: u32,
+        updates: &mut PoolUpdates,
+    ) -> bool {
+        match share {
+            ShareKey::Brick(_) if self.can_attach(job) => {
+                self.attach(job.node, entry, updates);
+                self.stats.bricks_shared += 1;
+                true
+            }
+            ShareKey::Tile(_) if self.can_subdivide(job) => {
+                self.attach_tile(job.node, entry, updates);
+                self.stats.tiles_shared += 1;
+                true
+            }
+            _ => false,
+        }
+    }
+
+    /// Serves the jobs that waited for `share` while it was produced: each points at `entry`, where the
+    /// content now is, or counts as stale.
+    fn serve_waiters(&mut self, share: ShareKey, entry: u32, updates: &mut PoolUpdates) {
+        for waiter in self.waiting.remove(&share).unwrap_or_default() {
+            self.pending.remove(&(waiter.node, waiter.kind));
+            if !self.share_with(share, waiter, entry, updates) {
+                self.stats.stale_results += 1;
+            }
         }
     }
 
