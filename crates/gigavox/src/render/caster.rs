@@ -47,7 +47,7 @@ use super::shading::phong;
 use super::transfer::{Segment, TfTables, Window};
 use super::{Image, RenderSettings, RenderStats, Shading, View};
 use crate::brick::{BrickLayout, CELL_VOXELS, Normal, sample_normal, sample_trilinear};
-use crate::node::unpack_range;
+use crate::node::{SlotCoord, unpack_range};
 use crate::pool::{CpuPools, Feedback, Request, RequestKind};
 use crate::tree::child_index;
 use crate::volume::VolumeInfo;
@@ -202,6 +202,16 @@ struct BrickRef<'a> {
     node: UVec3,
 }
 
+/// A brick found on the way down, before its slices are taken ([`FrameConstants::brick_ref`]).
+#[derive(Clone, Copy)]
+struct BrickAt {
+    slot: SlotCoord,
+    lo: Vec3,
+    size: f32,
+    level: u32,
+    node: UVec3,
+}
+
 /// Where a descent ended.
 enum Located<'a> {
     /// A region of one transfer-function coordinate: constant nodes (`exact`: the field is `x` throughout),
@@ -248,6 +258,8 @@ struct Prev {
 struct BrickLine {
     c0: Vec3,
     dc: Vec3,
+    /// `1 / dc` per axis (infinite where the ray is parallel to it).
+    inv_dc: Vec3,
 }
 
 impl BrickLine {
@@ -626,10 +638,10 @@ impl FrameConstants<'_> {
                     }
                     loop {
                         if prev_transparent
-                            && let Some(t_skip) = self.skip_transparent_cell(
+                            && let Some(t_skip) = self.skip_transparent_cells(
                                 &fine,
                                 &fine_line,
-                                coarse.is_some().then_some(&line),
+                                coarse.as_ref(),
                                 prev.as_ref(),
                                 Span {
                                     t,
@@ -642,6 +654,7 @@ impl FrameConstants<'_> {
                         {
                             t = t_skip;
                         }
+
                         let c_fine = fine_line.at(t);
                         let mut value = sample_trilinear(fine.voxels, self.edge, c_fine.to_array());
                         // The coarse level's brick coordinates and the fine level's weight, if blending.
@@ -813,8 +826,8 @@ impl FrameConstants<'_> {
         let mut level = 0u32;
         let mut lo = Vec3::ZERO;
         let mut size = 1.0f32;
-        let mut best: Option<BrickRef> = None;
-        let mut parent_of_best: Option<BrickRef> = None;
+        let mut best: Option<BrickAt> = None;
+        let mut parent_of_best: Option<BrickAt> = None;
         let mut deepest_has_brick;
         // The node above the current one, and whether it has a brick.
         let mut parent_index: Option<(u32, bool)> = None;
@@ -864,13 +877,12 @@ impl FrameConstants<'_> {
                     path_len,
                 };
             }
-            let here = node.brick().map(|slot| BrickRef {
-                slot: pools.layout.slot_index(slot),
-                voxels: pools.brick(slot),
-                normals: pools.normals(pools.layout.slot_index(slot)),
-                cells: pools.cells(pools.layout.slot_index(slot)),
+            // Only where a brick is, and without building its slices: most levels of a descent are passed
+            // through, and only the last two bricks found are sampled.
+            let here = node.brick().map(|slot| BrickAt {
+                slot,
                 lo,
-                inv_size: 1.0 / size,
+                size,
                 level,
                 node: coords,
             });
@@ -927,11 +939,14 @@ impl FrameConstants<'_> {
             // Blend only when the sampled brick is the deepest node's own (not a fallback ancestor's).
             Some(fine) => {
                 let coarse = if fine.level == level {
-                    parent_of_best
+                    parent_of_best.map(|b| self.brick_ref(b))
                 } else {
                     None
                 };
-                Located::Data { fine, coarse }
+                Located::Data {
+                    fine: self.brick_ref(fine),
+                    coarse,
+                }
             }
             None => Located::Nothing,
         };
@@ -947,18 +962,26 @@ impl FrameConstants<'_> {
         }
     }
 
-    /// Empty-space skipping inside a brick: when the macro cell at `t` holds only values the transfer
-    /// function makes transparent, and the previous sample is transparent too, every segment until the
-    /// last grid point inside the cell contributes nothing — returns that point, so the march resumes there
-    /// without sampling in between. The image is the same as without skipping. Only where the level of
-    /// detail does not blend (a blend would mix in the coarser brick, whose cells are not checked):
-    /// `blend_line` is the node's level line when a coarse brick is present.
+    /// Empty-space skipping inside a brick: when the macro cells the ray crosses from `t` on hold only
+    /// values the transfer function makes transparent, and the previous sample is transparent too, every
+    /// segment until the last grid point inside the last of them contributes nothing — returns that
+    /// point, so the march resumes there without sampling in between. The image is the same as without
+    /// skipping.
+    ///
+    /// The ray walks cell to cell (a 3D DDA in brick coordinates) while the *union* of the ranges seen so
+    /// far, the previous sample's value included, stays transparent: every sample skipped, and the one
+    /// the march takes at the returned point, lies in that union, so every segment between two of them
+    /// (pre-integrated over the values in between) has σ = 0. Checking each cell alone would not do:
+    /// two transparent ranges may have a visible band between them.
+    ///
+    /// Where the level of detail blends in the parent's brick (`coarse`), a blended value lies between
+    /// the two levels' values, so each fine cell's range is widened by the parent's cells that cover it.
     #[inline]
-    fn skip_transparent_cell(
+    fn skip_transparent_cells(
         &self,
         fine: &BrickRef,
         fine_line: &BrickLine,
-        blend_line: Option<&LodLine>,
+        coarse: Option<&BrickRef>,
         prev: Option<&Prev>,
         Span {
             t,
@@ -972,54 +995,119 @@ impl FrameConstants<'_> {
         let per = self.cells_per_axis;
         let cell_of =
             |v: f32| ((((v - 1.0) * (1.0 / CELL_VOXELS as f32)).max(0.0)) as usize).min(per - 1);
-        let k = [cell_of(c.x), cell_of(c.y), cell_of(c.z)];
-        let cell = k[0] + per * (k[1] + per * k[2]);
-        if cell == *visible_cell {
+        let mut k = [cell_of(c.x), cell_of(c.y), cell_of(c.z)];
+        let first = k[0] + per * (k[1] + per * k[2]);
+        if first == *visible_cell {
             return None;
         }
-        let (lo, hi) = unpack_range(fine.cells[cell]);
-        let (mut x_lo, mut x_hi) = (
-            self.window.apply(lo as f32 / 65535.0),
-            self.window.apply(hi as f32 / 65535.0),
-        );
-        if noisy {
-            (x_lo, x_hi) = self.amplify.widen(x_lo, x_hi);
-        }
+        let range_of = |k: [usize; 3]| self.cell_range(fine, coarse, k, noisy);
+        let (x_lo, x_hi) = range_of(k);
         if !self.tf.is_transparent(x_lo, x_hi) {
-            *visible_cell = cell;
+            *visible_cell = first;
             return None;
         }
-        if let Some(q) = prev {
-            x_lo = x_lo.min(q.x);
-            x_hi = x_hi.max(q.x);
-            if !self.tf.is_transparent(x_lo, x_hi) {
-                return None;
-            }
+        let (mut u_lo, mut u_hi) = prev.map_or((x_lo, x_hi), |q| (x_lo.min(q.x), x_hi.max(q.x)));
+        if !self.tf.is_transparent(u_lo, u_hi) {
+            return None;
         }
-        // Where the ray leaves the cell, in brick coordinates (`c` moves by `dc` per unit of t).
-        let dc = fine_line.dc;
+        // Walk on while the next cell keeps the union transparent; `t_end` is where the run leaves the
+        // last cell taken.
+        let (dc, inv_dc) = (fine_line.dc, fine_line.inv_dc);
         let region_hi = self.brick_size + 1.0;
-        let mut t_cell = exit;
-        for a in 0..3 {
-            let cell_lo = 1.0 + (k[a] * CELL_VOXELS) as f32;
-            let cell_hi = (cell_lo + CELL_VOXELS as f32).min(region_hi);
-            let d = dc[a];
-            if d > 0.0 {
-                t_cell = t_cell.min(t + (cell_hi - c[a]) / d);
-            } else if d < 0.0 {
-                t_cell = t_cell.min(t + (cell_lo - c[a]) / d);
+        let t_end = loop {
+            let mut t_cell = exit;
+            let mut axis = None;
+            for a in 0..3 {
+                let cell_lo = 1.0 + (k[a] * CELL_VOXELS) as f32;
+                let bound = if dc[a] > 0.0 {
+                    (cell_lo + CELL_VOXELS as f32).min(region_hi)
+                } else if dc[a] < 0.0 {
+                    cell_lo
+                } else {
+                    continue;
+                };
+                let t_a = (bound - fine_line.c0[a]) * inv_dc[a];
+                if t_a < t_cell {
+                    t_cell = t_a;
+                    axis = Some(a);
+                }
+            }
+            let Some(a) = axis else { break t_cell };
+            let next = if dc[a] > 0.0 {
+                k[a] + 1
+            } else {
+                k[a].wrapping_sub(1)
+            };
+            if next >= per {
+                break t_cell;
+            }
+            k[a] = next;
+            let (x_lo, x_hi) = range_of(k);
+            let (n_lo, n_hi) = (u_lo.min(x_lo), u_hi.max(x_hi));
+            if !self.tf.is_transparent(n_lo, n_hi) {
+                break t_cell;
+            }
+            (u_lo, u_hi) = (n_lo, n_hi);
+        };
+        let steps = ((t_end - t) / step).floor();
+        (steps >= 1.0).then(|| t + steps * step)
+    }
+
+    /// The windowed value range of macro cell `k` of `fine`, widened by the noise when `noisy`, and by
+    /// the cells of `coarse` (its parent's brick) that cover it when the march blends the two.
+    ///
+    /// The fine node is child `o` of the coarse brick's node: fine voxel u (from the node's low corner)
+    /// sits at coarse voxel (o·M + u)/N, and coarse cell c covers coarse voxels [4c, 4c+4] (with the
+    /// interpolation margin), so fine cell k lies in coarse cells ⌊(o·M + 4k)/4N⌋ ..=
+    /// ⌈(o·M + 4k + 4)/4N⌉ − 1 per axis (one cell for N = 2, at most two for N = 3).
+    #[inline(always)]
+    fn cell_range(
+        &self,
+        fine: &BrickRef,
+        coarse: Option<&BrickRef>,
+        k: [usize; 3],
+        noisy: bool,
+    ) -> (f32, f32) {
+        let per = self.cells_per_axis;
+        let windowed = |packed: u32| {
+            let (lo, hi) = unpack_range(packed);
+            let x = (
+                self.window.apply(lo as f32 / 65535.0),
+                self.window.apply(hi as f32 / 65535.0),
+            );
+            if noisy {
+                self.amplify.widen(x.0, x.1)
+            } else {
+                x
+            }
+        };
+        let (mut lo, mut hi) = windowed(fine.cells[k[0] + per * (k[1] + per * k[2])]);
+        if let Some(cb) = coarse {
+            let m = self.brick_size as usize;
+            let n = self.n as usize;
+            let o = (fine.node % UVec3::splat(self.n)).to_array();
+            let span = |a: usize| {
+                let node_lo = o[a] as usize * m;
+                let base = node_lo + CELL_VOXELS * k[a];
+                let from = (base / (CELL_VOXELS * n)).min(per - 1);
+                let to = (base + CELL_VOXELS)
+                    .min(node_lo + m)
+                    .div_ceil(CELL_VOXELS * n)
+                    .saturating_sub(1)
+                    .clamp(from, per - 1);
+                from..=to
+            };
+            for cz in span(2) {
+                for cy in span(1) {
+                    for cx in span(0) {
+                        let (c_lo, c_hi) = windowed(cb.cells[cx + per * (cy + per * cz)]);
+                        lo = lo.min(c_lo);
+                        hi = hi.max(c_hi);
+                    }
+                }
             }
         }
-        let steps = ((t_cell - t) / step).floor();
-        if steps < 1.0 {
-            return None;
-        }
-        let t_last = t + steps * step;
-        // The level of detail coarsens along the ray: no blend at the far end means none in between.
-        if blend_line.is_some_and(|l| fine_weight(l.level(t_last), fine.level) < 1.0) {
-            return None;
-        }
-        Some(t_last)
+        (lo, hi)
     }
 
     /// The field at `p` at continuous level `level`: the fine brick, blended with its parent (quadrilinear
@@ -1069,9 +1157,28 @@ impl FrameConstants<'_> {
     #[inline]
     fn brick_line(&self, brick: &BrickRef, origin: Vec3, dir: Vec3) -> BrickLine {
         let scale = brick.inv_size * self.brick_size;
+        let dc = dir * scale;
         BrickLine {
             c0: Vec3::ONE + (origin - brick.lo) * scale,
-            dc: dir * scale,
+            dc,
+            inv_dc: dc.recip(),
+        }
+    }
+
+    /// The slices of the brick a descent chose.
+    #[inline]
+    fn brick_ref(&self, at: BrickAt) -> BrickRef<'_> {
+        let pools = self.pools;
+        let index = pools.layout.slot_index(at.slot);
+        BrickRef {
+            slot: index,
+            voxels: pools.brick(at.slot),
+            normals: pools.normals(index),
+            cells: pools.cells(index),
+            lo: at.lo,
+            inv_size: 1.0 / at.size,
+            level: at.level,
+            node: at.node,
         }
     }
 
