@@ -1050,7 +1050,7 @@ impl FrameConstants<'_> {
             (u_lo, u_hi) = (n_lo, n_hi);
         };
         let steps = ((t_end - t) / step).floor();
-        (steps >= 1.0).then(|| t + steps * step)
+        (steps >= 1.0).then_some(t + steps * step)
     }
 
     /// The windowed value range of macro cell `k` of `fine`, widened by the noise when `noisy`, and by
