@@ -13,7 +13,9 @@
 //!    parent level's brick by the fractional level of detail (quadrilinear filtering: no popping). What
 //!    the march needs is set up once per node: brick coordinates linear in `t`, the level's chord
 //!    (no logarithm per sample), whether the parent is needed at all. Shading reads the bricks'
-//!    precomputed normals, blended like the values.
+//!    precomputed normals, blended like the values. Runs of macro cells (4³ voxels, with their value
+//!    ranges stored beside the brick) that the transfer function makes transparent are jumped over in
+//!    one step, also inside the blend (see `FrameConstants::skip_transparent_cells`).
 //! 5. Composite front to back with pre-integrated segments; stop at `termination_opacity`.
 //!
 //! Every tile and brick slot a ray uses is stamped with the frame number; each stamp or request that is new
