@@ -1,7 +1,9 @@
 //! Empty-space skipping changes no pixel: transparent nodes and macro cells (walked cell to cell, in the
 //! blend between two levels too) are jumped over only where every segment they hold absorbs nothing. The
 //! reference is the same view with an extinction too small to show added everywhere, so that nothing is
-//! transparent and every sample is taken.
+//! transparent and every sample is taken. Two transfer functions: a visible band between two transparent
+//! ones, and transparent only near zero (where the blend's coarser level shows what the finer one does not
+//! yet hold: a skip that checked the fine brick's cells alone differs by up to 9/255 there).
 
 mod common;
 
@@ -35,23 +37,40 @@ fn banded(scene_size: f32, floor: f32) -> TransferFunction {
     .unwrap()
 }
 
+/// Transparent only at (nearly) zero, visible from just above: the coarser level, which spreads a
+/// structure over its neighbours, shows where the finer one is still empty, so a skip inside the blend
+/// must check the coarser brick's cells too.
+fn near_zero(scene_size: f32, floor: f32) -> TransferFunction {
+    let k = 20.0 / scene_size;
+    let point = |value: f32, extinction: f32| ControlPoint {
+        value,
+        rgb: [1.0, 0.8 * value, 0.3],
+        extinction: extinction.max(floor),
+    };
+    TransferFunction::new(vec![
+        point(0.0, 0.0),
+        point(0.01, 0.0),
+        point(0.05, k),
+        point(1.0, k),
+    ])
+    .unwrap()
+}
+
 fn check(name: &str, producer: Arc<dyn Producer>, shading: Shading) {
+    check_with(name, producer.clone(), shading, banded);
+    check_with(&format!("{name} near zero"), producer, shading, near_zero);
+}
+
+fn check_with(
+    name: &str,
+    producer: Arc<dyn Producer>,
+    shading: Shading,
+    tf: fn(f32, f32) -> TransferFunction,
+) {
     let size = producer.info().world_extent().max_element();
     // The default level of detail (bias 1) at about one pixel per finest voxel: rays blend two levels.
-    let skipping = view_of(
-        &*producer,
-        56,
-        48,
-        &banded(size, 0.0),
-        settings(1.0, shading),
-    );
-    let every_sample = view_of(
-        &*producer,
-        56,
-        48,
-        &banded(size, 1e-12),
-        settings(1.0, shading),
-    );
+    let skipping = view_of(&*producer, 56, 48, &tf(size, 0.0), settings(1.0, shading));
+    let every_sample = view_of(&*producer, 56, 48, &tf(size, 1e-12), settings(1.0, shading));
     let fast = converge(producer.clone(), &skipping, BIG);
     let slow = converge(producer, &every_sample, BIG);
     let coverage = slow.image.rgba.iter().filter(|p| p[3] > 0.05).count();
@@ -60,7 +79,7 @@ fn check(name: &str, producer: Arc<dyn Producer>, shading: Shading) {
         "{name}: the view shows the band ({coverage} pixels)"
     );
     assert!(
-        (fast.rendered.samples as f64) < 0.95 * slow.rendered.samples as f64,
+        (fast.rendered.samples as f64) < 0.97 * slow.rendered.samples as f64,
         "{name}: skipping took {} samples of {}",
         fast.rendered.samples,
         slow.rendered.samples
