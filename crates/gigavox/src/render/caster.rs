@@ -656,7 +656,6 @@ impl FrameConstants<'_> {
                         {
                             t = t_skip;
                         }
-
                         let c_fine = fine_line.at(t);
                         let mut value = sample_trilinear(fine.voxels, self.edge, c_fine.to_array());
                         // The coarse level's brick coordinates and the fine level's weight, if blending.
@@ -846,14 +845,8 @@ impl FrameConstants<'_> {
             }
             scratch.stats.nodes_visited[level as usize] += 1;
             let node = pools.nodes[node_index as usize];
-            let (r_lo, r_hi) = unpack_range(pools.ranges[node_index as usize]);
-            let x_lo = self.window.apply(r_lo as f32 / 65535.0);
-            let x_hi = self.window.apply(r_hi as f32 / 65535.0);
-            let (w_lo, w_hi) = if noisy {
-                self.amplify.widen(x_lo, x_hi)
-            } else {
-                (x_lo, x_hi)
-            };
+            let (x_lo, x_hi) = self.windowed_range(pools.ranges[node_index as usize]);
+            let (w_lo, w_hi) = self.noise_widened((x_lo, x_hi), noisy);
             let uniform = if node.is_constant() {
                 Some(Located::Uniform {
                     x: self.window.apply(node.constant_value()),
@@ -1071,18 +1064,7 @@ impl FrameConstants<'_> {
         noisy: bool,
     ) -> (f32, f32) {
         let per = self.cells_per_axis;
-        let windowed = |packed: u32| {
-            let (lo, hi) = unpack_range(packed);
-            let x = (
-                self.window.apply(lo as f32 / 65535.0),
-                self.window.apply(hi as f32 / 65535.0),
-            );
-            if noisy {
-                self.amplify.widen(x.0, x.1)
-            } else {
-                x
-            }
-        };
+        let windowed = |packed: u32| self.noise_widened(self.windowed_range(packed), noisy);
         let (mut lo, mut hi) = windowed(fine.cells[k[0] + per * (k[1] + per * k[2])]);
         if let Some(cb) = coarse {
             let m = self.brick_size as usize;
@@ -1110,6 +1092,26 @@ impl FrameConstants<'_> {
             }
         }
         (lo, hi)
+    }
+
+    /// A packed value range (of a node or a macro cell) in transfer-function coordinates.
+    #[inline(always)]
+    fn windowed_range(&self, packed: u32) -> (f32, f32) {
+        let (lo, hi) = unpack_range(packed);
+        (
+            self.window.apply(lo as f32 / 65535.0),
+            self.window.apply(hi as f32 / 65535.0),
+        )
+    }
+
+    /// `range` widened by the most the noise can add where it applies (`noisy`), for skipping.
+    #[inline(always)]
+    fn noise_widened(&self, (lo, hi): (f32, f32), noisy: bool) -> (f32, f32) {
+        if noisy {
+            self.amplify.widen(lo, hi)
+        } else {
+            (lo, hi)
+        }
     }
 
     /// The field at `p` at continuous level `level`: the fine brick, blended with its parent (quadrilinear
