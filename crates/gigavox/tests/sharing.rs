@@ -530,6 +530,14 @@ fn thrash(
             cache.tile_sharing(),
             cache.brick_sharing()
         );
+        // The HUD's resident levels count every node that points at a brick once, as the references do.
+        let per_level = cache.resident_bricks_per_level();
+        assert_eq!(
+            per_level.iter().map(|&c| c as u64).sum::<u64>(),
+            cache.brick_sharing().1,
+            "{name}: {per_level:?}"
+        );
+        assert!(per_level[0] <= 1, "{name}: one root");
         let shared = name.starts_with("shared");
         if !(shared && shared_fits) {
             assert!(

@@ -7,18 +7,16 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use common::*;
-use gigavox::brick::Voxel;
 use gigavox::cache::{CacheConfig, FrameBudget, ProductionMode};
 use gigavox::pool::PoolBudget;
+use gigavox::producer::Producer;
+use gigavox::producer::latency::Delayed;
 use gigavox::producer::menger::MengerSponge;
 use gigavox::producer::noise::NoiseCloud;
-use gigavox::producer::{NodeClass, ProduceError, Producer};
 use gigavox::render::camera::Camera;
 use gigavox::render::transfer::TransferFunction;
 use gigavox::render::{Shading, View};
 use gigavox::session::{Convergence, StillResult};
-use gigavox::tree::NodeKey;
-use gigavox::volume::VolumeInfo;
 
 fn orbit(view: &View, fraction: f32) -> View {
     let c = view.camera;
@@ -277,34 +275,11 @@ fn interactive_frames_with_a_pool_smaller_than_the_working_set_show_coarser_data
     }
 }
 
-/// Wraps a producer and sleeps for every brick: a slow disk or network.
-#[derive(Debug)]
-struct Slow<P: Producer> {
-    inner: P,
-    delay: Duration,
-}
-
-impl<P: Producer> Producer for Slow<P> {
-    fn info(&self) -> &VolumeInfo {
-        self.inner.info()
-    }
-    fn classify(&self, key: NodeKey) -> Result<NodeClass, ProduceError> {
-        self.inner.classify(key)
-    }
-    fn produce_brick(&self, key: NodeKey, brick: &mut [Voxel]) -> Result<(), ProduceError> {
-        std::thread::sleep(self.delay);
-        self.inner.produce_brick(key, brick)
-    }
-}
-
 #[test]
 fn frames_never_wait_for_slow_producers_and_the_view_converges_when_the_camera_stops() {
     let inner = MengerSponge::new(9, 5).unwrap();
     let view = sponge_view(&inner, 32);
-    let p: Arc<dyn Producer> = Arc::new(Slow {
-        inner,
-        delay: Duration::from_millis(50),
-    });
+    let p: Arc<dyn Producer> = Arc::new(Delayed::new(Arc::new(inner), Duration::from_millis(50)));
     let config = CacheConfig {
         budget: FrameBudget::interactive(),
         mode: ProductionMode::Async { workers: 2 },

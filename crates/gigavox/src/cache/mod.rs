@@ -440,6 +440,22 @@ impl CacheManager {
         (self.tiles.in_use(), self.tile_sharing.references() + 1)
     }
 
+    /// Live nodes with a resident brick, per level of the tree (index = level): what the rays can see
+    /// at each level of detail now. Linear in the node pool.
+    pub fn resident_bricks_per_level(&self) -> Vec<u32> {
+        let mut levels = vec![0u32; self.tree.depth as usize];
+        for (index, node) in self.nodes.iter().enumerate() {
+            let index = index as u32;
+            if node.has_brick() && self.node_is_live(index) {
+                let level = self.node_key(index).level as usize;
+                if let Some(count) = levels.get_mut(level) {
+                    *count += 1;
+                }
+            }
+        }
+        levels
+    }
+
     /// Slots several nodes use now.
     pub fn shared_slots(&self) -> usize {
         self.slot_sharing.shared_entries()

@@ -48,6 +48,7 @@ pub mod fractal;
 pub mod grid;
 pub(crate) mod hash;
 pub mod instance;
+pub mod latency;
 pub mod menger;
 pub mod noise;
 pub mod scenes;
