@@ -102,10 +102,15 @@ pub struct FrameRow {
     pub working_set_slots: usize,
     pub hit_rate: f64,
     pub failed_allocations: u64,
+    /// The frame's resolution (the viewer lowers it while the camera moves).
+    pub width: u32,
+    pub height: u32,
+    /// Seconds from the start of the run to the end of this frame.
+    pub elapsed: f64,
 }
 
 impl FrameRow {
-    pub fn from_report(frame: u32, r: &FrameReport) -> Self {
+    pub fn from_report(frame: u32, r: &FrameReport, elapsed: f64) -> Self {
         Self {
             frame,
             seconds: r.wall_seconds,
@@ -120,11 +125,14 @@ impl FrameRow {
             working_set_slots: r.working_set_slots,
             hit_rate: r.cache.hit_rate(),
             failed_allocations: r.cache.failed_allocations,
+            width: r.image.width,
+            height: r.image.height,
+            elapsed,
         }
     }
 }
 
-pub const FRAMES_CSV_HEADER: &str = "frame,seconds,render_seconds,requests,bricks_produced,tiles_produced,evictions,bytes_uploaded,slots_in_use,tiles_in_use,working_set_slots,hit_rate,failed_allocations";
+pub const FRAMES_CSV_HEADER: &str = "frame,seconds,render_seconds,requests,bricks_produced,tiles_produced,evictions,bytes_uploaded,slots_in_use,tiles_in_use,working_set_slots,hit_rate,failed_allocations,width,height,elapsed";
 
 pub fn write_frames_csv(path: &Path, rows: &[FrameRow]) -> anyhow::Result<()> {
     write_atomically(path, |tmp| {
@@ -136,7 +144,7 @@ pub fn write_frames_csv(path: &Path, rows: &[FrameRow]) -> anyhow::Result<()> {
         for r in rows {
             writeln!(
                 f,
-                "{},{:.6},{:.6},{},{},{},{},{},{},{},{},{:.4},{}",
+                "{},{:.6},{:.6},{},{},{},{},{},{},{},{},{:.4},{},{},{},{:.6}",
                 r.frame,
                 r.seconds,
                 r.render_seconds,
@@ -149,7 +157,10 @@ pub fn write_frames_csv(path: &Path, rows: &[FrameRow]) -> anyhow::Result<()> {
                 r.tiles_in_use,
                 r.working_set_slots,
                 r.hit_rate,
-                r.failed_allocations
+                r.failed_allocations,
+                r.width,
+                r.height,
+                r.elapsed
             )?;
         }
         f.flush()?;

@@ -3,6 +3,7 @@
 
 use std::path::PathBuf;
 use std::sync::Arc;
+use std::time::Duration;
 
 use anyhow::Context;
 use clap::{Args, ValueEnum};
@@ -10,6 +11,7 @@ use gigavox::backend::{Backend, CpuBackend};
 use gigavox::cache::{CacheConfig, FrameBudget, ProductionMode};
 use gigavox::pool::{PoolBudget, PoolLayout};
 use gigavox::producer::Producer;
+use gigavox::producer::latency::Delayed;
 use gigavox::render::camera::{Camera, Projection};
 use gigavox::render::transfer::{TfTables, TransferError, TransferFunction, Window};
 use gigavox::render::{RenderSettings, Shading, View};
@@ -213,6 +215,10 @@ pub struct RenderArgs {
     /// Producer threads on a camera path (production is asynchronous there: frames never wait).
     #[arg(long, default_value_t = 2)]
     pub producer_threads: usize,
+    /// Simulate a slow disk or network: every brick takes this many milliseconds longer to produce (to
+    /// watch the rays stream in `view` or on a camera path; frames never wait for it).
+    #[arg(long, value_name = "MS", default_value_t = 0)]
+    pub producer_latency: u64,
 
     /// Where rays are cast: auto (a hardware GPU if present, else the CPU), gpu (any adapter, lavapipe
     /// included) or cpu. The chosen device is printed.
@@ -335,10 +341,17 @@ pub(crate) fn load_scene(a: &RenderArgs) -> anyhow::Result<scene::Scene> {
         seed: a.seed,
     };
     let scene = scene::load(&a.source, &raw, tree)?;
-    match a.instance {
-        None => Ok(scene),
-        Some(grid) => scene::instanced(scene, grid),
+    let mut scene = match a.instance {
+        None => scene,
+        Some(grid) => scene::instanced(scene, grid)?,
+    };
+    if a.producer_latency > 0 {
+        scene.producer = Arc::new(Delayed::new(
+            scene.producer,
+            Duration::from_millis(a.producer_latency),
+        ));
     }
+    Ok(scene)
 }
 
 pub(crate) fn validate_numbers(a: &RenderArgs) -> anyhow::Result<()> {
@@ -646,6 +659,7 @@ fn camera_path<B: Backend>(
         },
     );
     let mut rows = Vec::with_capacity(a.frames as usize);
+    let start = std::time::Instant::now();
     for i in 0..a.frames {
         let mut v = view.clone();
         v.camera = match path {
@@ -658,7 +672,11 @@ fn camera_path<B: Backend>(
         };
         let report = session.frame(&v)?;
         output::write_png(&dir.join(format!("frame_{i:04}.png")), &report.image)?;
-        rows.push(output::FrameRow::from_report(i, &report));
+        rows.push(output::FrameRow::from_report(
+            i,
+            &report,
+            start.elapsed().as_secs_f64(),
+        ));
         bar.inc(1);
     }
     bar.finish_and_clear();

@@ -362,6 +362,16 @@ fn renders_a_raw_volume_and_an_orbit_with_its_csv() {
     for i in 0..3 {
         assert!(dir.join(format!("frames/frame_{i:04}.png")).exists());
     }
+    assert_eq!(csv_column(&csv, "width"), [24; 3]);
+    assert_eq!(csv_column(&csv, "height"), [24; 3]);
+    let elapsed: Vec<f64> = lines[1..]
+        .iter()
+        .map(|l| l.rsplit(',').next().unwrap().parse().unwrap())
+        .collect();
+    assert!(
+        elapsed[0] > 0.0 && elapsed.windows(2).all(|w| w[0] < w[1]),
+        "elapsed grows frame by frame: {elapsed:?}"
+    );
 }
 
 #[test]

@@ -310,3 +310,97 @@ fn a_scripted_fly_through_ends_at_the_analytic_camera() {
     assert!(close(eye, [0.0, 0.75, 2.0]), "{eye:?}");
     assert!(close(target, [-2.5, 0.75, 2.0]), "{target:?}");
 }
+
+/// The columns `name` of a frames.csv, one value per frame.
+fn csv_column(text: &str, name: &str) -> Vec<f64> {
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let at = header
+        .iter()
+        .position(|h| *h == name)
+        .unwrap_or_else(|| panic!("no column {name} in {header:?}"));
+    lines
+        .map(|l| l.split(',').nth(at).unwrap().parse().unwrap())
+        .collect()
+}
+
+#[test]
+fn no_frame_waits_for_a_slow_producer_and_the_view_still_converges() {
+    let Some(xvfb) = xvfb_run() else { return };
+    // Every brick takes 200 ms (a slow disk or network); a frame that waited for one would take at
+    // least that long. (200 rather than 50 ms leaves a debug build's frames room on a noisy machine.)
+    const LATENCY_MS: f64 = 200.0;
+    let dir = tempfile::tempdir().unwrap();
+    let (shot, reference, csv) = (
+        dir.path().join("view.png"),
+        dir.path().join("render.png"),
+        dir.path().join("frames.csv"),
+    );
+    let common = [
+        "sponge",
+        "--size",
+        "96x96",
+        "--backend",
+        "cpu",
+        "--spp",
+        "1",
+    ];
+    let mut args = common.to_vec();
+    args.extend([
+        "--producer-latency",
+        "200",
+        "--producer-threads",
+        "2",
+        "--exit-when-converged",
+        "--max-frames",
+        "100000",
+        "--screenshot",
+        shot.to_str().unwrap(),
+        "--record",
+        csv.to_str().unwrap(),
+    ]);
+    view_under_xvfb(xvfb, &args);
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let seconds = csv_column(&text, "seconds");
+    let produced: f64 = csv_column(&text, "bricks_produced").iter().sum();
+    assert!(
+        produced >= 4.0,
+        "the slow producer made the bricks ({produced})"
+    );
+    let slowest = seconds.iter().copied().fold(0.0, f64::max);
+    assert!(
+        slowest * 1e3 < LATENCY_MS,
+        "a frame took {:.0} ms: it waited for the producer",
+        slowest * 1e3
+    );
+    // Production took at least produced × latency / threads, and frames went on meanwhile.
+    let production = produced * LATENCY_MS / 2e3;
+    assert!(
+        seconds.len() as f64 > production / (LATENCY_MS / 1e3),
+        "{} frames while production took ≥ {production:.2} s",
+        seconds.len()
+    );
+    let out = gigavox()
+        .arg("render")
+        .args(common)
+        .args(["-o", reference.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let (a, b) = (rgba(&shot), rgba(&reference));
+    let total = a.as_raw().len();
+    let close = a
+        .as_raw()
+        .iter()
+        .zip(b.as_raw())
+        .filter(|(x, y)| x.abs_diff(**y) <= 1)
+        .count();
+    assert!(
+        close as f64 >= 0.99 * total as f64,
+        "converged through the slow producer: {close}/{total} channels within 1/255 of the render"
+    );
+}

@@ -1,4 +1,6 @@
-//! The eframe application: input → camera, the frame loop on the session, the image texture, panels.
+//! The eframe application: input → camera, orders to the render worker (which owns the session), the
+//! image texture, panels. The window's frame loop never waits for the worker except to write a
+//! screenshot that has no full-resolution image yet, and on exit.
 
 use std::cell::RefCell;
 use std::path::PathBuf;
@@ -6,6 +8,7 @@ use std::rc::Rc;
 
 use eframe::egui;
 use gigavox::backend::Backend;
+use gigavox::pool::PoolLayout;
 use gigavox::render::View;
 use gigavox::render::camera::Camera;
 use gigavox::session::Session;
@@ -16,6 +19,7 @@ use super::navigation::{self, ORBIT_DEGREES_PER_PIXEL, ZOOM_PER_SCROLL};
 use super::refine::{Phase, Refiner};
 use super::script::{Action, Key, Script};
 use super::tf_editor::TfEditor;
+use super::worker::{CacheState, RenderWorker, Rendered};
 use crate::output::{self, FrameRow};
 
 /// What the run leaves behind, read after the window closes.
@@ -42,8 +46,14 @@ pub struct Setup {
     pub args: Vec<String>,
 }
 
-pub struct ViewerApp<B: Backend> {
-    session: Session<B>,
+pub struct ViewerApp {
+    worker: RenderWorker,
+    layout: PoolLayout,
+    /// The cache after the latest frame.
+    cache: CacheState,
+    /// Counts the changes of the view (camera, transfer function); a frame ordered under an older count
+    /// arrives stale.
+    generation: u64,
     setup: Setup,
     backend: String,
     initial: Camera,
@@ -63,7 +73,16 @@ pub struct ViewerApp<B: Backend> {
     flying: bool,
     /// Diagonal of the volume's world box, for the fly speed's bounds.
     diagonal: f32,
+    /// A frame arrived since the texture was last updated.
+    fresh_image: bool,
+    /// No frame is ordered before this: the last one showed nothing new and waits on productions.
+    hold_until: Option<std::time::Instant>,
 }
+
+/// How long the viewer waits before rendering the same view again when its last frame received nothing
+/// new and productions are still in flight (rendering it at once would give the same image and take the
+/// cores from the producers).
+const WAIT_FOR_PRODUCTION: std::time::Duration = std::time::Duration::from_millis(15);
 
 const HELP: &str = "left drag: orbit · right/middle drag: pan · wheel: zoom towards the cursor\n\
 F: fly mode — W/S forward/back, A/D left/right, E/Q up/down, left drag looks around; the speed is the\n\
@@ -72,18 +91,27 @@ R: reset camera · C: print the camera as a `gigavox render` command\n\
 S: screenshot (full resolution; in fly mode S moves back, the panel's button still works)\n\
 H or ?: this help · Esc: quit";
 
-impl<B: Backend> ViewerApp<B> {
-    pub fn new(session: Session<B>, setup: Setup, outcome: Rc<RefCell<Outcome>>) -> Self {
+impl ViewerApp {
+    pub fn new<B: Backend + Send + 'static>(
+        session: Session<B>,
+        setup: Setup,
+        outcome: Rc<RefCell<Outcome>>,
+        ctx: egui::Context,
+    ) -> anyhow::Result<Self> {
         let backend = session.backend().description();
         let session_diagonal = session.cache().volume().world_extent().length();
+        let layout = *session.cache().layout();
         let camera = setup.view.camera;
         let refiner = Refiner::new(
             (setup.view.width, setup.view.height),
             setup.view.settings.spp,
             setup.target_fps,
         );
-        Self {
-            session,
+        Ok(Self {
+            worker: RenderWorker::spawn(session, ctx)?,
+            layout,
+            cache: CacheState::default(),
+            generation: 0,
             backend,
             initial: camera,
             camera,
@@ -100,8 +128,10 @@ impl<B: Backend> ViewerApp<B> {
             last_size: (setup.view.width, setup.view.height),
             flying: false,
             diagonal: session_diagonal,
+            fresh_image: false,
+            hold_until: None,
             setup,
-        }
+        })
     }
 
     fn fail(&self, e: anyhow::Error) {
@@ -120,7 +150,26 @@ impl<B: Backend> ViewerApp<B> {
     fn move_camera(&mut self, camera: Camera) {
         if camera != self.camera {
             self.camera = camera;
-            self.refiner.invalidate();
+            self.invalidate();
+        }
+    }
+
+    /// The view changed: the refiner starts over, and frames ordered before arrive stale.
+    fn invalidate(&mut self) {
+        self.refiner.invalidate();
+        self.generation += 1;
+        self.hold_until = None;
+    }
+
+    /// How long ordering waits still (see [`WAIT_FOR_PRODUCTION`]).
+    fn held(&mut self) -> Option<std::time::Duration> {
+        let until = self.hold_until?;
+        let left = until.saturating_duration_since(std::time::Instant::now());
+        if left.is_zero() {
+            self.hold_until = None;
+            None
+        } else {
+            Some(left)
         }
     }
 
@@ -184,11 +233,8 @@ impl<B: Backend> ViewerApp<B> {
             moving_scale: self.refiner.scale(),
             width: self.last_size.0,
             height: self.last_size.1,
-            layout: self.session.cache().layout(),
-            slots_in_use: self.session.cache().occupancy().0,
-            tiles_in_use: self.session.cache().occupancy().1,
-            pending: self.session.cache().pending(),
-            totals: self.session.cache().stats(),
+            layout: &self.layout,
+            cache: &self.cache,
             status: &self.status(),
         };
         self.hud.ui(ui, &state);
@@ -201,17 +247,66 @@ impl<B: Backend> ViewerApp<B> {
         egui::Rect::from_center_size(area.center(), egui::vec2(w * s, h * s))
     }
 
-    /// Writes the best full-resolution image; if none is there yet, renders one now.
+    /// Writes the best full-resolution image of the current view (after the frame at work, which may
+    /// complete it); if none is there yet, renders one now.
     fn write_screenshot(&mut self, path: &std::path::Path) -> anyhow::Result<()> {
+        if let Some(done) = self.worker.wait() {
+            self.take(done);
+        }
         if let Some(image) = self.refiner.full_resolution() {
             return output::write_png(path, image);
         }
-        let report = self.session.frame(&self.full_view())?;
-        output::write_png(path, &report.image)
+        let image = self.worker.render_now(self.full_view())?;
+        output::write_png(path, &image)
     }
 
-    /// Renders what the refiner asks for, if anything.
-    fn render(&mut self) {
+    /// Takes the worker's frame, if it is done.
+    fn collect(&mut self) {
+        if let Some(done) = self.worker.poll() {
+            self.take(done);
+        }
+    }
+
+    fn take(&mut self, done: anyhow::Result<Box<Rendered>>) {
+        match done {
+            Ok(r) => {
+                let r = *r;
+                self.hud.record(r.row.seconds, &r.frame_cache);
+                self.rows.push(r.row);
+                self.frame += 1;
+                self.last_size = (r.pass.width, r.pass.height);
+                self.fresh_image = true;
+                let nothing_new = r.frame_cache.bricks_produced == 0
+                    && r.frame_cache.tiles_produced == 0
+                    && r.frame_cache.bricks_shared == 0
+                    && r.frame_cache.tiles_shared == 0;
+                if r.generation == self.generation
+                    && !r.complete
+                    && r.cache.pending > 0
+                    && nothing_new
+                {
+                    self.hold_until = Some(std::time::Instant::now() + WAIT_FOR_PRODUCTION);
+                }
+                self.cache = r.cache;
+                if r.generation == self.generation {
+                    self.refiner
+                        .absorb(r.pass, r.image, r.complete, r.render_seconds);
+                } else {
+                    self.refiner.absorb_stale(r.pass, r.image, r.render_seconds);
+                }
+            }
+            Err(e) => {
+                self.fail(e);
+                self.exiting = true;
+            }
+        }
+    }
+
+    /// Orders what the refiner asks for, if anything, when the worker is free.
+    fn order(&mut self) {
+        if self.worker.busy() || self.held().is_some() {
+            return;
+        }
         let Some(pass) = self.refiner.next() else {
             return;
         };
@@ -219,20 +314,9 @@ impl<B: Backend> ViewerApp<B> {
         view.width = pass.width;
         view.height = pass.height;
         view.settings.subpixel = pass.subpixel;
-        match self.session.frame(&view) {
-            Ok(report) => {
-                let complete =
-                    report.decision.actionable == 0 && self.session.cache().pending() == 0;
-                self.hud.record(report.wall_seconds, &report.cache);
-                self.rows.push(FrameRow::from_report(self.frame, &report));
-                self.last_size = (pass.width, pass.height);
-                self.refiner
-                    .absorb(pass, report.image, complete, report.render.seconds);
-            }
-            Err(e) => {
-                self.fail(e.into());
-                self.exiting = true;
-            }
+        if let Err(e) = self.worker.submit(view, pass, self.generation, self.frame) {
+            self.fail(e);
+            self.exiting = true;
         }
     }
 
@@ -339,24 +423,26 @@ impl<B: Backend> ViewerApp<B> {
             // Unattended runs report the final camera (the tests compare it with the analytic one).
             println!("{}", self.render_command());
         }
-        self.session.cache_mut().wait_for_pending();
     }
 }
 
-impl<B: Backend> eframe::App for ViewerApp<B> {
+impl eframe::App for ViewerApp {
     fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
         let ctx = ui.ctx().clone();
         // egui may run several passes per frame; the frame loop runs once per frame.
         let pass_nr = ctx.cumulative_frame_nr();
         let new_frame = self.last_pass_nr != Some(pass_nr);
         self.last_pass_nr = Some(pass_nr);
+        if new_frame {
+            self.collect();
+        }
 
         let mut tf_changed = false;
         egui::Panel::right("tf").default_size(300.0).show(ui, |ui| {
             egui::ScrollArea::vertical().show(ui, |ui| self.side_panel(ui, &ctx, &mut tf_changed));
         });
         if tf_changed {
-            self.refiner.invalidate();
+            self.invalidate();
         }
 
         egui::CentralPanel::default().show(ui, |ui| {
@@ -401,12 +487,17 @@ impl<B: Backend> eframe::App for ViewerApp<B> {
                     }
                 }
                 self.keys(&ctx);
-                for action in self.setup.script.due(self.frame) {
-                    self.apply(action);
+                // Scripted steps are due by rendered frames, and play between them.
+                if !self.worker.busy() {
+                    for action in self.setup.script.due(self.frame) {
+                        self.apply(action);
+                    }
                 }
-                self.render();
-                self.frame += 1;
-                if let Some(image) = self.refiner.shown() {
+                self.order();
+                if self.fresh_image
+                    && let Some(image) = self.refiner.shown()
+                {
+                    self.fresh_image = false;
                     let colour = egui::ColorImage::from_rgba_unmultiplied(
                         [image.width as usize, image.height as usize],
                         &image.to_rgba8(),
@@ -449,8 +540,15 @@ impl<B: Backend> eframe::App for ViewerApp<B> {
         if self.exiting {
             self.finish();
             ctx.send_viewport_cmd(egui::ViewportCommand::Close);
-        } else if !self.refiner.converged() || !script_done || self.session.cache().pending() > 0 {
+        } else if self.worker.busy() {
+            // The worker wakes the window when its frame is done.
+        } else if let Some(wait) = self.held() {
+            ctx.request_repaint_after(wait);
+        } else if !self.refiner.converged() || !script_done {
             ctx.request_repaint();
+        } else if self.cache.pending > 0 {
+            // Converged while productions (prefetch) finish: look again soon, without spinning.
+            ctx.request_repaint_after(std::time::Duration::from_millis(20));
         }
     }
 

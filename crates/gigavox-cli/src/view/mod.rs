@@ -1,6 +1,7 @@
 //! `gigavox view`: the interactive viewer. The same sources and options as `render`, in a window: the
-//! frame loop runs with a per-frame budget and asynchronous producers, so frames never wait (see
-//! [`refine`] for the resolution and convergence rule); the HUD shows the cache live; a panel edits the
+//! session runs on a render thread ([`worker`]) with a per-frame budget and asynchronous producers, so
+//! frames never wait and neither does the window (see [`refine`] for the resolution and convergence
+//! rule); the HUD shows the cache live; a panel edits the
 //! transfer function; scripts, `--exit-when-converged`, `--screenshot` and `--record` run it unattended.
 //!
 //! The volume image is rendered at `--size` (the full resolution; the screenshot's size) and drawn scaled
@@ -14,6 +15,7 @@ mod navigation;
 mod refine;
 mod script;
 mod tf_editor;
+mod worker;
 
 use std::cell::RefCell;
 use std::path::PathBuf;
@@ -38,7 +40,7 @@ pub struct ViewArgs {
     /// Play timed camera moves and key presses: a JSON list such as
     /// [{"at_frame": 0, "orbit": [30, 0]}, {"at_frame": 10, "zoom": 1.2}, {"at_frame": 12, "pan": [0.1, 0]},
     /// {"at_frame": 20, "key": "S"}] (orbit: yaw, pitch in degrees; pan: fractions of the view height;
-    /// zoom: factor, > 1 closer; keys R, S, C, H).
+    /// zoom: factor, > 1 closer; keys R, S, C, H); frames count the frames rendered.
     #[arg(long, value_name = "FILE.json")]
     pub script: Option<PathBuf>,
     /// Close the window once the script has played and the view has converged (full resolution, every
@@ -55,7 +57,7 @@ pub struct ViewArgs {
     /// Frame rate to hold while the camera moves, by lowering the resolution (down to 1/8 per axis).
     #[arg(long, default_value_t = 20.0, allow_negative_numbers = true)]
     pub target_fps: f32,
-    /// Close the window after this many frames.
+    /// Close the window after this many rendered frames.
     #[arg(long)]
     pub max_frames: Option<u32>,
 }
@@ -153,7 +155,7 @@ fn check_display() -> anyhow::Result<()> {
     }
 }
 
-fn open<B: Backend + 'static>(
+fn open<B: Backend + Send + 'static>(
     producer: Arc<dyn Producer>,
     backend: B,
     config: CacheConfig,
@@ -172,7 +174,7 @@ fn open<B: Backend + 'static>(
             .with_title(format!("gigavox view — {name}"))
             .with_inner_size([
                 (w + 340.0).clamp(640.0, 1600.0),
-                (h + 40.0).clamp(600.0, 1000.0),
+                (h + 40.0).clamp(700.0, 1000.0),
             ]),
         ..Default::default()
     };
@@ -180,7 +182,11 @@ fn open<B: Backend + 'static>(
     eframe::run_native(
         "gigavox view",
         options,
-        Box::new(move |_cc| Ok(Box::new(app::ViewerApp::new(session, setup, app_outcome)))),
+        Box::new(move |cc| {
+            let app = app::ViewerApp::new(session, setup, app_outcome, cc.egui_ctx.clone())
+                .map_err(|e| e.to_string())?;
+            Ok(Box::new(app))
+        }),
     )
     .map_err(|e| anyhow::anyhow!("cannot open a window: {e}"))?;
     let error = outcome.borrow_mut().error.take();

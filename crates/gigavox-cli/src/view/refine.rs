@@ -16,6 +16,10 @@
 //!
 //! Production is asynchronous throughout: frames never wait for producers, a frame that is not complete
 //! just shows what is resident and is rendered again.
+//!
+//! Frames are rendered on the render worker while the window goes on, so a frame may arrive for a view
+//! that has changed since ([`Refiner::absorb_stale`]): it still measures the cost of a frame and is
+//! shown until the current view's first frame arrives, but it is no sample of the current view.
 
 use gigavox::render::Image;
 use gigavox::render::subpixel;
@@ -54,6 +58,8 @@ pub struct Refiner {
     samples: u32,
     /// The latest image worth showing (the mean while supersampling).
     shown: Option<Image>,
+    /// `shown` is of the current view (not a frame that arrived after the view changed).
+    shown_current: bool,
 }
 
 impl Refiner {
@@ -68,6 +74,7 @@ impl Refiner {
             sum: None,
             samples: 0,
             shown: None,
+            shown_current: false,
         }
     }
 
@@ -93,6 +100,7 @@ impl Refiner {
         self.phase = Phase::Moving;
         self.sum = None;
         self.samples = 0;
+        self.shown_current = false;
     }
 
     /// What to render now; `None` when converged.
@@ -122,24 +130,18 @@ impl Refiner {
     /// Takes the frame rendered for `pass`: `complete` when it asked for nothing and nothing is pending;
     /// `render_seconds` is the time its rays took.
     pub fn absorb(&mut self, pass: Pass, image: Image, complete: bool, render_seconds: f64) {
-        let cost = render_seconds.max(1e-6) / (pass.scale as f64 * pass.scale as f64);
-        let cost = match self.full_cost {
-            None => cost,
-            Some(c) => 0.7 * c + 0.3 * cost,
-        };
-        self.full_cost = Some(cost);
-        self.scale = ((self.target_seconds / cost).sqrt() as f32).clamp(MIN_SCALE, 1.0);
+        self.measure(pass, render_seconds);
         match self.phase {
             Phase::Converged => {}
             Phase::Moving => {
-                self.shown = Some(image);
+                self.show(image);
                 // The next frame refines unless something changes again.
                 self.phase = Phase::Refining { k: 0 };
             }
             Phase::Refining { k } => {
                 if !complete {
                     if self.samples == 0 {
-                        self.shown = Some(image);
+                        self.show(image);
                     }
                     return;
                 }
@@ -163,7 +165,7 @@ impl Refiner {
                         }
                     }
                 }
-                self.shown = Some(mean);
+                self.show(mean);
                 self.phase = if k + 1 >= self.spp {
                     Phase::Converged
                 } else {
@@ -173,16 +175,42 @@ impl Refiner {
         }
     }
 
+    /// Takes a frame rendered for a view that has changed since it was ordered (see the module docs).
+    pub fn absorb_stale(&mut self, pass: Pass, image: Image, render_seconds: f64) {
+        self.measure(pass, render_seconds);
+        if self.samples == 0 {
+            self.shown = Some(image);
+            self.shown_current = false;
+        }
+    }
+
+    fn show(&mut self, image: Image) {
+        self.shown = Some(image);
+        self.shown_current = true;
+    }
+
+    /// Folds a frame's time into the estimated cost of a full-resolution frame and the moving scale.
+    fn measure(&mut self, pass: Pass, render_seconds: f64) {
+        let cost = render_seconds.max(1e-6) / (pass.scale as f64 * pass.scale as f64);
+        let cost = match self.full_cost {
+            None => cost,
+            Some(c) => 0.7 * c + 0.3 * cost,
+        };
+        self.full_cost = Some(cost);
+        self.scale = ((self.target_seconds / cost).sqrt() as f32).clamp(MIN_SCALE, 1.0);
+    }
+
     /// The image to show: the mean of the complete samples, or the latest frame before there is one.
     pub fn shown(&self) -> Option<&Image> {
         self.shown.as_ref()
     }
 
-    /// The best full-resolution image so far (the mean of the complete samples), if any.
+    /// The best full-resolution image of the current view so far (the mean of the complete samples), if
+    /// any.
     pub fn full_resolution(&self) -> Option<&Image> {
         self.shown
             .as_ref()
-            .filter(|i| (i.width, i.height) == self.full)
+            .filter(|i| self.shown_current && (i.width, i.height) == self.full)
     }
 }
 
@@ -259,5 +287,38 @@ mod tests {
         r.invalidate();
         assert_eq!(r.phase(), Phase::Moving);
         assert_eq!(r.samples(), (0, 3));
+    }
+
+    #[test]
+    fn a_frame_for_a_view_changed_since_is_shown_and_timed_but_is_no_sample() {
+        let mut r = Refiner::new((4, 2), 2, 20.0);
+        let p = r.next().unwrap();
+        r.absorb(p, image(4, 2, 1.0), true, 0.01);
+        assert_eq!(r.samples(), (1, 2));
+        // The camera moves while the next sample renders; that sample arrives afterwards.
+        let p = r.next().unwrap();
+        r.invalidate();
+        r.absorb_stale(p, image(4, 2, 5.0), 0.64);
+        assert_eq!(r.phase(), Phase::Moving, "still waiting for the new view");
+        assert_eq!(r.samples(), (0, 2));
+        assert_eq!(
+            r.shown().unwrap().rgba[0],
+            [5.0; 4],
+            "the latest image is shown"
+        );
+        assert!(
+            r.full_resolution().is_none(),
+            "but it is not the current view's, so no screenshot takes it"
+        );
+        // It timed a full frame: c = 0.7·0.01 + 0.3·0.64 = 0.199 s → scale √(0.04/0.199).
+        assert!((r.scale() - (0.04f32 / 0.199).sqrt()).abs() < 1e-5);
+        let p = r.next().unwrap();
+        r.absorb(p, image(p.width, p.height, 2.0), true, 0.01);
+        let p = r.next().unwrap();
+        r.absorb(p, image(4, 2, 3.0), true, 0.01);
+        let p = r.next().unwrap();
+        r.absorb(p, image(4, 2, 5.0), true, 0.01);
+        assert!(r.converged());
+        assert_eq!(r.full_resolution().unwrap().rgba[0], [4.0; 4]);
     }
 }

@@ -18,8 +18,10 @@
 //! factor (> 1 moves closer), `fly` `[forward, right, up]` in world units, `look` `[yaw, pitch]` in
 //! degrees about the eye — the moves of [`super::navigation`]. `key` presses one of the viewer's keys:
 //! `R` (reset the camera), `S` (screenshot), `C` (print the camera as a `gigavox render` command), `H`
-//! (toggle the key help), `F` (toggle fly mode). Frames
-//! count from 0, one per window repaint; steps at the same frame apply in file order.
+//! (toggle the key help), `F` (toggle fly mode). Frames count the frames rendered, from 0: the steps
+//! due at frame `f` apply after `f` frames have arrived from the render worker and before the next is
+//! ordered, so a script plays the same way however fast the machine is; steps at the same frame apply in
+//! file order.
 
 use std::path::Path;
 

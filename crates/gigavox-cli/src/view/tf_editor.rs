@@ -14,6 +14,9 @@ use super::histogram::ValueSample;
 
 /// Bars of the histogram behind the curve.
 const HISTOGRAM_BINS: usize = 64;
+/// Height of the curve's area, and of the colour strip at its bottom (the plot is the rest).
+const CURVE_HEIGHT: f32 = 120.0;
+const STRIP_HEIGHT: f32 = 14.0;
 
 #[derive(Debug)]
 pub struct TfEditor {
@@ -133,8 +136,9 @@ impl TfEditor {
             .changed();
         changed |= self.curve(ui);
         ui.horizontal(|ui| {
-            ui.label("file");
-            ui.text_edit_singleline(&mut self.file);
+            let label = ui.label("file");
+            ui.text_edit_singleline(&mut self.file)
+                .labelled_by(label.id);
         });
         ui.horizontal(|ui| {
             if ui.button("Save").clicked() {
@@ -165,7 +169,11 @@ impl TfEditor {
     /// point can be dragged.
     fn curve(&mut self, ui: &mut egui::Ui) -> bool {
         let width = ui.available_width().max(100.0);
-        let (rect, _) = ui.allocate_exact_size(egui::vec2(width, 120.0), egui::Sense::hover());
+        let (rect, area) =
+            ui.allocate_exact_size(egui::vec2(width, CURVE_HEIGHT), egui::Sense::hover());
+        area.widget_info(|| {
+            egui::WidgetInfo::labeled(egui::Role::Canvas, true, "transfer function curve")
+        });
         let painter = ui.painter_at(rect);
         painter.rect_filled(rect, 2.0, egui::Color32::from_gray(24));
         let points = self.tf.points().to_vec();
@@ -174,7 +182,7 @@ impl TfEditor {
             .map(|p| p.extinction)
             .fold(0.0f32, f32::max)
             .max(1e-12);
-        let strip = 14.0;
+        let strip = STRIP_HEIGHT;
         let plot = egui::Rect::from_min_max(rect.min, egui::pos2(rect.max.x, rect.max.y - strip));
         let to_screen = |v: f32, e: f32| {
             egui::pos2(
@@ -249,6 +257,9 @@ impl TfEditor {
             } else {
                 egui::Color32::WHITE
             };
+            response.widget_info(|| {
+                egui::WidgetInfo::labeled(egui::Role::GraphicsObject, true, point_label(i))
+            });
             painter.circle_filled(at, 4.0, colour);
             if response.dragged() {
                 let d = response.drag_delta();
@@ -269,6 +280,11 @@ impl TfEditor {
         }
         false
     }
+}
+
+/// The accessible name of control point `i` (screen readers, UI tests).
+fn point_label(i: usize) -> String {
+    format!("control point {i}")
 }
 
 #[cfg(test)]
@@ -293,5 +309,117 @@ mod tests {
         assert_eq!(back, tf);
         editor.load(&path).unwrap();
         assert_eq!(editor.spec(), Some(path.display().to_string().as_str()));
+    }
+
+    use egui_kittest::Harness;
+    use egui_kittest::kittest::Queryable;
+
+    fn bone_editor() -> TfEditor {
+        TfEditor::new(
+            TransferFunction::preset("bone", 1.0).unwrap(),
+            Some("bone".into()),
+            [0.0, 1.0],
+            [0.0, 1.0],
+            1.0,
+            ValueSample::default(),
+        )
+    }
+
+    fn harness(editor: TfEditor) -> Harness<'static, TfEditor> {
+        let mut h = Harness::builder()
+            .with_size(egui::vec2(320.0, 640.0))
+            .build_ui_state(
+                |ui, editor: &mut TfEditor| {
+                    editor.ui(ui);
+                },
+                editor,
+            );
+        h.run();
+        h
+    }
+
+    /// Presses at `from`, moves by `by` in `steps` frames, releases.
+    fn drag(h: &mut Harness<'static, TfEditor>, from: egui::Pos2, by: egui::Vec2, steps: u32) {
+        h.hover_at(from);
+        h.run();
+        h.drag_at(from);
+        h.run();
+        for k in 1..=steps {
+            h.hover_at(from + by * (k as f32 / steps as f32));
+            h.run();
+        }
+        h.drop_at(from + by);
+        h.run();
+    }
+
+    #[test]
+    fn dragging_a_control_point_changes_the_function_the_renderer_gets() {
+        let mut h = harness(bone_editor());
+        let before = h.state().tf.points().to_vec();
+        let max_extinction = before.iter().map(|p| p.extinction).fold(0.0, f32::max);
+        // Point 3 (value 0.7, below the largest extinction): right 24 px, down 10 px.
+        let (plot_width, plot_height) = {
+            let curve = h.get_by_label("transfer function curve").rect();
+            (curve.width(), curve.height() - STRIP_HEIGHT)
+        };
+        let from = h.get_by_label("control point 3").rect().center();
+        let before_tables = h.state().tables();
+        drag(&mut h, from, egui::vec2(24.0, 10.0), 4);
+        let after = h.state().tf.points().to_vec();
+        let expected_value = before[3].value + 24.0 / plot_width;
+        let expected_extinction = before[3].extinction - 10.0 / plot_height * max_extinction;
+        assert!(
+            (after[3].value - expected_value).abs() < 1e-4,
+            "value {} → {}, expected {expected_value}",
+            before[3].value,
+            after[3].value
+        );
+        assert!(
+            (after[3].extinction - expected_extinction).abs() < 1e-3 * max_extinction,
+            "extinction {} → {}, expected {expected_extinction}",
+            before[3].extinction,
+            after[3].extinction
+        );
+        for i in [0, 1, 2, 4] {
+            assert_eq!(after[i], before[i], "point {i} stays");
+        }
+        assert_eq!(h.state().spec(), None, "edited by hand");
+        // The tables the renderer gets are the edited function's.
+        let tables = h.state().tables();
+        let edited = TfTables::new(&TransferFunction::new(after).unwrap());
+        for k in 0..=100 {
+            let x = k as f32 / 100.0;
+            assert_eq!(tables.point_at(x), edited.point_at(x));
+        }
+        assert_ne!(
+            tables.point_at(0.72),
+            before_tables.point_at(0.72),
+            "the renderer sees the change"
+        );
+    }
+
+    #[test]
+    fn save_and_load_in_the_panel_round_trip_the_function() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("edited.json");
+        let mut h = harness(bone_editor());
+        let from = h.get_by_label("control point 2").rect().center();
+        drag(&mut h, from, egui::vec2(-15.0, -20.0), 3);
+        let edited = h.state().tf.clone();
+        assert_ne!(edited, TransferFunction::preset("bone", 1.0).unwrap());
+        h.state_mut().file = path.display().to_string();
+        h.get_by_label("Save").click();
+        h.run();
+        assert!(
+            h.query_by_label_contains("saved").is_some(),
+            "the panel says it saved"
+        );
+        assert_eq!(TransferFunction::from_file(&path).unwrap(), edited);
+        // Another preset, then Load: the saved function is back.
+        h.state_mut().tf = TransferFunction::preset("fire", 1.0).unwrap();
+        h.get_by_label("Load").click();
+        h.run();
+        assert_eq!(h.state().tf, edited);
+        assert_eq!(h.state().spec(), Some(path.display().to_string().as_str()));
     }
 }
