@@ -57,13 +57,20 @@ struct FrameUniforms {
     amplify_bound: f32,
     amplify_octaves: u32,
     amplify_cells: u32,
+    // Macro cells per brick axis and per brick (brick::cells_per_axis, PoolLayout::cells_per_brick):
+    // slot s's cell ranges are cell_ranges[s · cells_per_brick ..][..cells_per_brick], x fastest.
+    cells_per_axis: u32,
+    cells_per_brick: u32,
+    pad0: u32,
+    pad1: u32,
     // World step length per level, four levels per vec4.
     level_step: array<vec4<f32>, LEVEL_STEP_VEC4S>,
 }
 
 // One ray of a still between passes (`RayState`; the CPU caster's RayState). status: RAY_FRESH (not cast
 // yet; a zeroed buffer), RAY_STOPPED (at t, for data not resident), RAY_DONE (its pixel is final). flags:
-// RAY_HAS_DEPTH, RAY_HAS_PREV, RAY_PREV_ESTIMATED, RAY_HAS_BORDER (border_x is valid).
+// RAY_HAS_DEPTH, RAY_HAS_PREV, RAY_PREV_ESTIMATED, RAY_HAS_BORDER (border_x is valid), RAY_PREV_TRANSPARENT
+// (the previous sample absorbs nothing: the next may skip transparent macro cells).
 struct RayState {
     colour: vec3<f32>,
     transmittance: f32,

@@ -2,7 +2,9 @@
 // the oracle it is tested against. Per ray: clip to the volume's box; march sample positions; at each new
 // node, kd-restart from the root down to the level the pixel's cone wants (or as far as the resident tree
 // goes, requesting what is missing); integrate uniform regions in one segment; march data nodes with
-// pre-integrated segments, blending with the parent brick; stop at the termination opacity.
+// pre-integrated segments, blending with the parent brick, jumping over runs of transparent macro cells
+// (skip_transparent_cells, the CPU's FrameConstants::skip_transparent_cells); stop at the termination
+// opacity.
 //
 // Feedback: every tile and brick slot a ray uses is stamped with the frame number, and every node it missed
 // gets request bits (REQUEST_SUBDIVIDE, REQUEST_BRICK) — the inputs of the compaction stages.
@@ -43,6 +45,10 @@
 // they then come in ray order, as the CPU lists them, which the cache manager's progress under tiny pools
 // relies on (gigavox::pool::Feedback). Interactive frames never touch it.
 @group(0) @binding(14) var<storage, read_write> first_pixel: array<atomic<u32>>;
+// Macro-cell value ranges of each slot's brick (gigavox::brick::cell_ranges, packed like node ranges),
+// frame.cells_per_brick words per slot, written with the brick: slot s's cell k (x fastest) is word
+// s · cells_per_brick + k. Every sample a ray takes inside cell k lies in its range.
+@group(0) @binding(15) var<storage, read> cell_ranges: array<u32>;
 
 // The pixel of this invocation's ray, for the first-pixel records.
 var<private> ray_pixel: u32;
@@ -417,15 +423,18 @@ fn sample_normal(b: BrickRef, c: vec3<f32>) -> vec3<f32> {
     return textureSampleLevel(normals, brick_sampler, (b.origin + cc) * frame.inv_texture_extent.xyz, 0.0).xyz;
 }
 
-// Brick coordinates along a ray inside one node: c(t) = c0 + dc·t.
+// Brick coordinates along a ray inside one node: c(t) = c0 + dc·t; inv_dc = 1/dc per axis (huge where the
+// ray is parallel to the axis, which the cell walk never divides by).
 struct BrickLine {
     c0: vec3<f32>,
     dc: vec3<f32>,
+    inv_dc: vec3<f32>,
 }
 
 fn brick_line(b: BrickRef, origin: vec3<f32>, dir: vec3<f32>) -> BrickLine {
     let scale = b.inv_size * frame.brick_size;
-    return BrickLine(vec3<f32>(1.0) + (origin - b.lo) * scale, dir * scale);
+    let dc = dir * scale;
+    return BrickLine(vec3<f32>(1.0) + (origin - b.lo) * scale, dc, safe_recip(dc));
 }
 
 fn brick_line_at(l: BrickLine, t: f32) -> vec3<f32> {
@@ -454,6 +463,152 @@ fn field_at(fine: BrickRef, coarse: BrickRef, p: vec3<f32>, level: f32) -> f32 {
         return amplify_apply(x, brick_coords(fine, p), fine.node, level);
     }
     return x;
+}
+
+// The CPU's windowed_range: a packed value range (min | max << 16, unorm16 each; of a node or a macro cell)
+// in transfer-function coordinates.
+fn windowed_range(packed: u32) -> vec2<f32> {
+    return vec2<f32>(apply_window(f32(packed & 0xFFFFu) / 65535.0), apply_window(f32(packed >> 16u) / 65535.0));
+}
+
+// The CPU's noise_widened: `range` widened by the most the noise can add where it applies (noisy), for
+// skipping.
+fn noise_widened(range: vec2<f32>, noisy: bool) -> vec2<f32> {
+    if noisy {
+        return amplify_widen(range.x, range.y);
+    }
+    return range;
+}
+
+// The CPU's cell_range: the windowed value range of macro cell k of `fine`, widened by the noise when
+// noisy, and by the cells of `coarse` (its parent's brick; valid only where the march blends the two) that
+// cover it: a blended value lies between the two levels' values.
+//
+// The fine node is child o of the coarse brick's node: fine voxel u (from the node's low corner) sits at
+// coarse voxel (o·M + u)/N, and coarse cell c covers coarse voxels [4c, 4c+4] (with the interpolation
+// margin), so fine cell k lies in coarse cells ⌊(o·M + 4k)/4N⌋ ..= ⌈min(o·M + 4k + 4, o·M + M)/4N⌉ − 1
+// per axis (one cell for N = 2, at most two for N = 3).
+fn cell_range(fine: BrickRef, coarse: BrickRef, k: vec3<u32>, noisy: bool) -> vec2<f32> {
+    let per = frame.cells_per_axis;
+    let cells = frame.cells_per_brick;
+    var r = noise_widened(windowed_range(cell_ranges[fine.slot * cells + k.x + per * (k.y + per * k.z)]), noisy);
+    if coarse.valid {
+        let m = vec3<u32>(u32(frame.brick_size));
+        let span = CELL_VOXELS * frame.n;
+        let last = vec3<u32>(per - 1u);
+        let node_lo = (fine.node % vec3<u32>(frame.n)) * m;
+        let base = node_lo + CELL_VOXELS * k;
+        let from_c = min(base / span, last);
+        // ⌈end / span⌉ − 1, saturating at 0, and never before the first cell.
+        let end = min(base + vec3<u32>(CELL_VOXELS), node_lo + m);
+        let to_c = clamp(max((end + vec3<u32>(span - 1u)) / span, vec3<u32>(1u)) - vec3<u32>(1u), from_c, last);
+        for (var cz = from_c.z; cz <= to_c.z; cz = cz + 1u) {
+            for (var cy = from_c.y; cy <= to_c.y; cy = cy + 1u) {
+                for (var cx = from_c.x; cx <= to_c.x; cx = cx + 1u) {
+                    let c = noise_widened(windowed_range(cell_ranges[coarse.slot * cells + cx + per * (cy + per * cz)]), noisy);
+                    r = vec2<f32>(min(r.x, c.x), max(r.y, c.y));
+                }
+            }
+        }
+    }
+    return r;
+}
+
+// Empty-space skipping inside a brick (the CPU's FrameConstants::skip_transparent_cells, step for step):
+// when the macro cells the ray crosses from t on hold only values the transfer function makes transparent,
+// and the previous sample is transparent too (the caller checks prev_transparent), every segment until the
+// last grid point inside the last of them contributes nothing — returns that point, so the march resumes
+// there without sampling in between; returns t itself where nothing can be skipped. The image is the same
+// as without skipping.
+//
+// The ray walks cell to cell (a 3D DDA in brick coordinates) while the *union* of the ranges seen so far,
+// the previous sample's value included, stays transparent: every sample skipped, and the one the march
+// takes at the returned point, lies in that union, so every segment between two of them (pre-integrated
+// over the values in between) has σ = 0. Checking each cell alone would not do: two transparent ranges
+// may have a visible band between them. Where the march blends in the parent's brick (coarse.valid), each
+// fine cell's range is widened by the parent's cells that cover it (cell_range).
+//
+// visible_cell: the cell last found to hold visible values in this node's march (NO_CELL at its start),
+// not checked again.
+fn skip_transparent_cells(
+    fine: BrickRef,
+    fine_line: BrickLine,
+    coarse: BrickRef,
+    has_prev: bool,
+    x_prev: f32,
+    t: f32,
+    exit: f32,
+    step: f32,
+    noisy: bool,
+    visible_cell: ptr<function, u32>,
+) -> f32 {
+    let c = brick_line_at(fine_line, t);
+    let per = frame.cells_per_axis;
+    var k = min(vec3<u32>(max((c - vec3<f32>(1.0)) * (1.0 / f32(CELL_VOXELS)), vec3<f32>(0.0))), vec3<u32>(per - 1u));
+    let first = k.x + per * (k.y + per * k.z);
+    if first == *visible_cell {
+        return t;
+    }
+    let r = cell_range(fine, coarse, k, noisy);
+    if !is_transparent(r.x, r.y) {
+        *visible_cell = first;
+        return t;
+    }
+    var u = r;
+    if has_prev {
+        u = vec2<f32>(min(r.x, x_prev), max(r.y, x_prev));
+    }
+    if !is_transparent(u.x, u.y) {
+        return t;
+    }
+    // Walk on while the next cell keeps the union transparent; t_end is where the run leaves the last cell
+    // taken. Every iteration moves one cell along one axis, always the same way per axis, so the walk ends
+    // within 3 · cells_per_axis iterations.
+    let region_hi = frame.brick_size + 1.0;
+    var t_end = exit;
+    loop {
+        var t_cell = exit;
+        var axis = 3u;
+        for (var a = 0u; a < 3u; a = a + 1u) {
+            let d = fine_line.dc[a];
+            let cell_lo = 1.0 + f32(k[a] * CELL_VOXELS);
+            var bound = cell_lo;
+            if d > 0.0 {
+                bound = min(cell_lo + f32(CELL_VOXELS), region_hi);
+            } else if !(d < 0.0) {
+                continue;
+            }
+            let t_a = (bound - fine_line.c0[a]) * fine_line.inv_dc[a];
+            if t_a < t_cell {
+                t_cell = t_a;
+                axis = a;
+            }
+        }
+        t_end = t_cell;
+        if axis == 3u {
+            break;
+        }
+        // Below cell 0 wraps to past the last cell: the run leaves the brick either way.
+        var next = k[axis] - 1u;
+        if fine_line.dc[axis] > 0.0 {
+            next = k[axis] + 1u;
+        }
+        if next >= per {
+            break;
+        }
+        k[axis] = next;
+        let x = cell_range(fine, coarse, k, noisy);
+        let n_u = vec2<f32>(min(u.x, x.x), max(u.y, x.y));
+        if !is_transparent(n_u.x, n_u.y) {
+            break;
+        }
+        u = n_u;
+    }
+    let steps = floor((t_end - t) / step);
+    if steps >= 1.0 {
+        return t + steps * step;
+    }
+    return t;
 }
 
 // Stamps are written only when they change: most rays of a frame hit tiles already stamped, and a load is
@@ -513,9 +668,9 @@ fn descend(p: vec3<f32>, level_wanted: f32, x_prev: f32, has_prev: bool) -> Desc
         // level ≤ finest < MAX_LEVELS (the host checks the tree depth).
         atomicAdd(&wg_stats[STAT_LEVELS + level], 1u);
         let node = nodes[node_index];
-        let range = ranges[node_index];
-        let x_lo = apply_window(f32(range & 0xFFFFu) / 65535.0);
-        let x_hi = apply_window(f32(range >> 16u) / 65535.0);
+        let x_range = windowed_range(ranges[node_index]);
+        let x_lo = x_range.x;
+        let x_hi = x_range.y;
         d.lo = lo;
         d.size = size;
         d.level = level;
@@ -528,10 +683,7 @@ fn descend(p: vec3<f32>, level_wanted: f32, x_prev: f32, has_prev: bool) -> Desc
             d.exact = true;
             return d;
         }
-        var w_range = vec2<f32>(x_lo, x_hi);
-        if noisy {
-            w_range = amplify_widen(x_lo, x_hi);
-        }
+        let w_range = noise_widened(x_range, noisy);
         if is_transparent(w_range.x, w_range.y) {
             var x = x_lo;
             if has_prev {
@@ -740,6 +892,8 @@ fn cast_ray(px: u32, py: u32) {
     var i_prev = vec4<f32>(0.0);
     // x_prev stands in for an unknown value (the end of a skipped transparent node).
     var prev_estimated = false;
+    // The previous sample may be transparent (σ = 0): only then can a transparent macro cell be skipped.
+    var prev_transparent = true;
     // The data region the ray just left, whose brick border still covers the next half voxel: its bricks,
     // or (has_border) the value they gave where the ray stopped in an earlier pass.
     var last_fine = no_brick();
@@ -754,6 +908,7 @@ fn cast_ray(px: u32, py: u32) {
         x_prev = state.x_prev;
         i_prev = state.i_prev;
         prev_estimated = (state.flags & RAY_PREV_ESTIMATED) != 0u;
+        prev_transparent = (state.flags & RAY_PREV_TRANSPARENT) != 0u;
         has_border = (state.flags & RAY_HAS_BORDER) != 0u;
         border_x = state.border_x;
         t = state.t;
@@ -784,6 +939,7 @@ fn cast_ray(px: u32, py: u32) {
         }
         if descent.kind == LOCATED_NOTHING {
             has_prev = false;
+            prev_transparent = true;
             last_fine = no_brick();
             has_border = false;
             t = next_sample_after(exit, t, t_near);
@@ -812,6 +968,7 @@ fn cast_ray(px: u32, py: u32) {
             x_prev = x;
             i_prev = i_x;
             prev_estimated = !descent.exact;
+            prev_transparent = point_at(x).w <= 0.0;
             last_fine = no_brick();
             has_border = false;
             t = t_next;
@@ -834,8 +991,14 @@ fn cast_ray(px: u32, py: u32) {
                 x_prev = field_at(fine, coarse, origin + dir * t_prev, lod_level(t_prev));
                 i_prev = integral_at(x_prev);
                 prev_estimated = false;
+                prev_transparent = point_at(x_prev).w <= 0.0;
             }
+            // The macro cell last found to hold visible values: no need to check it again.
+            var visible_cell = NO_CELL;
             loop {
+                if prev_transparent {
+                    t = skip_transparent_cells(fine, fine_line, coarse, has_prev, x_prev, t, exit, step, noisy, &visible_cell);
+                }
                 let c_fine = brick_line_at(fine_line, t);
                 var value = sample_brick(fine, c_fine);
                 var w = 1.0;
@@ -864,6 +1027,9 @@ fn cast_ray(px: u32, py: u32) {
                         }
                         seg.rgb = phong(seg.rgb, nrm * frame.gradient_scale.xyz, view_dir);
                     }
+                    // A segment that absorbs nothing has σ = 0 at its back end (σ ≥ 0): the cheap test that
+                    // lets the next sample try to skip a transparent cell.
+                    prev_transparent = seg.alpha <= 0.0;
                     composite(&acc, seg, t);
                 }
                 has_prev = true;
@@ -893,6 +1059,7 @@ fn cast_ray(px: u32, py: u32) {
         flags |= select(0u, RAY_HAS_DEPTH, acc.has_depth);
         flags |= select(0u, RAY_HAS_PREV, has_prev);
         flags |= select(0u, RAY_PREV_ESTIMATED, prev_estimated);
+        flags |= select(0u, RAY_PREV_TRANSPARENT, prev_transparent);
         var status = RAY_DONE;
         if stopped {
             status = RAY_STOPPED;

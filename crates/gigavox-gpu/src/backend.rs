@@ -98,7 +98,7 @@ pub struct UploadCounters {
     /// Single node words written.
     pub patches: u64,
     /// Bytes handed to the queue: 12 per tile node (8 node, 4 range), the brick's texels in the texture's
-    /// format plus 4 per voxel of normals, 8 per patch.
+    /// format plus 4 per voxel of normals and 4 per macro cell (its range), 8 per patch.
     pub bytes: u64,
     /// Queue submissions made by `apply` (one per non-empty update).
     pub submissions: u64,
@@ -156,6 +156,9 @@ pub struct GpuBackend {
     /// The bricks' normals ([`gigavox::brick::normals`]), `Rgba8Snorm`, at the same texel addresses.
     normals: wgpu::Texture,
     normal_view: wgpu::TextureView,
+    /// Each slot's macro-cell ranges ([`gigavox::brick::cell_ranges`]), `cells_per_brick` words per slot,
+    /// written with the slot's brick: the ray caster skips runs of transparent cells with them.
+    cell_ranges: wgpu::Buffer,
     sampler: wgpu::Sampler,
     tf: wgpu::Buffer,
     /// The tables now in `tf`; a frame with the same `Arc` skips the upload.
@@ -283,6 +286,10 @@ impl GpuBackend {
         let tiles = layout.tiles as u64;
         let slots = layout.slots() as u64;
         max_binding.check("brick slot stamps", slots * 4)?;
+        let cell_bytes = max_binding.check(
+            "macro-cell ranges",
+            slots * layout.cells_per_brick() as u64 * 4,
+        )?;
         let list_staging_bytes = (tiles + slots + nodes_len) * 4;
         if list_staging_bytes > limits.max_buffer_size {
             return Err(GpuError::BufferTooLarge {
@@ -301,6 +308,7 @@ impl GpuBackend {
                 gpu,
                 max_binding,
                 node_bytes,
+                cell_bytes,
                 list_staging_bytes,
             )
         })
@@ -313,6 +321,7 @@ impl GpuBackend {
         gpu: &GpuDevice,
         max_binding: BindingLimit,
         node_bytes: u64,
+        cell_bytes: u64,
         list_staging_bytes: u64,
     ) -> Result<Self, GpuError> {
         let device = gpu.device().clone();
@@ -336,6 +345,8 @@ impl GpuBackend {
         };
         let nodes = buffer("nodes", node_bytes);
         let ranges = buffer("node ranges", word_bytes);
+        // Zeroed: a slot no brick was written to is never sampled (no node points to it).
+        let cell_ranges = buffer("macro-cell ranges", cell_bytes);
         let request_flags = buffer("request flags", word_bytes);
         // Stamps start at u32::MAX ("never used"), as on the CPU; frames are numbered from 1.
         let stamps = |label: &str, len: u64| {
@@ -440,6 +451,7 @@ impl GpuBackend {
                 ),
                 entry(13, storage(false)),
                 entry(14, storage(false)),
+                entry(15, storage(true)),
             ],
         });
         let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
@@ -562,6 +574,7 @@ impl GpuBackend {
             brick_view,
             normals,
             normal_view,
+            cell_ranges,
             sampler,
             tf,
             tf_uploaded: None,
@@ -706,6 +719,7 @@ impl GpuBackend {
                 },
                 whole(13, rays),
                 whole(14, &self.order.first),
+                whole(15, &self.cell_ranges),
             ],
         })
     }
@@ -770,6 +784,10 @@ impl GpuBackend {
             amplify_bound: amplify.bound,
             amplify_octaves: amplify.octaves,
             amplify_cells: amplify.cells,
+            cells_per_axis: gigavox::brick::cells_per_axis(tree.brick_size) as u32,
+            cells_per_brick: self.layout.cells_per_brick() as u32,
+            pad0: 0,
+            pad1: 0,
             level_step,
         })
     }
@@ -1038,13 +1056,24 @@ impl GpuBackend {
             self.uploads.bytes += (nodes.len() + ranges.len()) as u64;
         }
         let bytes_per_voxel = self.brick_format.bytes_per_voxel();
+        let brick_layout = gigavox::brick::BrickLayout::new(self.info.tree.brick_size);
+        let cells_per_brick = self.layout.cells_per_brick() as u64;
+        let mut cells = Vec::with_capacity(cells_per_brick as usize);
         for b in &updates.bricks {
             let texels = brick_texels(self.brick_format, &b.voxels);
             let normals: &[u8] = bytemuck::cast_slice(&b.normals);
             self.write_slot(&self.bricks, b.slot, &texels, bytes_per_voxel);
             self.write_slot(&self.normals, b.slot, normals, 4);
+            // The cell ranges by the one definition the CPU caster uses (CpuPools::apply), from the
+            // unorm16 voxels as the node ranges are: R16Unorm and R32Float texels hold these values
+            // exactly (so every filtered sample lies in its cell's range), R16Float to half an ulp.
+            gigavox::brick::cell_ranges(&b.voxels, brick_layout, &mut cells);
+            let cell_words: &[u8] = bytemuck::cast_slice(&cells);
+            let slot = self.layout.slot_index(b.slot) as u64;
+            self.queue
+                .write_buffer(&self.cell_ranges, slot * cells_per_brick * 4, cell_words);
             self.uploads.bricks += 1;
-            self.uploads.bytes += (texels.len() + normals.len()) as u64;
+            self.uploads.bytes += (texels.len() + normals.len() + cell_words.len()) as u64;
         }
         for p in &updates.patches {
             let word = bytemuck::bytes_of(&p.value);

@@ -8,8 +8,10 @@
 //! A frame is a list of stages over named buffers:
 //!
 //! ```text
-//!   apply:   tiles → node/range buffers, bricks → brick texture (partial writes), patches → node buffer
-//!   render:  raycast        frame uniforms, nodes, ranges, bricks, tf → image, stamps, request flags, stats
+//!   apply:   tiles → node/range buffers, bricks → brick texture (partial writes) + their macro-cell
+//!            ranges → cell buffer, patches → node buffer
+//!   render:  raycast        frame uniforms, nodes, ranges, bricks, cells, tf → image, stamps, request
+//!                           flags, stats
 //!            compact ×3     tile stamps == frame, slot stamps == frame, request flags ≠ 0 (taken: cleared)
 //!                           = scan (per level, bottom up) → scan_add (top down) → scatter
 //!            readback       image, counts and stats; then the first `count` entries of each list

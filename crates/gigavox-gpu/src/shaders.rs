@@ -1,10 +1,11 @@
 //! The WGSL sources and the constants they share with Rust.
 //!
 //! Each stage is compiled from three plain WGSL texts concatenated: [`prelude`], generated here from the
-//! Rust constants (the node bits from `gigavox::node`, the table size, the shading constants, the request
-//! bits, workgroup sizes) so that there is one source of truth for every number; `shaders/common.wgsl`,
+//! Rust constants (the node bits from `gigavox::node`, the macro-cell edge from `gigavox::brick`, the table
+//! size, the shading constants, the request bits, workgroup sizes) so that there is one source of truth for every number; `shaders/common.wgsl`,
 //! the structs the host fills (layout checked by `tests/layout.rs`); and the stage's own file.
 
+use gigavox::brick::CELL_VOXELS;
 use gigavox::node::{
     CHILD_MASK, CONSTANT_BIT, MAX_SLOT_COORD, NO_BRICK, NODE_LAYOUT_VERSION, TERMINAL_BIT,
 };
@@ -39,7 +40,7 @@ pub const MAX_RAY_ITERATIONS: u32 = 1 << 22;
 /// Stand-in for 1/0 in ray–box tests (see `safe_recip` in raycast.wgsl).
 pub const HUGE_RECIPROCAL: f32 = 1e30;
 /// Storage buffers bound by the ray caster: a device must allow this many per stage.
-pub const RAYCAST_STORAGE_BUFFERS: u32 = 11;
+pub const RAYCAST_STORAGE_BUFFERS: u32 = 12;
 /// `RayState::status` of a still's ray (WGSL `RayState`, the CPU caster's `RayStatus`). Fresh is 0 so
 /// that a zeroed ray-state buffer is a still that has not started.
 pub const RAY_FRESH: u32 = 0;
@@ -47,11 +48,17 @@ pub const RAY_STOPPED: u32 = 1;
 pub const RAY_DONE: u32 = 2;
 /// `RayState::flags` bits: the ray reached `depth_opacity`; it has a previous sample; that sample's
 /// value was estimated (the end of a skipped transparent node); `border_x` holds the value the last data
-/// region gave where the ray stopped (the CPU's `LastData::Value`).
+/// region gave where the ray stopped (the CPU's `LastData::Value`); the previous sample absorbs nothing
+/// (the CPU's `RayState::prev_transparent`, which lets the next sample try to skip transparent macro
+/// cells: a resumed ray must skip where an uninterrupted one does).
 pub const RAY_HAS_DEPTH: u32 = 1;
 pub const RAY_HAS_PREV: u32 = 2;
 pub const RAY_PREV_ESTIMATED: u32 = 4;
 pub const RAY_HAS_BORDER: u32 = 8;
+pub const RAY_PREV_TRANSPARENT: u32 = 16;
+
+/// "No macro cell" for the ray caster's last visible cell (the CPU's `usize::MAX`).
+pub const NO_CELL: u32 = u32::MAX;
 
 /// "No pixel" in the first-pixel records of a still's feedback (raycast.wgsl, gather.wgsl).
 pub const NO_PIXEL: u32 = u32::MAX;
@@ -156,6 +163,9 @@ const RAY_HAS_DEPTH: u32 = {RAY_HAS_DEPTH}u;
 const RAY_HAS_PREV: u32 = {RAY_HAS_PREV}u;
 const RAY_PREV_ESTIMATED: u32 = {RAY_PREV_ESTIMATED}u;
 const RAY_HAS_BORDER: u32 = {RAY_HAS_BORDER}u;
+const RAY_PREV_TRANSPARENT: u32 = {RAY_PREV_TRANSPARENT}u;
+const CELL_VOXELS: u32 = {CELL_VOXELS}u;
+const NO_CELL: u32 = {NO_CELL:#x}u;
 const STATS_LEN: u32 = {STATS_LEN}u;
 const RAYCAST_WORKGROUP_X: u32 = {wx}u;
 const RAYCAST_WORKGROUP_Y: u32 = {wy}u;

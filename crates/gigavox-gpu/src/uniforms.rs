@@ -74,6 +74,13 @@ gpu_struct! {
         pub amplify_bound: f32,
         pub amplify_octaves: u32,
         pub amplify_cells: u32,
+        /// Macro cells per brick axis and per brick (`gigavox::brick::cells_per_axis`,
+        /// `PoolLayout::cells_per_brick`): slot `s`'s cell ranges start at word `s · cells_per_brick`.
+        pub cells_per_axis: u32,
+        pub cells_per_brick: u32,
+        /// Keep `level_step` at a multiple of 16 bytes, where WGSL puts an array of vec4.
+        pub pad0: u32,
+        pub pad1: u32,
         pub level_step: [[f32; 4]; LEVEL_STEP_VEC4S],
     }
 }

@@ -62,6 +62,49 @@ fn a_node_pool_beyond_the_storage_binding_limit_is_refused_up_front() {
     assert!(error.to_string().contains(name), "{error}");
 }
 
+/// The macro-cell ranges (4 bytes per cell, `cells_per_brick` cells per slot) are the largest per-slot
+/// buffer: a brick pool whose texture fits but whose cell ranges do not fit one storage binding is
+/// refused by name before anything is allocated.
+#[test]
+fn macro_cell_ranges_beyond_the_storage_binding_limit_are_refused_up_front() {
+    let Some(gpu) = common::gpu() else { return };
+    let info = producer(Scene::Sponge, 3).info().clone();
+    let mut layout = layout(gpu, &info.tree, 1 << 20);
+    let limits = gpu.device().limits();
+    let (limit, name) = if limits.max_storage_buffer_binding_size <= limits.max_buffer_size {
+        (
+            limits.max_storage_buffer_binding_size,
+            "max_storage_buffer_binding_size",
+        )
+    } else {
+        (limits.max_buffer_size, "max_buffer_size")
+    };
+    let cell_bytes = layout.cells_per_brick() as u64 * 4;
+    let slots = limit / cell_bytes + 1;
+    // The slot grid within the texture limit and the 10-bit slot coordinates of node words.
+    let per_axis = (limits.max_texture_dimension_3d / layout.brick_edge).min(1024) as u64;
+    let layers = slots.div_ceil(per_axis * per_axis);
+    if layers > per_axis {
+        println!("skipping: {name} {limit} is beyond any brick pool this device's textures hold");
+        return;
+    }
+    layout.slot_grid = [per_axis as u32, per_axis as u32, layers as u32];
+    assert!(
+        layout.slots() as u64 * 4 <= limit,
+        "the slot stamps fit: only the cell ranges are too large"
+    );
+    let error = GpuBackend::new(info, layout, gpu).expect_err("cell ranges too large");
+    assert!(
+        matches!(
+            error,
+            GpuError::BufferTooLarge { what: "macro-cell ranges", limit_name, limit: l, .. }
+                if limit_name == name && l == limit
+        ),
+        "{error:?}"
+    );
+    assert!(error.to_string().contains(name), "{error}");
+}
+
 #[test]
 fn an_image_beyond_the_dispatch_limit_is_a_backend_error() {
     let Some(gpu) = common::gpu() else { return };

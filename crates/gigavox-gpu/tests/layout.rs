@@ -23,6 +23,22 @@ fn every_stage_parses_and_validates() {
     }
 }
 
+/// The device check (`GpuDevice::new`) asks for as many storage buffers per stage as the ray caster
+/// binds.
+#[test]
+fn the_ray_caster_binds_as_many_storage_buffers_as_the_device_check_asks_for() {
+    let module = parse(Stage::Raycast);
+    let storage = module
+        .global_variables
+        .iter()
+        .filter(|(_, v)| matches!(v.space, naga::AddressSpace::Storage { .. }))
+        .count();
+    assert_eq!(
+        storage as u32,
+        gigavox_gpu::shaders::RAYCAST_STORAGE_BUFFERS
+    );
+}
+
 fn check_struct(module: &naga::Module, name: &str, rust: &[(&str, usize)], rust_size: usize) {
     let (_, ty) = module
         .types
@@ -125,4 +141,5 @@ fn prelude_states_the_node_layout_version_and_shared_constants() {
         value("REQUEST_BRICK"),
         gigavox::pool::RequestKind::Brick.flag() as f64
     );
+    assert_eq!(value("CELL_VOXELS"), gigavox::brick::CELL_VOXELS as f64);
 }

@@ -12,7 +12,7 @@ use common::{Scene, compare, layout, producer, view};
 use gigavox::backend::{Backend, CpuBackend};
 use gigavox::brick::BrickLayout;
 use gigavox::cache::{CacheConfig, CacheManager};
-use gigavox::pool::{Feedback, PoolUpdates, Request, RequestKind};
+use gigavox::pool::{Feedback, PoolLayout, PoolUpdates, Request, RequestKind};
 use gigavox::producer::Producer;
 use gigavox::render::camera::{Camera, Projection};
 use gigavox::render::{Shading, View};
@@ -160,13 +160,22 @@ fn bytes_read_back_are_the_three_counts_and_the_compacted_lists() {
 }
 
 /// What `apply(updates)` must write: 12 bytes per tile node, each brick's texels in the texture's
-/// format and its normals (4 bytes each, Rgba8Snorm), 8 bytes per patch, and one submission when there
-/// is anything at all.
-fn expected_uploads(updates: &PoolUpdates, tile_nodes: u32, texel_bytes: u32) -> UploadCounters {
+/// format, its normals (4 bytes each, Rgba8Snorm) and its macro-cell ranges (4 bytes per cell), 8 bytes
+/// per patch, and one submission when there is anything at all.
+fn expected_uploads(
+    updates: &PoolUpdates,
+    layout: &PoolLayout,
+    texel_bytes: u32,
+) -> UploadCounters {
+    let tile_nodes = layout.tile_nodes;
     let brick_bytes: usize = updates
         .bricks
         .iter()
-        .map(|b| b.voxels.len() * texel_bytes as usize + b.normals.len() * 4)
+        .map(|b| {
+            b.voxels.len() * texel_bytes as usize
+                + b.normals.len() * 4
+                + layout.cells_per_brick() * 4
+        })
         .sum();
     UploadCounters {
         tiles: updates.tiles.len() as u64,
@@ -213,7 +222,7 @@ fn apply_writes_only_the_listed_tiles_bricks_and_patches() {
         let moved = delta(backend.uploads(), before);
         assert_eq!(
             moved,
-            expected_uploads(updates, layout.tile_nodes, texel_bytes),
+            expected_uploads(updates, &layout, texel_bytes),
             "{what}"
         );
         total.tiles += moved.tiles;
