@@ -81,6 +81,12 @@ fn unlimited_gpu_still(
         again.image.depth == result.image.depth,
         "{what}: resumed rays = uninterrupted rays, bit for bit (depth)"
     );
+    // The same samples too: a resumed ray skips transparent macro cells where an uninterrupted one does
+    // (its state carries whether the previous sample absorbed anything).
+    assert_eq!(
+        again.rendered.samples, result.rendered.samples,
+        "{what}: resumed rays take the samples uninterrupted rays take"
+    );
     // An interactive frame now wants nothing and shows the same image, up to the hardware filter's
     // rounding (still passes filter in software, slot-independently: see raycast.wgsl).
     let frame = session.frame(view).expect("interactive frame");
@@ -164,6 +170,10 @@ fn a_twentieth_of_the_working_set(
     assert!(
         bounded.image.depth == unlimited.image.depth,
         "{what}: small-pool still = unlimited still, bit for bit (depth)"
+    );
+    assert_eq!(
+        bounded.rendered.samples, unlimited.rendered.samples,
+        "{what}: small-pool still = unlimited still, sample for sample"
     );
 
     let cpu = still(producer.clone(), CpuBackend::new(info.clone(), big), &view);
