@@ -63,8 +63,8 @@ fn a_node_pool_beyond_the_storage_binding_limit_is_refused_up_front() {
 }
 
 /// The macro-cell ranges (4 bytes per cell, `cells_per_brick` cells per slot) are the largest per-slot
-/// buffer: a brick pool whose texture fits but whose cell ranges do not fit one storage binding is
-/// refused by name before anything is allocated.
+/// storage buffer: a brick pool whose textures and slot stamps fit but whose cell ranges do not fit one
+/// storage binding is refused by name before anything is allocated.
 #[test]
 fn macro_cell_ranges_beyond_the_storage_binding_limit_are_refused_up_front() {
     let Some(gpu) = common::gpu() else { return };
