@@ -58,9 +58,11 @@ impl BrickLayout {
         self.edge().pow(3)
     }
 
-    /// Bytes one brick costs in a brick pool: its values and its normals.
+    /// Bytes one brick costs in a brick pool: its values, its normals and its macro-cell ranges (one
+    /// packed range word per cell, [`cell_ranges`]), which both backends hold per slot.
     pub fn bytes(&self) -> usize {
         self.voxels() * (std::mem::size_of::<Voxel>() + std::mem::size_of::<Normal>())
+            + cells_per_axis(self.brick_size).pow(3) * std::mem::size_of::<u32>()
     }
 
     /// Index of brick voxel `(x, y, z)`, each in `[0, M+2)`.

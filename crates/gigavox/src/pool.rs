@@ -200,7 +200,7 @@ impl PoolLayout {
         self.nodes() as u64 * NODE_BYTES
     }
 
-    /// Bytes of the brick pool: values and normals ([`BrickLayout::bytes`]).
+    /// Bytes of the brick pool: values, normals and macro-cell ranges ([`BrickLayout::bytes`]).
     pub fn brick_pool_bytes(&self) -> u64 {
         self.slots() as u64 * BrickLayout::new(self.brick_edge - 2).bytes() as u64
     }
