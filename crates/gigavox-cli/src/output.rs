@@ -107,6 +107,8 @@ pub struct FrameRow {
     pub height: u32,
     /// Seconds from the start of the run to the end of this frame.
     pub elapsed: f64,
+    /// A pass of a still (the viewer's refinement once the camera stops), not an interactive frame.
+    pub still: bool,
 }
 
 impl FrameRow {
@@ -128,11 +130,12 @@ impl FrameRow {
             width: r.image.width,
             height: r.image.height,
             elapsed,
+            still: false,
         }
     }
 }
 
-pub const FRAMES_CSV_HEADER: &str = "frame,seconds,render_seconds,requests,bricks_produced,tiles_produced,evictions,bytes_uploaded,slots_in_use,tiles_in_use,working_set_slots,hit_rate,failed_allocations,width,height,elapsed";
+pub const FRAMES_CSV_HEADER: &str = "frame,seconds,render_seconds,requests,bricks_produced,tiles_produced,evictions,bytes_uploaded,slots_in_use,tiles_in_use,working_set_slots,hit_rate,failed_allocations,width,height,elapsed,still";
 
 pub fn write_frames_csv(path: &Path, rows: &[FrameRow]) -> anyhow::Result<()> {
     write_atomically(path, |tmp| {
@@ -144,7 +147,7 @@ pub fn write_frames_csv(path: &Path, rows: &[FrameRow]) -> anyhow::Result<()> {
         for r in rows {
             writeln!(
                 f,
-                "{},{:.6},{:.6},{},{},{},{},{},{},{},{},{:.4},{},{},{},{:.6}",
+                "{},{:.6},{:.6},{},{},{},{},{},{},{},{},{:.4},{},{},{},{:.6},{}",
                 r.frame,
                 r.seconds,
                 r.render_seconds,
@@ -160,7 +163,8 @@ pub fn write_frames_csv(path: &Path, rows: &[FrameRow]) -> anyhow::Result<()> {
                 r.failed_allocations,
                 r.width,
                 r.height,
-                r.elapsed
+                r.elapsed,
+                u8::from(r.still)
             )?;
         }
         f.flush()?;

@@ -364,10 +364,16 @@ fn renders_a_raw_volume_and_an_orbit_with_its_csv() {
     }
     assert_eq!(csv_column(&csv, "width"), [24; 3]);
     assert_eq!(csv_column(&csv, "height"), [24; 3]);
+    let at = lines[0].split(',').position(|h| h == "elapsed").unwrap();
     let elapsed: Vec<f64> = lines[1..]
         .iter()
-        .map(|l| l.rsplit(',').next().unwrap().parse().unwrap())
+        .map(|l| l.split(',').nth(at).unwrap().parse().unwrap())
         .collect();
+    assert_eq!(
+        csv_column(&csv, "still"),
+        [0; 3],
+        "frames of a path, not passes of a still"
+    );
     assert!(
         elapsed[0] > 0.0 && elapsed.windows(2).all(|w| w[0] < w[1]),
         "elapsed grows frame by frame: {elapsed:?}"

@@ -327,16 +327,23 @@ fn csv_column(text: &str, name: &str) -> Vec<f64> {
 #[test]
 fn no_frame_waits_for_a_slow_producer_and_the_view_still_converges() {
     let Some(xvfb) = xvfb_run() else { return };
-    // Every brick takes 200 ms (a slow disk or network); a frame that waited for one would take at
-    // least that long. (200 rather than 50 ms leaves a debug build's frames room on a noisy machine.)
+    // Every brick takes 200 ms (a slow disk or network); an interactive frame that waited for one would
+    // take at least that long. (200 rather than 50 ms leaves a debug build's frames room on a noisy
+    // machine.) The camera orbits for 30 frames while the bricks stream, then stops and converges.
     const LATENCY_MS: f64 = 200.0;
+    const MOVES: usize = 30;
     let dir = tempfile::tempdir().unwrap();
-    let (shot, reference, csv) = (
+    let (shot, reference, csv, script) = (
         dir.path().join("view.png"),
         dir.path().join("render.png"),
         dir.path().join("frames.csv"),
+        dir.path().join("script.json"),
     );
-    let common = [
+    let steps: Vec<String> = (0..MOVES)
+        .map(|i| format!(r#"{{"at_frame": {i}, "orbit": [1, 0]}}"#))
+        .collect();
+    std::fs::write(&script, format!("[{}]", steps.join(","))).unwrap();
+    let args = [
         "sponge",
         "--size",
         "96x96",
@@ -344,13 +351,12 @@ fn no_frame_waits_for_a_slow_producer_and_the_view_still_converges() {
         "cpu",
         "--spp",
         "1",
-    ];
-    let mut args = common.to_vec();
-    args.extend([
         "--producer-latency",
         "200",
         "--producer-threads",
         "2",
+        "--script",
+        script.to_str().unwrap(),
         "--exit-when-converged",
         "--max-frames",
         "100000",
@@ -358,31 +364,45 @@ fn no_frame_waits_for_a_slow_producer_and_the_view_still_converges() {
         shot.to_str().unwrap(),
         "--record",
         csv.to_str().unwrap(),
-    ]);
-    view_under_xvfb(xvfb, &args);
+    ];
+    let out = view_under_xvfb(xvfb, &args);
     let text = std::fs::read_to_string(&csv).unwrap();
+    let still = csv_column(&text, "still");
     let seconds = csv_column(&text, "seconds");
-    let produced: f64 = csv_column(&text, "bricks_produced").iter().sum();
-    assert!(
-        produced >= 4.0,
-        "the slow producer made the bricks ({produced})"
-    );
-    let slowest = seconds.iter().copied().fold(0.0, f64::max);
+    let produced = csv_column(&text, "bricks_produced");
+    let moving: Vec<f64> = seconds
+        .iter()
+        .zip(&still)
+        .filter(|(_, s)| **s == 0.0)
+        .map(|(t, _)| *t)
+        .collect();
+    assert!(moving.len() >= MOVES, "{} interactive frames", moving.len());
+    let slowest = moving.iter().copied().fold(0.0, f64::max);
     assert!(
         slowest * 1e3 < LATENCY_MS,
-        "a frame took {:.0} ms: it waited for the producer",
+        "an interactive frame took {:.0} ms: it waited for the producer",
         slowest * 1e3
     );
-    // Production took at least produced × latency / threads, and frames went on meanwhile.
-    let production = produced * LATENCY_MS / 2e3;
+    let while_moving: f64 = produced
+        .iter()
+        .zip(&still)
+        .filter(|(_, s)| **s == 0.0)
+        .map(|(b, _)| *b)
+        .sum();
     assert!(
-        seconds.len() as f64 > production / (LATENCY_MS / 1e3),
-        "{} frames while production took ≥ {production:.2} s",
-        seconds.len()
+        while_moving >= 2.0,
+        "bricks arrived while the camera moved ({while_moving})"
     );
+    // The final camera as a render command: the converged view equals `gigavox render` of it.
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let line = stdout
+        .lines()
+        .rfind(|l| l.starts_with("gigavox render "))
+        .expect("the final camera");
+    let camera: Vec<&str> = line.split(' ').skip(2).collect();
     let out = gigavox()
         .arg("render")
-        .args(common)
+        .args(&camera)
         .args(["-o", reference.to_str().unwrap()])
         .output()
         .unwrap();

@@ -7,6 +7,7 @@
 //! exact full-detail image whatever the pools' sizes, as long as they hold what one ray segment needs
 //! ([`crate::pool::PoolLayout::check_still_minimum`]).
 
+use std::ops::ControlFlow;
 use std::sync::Arc;
 use std::time::Instant;
 
@@ -168,6 +169,21 @@ impl<B: Backend> Session<B> {
         max_passes: u32,
         mut on_pass: impl FnMut(&FrameReport),
     ) -> Result<StillResult, SessionError> {
+        let still = self.render_still_until(view, max_passes, |report| {
+            on_pass(report);
+            ControlFlow::Continue(())
+        })?;
+        Ok(still.expect("never interrupted"))
+    }
+
+    /// [`Session::render_still`] that `on_pass` can stop between passes (`ControlFlow::Break`: the
+    /// viewer's camera moved): `None` then, and the pools keep what the passes produced.
+    pub fn render_still_until(
+        &mut self,
+        view: &View,
+        max_passes: u32,
+        mut on_pass: impl FnMut(&FrameReport) -> ControlFlow<()>,
+    ) -> Result<Option<StillResult>, SessionError> {
         let start = Instant::now();
         if self.backend.resumes_rays() {
             self.cache
@@ -189,7 +205,7 @@ impl<B: Backend> Session<B> {
                 sample_view.settings.subpixel = crate::render::subpixel::offset(k);
             }
             sample_view.settings.spp = 1;
-            let (image, ended, stats) = self.converge(
+            let converged = self.converge(
                 &sample_view,
                 max_passes.saturating_sub(passes).max(1),
                 &mut passes,
@@ -201,6 +217,9 @@ impl<B: Backend> Session<B> {
                     on_pass(report)
                 },
             )?;
+            let Some((image, ended, stats)) = converged else {
+                return Ok(None);
+            };
             last_pass = stats;
             samples += 1;
             match sum.as_mut() {
@@ -231,7 +250,7 @@ impl<B: Backend> Session<B> {
                 }
             }
         }
-        Ok(StillResult {
+        Ok(Some(StillResult {
             image,
             passes,
             convergence,
@@ -241,10 +260,11 @@ impl<B: Backend> Session<B> {
             rays_finished_per_pass: finished,
             cache,
             seconds: start.elapsed().as_secs_f64(),
-        })
+        }))
     }
 
-    /// Passes of one sub-pixel position until every ray is done (or the pools or `max_passes` stop it).
+    /// Passes of one sub-pixel position until every ray is done (or the pools or `max_passes` stop it);
+    /// `None` when `on_pass` breaks.
     #[allow(clippy::too_many_arguments)]
     fn converge(
         &mut self,
@@ -253,8 +273,8 @@ impl<B: Backend> Session<B> {
         passes: &mut u32,
         cache: &mut CacheStats,
         finished: &mut Vec<u64>,
-        on_pass: &mut impl FnMut(&FrameReport),
-    ) -> Result<(Image, Convergence, RenderStats), SessionError> {
+        on_pass: &mut impl FnMut(&FrameReport) -> ControlFlow<()>,
+    ) -> Result<Option<(Image, Convergence, RenderStats)>, SessionError> {
         let mut own_passes = 0;
         let mut look_ahead = true;
         let mut unfinished = u64::from(view.width) * u64::from(view.height);
@@ -267,7 +287,9 @@ impl<B: Backend> Session<B> {
             };
             own_passes += 1;
             *passes += 1;
-            on_pass(&report);
+            if on_pass(&report).is_break() {
+                break Ok(None);
+            }
             *cache = *cache + report.cache;
             finished.push(unfinished.saturating_sub(report.render.rays_stopped));
             unfinished = report.render.rays_stopped;
@@ -294,7 +316,7 @@ impl<B: Backend> Session<B> {
                 None
             };
             if let Some(convergence) = convergence {
-                break Ok((report.image, convergence, report.render));
+                break Ok(Some((report.image, convergence, report.render)));
             }
         };
         self.cache.set_yielding(false);

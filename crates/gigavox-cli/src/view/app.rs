@@ -16,10 +16,11 @@ use gigavox::session::Session;
 use super::command_line;
 use super::hud::{Hud, HudState};
 use super::navigation::{self, ORBIT_DEGREES_PER_PIXEL, ZOOM_PER_SCROLL};
+use super::refine::SETTLE;
 use super::refine::{Phase, Refiner};
 use super::script::{Action, Key, Script};
 use super::tf_editor::TfEditor;
-use super::worker::{CacheState, RenderWorker, Rendered};
+use super::worker::{CacheState, RenderWorker, Rendered, Reply};
 use crate::output::{self, FrameRow};
 
 /// What the run leaves behind, read after the window closes.
@@ -75,14 +76,9 @@ pub struct ViewerApp {
     diagonal: f32,
     /// A frame arrived since the texture was last updated.
     fresh_image: bool,
-    /// No frame is ordered before this: the last one showed nothing new and waits on productions.
+    /// No still is ordered before this: the view changed less than [`SETTLE`] ago.
     hold_until: Option<std::time::Instant>,
 }
-
-/// How long the viewer waits before rendering the same view again when its last frame received nothing
-/// new and productions are still in flight (rendering it at once would give the same image and take the
-/// cores from the producers).
-const WAIT_FOR_PRODUCTION: std::time::Duration = std::time::Duration::from_millis(15);
 
 const HELP: &str = "left drag: orbit · right/middle drag: pan · wheel: zoom towards the cursor\n\
 F: fly mode — W/S forward/back, A/D left/right, E/Q up/down, left drag looks around; the speed is the\n\
@@ -102,11 +98,7 @@ impl ViewerApp {
         let session_diagonal = session.cache().volume().world_extent().length();
         let layout = *session.cache().layout();
         let camera = setup.view.camera;
-        let refiner = Refiner::new(
-            (setup.view.width, setup.view.height),
-            setup.view.settings.spp,
-            setup.target_fps,
-        );
+        let refiner = Refiner::new((setup.view.width, setup.view.height), setup.target_fps);
         Ok(Self {
             worker: RenderWorker::spawn(session, ctx)?,
             layout,
@@ -158,10 +150,11 @@ impl ViewerApp {
     fn invalidate(&mut self) {
         self.refiner.invalidate();
         self.generation += 1;
-        self.hold_until = None;
+        self.worker.set_generation(self.generation);
+        self.hold_until = Some(std::time::Instant::now() + SETTLE);
     }
 
-    /// How long ordering waits still (see [`WAIT_FOR_PRODUCTION`]).
+    /// How long a still waits still (see [`SETTLE`]).
     fn held(&mut self) -> Option<std::time::Duration> {
         let until = self.hold_until?;
         let left = until.saturating_duration_since(std::time::Instant::now());
@@ -247,52 +240,50 @@ impl ViewerApp {
         egui::Rect::from_center_size(area.center(), egui::vec2(w * s, h * s))
     }
 
-    /// Writes the best full-resolution image of the current view (after the frame at work, which may
-    /// complete it); if none is there yet, renders one now.
+    /// Writes the converged view (after the order at work, which may converge it); if it has not
+    /// converged, renders the view as it is now.
     fn write_screenshot(&mut self, path: &std::path::Path) -> anyhow::Result<()> {
-        if let Some(done) = self.worker.wait() {
+        while let Some(done) = self.worker.wait() {
             self.take(done);
         }
-        if let Some(image) = self.refiner.full_resolution() {
+        if let Some(image) = self.refiner.converged_image() {
             return output::write_png(path, image);
         }
         let image = self.worker.render_now(self.full_view())?;
         output::write_png(path, &image)
     }
 
-    /// Takes the worker's frame, if it is done.
+    /// Takes everything the worker has sent (several messages may share one wake-up of the window).
     fn collect(&mut self) {
-        if let Some(done) = self.worker.poll() {
+        while let Some(done) = self.worker.poll() {
             self.take(done);
         }
     }
 
-    fn take(&mut self, done: anyhow::Result<Box<Rendered>>) {
+    fn take(&mut self, done: anyhow::Result<Reply>) {
         match done {
-            Ok(r) => {
-                let r = *r;
-                self.hud.record(r.row.seconds, &r.frame_cache);
-                self.rows.push(r.row);
-                self.frame += 1;
-                self.last_size = (r.pass.width, r.pass.height);
-                self.fresh_image = true;
-                let nothing_new = r.frame_cache.bricks_produced == 0
-                    && r.frame_cache.tiles_produced == 0
-                    && r.frame_cache.bricks_shared == 0
-                    && r.frame_cache.tiles_shared == 0;
-                if r.generation == self.generation
-                    && !r.complete
-                    && r.cache.pending > 0
-                    && nothing_new
-                {
-                    self.hold_until = Some(std::time::Instant::now() + WAIT_FOR_PRODUCTION);
-                }
-                self.cache = r.cache;
-                if r.generation == self.generation {
-                    self.refiner
-                        .absorb(r.pass, r.image, r.complete, r.render_seconds);
+            Ok(Reply::Frame(r)) => {
+                let current = r.generation == self.generation;
+                let (pass, seconds) = (r.pass, r.render_seconds);
+                let image = self.record(*r);
+                if current {
+                    self.refiner.absorb(pass, image, seconds);
                 } else {
-                    self.refiner.absorb_stale(r.pass, r.image, r.render_seconds);
+                    self.refiner.absorb_stale(pass, image, seconds);
+                }
+            }
+            Ok(Reply::StillPass(r)) => {
+                let current = r.generation == self.generation;
+                let image = self.record(*r);
+                if current {
+                    self.refiner.absorb_still_pass(image);
+                }
+            }
+            Ok(Reply::Still(image, cache)) => {
+                self.cache = cache;
+                if let Some(image) = image {
+                    self.refiner.absorb_still(*image);
+                    self.fresh_image = true;
                 }
             }
             Err(e) => {
@@ -302,9 +293,29 @@ impl ViewerApp {
         }
     }
 
+    /// Books a frame or still pass (row, HUD, cache); returns its image.
+    fn record(&mut self, r: Rendered) -> gigavox::render::Image {
+        self.hud.record(r.row.seconds, &r.frame_cache);
+        match r.cache {
+            Some(cache) => self.cache = cache,
+            None => {
+                self.cache.slots_in_use = r.row.slots_in_use;
+                self.cache.tiles_in_use = r.row.tiles_in_use;
+            }
+        }
+        self.rows.push(r.row);
+        self.frame += 1;
+        self.last_size = (r.pass.width, r.pass.height);
+        self.fresh_image = true;
+        r.image
+    }
+
     /// Orders what the refiner asks for, if anything, when the worker is free.
     fn order(&mut self) {
-        if self.worker.busy() || self.held().is_some() {
+        if self.worker.busy() {
+            return;
+        }
+        if self.refiner.phase() == Phase::Refining && self.held().is_some() {
             return;
         }
         let Some(pass) = self.refiner.next() else {
@@ -313,8 +324,14 @@ impl ViewerApp {
         let mut view = self.full_view();
         view.width = pass.width;
         view.height = pass.height;
-        view.settings.subpixel = pass.subpixel;
-        if let Err(e) = self.worker.submit(view, pass, self.generation, self.frame) {
+        let ordered = if pass.still {
+            view.settings.spp = self.setup.view.settings.spp;
+            self.worker
+                .submit_still(view, pass, self.generation, self.frame)
+        } else {
+            self.worker.submit(view, pass, self.generation, self.frame)
+        };
+        if let Err(e) = ordered {
             self.fail(e);
             self.exiting = true;
         }
@@ -393,13 +410,16 @@ impl ViewerApp {
     }
 
     fn status(&self) -> String {
-        let (done, spp) = self.refiner.samples();
+        let spp = self.setup.view.settings.spp.max(1);
         let mode = if self.flying { "fly mode · " } else { "" };
         mode.to_string()
             + &match self.refiner.phase() {
                 Phase::Converged => format!("converged ({spp} spp)"),
                 Phase::Moving => "moving".into(),
-                Phase::Refining { .. } => format!("refining: {done}/{spp} samples"),
+                Phase::Refining => format!(
+                    "refining: still pass {} ({spp} spp)",
+                    self.refiner.still_passes()
+                ),
             }
     }
 

@@ -3,7 +3,15 @@
 //! panning and editing while it works; the result arrives with the next window frame (the worker wakes
 //! the window), so what the rays asked for is seen by the cache a frame later than the input that caused
 //! it, and the input is never held up by it.
+//!
+//! Orders: an interactive frame (while the camera moves), a still (when it stops: `Session`'s resumed,
+//! supersampled still, so the converged view equals `gigavox render` whatever the pools; each pass is
+//! shown as it comes, and the still gives up after the pass during which the view changed), or an image
+//! of the view as it is (a screenshot before anything converged).
 
+use std::ops::ControlFlow;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc;
 use std::thread::JoinHandle;
 
@@ -11,7 +19,7 @@ use eframe::egui;
 use gigavox::backend::Backend;
 use gigavox::cache::{CacheManager, CacheStats};
 use gigavox::render::{Image, View};
-use gigavox::session::Session;
+use gigavox::session::{FrameReport, Session};
 
 use super::refine::Pass;
 use crate::output::FrameRow;
@@ -47,7 +55,7 @@ impl CacheState {
     }
 }
 
-/// A frame the worker rendered for an order.
+/// A frame the worker rendered for an order, or a pass of a still.
 #[derive(Debug)]
 pub struct Rendered {
     pub pass: Pass,
@@ -55,13 +63,24 @@ pub struct Rendered {
     /// the transfer function changed while the frame was rendered.
     pub generation: u64,
     pub image: Image,
-    /// The frame asked for nothing and no production is pending: its image is final for its view.
-    pub complete: bool,
     pub render_seconds: f64,
     /// This frame's cache counters.
     pub frame_cache: CacheStats,
     pub row: FrameRow,
-    pub cache: CacheState,
+    /// The cache after the frame (`None` for a pass of a still, while the session is busy).
+    pub cache: Option<CacheState>,
+}
+
+/// What the worker sends back.
+#[derive(Debug)]
+pub enum Reply {
+    /// The interactive frame ordered.
+    Frame(Box<Rendered>),
+    /// A pass of the still at work (more follow).
+    StillPass(Box<Rendered>),
+    /// The still ordered has converged (or stopped: pass limit), and the cache after it; no image when
+    /// the view changed first.
+    Still(Option<Box<Image>>, CacheState),
 }
 
 enum Order {
@@ -72,14 +91,25 @@ enum Order {
         /// The window's number for the frame (its row in `--record`).
         frame: u32,
     },
-    /// Render `view` as it is (a screenshot when no full-resolution image is there yet).
+    Still {
+        view: View,
+        pass: Pass,
+        generation: u64,
+        frame: u32,
+    },
+    /// Render `view` as it is (a screenshot when no converged image is there yet).
     Image(View),
 }
 
 enum Done {
     Frame(anyhow::Result<Box<Rendered>>),
+    StillPass(Box<Rendered>),
+    Still(anyhow::Result<(Option<Box<Image>>, CacheState)>),
     Image(anyhow::Result<Image>),
 }
+
+/// Passes a still may take before it is shown as it stands.
+const STILL_MAX_PASSES: u32 = 100_000;
 
 #[derive(Debug)]
 pub struct RenderWorker {
@@ -87,12 +117,15 @@ pub struct RenderWorker {
     done: mpsc::Receiver<Done>,
     thread: Option<JoinHandle<()>>,
     busy: bool,
+    /// The window's count of view changes, read by the still between passes.
+    generation: Arc<AtomicU64>,
 }
 
 impl std::fmt::Debug for Order {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.write_str(match self {
             Order::Frame { .. } => "Order::Frame",
+            Order::Still { .. } => "Order::Still",
             Order::Image(_) => "Order::Image",
         })
     }
@@ -102,61 +135,60 @@ impl std::fmt::Debug for Done {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.write_str(match self {
             Done::Frame(_) => "Done::Frame",
+            Done::StillPass(_) => "Done::StillPass",
+            Done::Still(_) => "Done::Still",
             Done::Image(_) => "Done::Image",
         })
     }
+}
+
+/// What the worker thread keeps between orders.
+struct Context<B: Backend> {
+    session: Session<B>,
+    outbox: mpsc::Sender<Done>,
+    window: egui::Context,
+    generation: Arc<AtomicU64>,
+    read_at_start: Option<u64>,
+    start: std::time::Instant,
 }
 
 impl RenderWorker {
     /// Moves `session` onto the worker thread; `ctx` is woken whenever a frame is done. When the worker
     /// is dropped it finishes the order at hand, waits for the productions in flight and ends.
     pub fn spawn<B: Backend + Send + 'static>(
-        mut session: Session<B>,
+        session: Session<B>,
         ctx: egui::Context,
     ) -> anyhow::Result<Self> {
         let (orders, inbox) = mpsc::channel::<Order>();
         let (outbox, done) = mpsc::channel::<Done>();
+        let generation = Arc::new(AtomicU64::new(0));
+        let mut worker = Context {
+            session,
+            outbox,
+            window: ctx,
+            generation: generation.clone(),
+            read_at_start: gigavox::stats::bytes_read_so_far(),
+            start: std::time::Instant::now(),
+        };
         let thread = std::thread::Builder::new()
             .name("gigavox-render".into())
             .spawn(move || {
-                let read_at_start = gigavox::stats::bytes_read_so_far();
-                let start = std::time::Instant::now();
                 for order in inbox {
-                    let reply = match order {
-                        Order::Frame {
-                            view,
-                            pass,
-                            generation,
-                            frame,
-                        } => Done::Frame(render_frame(
-                            &mut session,
-                            &view,
-                            pass,
-                            generation,
-                            frame,
-                            read_at_start,
-                            start,
-                        )),
-                        Order::Image(view) => Done::Image(
-                            session
-                                .frame(&view)
-                                .map(|report| report.image)
-                                .map_err(anyhow::Error::from),
-                        ),
-                    };
-                    if outbox.send(reply).is_err() {
+                    let reply = worker.run(order);
+                    if worker.outbox.send(reply).is_err() {
                         break;
                     }
-                    ctx.request_repaint();
+                    worker.window.request_repaint();
                 }
                 // The window has gone: let the productions in flight finish before the pools go.
-                session.cache_mut().wait_for_pending();
+                worker.session.cache_mut().wait_for_pending();
             })?;
         Ok(Self {
             orders: Some(orders),
             done,
             thread: Some(thread),
             busy: false,
+            generation,
         })
     }
 
@@ -165,7 +197,12 @@ impl RenderWorker {
         self.busy
     }
 
-    /// Gives the worker frame number `frame` to render; the worker must not be busy.
+    /// The view changed: a still at work gives up after its current pass.
+    pub fn set_generation(&self, generation: u64) {
+        self.generation.store(generation, Ordering::Relaxed);
+    }
+
+    /// Gives the worker interactive frame number `frame` to render; the worker must not be busy.
     pub fn submit(
         &mut self,
         view: View,
@@ -182,26 +219,50 @@ impl RenderWorker {
         })
     }
 
-    /// The frame of the order at work, if it is done (never waits).
-    pub fn poll(&mut self) -> Option<anyhow::Result<Box<Rendered>>> {
+    /// Gives the worker a still of `view` (its `spp` sub-pixel samples), its passes numbered from
+    /// `frame`; the worker must not be busy.
+    pub fn submit_still(
+        &mut self,
+        view: View,
+        pass: Pass,
+        generation: u64,
+        frame: u32,
+    ) -> anyhow::Result<()> {
+        debug_assert!(!self.busy, "one order at a time");
+        self.send(Order::Still {
+            view,
+            pass,
+            generation,
+            frame,
+        })
+    }
+
+    /// What the worker has sent since, if anything (never waits).
+    pub fn poll(&mut self) -> Option<anyhow::Result<Reply>> {
         if !self.busy {
             return None;
         }
         match self.done.try_recv() {
-            Ok(done) => Some(self.frame_reply(done)),
+            Ok(done) => Some(self.reply(done)),
             Err(mpsc::TryRecvError::Empty) => None,
-            Err(mpsc::TryRecvError::Disconnected) => Some(Err(stopped())),
+            Err(mpsc::TryRecvError::Disconnected) => {
+                self.busy = false;
+                Some(Err(stopped()))
+            }
         }
     }
 
-    /// Waits for the frame of the order at work; `None` when there is none.
-    pub fn wait(&mut self) -> Option<anyhow::Result<Box<Rendered>>> {
+    /// Waits for the next thing the worker sends; `None` when nothing is at work.
+    pub fn wait(&mut self) -> Option<anyhow::Result<Reply>> {
         if !self.busy {
             return None;
         }
         Some(match self.done.recv() {
-            Ok(done) => self.frame_reply(done),
-            Err(_) => Err(stopped()),
+            Ok(done) => self.reply(done),
+            Err(_) => {
+                self.busy = false;
+                Err(stopped())
+            }
         })
     }
 
@@ -212,7 +273,7 @@ impl RenderWorker {
         self.busy = false;
         match self.done.recv() {
             Ok(Done::Image(image)) => image,
-            Ok(Done::Frame(_)) => Err(anyhow::anyhow!("the render thread answered out of turn")),
+            Ok(_) => Err(anyhow::anyhow!("the render thread answered out of turn")),
             Err(_) => Err(stopped()),
         }
     }
@@ -224,11 +285,21 @@ impl RenderWorker {
         Ok(())
     }
 
-    fn frame_reply(&mut self, done: Done) -> anyhow::Result<Box<Rendered>> {
-        self.busy = false;
+    fn reply(&mut self, done: Done) -> anyhow::Result<Reply> {
         match done {
-            Done::Frame(frame) => frame,
-            Done::Image(_) => Err(anyhow::anyhow!("the render thread answered out of turn")),
+            Done::StillPass(pass) => Ok(Reply::StillPass(pass)),
+            Done::Frame(frame) => {
+                self.busy = false;
+                frame.map(Reply::Frame)
+            }
+            Done::Still(still) => {
+                self.busy = false;
+                still.map(|(image, cache)| Reply::Still(image, cache))
+            }
+            Done::Image(_) => {
+                self.busy = false;
+                Err(anyhow::anyhow!("the render thread answered out of turn"))
+            }
         }
     }
 }
@@ -247,25 +318,97 @@ fn stopped() -> anyhow::Error {
     anyhow::anyhow!("the render thread stopped")
 }
 
-fn render_frame<B: Backend>(
-    session: &mut Session<B>,
-    view: &View,
-    pass: Pass,
-    generation: u64,
-    frame: u32,
-    read_at_start: Option<u64>,
-    start: std::time::Instant,
-) -> anyhow::Result<Box<Rendered>> {
-    let report = session.frame(view)?;
-    let cache = CacheState::of(session.cache(), read_at_start);
-    Ok(Box::new(Rendered {
-        pass,
-        generation,
-        complete: report.decision.actionable == 0 && cache.pending == 0,
-        render_seconds: report.render.seconds,
-        frame_cache: report.cache,
-        row: FrameRow::from_report(frame, &report, start.elapsed().as_secs_f64()),
-        cache,
-        image: report.image,
-    }))
+impl<B: Backend> Context<B> {
+    fn run(&mut self, order: Order) -> Done {
+        match order {
+            Order::Frame {
+                view,
+                pass,
+                generation,
+                frame,
+            } => Done::Frame(
+                self.session
+                    .frame(&view)
+                    .map_err(anyhow::Error::from)
+                    .map(|report| self.rendered(&report, pass, generation, frame, false)),
+            ),
+            Order::Still {
+                view,
+                pass,
+                generation,
+                frame,
+            } => Done::Still(self.still(&view, pass, generation, frame).map(|image| {
+                (
+                    image,
+                    CacheState::of(self.session.cache(), self.read_at_start),
+                )
+            })),
+            Order::Image(view) => Done::Image(
+                self.session
+                    .frame(&view)
+                    .map(|report| report.image)
+                    .map_err(anyhow::Error::from),
+            ),
+        }
+    }
+
+    /// The still of `view`, each pass sent as it comes; `None` once the window's view has changed.
+    fn still(
+        &mut self,
+        view: &View,
+        pass: Pass,
+        generation: u64,
+        first_frame: u32,
+    ) -> anyhow::Result<Option<Box<Image>>> {
+        let mut frame = first_frame;
+        let (outbox, window) = (self.outbox.clone(), self.window.clone());
+        let (current, start) = (self.generation.clone(), self.start);
+        let still = self
+            .session
+            .render_still_until(view, STILL_MAX_PASSES, |report| {
+                let mut row = FrameRow::from_report(frame, report, start.elapsed().as_secs_f64());
+                row.still = true;
+                frame += 1;
+                let shown = Box::new(Rendered {
+                    pass,
+                    generation,
+                    image: report.image.clone(),
+                    render_seconds: report.render.seconds,
+                    frame_cache: report.cache,
+                    row,
+                    // The session is at work: the HUD takes the pools' occupancy from the row.
+                    cache: None,
+                });
+                if outbox.send(Done::StillPass(shown)).is_ok() {
+                    window.request_repaint();
+                }
+                if current.load(Ordering::Relaxed) == generation {
+                    ControlFlow::Continue(())
+                } else {
+                    ControlFlow::Break(())
+                }
+            });
+        Ok(still?.map(|s| Box::new(s.image)))
+    }
+
+    fn rendered(
+        &self,
+        report: &FrameReport,
+        pass: Pass,
+        generation: u64,
+        frame: u32,
+        still: bool,
+    ) -> Box<Rendered> {
+        let mut row = FrameRow::from_report(frame, report, self.start.elapsed().as_secs_f64());
+        row.still = still;
+        Box::new(Rendered {
+            pass,
+            generation,
+            image: report.image.clone(),
+            render_seconds: report.render.seconds,
+            frame_cache: report.cache,
+            row,
+            cache: Some(CacheState::of(self.session.cache(), self.read_at_start)),
+        })
+    }
 }
