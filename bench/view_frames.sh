@@ -3,7 +3,7 @@
 # stopping to the converged full-resolution view:
 #   bench/view_frames.sh GIGAVOX_BIN SOURCE WxH [more `gigavox view` options]
 # runs `xvfb-run gigavox view SOURCE --size WxH --script <orbit> --exit-when-converged --record …` three
-# times and prints, over the moving frames of all runs, the median, p95 and p99 frame time (the frame's
+# times (RUNS, default 3) and prints, over the moving frames of all runs, the median, p95 and p99 frame time (the frame's
 # wall time on the render worker: producing what is ready, casting the rays, reading the feedback), the
 # resolution scales used, and the median time to converge after the script's last move.
 # The script orbits 90° in 3° steps, one step per rendered frame, then dollies in 2× over 30 frames.
@@ -18,7 +18,7 @@ steps = [{"at_frame": i, "orbit": [3, 0]} for i in range(30)]
 steps += [{"at_frame": 30 + i, "zoom": 2 ** (1 / 30)} for i in range(30)]
 json.dump(steps, open(sys.argv[1], "w"))
 PY
-for run in 1 2 3; do
+for run in $(seq "${RUNS:-3}"); do
     xvfb-run -a -s "-screen 0 2560x1600x24" "$bin" view "$source" --size "$size" \
         --script "$out/script.json" --exit-when-converged --max-frames 100000 \
         --record "$out/frames_$run.csv" "$@" >/dev/null 2>"$out/stderr_$run" \
@@ -37,7 +37,7 @@ for path in sys.argv[2:]:
     converge.append(float(rows[-1]["elapsed"]) - float(rows[last_move]["elapsed"]))
 moving.sort()
 q = lambda p: moving[min(len(moving) - 1, int(p * len(moving)))]
-print(f"moving frames: {len(moving)} over 3 runs; frame time median {statistics.median(moving):.1f} ms, "
+print(f"moving frames: {len(moving)} over {len(sys.argv) - 2} runs; frame time median {statistics.median(moving):.1f} ms, "
       f"p95 {q(0.95):.1f} ms, p99 {q(0.99):.1f} ms")
 print(f"resolution scale while moving: median {statistics.median(scales):.3f}, "
       f"min {min(scales):.3f}, max {max(scales):.3f}")

@@ -1,4 +1,4 @@
-//! The `gigavox` command: render, view, convert, info, bench.
+//! The `gigavox` command: render, view, convert, info, bench, serve.
 //!
 //! Errors: anything wrong with what the user gave (arguments, files, values) is a [`UserError`] and exits
 //! with code 2 after one line on stderr; other failures exit with 1. Usage errors from clap exit with 2.
@@ -10,6 +10,7 @@ mod info;
 mod output;
 mod render;
 mod scene;
+mod serve;
 mod view;
 
 use std::process::ExitCode;
@@ -56,6 +57,9 @@ enum Command {
     /// Run the fixed benchmark suite (gigavox cold/warm, the dense baseline, VTK and vdb_render when
     /// installed) and write bench.json, a Markdown table and side-by-side images.
     Bench(bench::BenchArgs),
+    /// Serve stores over HTTP (byte ranges, CORS; this machine only unless --bind says otherwise), so
+    /// that `gigavox render|view http://HOST:PORT/NAME` on another machine streams them.
+    Serve(serve::ServeArgs),
 }
 
 /// 2 when the user can fix the problem by changing the input or the arguments, else 1.
@@ -115,6 +119,7 @@ fn main() -> ExitCode {
         Some(Command::Convert(args)) => convert::run(args),
         Some(Command::Info(args)) => info::run(args),
         Some(Command::Bench(args)) => bench::run(args),
+        Some(Command::Serve(args)) => serve::run(args),
         None => render::run(*cli.render),
     };
     match result {

@@ -1,0 +1,263 @@
+//! `gigavox serve`: stores made by `gigavox convert`, over HTTP, for `gigavox render` and `gigavox view`
+//! on other machines (`gigavox view http://HOST:PORT/NAME`): bricks stream as the rays ask for them.
+//!
+//! Each store is served read-only at `/NAME/…`, NAME being its folder's name, with what a Zarr reader
+//! over HTTP needs: byte ranges (`Range`, `206 Partial Content`, `416` for a range past the end), content
+//! types by extension, `HEAD`, and CORS so that a viewer on another origin may read it. `/` lists the
+//! stores.
+//!
+//! What can be read is exactly the files inside the served folders: a request's path is decoded, any
+//! `.`, `..` or empty segment and any backslash or NUL is refused, and the file it names is resolved
+//! through every symlink and must still lie inside its store's folder (so no link leads out). Refusals
+//! answer `404`, as a file that is not there does, so nothing is learnt about what lies outside.
+//! Listening is local (127.0.0.1) unless `--bind` says otherwise.
+
+use std::net::{IpAddr, SocketAddr};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use anyhow::Context;
+use axum::body::Body;
+use axum::extract::{Request, State};
+use axum::http::{HeaderValue, Method, StatusCode, header};
+use axum::response::{IntoResponse, Response};
+use clap::Args;
+use tower::ServiceExt;
+use tower_http::cors::{Any, CorsLayer};
+use tower_http::services::ServeFile;
+
+use crate::UserError;
+
+#[derive(Debug, Args)]
+pub struct ServeArgs {
+    /// OME-Zarr stores made by `gigavox convert` (folders). Each is served at /NAME/, NAME being the
+    /// folder's name, and opens with `gigavox render|view http://ADDR:PORT/NAME`.
+    #[arg(required = true, value_name = "STORE")]
+    pub stores: Vec<PathBuf>,
+    /// Port to listen on; 0 picks a free one (the URLs printed say which).
+    #[arg(long, default_value_t = 8000)]
+    pub port: u16,
+    /// Address to listen on. The default, 127.0.0.1, serves this machine only; any other address (for
+    /// example 0.0.0.0, every interface) lets whoever reaches it read the stores.
+    #[arg(long, default_value = "127.0.0.1")]
+    pub bind: IpAddr,
+}
+
+/// A served store: its name in URLs and its folder, symlinks resolved.
+#[derive(Debug, Clone)]
+struct Served {
+    name: String,
+    root: PathBuf,
+}
+
+#[derive(Debug)]
+struct Stores(Vec<Served>);
+
+pub fn run(a: ServeArgs) -> anyhow::Result<()> {
+    let stores = Arc::new(Stores(check_stores(&a.stores)?));
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .context("cannot start the HTTP server's runtime")?;
+    runtime.block_on(serve(stores, SocketAddr::new(a.bind, a.port)))
+}
+
+/// Every source must be a gigavox store folder, with a name no other source has.
+fn check_stores(paths: &[PathBuf]) -> anyhow::Result<Vec<Served>> {
+    let user = |msg: String| anyhow::Error::new(UserError(msg));
+    let mut served: Vec<Served> = Vec::new();
+    for path in paths {
+        if !path.join("zarr.json").is_file() {
+            return Err(user(format!(
+                "{}: not an OME-Zarr store (no zarr.json in it); `gigavox convert` makes one",
+                path.display()
+            )));
+        }
+        let root = path
+            .canonicalize()
+            .with_context(|| format!("cannot resolve {}", path.display()))?;
+        let name = root
+            .file_name()
+            .and_then(|n| n.to_str())
+            .filter(|n| safe_segment(n))
+            .ok_or_else(|| {
+                user(format!(
+                    "{}: the folder's name cannot be a URL",
+                    path.display()
+                ))
+            })?
+            .to_string();
+        if served.iter().any(|s| s.name == name) {
+            return Err(user(format!(
+                "two stores are named {name:?}: each is served at /NAME/, so names must differ"
+            )));
+        }
+        let location = path
+            .to_str()
+            .ok_or_else(|| user(format!("{}: the path is not UTF-8", path.display())))?;
+        gigavox_store::StoreProducer::open(location)?;
+        served.push(Served { name, root });
+    }
+    Ok(served)
+}
+
+async fn serve(stores: Arc<Stores>, address: SocketAddr) -> anyhow::Result<()> {
+    let listener = tokio::net::TcpListener::bind(address)
+        .await
+        .map_err(|e| anyhow::Error::new(UserError(format!("cannot listen on {address}: {e}"))))?;
+    let local = listener.local_addr()?;
+    for s in &stores.0 {
+        println!("http://{local}/{}", s.name);
+    }
+    eprintln!(
+        "gigavox: serving {} store(s) on http://{local}/ (open one with `gigavox view URL`); Ctrl-C stops",
+        stores.0.len()
+    );
+    if !address.ip().is_loopback() {
+        eprintln!(
+            "gigavox: note: listening on {address}: anyone who reaches it can read these stores"
+        );
+    }
+    let cors = CorsLayer::new()
+        .allow_origin(Any)
+        .allow_methods([Method::GET, Method::HEAD])
+        .allow_headers([header::RANGE])
+        .expose_headers([
+            header::CONTENT_RANGE,
+            header::CONTENT_LENGTH,
+            header::ACCEPT_RANGES,
+        ]);
+    let app = axum::Router::new()
+        .fallback(answer)
+        .with_state(stores)
+        .layer(cors);
+    axum::serve(listener, app)
+        .with_graceful_shutdown(async {
+            let _ = tokio::signal::ctrl_c().await;
+        })
+        .await
+        .context("the HTTP server failed")
+}
+
+async fn answer(State(stores): State<Arc<Stores>>, request: Request) -> Response {
+    if request.method() != Method::GET && request.method() != Method::HEAD {
+        return (StatusCode::METHOD_NOT_ALLOWED, "read-only: GET and HEAD\n").into_response();
+    }
+    let path = request.uri().path().to_string();
+    if path == "/" {
+        return index(&stores);
+    }
+    match stores.resolve(&path) {
+        Some(file) => match ServeFile::new(file).oneshot(request).await {
+            Ok(response) => response.map(Body::new),
+            Err(never) => match never {},
+        },
+        None => (StatusCode::NOT_FOUND, "not found\n").into_response(),
+    }
+}
+
+fn index(stores: &Stores) -> Response {
+    let mut html = String::from(
+        "<!doctype html><meta charset=utf-8><title>gigavox serve</title>\
+         <h1>gigavox stores</h1><ul>",
+    );
+    for s in &stores.0 {
+        let name = html_escape(&s.name);
+        html += &format!(
+            "<li><a href=\"{name}/zarr.json\">{name}</a>: <code>gigavox view http://HOST/{name}</code></li>"
+        );
+    }
+    html += "</ul>";
+    let mut response = html.into_response();
+    response.headers_mut().insert(
+        header::CONTENT_TYPE,
+        HeaderValue::from_static("text/html; charset=utf-8"),
+    );
+    response
+}
+
+fn html_escape(s: &str) -> String {
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+        .replace('"', "&quot;")
+}
+
+/// A path segment that names a file or folder below its parent and nothing else.
+fn safe_segment(s: &str) -> bool {
+    !s.is_empty() && s != "." && s != ".." && !s.contains(['/', '\\', '\0'])
+}
+
+impl Stores {
+    /// The file `url_path` names inside a served store, or `None` (see the module docs).
+    fn resolve(&self, url_path: &str) -> Option<PathBuf> {
+        let mut segments = Vec::new();
+        for raw in url_path.strip_prefix('/')?.split('/') {
+            let segment = percent_encoding::percent_decode_str(raw)
+                .decode_utf8()
+                .ok()?;
+            if !safe_segment(&segment) {
+                return None;
+            }
+            segments.push(segment.into_owned());
+        }
+        let (name, rest) = segments.split_first()?;
+        let store = self.0.iter().find(|s| &s.name == name)?;
+        let mut path = store.root.clone();
+        path.extend(rest);
+        inside(&store.root, &path)
+    }
+}
+
+/// `path`, symlinks resolved, if it is a file inside `root` (itself resolved).
+fn inside(root: &Path, path: &Path) -> Option<PathBuf> {
+    let real = path.canonicalize().ok()?;
+    (real.starts_with(root) && real.is_file()).then_some(real)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn only_files_inside_a_store_resolve() {
+        let dir = tempfile::tempdir().unwrap();
+        let root = dir.path().join("s.zarr");
+        std::fs::create_dir_all(root.join("c/0")).unwrap();
+        std::fs::write(root.join("zarr.json"), "{}").unwrap();
+        std::fs::write(root.join("c/0/1"), "chunk").unwrap();
+        std::fs::write(dir.path().join("secret"), "secret").unwrap();
+        #[cfg(unix)]
+        {
+            std::os::unix::fs::symlink(dir.path().join("secret"), root.join("link")).unwrap();
+            std::os::unix::fs::symlink(dir.path(), root.join("up")).unwrap();
+        }
+        let stores = Stores(vec![Served {
+            name: "s.zarr".into(),
+            root: root.canonicalize().unwrap(),
+        }]);
+        assert!(stores.resolve("/s.zarr/zarr.json").is_some());
+        assert!(stores.resolve("/s.zarr/c/0/1").is_some());
+        assert!(
+            stores.resolve("/s.zarr/c%2F0/1").is_none(),
+            "an encoded slash"
+        );
+        for escape in [
+            "/s.zarr/../secret",
+            "/s.zarr/%2e%2e/secret",
+            "/s.zarr/..%2Fsecret",
+            "/s.zarr/c/../../secret",
+            "/s.zarr/link",
+            "/s.zarr/up/secret",
+            "/s.zarr//secret",
+            "/s.zarr/c\\..\\..\\secret",
+            "/s.zarr/c",
+            "/other/zarr.json",
+            "/s.zarr",
+            "secret",
+        ] {
+            assert_eq!(stores.resolve(escape), None, "{escape}");
+        }
+    }
+}
