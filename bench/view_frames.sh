@@ -5,7 +5,8 @@
 # runs `xvfb-run gigavox view SOURCE --size WxH --script <orbit> --exit-when-converged --record …` three
 # times (RUNS, default 3) and prints, over the moving frames of all runs, the median, p95 and p99 frame time (the frame's
 # wall time on the render worker: producing what is ready, casting the rays, reading the feedback), the
-# resolution scales used, and the median time to converge after the script's last move.
+# resolution scales used, and the median time to converge after the script's last move (the 150 ms the
+# viewer waits for the camera to settle, then the still: every pass and --spp sub-pixel sample).
 # The script orbits 90° in 3° steps, one step per rendered frame, then dollies in 2× over 30 frames.
 set -euo pipefail
 bin="$1" source="$2" size="$3"
@@ -32,6 +33,7 @@ moving, scales, converge = [], [], []
 for path in sys.argv[2:]:
     rows = list(csv.DictReader(open(path)))
     for r in rows[: last_move + 1]:
+        assert r["still"] == "0", "the script's frames are interactive"
         moving.append(float(r["seconds"]) * 1e3)
         scales.append(int(r["width"]) / full_w)
     converge.append(float(rows[-1]["elapsed"]) - float(rows[last_move]["elapsed"]))

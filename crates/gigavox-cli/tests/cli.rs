@@ -285,7 +285,8 @@ fn a_tiny_brick_pool_converges_to_the_same_image_and_below_the_minimum_is_refuse
     assert_eq!(count(&big, "bricks_reproduced"), 0);
     assert!(count(&tiny, "bricks_reproduced") > 0, "{}", tiny["cache"]);
     assert!(tiny["passes"].as_u64() > big["passes"].as_u64());
-    // Two bricks fit in 16000 bytes: below the still minimum of three.
+    // Two bricks (8094 bytes each: voxels, normals, macro-cell ranges) fit in 17000 bytes: below the still
+    // minimum of three.
     assert_user_error(
         &[
             "render",
@@ -295,7 +296,7 @@ fn a_tiny_brick_pool_converges_to_the_same_image_and_below_the_minimum_is_refuse
             "--brick",
             "9",
             "--brick-pool",
-            "16000",
+            "17000",
             "-o",
             "x.png",
         ],

@@ -115,6 +115,23 @@ fn view_under_xvfb(xvfb: &str, args: &[&str]) -> Output {
     out
 }
 
+/// The CPU–GPU agreement bound the viewer's screenshots are held to: at least 99% of the channels within
+/// 1/255 of the reference.
+fn assert_agrees(a: &image::RgbaImage, b: &image::RgbaImage, what: &str) {
+    assert_eq!(a.dimensions(), b.dimensions(), "{what}");
+    let total = a.as_raw().len();
+    let close = a
+        .as_raw()
+        .iter()
+        .zip(b.as_raw())
+        .filter(|(x, y)| x.abs_diff(**y) <= 1)
+        .count();
+    assert!(
+        close as f64 >= 0.99 * total as f64,
+        "{what}: {close}/{total} channels within 1/255"
+    );
+}
+
 fn rgba(path: &Path) -> image::RgbaImage {
     image::open(path)
         .unwrap_or_else(|e| panic!("{}: {e}", path.display()))
@@ -191,20 +208,9 @@ fn compare_view_with_render(xvfb: &str, backend: &str) {
     );
     let (a, b) = (rgba(&shot), rgba(&reference));
     assert_eq!(a.dimensions(), (96, 96));
-    assert_eq!(a.dimensions(), b.dimensions());
-    let total = a.as_raw().len();
-    let close = a
-        .as_raw()
-        .iter()
-        .zip(b.as_raw())
-        .filter(|(x, y)| x.abs_diff(**y) <= 1)
-        .count();
     let opaque = b.pixels().filter(|p| p[3] > 0).count();
     assert!(opaque > 96 * 96 / 10, "the reference shows the sponge");
-    assert!(
-        close as f64 >= 0.99 * total as f64,
-        "{close}/{total} channels within 1/255"
-    );
+    assert_agrees(&a, &b, "the converged view against the render");
 }
 
 fn parse_vec3(line: &str, option: &str) -> [f32; 3] {
@@ -411,16 +417,9 @@ fn no_frame_waits_for_a_slow_producer_and_the_view_still_converges() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let (a, b) = (rgba(&shot), rgba(&reference));
-    let total = a.as_raw().len();
-    let close = a
-        .as_raw()
-        .iter()
-        .zip(b.as_raw())
-        .filter(|(x, y)| x.abs_diff(**y) <= 1)
-        .count();
-    assert!(
-        close as f64 >= 0.99 * total as f64,
-        "converged through the slow producer: {close}/{total} channels within 1/255 of the render"
+    assert_agrees(
+        &rgba(&shot),
+        &rgba(&reference),
+        "converged through the slow producer, against the render",
     );
 }

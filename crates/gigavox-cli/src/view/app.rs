@@ -324,14 +324,10 @@ impl ViewerApp {
         let mut view = self.full_view();
         view.width = pass.width;
         view.height = pass.height;
-        let ordered = if pass.still {
+        if pass.still {
             view.settings.spp = self.setup.view.settings.spp;
-            self.worker
-                .submit_still(view, pass, self.generation, self.frame)
-        } else {
-            self.worker.submit(view, pass, self.generation, self.frame)
-        };
-        if let Err(e) = ordered {
+        }
+        if let Err(e) = self.worker.submit(view, pass, self.generation, self.frame) {
             self.fail(e);
             self.exiting = true;
         }

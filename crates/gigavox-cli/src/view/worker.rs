@@ -202,7 +202,9 @@ impl RenderWorker {
         self.generation.store(generation, Ordering::Relaxed);
     }
 
-    /// Gives the worker interactive frame number `frame` to render; the worker must not be busy.
+    /// Gives the worker `pass` of `view` to render, numbered `frame` (a still's passes count on from
+    /// it): an interactive frame, or the still of the view (its `spp` sub-pixel samples) when
+    /// `pass.still`. The worker must not be busy.
     pub fn submit(
         &mut self,
         view: View,
@@ -211,29 +213,20 @@ impl RenderWorker {
         frame: u32,
     ) -> anyhow::Result<()> {
         debug_assert!(!self.busy, "one order at a time");
-        self.send(Order::Frame {
-            view,
-            pass,
-            generation,
-            frame,
-        })
-    }
-
-    /// Gives the worker a still of `view` (its `spp` sub-pixel samples), its passes numbered from
-    /// `frame`; the worker must not be busy.
-    pub fn submit_still(
-        &mut self,
-        view: View,
-        pass: Pass,
-        generation: u64,
-        frame: u32,
-    ) -> anyhow::Result<()> {
-        debug_assert!(!self.busy, "one order at a time");
-        self.send(Order::Still {
-            view,
-            pass,
-            generation,
-            frame,
+        self.send(if pass.still {
+            Order::Still {
+                view,
+                pass,
+                generation,
+                frame,
+            }
+        } else {
+            Order::Frame {
+                view,
+                pass,
+                generation,
+                frame,
+            }
         })
     }
 
