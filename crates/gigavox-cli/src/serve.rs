@@ -17,7 +17,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use anyhow::Context;
-use axum::body::Body;
+use axum::body::{Body, HttpBody};
 use axum::extract::{Request, State};
 use axum::http::{HeaderValue, Method, StatusCode, header};
 use axum::response::{IntoResponse, Response};
@@ -41,6 +41,10 @@ pub struct ServeArgs {
     /// example 0.0.0.0, every interface) lets whoever reaches it read the stores.
     #[arg(long, default_value = "127.0.0.1")]
     pub bind: IpAddr,
+    /// Print a line per request on stderr (method, path, status, bytes sent): to watch which bricks the
+    /// rays of a remote viewer fetch.
+    #[arg(long)]
+    pub log: bool,
 }
 
 /// A served store: its name in URLs and its folder, symlinks resolved.
@@ -51,10 +55,16 @@ struct Served {
 }
 
 #[derive(Debug)]
-struct Stores(Vec<Served>);
+struct Stores {
+    served: Vec<Served>,
+    log: bool,
+}
 
 pub fn run(a: ServeArgs) -> anyhow::Result<()> {
-    let stores = Arc::new(Stores(check_stores(&a.stores)?));
+    let stores = Arc::new(Stores {
+        served: check_stores(&a.stores)?,
+        log: a.log,
+    });
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .enable_all()
@@ -107,12 +117,12 @@ async fn serve(stores: Arc<Stores>, address: SocketAddr) -> anyhow::Result<()> {
         .await
         .map_err(|e| anyhow::Error::new(UserError(format!("cannot listen on {address}: {e}"))))?;
     let local = listener.local_addr()?;
-    for s in &stores.0 {
+    for s in &stores.served {
         println!("http://{local}/{}", s.name);
     }
     eprintln!(
         "gigavox: serving {} store(s) on http://{local}/ (open one with `gigavox view URL`); Ctrl-C stops",
-        stores.0.len()
+        stores.served.len()
     );
     if !address.ip().is_loopback() {
         eprintln!(
@@ -145,16 +155,33 @@ async fn answer(State(stores): State<Arc<Stores>>, request: Request) -> Response
         return (StatusCode::METHOD_NOT_ALLOWED, "read-only: GET and HEAD\n").into_response();
     }
     let path = request.uri().path().to_string();
-    if path == "/" {
-        return index(&stores);
+    let method = request.method().clone();
+    let response = if path == "/" {
+        index(&stores)
+    } else {
+        match stores.resolve(&path) {
+            Some(file) => match ServeFile::new(file).oneshot(request).await {
+                Ok(response) => response.map(Body::new),
+                Err(never) => match never {},
+            },
+            None => (StatusCode::NOT_FOUND, "not found\n").into_response(),
+        }
+    };
+    if stores.log {
+        // Bytes of body sent: none for HEAD, else the Content-Length (a file's) or the body's exact size.
+        let length = response
+            .headers()
+            .get(header::CONTENT_LENGTH)
+            .and_then(|v| v.to_str().ok()?.parse::<u64>().ok());
+        let bytes = if method == Method::HEAD {
+            Some(0)
+        } else {
+            length.or(response.body().size_hint().exact())
+        };
+        let bytes = bytes.map_or("-".to_string(), |n| n.to_string());
+        eprintln!("{method} {path} {} {bytes}", response.status().as_u16());
     }
-    match stores.resolve(&path) {
-        Some(file) => match ServeFile::new(file).oneshot(request).await {
-            Ok(response) => response.map(Body::new),
-            Err(never) => match never {},
-        },
-        None => (StatusCode::NOT_FOUND, "not found\n").into_response(),
-    }
+    response
 }
 
 fn index(stores: &Stores) -> Response {
@@ -162,7 +189,7 @@ fn index(stores: &Stores) -> Response {
         "<!doctype html><meta charset=utf-8><title>gigavox serve</title>\
          <h1>gigavox stores</h1><ul>",
     );
-    for s in &stores.0 {
+    for s in &stores.served {
         let name = html_escape(&s.name);
         html += &format!(
             "<li><a href=\"{name}/zarr.json\">{name}</a>: <code>gigavox view http://HOST/{name}</code></li>"
@@ -203,7 +230,7 @@ impl Stores {
             segments.push(segment.into_owned());
         }
         let (name, rest) = segments.split_first()?;
-        let store = self.0.iter().find(|s| &s.name == name)?;
+        let store = self.served.iter().find(|s| &s.name == name)?;
         let mut path = store.root.clone();
         path.extend(rest);
         inside(&store.root, &path)
@@ -233,10 +260,13 @@ mod tests {
             std::os::unix::fs::symlink(dir.path().join("secret"), root.join("link")).unwrap();
             std::os::unix::fs::symlink(dir.path(), root.join("up")).unwrap();
         }
-        let stores = Stores(vec![Served {
-            name: "s.zarr".into(),
-            root: root.canonicalize().unwrap(),
-        }]);
+        let stores = Stores {
+            served: vec![Served {
+                name: "s.zarr".into(),
+                root: root.canonicalize().unwrap(),
+            }],
+            log: false,
+        };
         assert!(stores.resolve("/s.zarr/zarr.json").is_some());
         assert!(stores.resolve("/s.zarr/c/0/1").is_some());
         assert!(

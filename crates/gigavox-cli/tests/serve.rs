@@ -55,14 +55,18 @@ impl Drop for Server {
     }
 }
 
-fn serve(dir: &Path, stores: &[&str]) -> Server {
+fn serve(dir: &Path, args: &[&str]) -> Server {
+    serve_with(dir, args, Stdio::null())
+}
+
+fn serve_with(dir: &Path, args: &[&str], stderr: Stdio) -> Server {
     let mut child = Command::new(env!("CARGO_BIN_EXE_gigavox"))
         .arg("serve")
-        .args(stores)
+        .args(args)
         .args(["--port", "0"])
         .current_dir(dir)
         .stdout(Stdio::piped())
-        .stderr(Stdio::null())
+        .stderr(stderr)
         .spawn()
         .unwrap();
     let mut line = String::new();
@@ -298,6 +302,43 @@ fn every_way_out_of_a_store_is_refused() {
         get(a, "/s.zarr/zarr.json", &[]).status,
         200,
         "still serving"
+    );
+}
+
+#[test]
+fn the_log_has_a_line_per_request_with_its_status_and_bytes() {
+    let dir = store();
+    let mut server = serve_with(dir.path(), &["s.zarr", "--log"], Stdio::piped());
+    let a = server.address.clone();
+    get(&a, "/s.zarr/zarr.json", &[]);
+    get(&a, "/s.zarr/missing", &[]);
+    get(&a, "/s.zarr/zarr.json", &["Range: bytes=0-9"]);
+    request(&a, "HEAD", "/s.zarr/zarr.json", &[]);
+    server.child.kill().unwrap();
+    let mut stderr = String::new();
+    server
+        .child
+        .stderr
+        .take()
+        .unwrap()
+        .read_to_string(&mut stderr)
+        .unwrap();
+    let meta = std::fs::metadata(dir.path().join("s.zarr/zarr.json"))
+        .unwrap()
+        .len();
+    let lines: Vec<&str> = stderr
+        .lines()
+        .filter(|l| l.starts_with("GET ") || l.starts_with("HEAD "))
+        .collect();
+    assert_eq!(
+        lines,
+        [
+            format!("GET /s.zarr/zarr.json 200 {meta}"),
+            "GET /s.zarr/missing 404 10".to_string(),
+            "GET /s.zarr/zarr.json 206 10".to_string(),
+            "HEAD /s.zarr/zarr.json 200 0".to_string(),
+        ],
+        "{stderr}"
     );
 }
 
