@@ -115,6 +115,22 @@ fn view_under_xvfb(xvfb: &str, args: &[&str]) -> Output {
     out
 }
 
+/// `gigavox render ARGS -o out`, which must succeed.
+fn render_to(args: &[&str], out: &Path) {
+    let run = gigavox()
+        .arg("render")
+        .args(args)
+        .arg("-o")
+        .arg(out)
+        .output()
+        .unwrap();
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+}
+
 /// The CPU–GPU agreement bound the viewer's screenshots are held to: at least 99% of the channels within
 /// 1/255 of the reference.
 fn assert_agrees(a: &image::RgbaImage, b: &image::RgbaImage, what: &str) {
@@ -195,17 +211,7 @@ fn compare_view_with_render(xvfb: &str, backend: &str) {
         shot.to_str().unwrap(),
     ]);
     view_under_xvfb(xvfb, &args);
-    let out = gigavox()
-        .arg("render")
-        .args(common)
-        .args(["-o", reference.to_str().unwrap()])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    render_to(&common, &reference);
     let (a, b) = (rgba(&shot), rgba(&reference));
     assert_eq!(a.dimensions(), (96, 96));
     let opaque = b.pixels().filter(|p| p[3] > 0).count();
@@ -406,17 +412,7 @@ fn no_frame_waits_for_a_slow_producer_and_the_view_still_converges() {
         .rfind(|l| l.starts_with("gigavox render "))
         .expect("the final camera");
     let camera: Vec<&str> = line.split(' ').skip(2).collect();
-    let out = gigavox()
-        .arg("render")
-        .args(&camera)
-        .args(["-o", reference.to_str().unwrap()])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    render_to(&camera, &reference);
     assert_agrees(
         &rgba(&shot),
         &rgba(&reference),

@@ -30,20 +30,25 @@ fn a_brick_pool_beyond_max_texture_dimension_3d_is_refused_up_front() {
     );
 }
 
-#[test]
-fn a_node_pool_beyond_the_storage_binding_limit_is_refused_up_front() {
-    let Some(gpu) = common::gpu() else { return };
-    let info = producer(Scene::Sponge, 3).info().clone();
-    let mut layout = layout(gpu, &info.tree, 1 << 20);
-    let limits = gpu.device().limits();
-    let (limit, name) = if limits.max_storage_buffer_binding_size <= limits.max_buffer_size {
+/// The smaller of the two limits that bound one storage buffer binding, with its name.
+fn storage_binding_limit(limits: &wgpu::Limits) -> (u64, &'static str) {
+    if limits.max_storage_buffer_binding_size <= limits.max_buffer_size {
         (
             limits.max_storage_buffer_binding_size,
             "max_storage_buffer_binding_size",
         )
     } else {
         (limits.max_buffer_size, "max_buffer_size")
-    };
+    }
+}
+
+#[test]
+fn a_node_pool_beyond_the_storage_binding_limit_is_refused_up_front() {
+    let Some(gpu) = common::gpu() else { return };
+    let info = producer(Scene::Sponge, 3).info().clone();
+    let mut layout = layout(gpu, &info.tree, 1 << 20);
+    let limits = gpu.device().limits();
+    let (limit, name) = storage_binding_limit(&limits);
     let tile_bytes = layout.tile_nodes as u64 * 8;
     let Ok(tiles) = u32::try_from(limit / tile_bytes + 1) else {
         println!("skipping: {name} {limit} is beyond any node pool a PoolLayout can describe");
@@ -71,14 +76,7 @@ fn macro_cell_ranges_beyond_the_storage_binding_limit_are_refused_up_front() {
     let info = producer(Scene::Sponge, 3).info().clone();
     let mut layout = layout(gpu, &info.tree, 1 << 20);
     let limits = gpu.device().limits();
-    let (limit, name) = if limits.max_storage_buffer_binding_size <= limits.max_buffer_size {
-        (
-            limits.max_storage_buffer_binding_size,
-            "max_storage_buffer_binding_size",
-        )
-    } else {
-        (limits.max_buffer_size, "max_buffer_size")
-    };
+    let (limit, name) = storage_binding_limit(&limits);
     let cell_bytes = layout.cells_per_brick() as u64 * 4;
     let slots = limit / cell_bytes + 1;
     // The slot grid within the texture limit and the 10-bit slot coordinates of node words.

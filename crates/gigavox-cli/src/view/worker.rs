@@ -83,19 +83,23 @@ pub enum Reply {
     Still(Option<Box<Image>>, CacheState),
 }
 
+/// What the window tags an order with, and gets back with each frame of it.
+#[derive(Debug, Clone, Copy)]
+struct Ticket {
+    pass: Pass,
+    generation: u64,
+    /// The window's number for the frame (its row in `--record`); a still's passes count on from it.
+    frame: u32,
+}
+
 enum Order {
     Frame {
         view: View,
-        pass: Pass,
-        generation: u64,
-        /// The window's number for the frame (its row in `--record`).
-        frame: u32,
+        ticket: Ticket,
     },
     Still {
         view: View,
-        pass: Pass,
-        generation: u64,
-        frame: u32,
+        ticket: Ticket,
     },
     /// Render `view` as it is (a screenshot when no converged image is there yet).
     Image(View),
@@ -213,20 +217,15 @@ impl RenderWorker {
         frame: u32,
     ) -> anyhow::Result<()> {
         debug_assert!(!self.busy, "one order at a time");
+        let ticket = Ticket {
+            pass,
+            generation,
+            frame,
+        };
         self.send(if pass.still {
-            Order::Still {
-                view,
-                pass,
-                generation,
-                frame,
-            }
+            Order::Still { view, ticket }
         } else {
-            Order::Frame {
-                view,
-                pass,
-                generation,
-                frame,
-            }
+            Order::Frame { view, ticket }
         })
     }
 
@@ -314,23 +313,8 @@ fn stopped() -> anyhow::Error {
 impl<B: Backend> Context<B> {
     fn run(&mut self, order: Order) -> Done {
         match order {
-            Order::Frame {
-                view,
-                pass,
-                generation,
-                frame,
-            } => Done::Frame(
-                self.session
-                    .frame(&view)
-                    .map_err(anyhow::Error::from)
-                    .map(|report| self.rendered(&report, pass, generation, frame, false)),
-            ),
-            Order::Still {
-                view,
-                pass,
-                generation,
-                frame,
-            } => Done::Still(self.still(&view, pass, generation, frame).map(|image| {
+            Order::Frame { view, ticket } => Done::Frame(self.frame(&view, ticket)),
+            Order::Still { view, ticket } => Done::Still(self.still(&view, ticket).map(|image| {
                 (
                     image,
                     CacheState::of(self.session.cache(), self.read_at_start),
@@ -345,37 +329,34 @@ impl<B: Backend> Context<B> {
         }
     }
 
+    fn frame(&mut self, view: &View, ticket: Ticket) -> anyhow::Result<Box<Rendered>> {
+        let report = self.session.frame(view)?;
+        let cache = CacheState::of(self.session.cache(), self.read_at_start);
+        Ok(rendered(
+            report,
+            ticket,
+            self.start.elapsed().as_secs_f64(),
+            Some(cache),
+        ))
+    }
+
     /// The still of `view`, each pass sent as it comes; `None` once the window's view has changed.
-    fn still(
-        &mut self,
-        view: &View,
-        pass: Pass,
-        generation: u64,
-        first_frame: u32,
-    ) -> anyhow::Result<Option<Box<Image>>> {
-        let mut frame = first_frame;
+    fn still(&mut self, view: &View, ticket: Ticket) -> anyhow::Result<Option<Box<Image>>> {
+        let mut frame = ticket.frame;
         let (outbox, window) = (self.outbox.clone(), self.window.clone());
         let (current, start) = (self.generation.clone(), self.start);
         let still = self
             .session
             .render_still_until(view, STILL_MAX_PASSES, |report| {
-                let mut row = FrameRow::from_report(frame, report, start.elapsed().as_secs_f64());
-                row.still = true;
+                let elapsed = start.elapsed().as_secs_f64();
+                // The session is at work: the HUD takes the pools' occupancy from the row.
+                let pass_ticket = Ticket { frame, ..ticket };
+                let shown = rendered(report.clone(), pass_ticket, elapsed, None);
                 frame += 1;
-                let shown = Box::new(Rendered {
-                    pass,
-                    generation,
-                    image: report.image.clone(),
-                    render_seconds: report.render.seconds,
-                    frame_cache: report.cache,
-                    row,
-                    // The session is at work: the HUD takes the pools' occupancy from the row.
-                    cache: None,
-                });
                 if outbox.send(Done::StillPass(shown)).is_ok() {
                     window.request_repaint();
                 }
-                if current.load(Ordering::Relaxed) == generation {
+                if current.load(Ordering::Relaxed) == ticket.generation {
                     ControlFlow::Continue(())
                 } else {
                     ControlFlow::Break(())
@@ -383,25 +364,25 @@ impl<B: Backend> Context<B> {
             });
         Ok(still?.map(|s| Box::new(s.image)))
     }
+}
 
-    fn rendered(
-        &self,
-        report: &FrameReport,
-        pass: Pass,
-        generation: u64,
-        frame: u32,
-        still: bool,
-    ) -> Box<Rendered> {
-        let mut row = FrameRow::from_report(frame, report, self.start.elapsed().as_secs_f64());
-        row.still = still;
-        Box::new(Rendered {
-            pass,
-            generation,
-            image: report.image.clone(),
-            render_seconds: report.render.seconds,
-            frame_cache: report.cache,
-            row,
-            cache: Some(CacheState::of(self.session.cache(), self.read_at_start)),
-        })
-    }
+/// The frame or still pass `report` as the window takes it; `cache` is `None` for a pass of a still,
+/// whose row is marked as such.
+fn rendered(
+    report: FrameReport,
+    ticket: Ticket,
+    elapsed: f64,
+    cache: Option<CacheState>,
+) -> Box<Rendered> {
+    let mut row = FrameRow::from_report(ticket.frame, &report, elapsed);
+    row.still = ticket.pass.still;
+    Box::new(Rendered {
+        pass: ticket.pass,
+        generation: ticket.generation,
+        render_seconds: report.render.seconds,
+        frame_cache: report.cache,
+        row,
+        cache,
+        image: report.image,
+    })
 }

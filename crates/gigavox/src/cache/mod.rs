@@ -441,14 +441,13 @@ impl CacheManager {
     }
 
     /// Live nodes with a resident brick, per level of the tree (index = level): what the rays can see
-    /// at each level of detail now. Linear in the node pool.
+    /// at each level of detail now. Walks each slot's users (exactly the live nodes pointing at it), so
+    /// it costs the slots and references, not the node pool.
     pub fn resident_bricks_per_level(&self) -> Vec<u32> {
         let mut levels = vec![0u32; self.tree.depth as usize];
-        for (index, node) in self.nodes.iter().enumerate() {
-            let index = index as u32;
-            if node.has_brick() && self.node_is_live(index) {
-                let level = self.node_key(index).level as usize;
-                if let Some(count) = levels.get_mut(level) {
+        for slot in 0..self.layout.slots() {
+            for &node in self.slot_sharing.users(slot) {
+                if let Some(count) = levels.get_mut(self.node_key(node).level as usize) {
                     *count += 1;
                 }
             }
