@@ -1,7 +1,10 @@
 //! Warm interactive frames of a store, for profiling the caster: one converged still fills the pools,
 //! then frames along a small orbit are timed (`perf record` this).
 //!
-//! `cargo run --release -p gigavox-store --example warm_frames -- STORE [frames] [size] [shading: phong|none]`
+//! `cargo run --release -p gigavox-store --example warm_frames -- STORE [frames] [size] [shading: phong|none] [orbit: 1]`
+//!
+//! `orbit` scales the camera's turn per frame (one turn in 120 frames at 1); at 0 every frame renders the
+//! still's view, so nothing is produced and only the caster is timed.
 
 use std::sync::Arc;
 use std::time::Instant;
@@ -20,13 +23,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().collect();
     let store = args
         .get(1)
-        .ok_or("usage: warm_frames STORE [frames] [size] [phong|none]")?;
+        .ok_or("usage: warm_frames STORE [frames] [size] [phong|none] [orbit]")?;
     let frames: u32 = args.get(2).map_or(Ok(10), |s| s.parse())?;
     let size: u32 = args.get(3).map_or(Ok(512), |s| s.parse())?;
     let shading = match args.get(4).map(String::as_str) {
         Some("none") => Shading::None,
         _ => Shading::Phong,
     };
+    let orbit: f32 = args.get(5).map_or(Ok(1.0), |s| s.parse())?;
     let producer: Arc<dyn Producer> = Arc::new(StoreProducer::open(store)?);
     let info = producer.info().clone();
     let extent = info.world_extent();
@@ -63,7 +67,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let mut v = view.clone();
         let q = glam::Quat::from_axis_angle(
             v.camera.up.normalize(),
-            k as f32 / 120.0 * std::f32::consts::TAU,
+            k as f32 / 120.0 * std::f32::consts::TAU * orbit,
         );
         v.camera.eye = v.camera.target + q * (v.camera.eye - v.camera.target);
         let start = Instant::now();

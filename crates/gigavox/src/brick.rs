@@ -20,6 +20,8 @@
 //! of detail has averaged away. Cost: 4 bytes per voxel beside the 2 of the value, so a brick pool of a
 //! given byte budget holds a third as many bricks ([`BrickLayout::bytes`]).
 
+use wide::{f32x4, i32x4};
+
 /// One stored voxel: a unorm16 normalised value.
 pub type Voxel = u16;
 
@@ -86,10 +88,11 @@ pub fn sample_trilinear(brick: &[Voxel], edge: usize, c: [f32; 3]) -> f32 {
     // One bounds check for the whole 2×2×2 neighbourhood: every offset below is < sz + sy + 2.
     let w = &brick[i0..i0 + sz + sy + 2];
     let v = |i: usize| w[i] as f32;
-    let c00 = v(0) + (v(1) - v(0)) * f[0];
-    let c10 = v(sy) + (v(sy + 1) - v(sy)) * f[0];
-    let c01 = v(sz) + (v(sz + 1) - v(sz)) * f[0];
-    let c11 = v(sz + sy) + (v(sz + sy + 1) - v(sz + sy)) * f[0];
+    // The four x-edges of the cell interpolated at once, lanes (y, z) = (0,0), (1,0), (0,1), (1,1); per
+    // lane the same operations as one scalar lerp, so the result is the scalar one bit for bit.
+    let lo = f32x4::new([v(0), v(sy), v(sz), v(sz + sy)]);
+    let hi = f32x4::new([v(1), v(sy + 1), v(sz + 1), v(sz + sy + 1)]);
+    let [c00, c10, c01, c11] = (lo + (hi - lo) * f32x4::splat(f[0])).to_array();
     let c0 = c00 + (c10 - c00) * f[1];
     let c1 = c01 + (c11 - c01) * f[1];
     (c0 + (c1 - c0) * f[2]) * (1.0 / 65535.0)
@@ -152,36 +155,28 @@ pub fn sample_normal(normals: &[Normal], edge: usize, c: [f32; 3]) -> [f32; 3] {
     debug_assert_eq!(normals.len(), edge * edge * edge);
     // Normal i sits at brick coordinate i + 1; M + 1 of them per axis.
     let last = edge as f32 - 2.0;
-    let mut base = [0usize; 3];
-    let mut f = [0f32; 3];
-    for a in 0..3 {
-        let p = (c[a] - 1.0).clamp(0.0, last);
-        let i = (p as usize).min(edge - 3);
-        base[a] = i;
-        f[a] = p - i as f32;
-    }
-    let i0 = base[0] + edge * (base[1] + edge * base[2]);
+    let p = (f32x4::new([c[0], c[1], c[2], 1.0]) - f32x4::ONE)
+        .fast_max(f32x4::ZERO)
+        .fast_min(f32x4::splat(last));
+    let (i0, f) = cell_of(p, edge as i32 - 3, edge);
     let (sy, sz) = (edge, edge * edge);
     // One bounds check for the whole neighbourhood.
     let w = &normals[i0..i0 + sz + sy + 2];
+    // A normal as a vector (x, y, z, 0): one lane-wise lerp per corner pair performs, per component, the
+    // scalar operations, so the result is the scalar one bit for bit.
     let v = |i: usize| {
         let n = w[i];
-        [n[0] as f32, n[1] as f32, n[2] as f32]
+        f32x4::new([n[0] as f32, n[1] as f32, n[2] as f32, 0.0])
     };
-    let lerp = |a: [f32; 3], b: [f32; 3], t: f32| {
-        [
-            a[0] + (b[0] - a[0]) * t,
-            a[1] + (b[1] - a[1]) * t,
-            a[2] + (b[2] - a[2]) * t,
-        ]
-    };
+    let lerp = |a: f32x4, b: f32x4, t: f32| a + (b - a) * f32x4::splat(t);
     let c00 = lerp(v(0), v(1), f[0]);
     let c10 = lerp(v(sy), v(sy + 1), f[0]);
     let c01 = lerp(v(sz), v(sz + 1), f[0]);
     let c11 = lerp(v(sz + sy), v(sz + sy + 1), f[0]);
     let c0 = lerp(c00, c10, f[1]);
     let c1 = lerp(c01, c11, f[1]);
-    lerp(c0, c1, f[2]).map(|x| x * (1.0 / 127.0))
+    let [x, y, z, _] = (lerp(c0, c1, f[2]) * f32x4::splat(1.0 / 127.0)).to_array();
+    [x, y, z]
 }
 
 /// The first voxel of the 2×2×2 neighbourhood trilinear filtering reads at `c`, and the weights
@@ -189,16 +184,26 @@ pub fn sample_normal(normals: &[Normal], edge: usize, c: [f32; 3]) -> [f32; 3] {
 #[inline(always)]
 fn trilinear_cell(edge: usize, c: [f32; 3]) -> (usize, [f32; 3]) {
     let hi = edge as f32 - 0.5;
-    let mut base = [0usize; 3];
-    let mut f = [0f32; 3];
-    for a in 0..3 {
-        let p = c[a].clamp(0.5, hi) - 0.5;
-        // p ∈ [0, edge−1]; the upper neighbour of the last voxel is itself (weight 0).
-        let i = (p as usize).min(edge - 2);
-        base[a] = i;
-        f[a] = p - i as f32;
-    }
-    (base[0] + edge * (base[1] + edge * base[2]), f)
+    // p ∈ [0, edge−1]; the upper neighbour of the last voxel is itself (weight 0).
+    let p = f32x4::new([c[0], c[1], c[2], 0.5])
+        .fast_max(f32x4::splat(0.5))
+        .fast_min(f32x4::splat(hi))
+        - f32x4::splat(0.5);
+    cell_of(p, edge as i32 - 2, edge)
+}
+
+/// The grid cell holding `p` (lanes x, y, z; each `≥ 0`), its index at most `max_index` per axis, as the
+/// linear index of its first voxel and the fractions within it. Three lanes at once: one truncation
+/// (`p` is never negative, so truncating is flooring) instead of three saturating float-to-int casts.
+#[inline(always)]
+fn cell_of(p: f32x4, max_index: i32, edge: usize) -> (usize, [f32; 3]) {
+    let i = p
+        .fast_trunc_int()
+        .max(i32x4::ZERO)
+        .min(i32x4::splat(max_index));
+    let [fx, fy, fz, _] = (p - f32x4::from_i32x4(i)).to_array();
+    let [ix, iy, iz, _] = i.to_array().map(|i| i as usize);
+    (ix + edge * (iy + edge * iz), [fx, fy, fz])
 }
 
 /// Edge, in voxels, of the *macro cells* a brick is divided into for empty-space skipping inside it.
@@ -250,6 +255,76 @@ pub fn voxel_range(brick: &[Voxel]) -> (Voxel, Voxel) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Scalar trilinear filtering, one lerp at a time: the reference the SIMD sampling must equal.
+    fn trilinear_reference<T: Copy>(
+        grid: &[T],
+        edge: usize,
+        c: [f32; 3],
+        (offset, max_index): (f32, usize),
+        value: impl Fn(T) -> [f32; 3],
+    ) -> [f32; 3] {
+        let (mut i, mut f) = ([0usize; 3], [0f32; 3]);
+        for a in 0..3 {
+            let p = if offset == 0.5 {
+                c[a].clamp(0.5, edge as f32 - 0.5) - 0.5
+            } else {
+                (c[a] - 1.0).clamp(0.0, edge as f32 - 2.0)
+            };
+            i[a] = (p as usize).min(max_index);
+            f[a] = p - i[a] as f32;
+        }
+        let at = |dx, dy, dz| value(grid[i[0] + dx + edge * (i[1] + dy + edge * (i[2] + dz))]);
+        let lerp = |a: [f32; 3], b: [f32; 3], t: f32| [0, 1, 2].map(|k| a[k] + (b[k] - a[k]) * t);
+        let x00 = lerp(at(0, 0, 0), at(1, 0, 0), f[0]);
+        let x10 = lerp(at(0, 1, 0), at(1, 1, 0), f[0]);
+        let x01 = lerp(at(0, 0, 1), at(1, 0, 1), f[0]);
+        let x11 = lerp(at(0, 1, 1), at(1, 1, 1), f[0]);
+        lerp(lerp(x00, x10, f[1]), lerp(x01, x11, f[1]), f[2])
+    }
+
+    #[test]
+    fn simd_sampling_equals_the_scalar_reference_bit_for_bit() {
+        let layout = BrickLayout::new(9);
+        let e = layout.edge();
+        let mut seed = 0x9e37_79b9u32;
+        let mut next = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 17;
+            seed ^= seed << 5;
+            seed
+        };
+        let brick: Vec<Voxel> = (0..layout.voxels()).map(|_| next() as u16).collect();
+        let normal_grid: Vec<Normal> = (0..layout.voxels())
+            .map(|_| next().to_le_bytes().map(|b| b as i8))
+            .collect();
+        // Inside, on voxel centres and faces, and beyond the clamps on every side.
+        let coord = |r: u32| match r % 8 {
+            0 => (r % 12) as f32,
+            1 => (r % 12) as f32 + 0.5,
+            2 => -3.0,
+            3 => e as f32 + 4.0,
+            _ => (r >> 8) as f32 / (1 << 24) as f32 * (e as f32 + 2.0) - 1.0,
+        };
+        for _ in 0..20_000 {
+            let c = [coord(next()), coord(next()), coord(next())];
+            let value = trilinear_reference(&brick, e, c, (0.5, e - 2), |v| [v as f32; 3])[0];
+            assert_eq!(
+                sample_trilinear(&brick, e, c).to_bits(),
+                (value * (1.0 / 65535.0)).to_bits(),
+                "{c:?}"
+            );
+            let n = trilinear_reference(&normal_grid, e, c, (1.0, e - 3), |n| {
+                [n[0] as f32, n[1] as f32, n[2] as f32]
+            })
+            .map(|x| x * (1.0 / 127.0));
+            assert_eq!(
+                sample_normal(&normal_grid, e, c).map(f32::to_bits),
+                n.map(f32::to_bits),
+                "{c:?}"
+            );
+        }
+    }
 
     #[test]
     fn cell_ranges_bound_every_sample_in_their_cell() {

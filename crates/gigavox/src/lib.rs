@@ -13,6 +13,7 @@
 pub mod backend;
 pub mod brick;
 pub mod cache;
+pub mod float_index;
 pub mod mip;
 pub mod node;
 pub mod pool;

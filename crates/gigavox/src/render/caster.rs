@@ -49,6 +49,7 @@ use super::shading::phong;
 use super::transfer::{Segment, TfTables, Window};
 use super::{Image, RenderSettings, RenderStats, Shading, View};
 use crate::brick::{BrickLayout, CELL_VOXELS, Normal, sample_normal, sample_trilinear};
+use crate::float_index::trunc_index;
 use crate::node::{SlotCoord, unpack_range};
 use crate::pool::{CpuPools, Feedback, Request, RequestKind};
 use crate::tree::child_index;
@@ -988,8 +989,10 @@ impl FrameConstants<'_> {
     ) -> Option<f32> {
         let c = fine_line.at(t);
         let per = self.cells_per_axis;
-        let cell_of =
-            |v: f32| ((((v - 1.0) * (1.0 / CELL_VOXELS as f32)).max(0.0)) as usize).min(per - 1);
+        let cell_of = |v: f32| {
+            trunc_index(((v - 1.0) * (1.0 / CELL_VOXELS as f32)).clamp(0.0, per as f32))
+                .min(per - 1)
+        };
         let mut k = [cell_of(c.x), cell_of(c.y), cell_of(c.z)];
         let first = k[0] + per * (k[1] + per * k[2]);
         if first == *visible_cell {

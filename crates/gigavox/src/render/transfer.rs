@@ -321,7 +321,7 @@ impl TfTables {
     #[inline]
     fn lerp_table(table: &[Vec4], x: f32) -> Vec4 {
         let p = x.clamp(0.0, 1.0) * (TABLE_SIZE - 1) as f32;
-        let i = (p as usize).min(TABLE_SIZE - 2);
+        let i = crate::float_index::trunc_index(p).min(TABLE_SIZE - 2);
         let f = p - i as f32;
         table[i].lerp(table[i + 1], f)
     }
@@ -376,8 +376,11 @@ impl TfTables {
     #[inline]
     pub fn is_transparent(&self, x_lo: f32, x_hi: f32) -> bool {
         let last = (TABLE_SIZE - 1) as f32;
-        let lo = ((x_lo.clamp(0.0, 1.0) * last).floor() as usize).min(TABLE_SIZE - 1);
-        let hi = ((x_hi.clamp(0.0, 1.0) * last).ceil() as usize).min(TABLE_SIZE - 1);
+        let (lo, hi) = crate::float_index::floor_ceil_index(
+            x_lo.clamp(0.0, 1.0) * last,
+            x_hi.clamp(0.0, 1.0) * last,
+        );
+        let (lo, hi) = (lo.min(TABLE_SIZE - 1), hi.min(TABLE_SIZE - 1));
         // Every σ sample in [lo, hi] is 0 (equivalently: S is flat there and σ vanishes at both ends, the
         // form the GPU evaluates from the integral table).
         self.next_opaque[lo] as usize > hi
