@@ -1073,15 +1073,21 @@ impl FrameConstants<'_> {
             let m = self.brick_size as usize;
             let n = self.n as usize;
             let o = (fine.node % UVec3::splat(self.n)).to_array();
+            // Division by the coarse cell's width in fine voxels, a constant for the common trees (the
+            // compiler turns it into a multiplication; a division by a variable costs tens of cycles,
+            // and this runs for every cell a blended ray checks).
+            let coarse_cell = |v: usize| match n {
+                2 => v / (CELL_VOXELS * 2),
+                3 => v / (CELL_VOXELS * 3),
+                _ => v / (CELL_VOXELS * n),
+            };
             let span = |a: usize| {
                 let node_lo = o[a] as usize * m;
                 let base = node_lo + CELL_VOXELS * k[a];
-                let from = (base / (CELL_VOXELS * n)).min(per - 1);
-                let to = (base + CELL_VOXELS)
-                    .min(node_lo + m)
-                    .div_ceil(CELL_VOXELS * n)
-                    .saturating_sub(1)
-                    .clamp(from, per - 1);
+                let from = coarse_cell(base).min(per - 1);
+                // ⌈v / w⌉ − 1 = ⌊(v − 1) / w⌋ for v ≥ 1 (v > base ≥ 0 here).
+                let end = (base + CELL_VOXELS).min(node_lo + m);
+                let to = coarse_cell(end - 1).clamp(from, per - 1);
                 from..=to
             };
             for cz in span(2) {

@@ -345,21 +345,27 @@ impl TfTables {
         // Below half a table cell the difference quotient is noise; use the point value at the midpoint.
         if dx.abs() < 0.5 / (TABLE_SIZE - 1) as f32 {
             let p = self.point_at(0.5 * (x_f + x_b));
-            let alpha = 1.0 - (-p.w * length).exp();
+            // σ = 0 gives 1 − e⁰ = 0 exactly: no exponential for the transparent samples most rays
+            // spend most of their samples in.
+            let alpha = if p.w == 0.0 {
+                0.0
+            } else {
+                1.0 - (-p.w * length).exp()
+            };
             return Segment {
                 rgb: [p.x, p.y, p.z],
                 alpha,
             };
         }
         let d = i_b - i_f;
-        let tau = (length * d.w / dx).max(0.0);
-        let alpha = 1.0 - (-tau).exp();
         if d.w.abs() <= f32::MIN_POSITIVE {
             return Segment {
                 rgb: [0.0; 3],
                 alpha: 0.0,
             };
         }
+        let tau = (length * d.w / dx).max(0.0);
+        let alpha = 1.0 - (-tau).exp();
         let inv = 1.0 / d.w;
         Segment {
             rgb: [
