@@ -3,32 +3,14 @@
 //! never leaves a half-written file that looks valid.
 
 use std::io::Write;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use anyhow::Context;
 use gigavox::render::{Image, View};
 use gigavox::session::FrameReport;
 use gigavox::volume::VolumeInfo;
 
-/// Writes `path` through `write` into a sibling temporary file, then renames it into place.
-pub fn write_atomically(
-    path: &Path,
-    write: impl FnOnce(&Path) -> anyhow::Result<()>,
-) -> anyhow::Result<()> {
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "output".into());
-    let tmp: PathBuf = path.with_file_name(format!(".{name}.partial-{}", std::process::id()));
-    let result = write(&tmp).and_then(|()| {
-        std::fs::rename(&tmp, path)
-            .with_context(|| format!("cannot move {} into place", path.display()))
-    });
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    result
-}
+pub use gigavox_viewer::files::write_atomically;
 
 pub fn write_png(path: &Path, image: &Image) -> anyhow::Result<()> {
     let rgba = image.to_rgba8();

@@ -13,20 +13,18 @@ use gigavox::pool::{PoolBudget, PoolLayout};
 use gigavox::producer::Producer;
 use gigavox::producer::latency::Delayed;
 use gigavox::render::camera::{Camera, Projection};
-use gigavox::render::transfer::{TfTables, TransferError, TransferFunction, Window};
-use gigavox::render::{RenderSettings, Shading, View};
+use gigavox::render::transfer::TransferFunction;
+use gigavox::render::{Shading, View};
 use gigavox::session::{Convergence, FrameReport, Session};
 use gigavox::volume::VolumeInfo;
 use gigavox_gpu::{BackendChoice, GpuBackend, GpuDevice};
+use gigavox_viewer::view_spec::{self, ViewOptions};
 use glam::Vec3;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
 use crate::output::{self, StatsFile};
 use crate::scene::{self, RawOptions, TreeOptions};
 use crate::{UserError, args};
-
-/// More sub-pixel rays than this add nothing an 8-bit image can show.
-const MAX_SPP: u32 = 1024;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum ShadingArg {
@@ -355,41 +353,19 @@ pub(crate) fn load_scene(a: &RenderArgs) -> anyhow::Result<scene::Scene> {
 }
 
 pub(crate) fn validate_numbers(a: &RenderArgs) -> anyhow::Result<()> {
-    let bad = |what: &str, v: f32| {
-        Err(anyhow::Error::new(UserError(format!(
-            "{what} must be positive and finite (got {v})"
-        ))))
-    };
-    if !(a.lod_bias > 0.0 && a.lod_bias.is_finite()) {
-        return bad("--lod-bias", a.lod_bias);
-    }
-    if !(a.step > 0.0 && a.step.is_finite()) {
-        return bad("--step", a.step);
-    }
-    if !(a.termination > 0.0 && a.termination <= 1.0) {
-        return Err(anyhow::Error::new(UserError(format!(
-            "--termination must be in (0, 1] (got {})",
-            a.termination
-        ))));
-    }
+    let user = |msg: String| anyhow::Error::new(UserError(msg));
+    view_options(a).validate().map_err(user)?;
     if a.path.is_some() && a.out_dir.is_none() {
-        return Err(anyhow::Error::new(UserError(
-            "--path needs --out-dir DIR for its frames".into(),
-        )));
+        return Err(user("--path needs --out-dir DIR for its frames".into()));
     }
     if !(a.zoom > 0.0 && a.zoom.is_finite()) {
-        return bad("--zoom", a.zoom);
-    }
-    if a.frames == 0 {
-        return Err(anyhow::Error::new(UserError(
-            "--frames must be at least 1".into(),
+        return Err(user(format!(
+            "--zoom must be positive and finite (got {})",
+            a.zoom
         )));
     }
-    if !(1..=MAX_SPP).contains(&a.spp) {
-        return Err(anyhow::Error::new(UserError(format!(
-            "--spp must be between 1 and {MAX_SPP} (got {})",
-            a.spp
-        ))));
+    if a.frames == 0 {
+        return Err(user("--frames must be at least 1".into()));
     }
     Ok(())
 }
@@ -414,68 +390,38 @@ fn check_outputs(a: &RenderArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// The view options the flags give (the shared definition: [`gigavox_viewer::view_spec`]).
+pub(crate) fn view_options(a: &RenderArgs) -> ViewOptions {
+    ViewOptions {
+        size: a.size,
+        eye: a.eye,
+        target: a.target,
+        up: a.up,
+        fov: a.fov,
+        ortho: a.ortho,
+        tf: a.tf.clone(),
+        window: a.window,
+        shading: match a.shading {
+            ShadingArg::None => Shading::None,
+            ShadingArg::Phong => Shading::Phong,
+        },
+        lod_bias: a.lod_bias,
+        step: a.step,
+        termination: a.termination,
+        background: a.background,
+        depth_opacity: a.depth_opacity,
+        spp: a.spp,
+        amplify: a.amplify,
+    }
+}
+
 pub(crate) fn build_view(
     a: &RenderArgs,
     info: &VolumeInfo,
     scene: &scene::Scene,
 ) -> anyhow::Result<View> {
-    let user = |msg: String| anyhow::Error::new(UserError(msg));
-    let extent = info.world_extent();
-    let tf = resolve_tf(a.tf.as_deref(), info, scene)?;
-    let [lo, hi] = a.window.unwrap_or(scene.default_window);
-    let window = Window::new(info.value_range, lo, hi).map_err(|e| user(e.to_string()))?;
-    let mut camera = Camera::framing_from(extent, scene.view_direction);
-    camera.up = a.up;
-    camera.projection = Projection::Perspective {
-        fov_y_degrees: a.fov,
-    };
-    if let Some(target) = a.target {
-        let offset = camera.eye - camera.target;
-        camera.target = target;
-        camera.eye = target + offset;
-    }
-    if let Some(eye) = a.eye {
-        camera.eye = eye;
-    } else if a.fov != gigavox::render::camera::DEFAULT_FOV_DEGREES && a.fov > 0.0 && a.fov < 180.0
-    {
-        // Keep the volume framed at another field of view.
-        let radius = extent.length() * 0.5;
-        let dir = (camera.eye - camera.target).normalize();
-        camera.eye = camera.target + dir * (radius / (a.fov.to_radians() * 0.5).sin() * 1.02);
-    }
-    if let Some(width) = a.ortho {
-        camera.projection = Projection::Orthographic { width };
-    }
-    if let Some(amplify) = &a.amplify {
-        amplify
-            .check_tree(&info.tree)
-            .map_err(|e| user(e.to_string()))?;
-    }
-    let (width, height) = a.size;
-    camera
-        .rays(width, height)
-        .map_err(|e| user(format!("bad camera: {e}")))?;
-    Ok(View {
-        camera,
-        width,
-        height,
-        tf: Arc::new(TfTables::new(&tf)),
-        window,
-        settings: RenderSettings {
-            lod_bias: a.lod_bias,
-            step_voxels: a.step,
-            shading: match a.shading {
-                ShadingArg::None => Shading::None,
-                ShadingArg::Phong => Shading::Phong,
-            },
-            termination_opacity: a.termination,
-            background: a.background.unwrap_or([0.0; 4]),
-            depth_opacity: a.depth_opacity,
-            subpixel: [0.5, 0.5],
-            spp: a.spp,
-            amplify: a.amplify.unwrap_or_default(),
-        },
-    })
+    view_spec::build_view(&view_options(a), info, &scene.look())
+        .map_err(|msg| anyhow::Error::new(UserError(msg)))
 }
 
 /// `--tf`: a preset (scaled to the volume's size) or a JSON file; `None` is the scene's own.
@@ -484,14 +430,8 @@ pub(crate) fn resolve_tf(
     info: &VolumeInfo,
     scene: &scene::Scene,
 ) -> anyhow::Result<TransferFunction> {
-    let tf_name = spec.unwrap_or(scene.default_tf);
-    TransferFunction::named(tf_name, info.world_extent().max_element()).map_err(|e| {
-        let message = match e {
-            TransferError::NeitherPresetNorFile(_) => format!("--tf {e}"),
-            e => e.to_string(),
-        };
-        anyhow::Error::new(UserError(message))
-    })
+    view_spec::resolve_tf(spec, info, &scene.look())
+        .map_err(|msg| anyhow::Error::new(UserError(msg)))
 }
 
 fn progress_bar(len: u64, what: &str) -> ProgressBar {

@@ -45,6 +45,17 @@ pub struct Scene {
     pub view_direction: glam::Vec3,
 }
 
+impl Scene {
+    /// How the scene is shown unless the flags say otherwise.
+    pub fn look(&self) -> gigavox_viewer::view_spec::Look {
+        gigavox_viewer::view_spec::Look {
+            default_tf: self.default_tf,
+            default_window: self.default_window,
+            view_direction: self.view_direction,
+        }
+    }
+}
+
 pub fn load(source: &str, raw: &RawOptions, tree: TreeOptions) -> anyhow::Result<Scene> {
     let user = |e: String| anyhow::Error::new(UserError(e));
     let options = SceneOptions {

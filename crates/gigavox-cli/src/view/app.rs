@@ -14,14 +14,14 @@ use gigavox::render::camera::Camera;
 use gigavox::session::Session;
 
 use super::command_line;
-use super::hud::{Hud, HudState};
-use super::navigation::{self, ORBIT_DEGREES_PER_PIXEL, ZOOM_PER_SCROLL};
-use super::refine::SETTLE;
-use super::refine::{Phase, Refiner};
 use super::script::{Action, Key, Script};
-use super::tf_editor::TfEditor;
 use super::worker::{CacheState, RenderWorker, Rendered, Reply};
 use crate::output::{self, FrameRow};
+use gigavox_viewer::hud::{Hud, HudState};
+use gigavox_viewer::navigation::{self, ORBIT_DEGREES_PER_PIXEL, ZOOM_PER_SCROLL};
+use gigavox_viewer::refine::SETTLE;
+use gigavox_viewer::refine::{Phase, Refiner};
+use gigavox_viewer::tf_editor::TfEditor;
 
 /// What the run leaves behind, read after the window closes.
 #[derive(Debug, Default)]

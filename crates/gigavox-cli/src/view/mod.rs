@@ -1,6 +1,6 @@
 //! `gigavox view`: the interactive viewer. The same sources and options as `render`, in a window: the
 //! session runs on a render thread ([`worker`]) with a per-frame budget and asynchronous producers, so
-//! frames never wait and neither does the window (see [`refine`] for the resolution and convergence
+//! frames never wait and neither does the window (see [`gigavox_viewer::refine`] for the resolution and convergence
 //! rule); the HUD shows the cache live; a panel edits the
 //! transfer function; scripts, `--exit-when-converged`, `--screenshot` and `--record` run it unattended.
 //!
@@ -9,12 +9,7 @@
 
 mod app;
 mod command_line;
-mod histogram;
-mod hud;
-mod navigation;
-mod refine;
 mod script;
-mod tf_editor;
 mod worker;
 
 use std::cell::RefCell;
@@ -28,6 +23,7 @@ use gigavox::cache::{CacheConfig, FrameBudget, ProductionMode};
 use gigavox::producer::Producer;
 use gigavox::session::Session;
 use gigavox_gpu::GpuBackend;
+use gigavox_viewer::{histogram, tf_editor};
 
 use crate::UserError;
 use crate::render::{self, RenderArgs};

@@ -17,43 +17,13 @@ use std::thread::JoinHandle;
 
 use eframe::egui;
 use gigavox::backend::Backend;
-use gigavox::cache::{CacheManager, CacheStats};
+use gigavox::cache::CacheStats;
 use gigavox::render::{Image, View};
 use gigavox::session::{FrameReport, Session};
+pub use gigavox_viewer::cache_state::CacheState;
 
-use super::refine::Pass;
 use crate::output::FrameRow;
-
-/// The cache as the HUD shows it, after the latest frame.
-#[derive(Debug, Clone, Default)]
-pub struct CacheState {
-    pub slots_in_use: u32,
-    pub tiles_in_use: u32,
-    pub pending: usize,
-    pub totals: CacheStats,
-    /// Live nodes with a resident brick per level.
-    pub resident_levels: Vec<u32>,
-    /// Bytes the process has read since the viewer started (a store's chunks), where the platform says.
-    pub bytes_read: Option<u64>,
-}
-
-impl CacheState {
-    /// The state of `cache` now; `read_at_start` is [`gigavox::stats::bytes_read_so_far`] when the
-    /// viewer started.
-    pub fn of(cache: &CacheManager, read_at_start: Option<u64>) -> Self {
-        let (slots_in_use, tiles_in_use) = cache.occupancy();
-        Self {
-            slots_in_use,
-            tiles_in_use,
-            pending: cache.pending(),
-            totals: cache.stats(),
-            resident_levels: cache.resident_bricks_per_level(),
-            bytes_read: gigavox::stats::bytes_read_so_far()
-                .zip(read_at_start)
-                .map(|(now, start)| now.saturating_sub(start)),
-        }
-    }
-}
+use gigavox_viewer::refine::Pass;
 
 /// A frame the worker rendered for an order, or a pass of a still.
 #[derive(Debug)]

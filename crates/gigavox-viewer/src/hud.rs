@@ -3,13 +3,14 @@
 //! and productions drawn with the painter.
 
 use std::collections::VecDeque;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
-use eframe::egui;
+use web_time::Instant;
+
 use gigavox::cache::CacheStats;
 use gigavox::pool::PoolLayout;
 
-use super::worker::CacheState;
+use crate::cache_state::CacheState;
 
 /// Frames kept for the plot.
 const HISTORY: usize = 180;

@@ -1,5 +1,5 @@
 //! The transfer-function panel: presets, the window in data units, draggable control points
-//! (horizontal: value, vertical: extinction) over a histogram of the data ([`super::histogram`]), save
+//! (horizontal: value, vertical: extinction) over a histogram of the data ([`crate::histogram`]), save
 //! and load of the JSON file `render --tf` reads.
 //! An edit changes only the view's tables and window; the bricks in the pools stay valid.
 
@@ -7,10 +7,9 @@ use std::path::Path;
 use std::sync::Arc;
 
 use anyhow::Context;
-use eframe::egui;
 use gigavox::render::transfer::{ControlPoint, PRESETS, TfTables, TransferFunction, Window};
 
-use super::histogram::ValueSample;
+use crate::histogram::ValueSample;
 
 /// Bars of the histogram behind the curve.
 const HISTOGRAM_BINS: usize = 64;
@@ -26,6 +25,8 @@ pub struct TfEditor {
     window: [f64; 2],
     value_range: [f64; 2],
     scene_size: f32,
+    /// The file of the Save/Load row (native only: a page has no file system).
+    #[cfg_attr(target_arch = "wasm32", allow(dead_code))]
     file: String,
     message: String,
     sample: ValueSample,
@@ -94,7 +95,7 @@ impl TfEditor {
 
     pub fn save(&mut self, path: &Path) -> anyhow::Result<()> {
         let text = self.to_json();
-        crate::output::write_atomically(path, |tmp| {
+        crate::files::write_atomically(path, |tmp| {
             std::fs::write(tmp, &text).with_context(|| format!("cannot write {}", path.display()))
         })?;
         self.spec = Some(path.display().to_string());
@@ -135,6 +136,18 @@ impl TfEditor {
             .add(egui::Slider::new(&mut self.window[1], lo_end..=hi_end).text("hi"))
             .changed();
         changed |= self.curve(ui);
+        changed |= self.file_row(ui);
+        if !self.message.is_empty() {
+            ui.small(&self.message);
+        }
+        changed
+    }
+
+    /// Save and load of the `--tf` JSON file (native only: a page has no file system); true when a load
+    /// changed the function.
+    #[cfg(not(target_arch = "wasm32"))]
+    fn file_row(&mut self, ui: &mut egui::Ui) -> bool {
+        let mut changed = false;
         ui.horizontal(|ui| {
             let label = ui.label("file");
             ui.text_edit_singleline(&mut self.file)
@@ -159,10 +172,12 @@ impl TfEditor {
                 };
             }
         });
-        if !self.message.is_empty() {
-            ui.small(&self.message);
-        }
         changed
+    }
+
+    #[cfg(target_arch = "wasm32")]
+    fn file_row(&mut self, _ui: &mut egui::Ui) -> bool {
+        false
     }
 
     /// The curve: colour strip below, extinction (normalised to its maximum) as a line; each control

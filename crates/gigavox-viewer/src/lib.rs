@@ -1,0 +1,21 @@
+//! # gigavox-viewer
+//!
+//! What `gigavox view` (native, eframe on winit) and the web viewer (eframe's web runner on WebGPU)
+//! share: the transfer-function editor over the data's histogram, the HUD, camera navigation, the
+//! refinement rule (moving frames at a scale that holds the frame rate, then the converged still), the
+//! view options with `gigavox render`'s names and defaults, and the parsers of their values (the CLI's
+//! flags and the page's URL read the same syntax).
+//!
+//! Nothing here owns a session or a thread: the native viewer renders on a worker thread, the web viewer
+//! on its UI loop, and both feed these parts the frames they get back.
+
+pub mod args;
+pub mod cache_state;
+pub mod files;
+pub mod histogram;
+pub mod hud;
+pub mod navigation;
+pub mod refine;
+pub mod tf_editor;
+pub mod url_state;
+pub mod view_spec;
