@@ -9,9 +9,9 @@
 
 use std::ops::ControlFlow;
 use std::sync::Arc;
-use std::time::Instant;
+use web_time::Instant;
 
-use crate::backend::{Backend, BackendError};
+use crate::backend::{Backend, BackendError, Frame};
 use crate::cache::{CacheConfig, CacheError, CacheManager, CacheStats, FrameDecision};
 use crate::producer::Producer;
 use crate::render::{Image, RenderStats, View};
@@ -78,6 +78,15 @@ pub struct StillResult {
     pub seconds: f64,
 }
 
+/// A pass begun with [`Session::begin_pass`] and not yet ended.
+#[derive(Debug, Clone, Copy)]
+pub struct PassStart {
+    /// The frame number to render it as.
+    pub frame: u32,
+    bytes_uploaded: u64,
+    start: Instant,
+}
+
 #[derive(Debug)]
 pub struct Session<B: Backend> {
     backend: B,
@@ -126,32 +135,75 @@ impl<B: Backend> Session<B> {
         view: &View,
         still: Option<(bool, bool)>,
     ) -> Result<FrameReport, SessionError> {
+        let pass = self.begin_pass()?;
+        let frame = match still {
+            None => self.backend.render(view, pass.frame)?,
+            Some((restart, look_ahead)) => self
+                .backend
+                .render_still_pass(view, pass.frame, restart, look_ahead)?,
+        };
+        Ok(self.end_pass(pass, frame))
+    }
+
+    /// The first half of a frame for callers that render it themselves, without waiting (the web
+    /// viewer submits to the GPU and collects the frame on a later turn of the browser's event loop):
+    /// numbers the frame and applies the cache manager's ready updates. Render frame
+    /// [`PassStart::frame`] with the backend, then hand it to [`Session::end_pass`]; no other pass may
+    /// begin in between.
+    pub fn begin_pass(&mut self) -> Result<PassStart, SessionError> {
         let start = Instant::now();
         self.frame += 1;
         let updates = self.cache.begin_frame(self.frame);
         let bytes_uploaded = updates.bytes();
         self.backend.apply(&updates)?;
-        let frame = match still {
-            None => self.backend.render(view, self.frame)?,
-            Some((restart, look_ahead)) => self
-                .backend
-                .render_still_pass(view, self.frame, restart, look_ahead)?,
-        };
+        Ok(PassStart {
+            frame: self.frame,
+            bytes_uploaded,
+            start,
+        })
+    }
+
+    /// The second half: the rays' feedback of the pass begun as `pass` goes to the cache manager.
+    pub fn end_pass(&mut self, pass: PassStart, frame: Frame) -> FrameReport {
         let decision = self.cache.end_frame(&frame.feedback);
         let (slots_in_use, tiles_in_use) = self.cache.occupancy();
-        Ok(FrameReport {
-            frame: self.frame,
+        FrameReport {
+            frame: pass.frame,
             image: frame.image,
             render: frame.stats,
             cache: self.cache.frame_stats(),
             decision,
             slots_in_use,
             tiles_in_use,
-            bytes_uploaded,
+            bytes_uploaded: pass.bytes_uploaded,
             working_set_slots: frame.feedback.used_slots.len(),
             working_set_tiles: frame.feedback.used_tiles.len(),
-            wall_seconds: start.elapsed().as_secs_f64(),
-        })
+            wall_seconds: pass.start.elapsed().as_secs_f64(),
+        }
+    }
+
+    /// Mutable access to the backend, for callers of [`Session::begin_pass`] that render themselves.
+    pub fn backend_mut(&mut self) -> &mut B {
+        &mut self.backend
+    }
+
+    /// Checks that the pools can converge a still (backends that resume rays need what one ray segment
+    /// needs) and starts one: drive it with [`StillRun::next_pass`] and [`StillRun::absorb`] (what
+    /// [`Session::render_still_until`] does, waiting), with the cache manager yielding while it runs
+    /// (call [`Session::end_still`] when it is done or given up).
+    pub fn begin_still(&mut self, view: &View, max_passes: u32) -> Result<StillRun, SessionError> {
+        if self.backend.resumes_rays() {
+            self.cache
+                .layout()
+                .check_still_minimum(&self.cache.tree())?;
+        }
+        self.cache.set_yielding(self.backend.resumes_rays());
+        Ok(StillRun::new(view, max_passes))
+    }
+
+    /// The still begun with [`Session::begin_still`] is over.
+    pub fn end_still(&mut self) {
+        self.cache.set_yielding(false);
     }
 
     /// Repeats passes until every ray is done (or `max_passes`, or pools that cannot hold what one ray
@@ -184,142 +236,193 @@ impl<B: Backend> Session<B> {
         max_passes: u32,
         mut on_pass: impl FnMut(&FrameReport) -> ControlFlow<()>,
     ) -> Result<Option<StillResult>, SessionError> {
-        let start = Instant::now();
-        if self.backend.resumes_rays() {
-            self.cache
-                .layout()
-                .check_still_minimum(&self.cache.tree())?;
-        }
-        let spp = view.settings.spp.max(1);
-        let mut cache = CacheStats::default();
-        let mut passes = 0;
-        let mut sum: Option<Image> = None;
-        let mut samples = 0;
-        let mut last_pass = RenderStats::default();
-        let mut convergence = Convergence::Converged;
-        let mut finished = Vec::new();
-        let mut rendered = RenderStats::default();
-        for k in 0..spp {
-            let mut sample_view = view.clone();
-            if spp > 1 {
-                sample_view.settings.subpixel = crate::render::subpixel::offset(k);
-            }
-            sample_view.settings.spp = 1;
-            let converged = self.converge(
-                &sample_view,
-                max_passes.saturating_sub(passes).max(1),
-                &mut passes,
-                &mut cache,
-                &mut finished,
-                &mut |report: &FrameReport| {
-                    rendered.merge(&report.render);
-                    rendered.seconds += report.render.seconds;
-                    on_pass(report)
-                },
-            )?;
-            let Some((image, ended, stats)) = converged else {
-                return Ok(None);
+        let mut run = self.begin_still(view, max_passes)?;
+        let outcome = loop {
+            self.cache.wait_for_pending();
+            let (pass_view, restart, look_ahead) = run.next_pass();
+            let report = match self.pass(&pass_view, Some((restart, look_ahead))) {
+                Ok(report) => report,
+                Err(e) => break Err(e),
             };
-            last_pass = stats;
-            samples += 1;
-            match sum.as_mut() {
-                None => sum = Some(image),
-                Some(acc) => {
-                    for (a, b) in acc.rgba.iter_mut().zip(&image.rgba) {
-                        for c in 0..4 {
-                            a[c] += b[c];
-                        }
+            if on_pass(&report).is_break() {
+                break Ok(None);
+            }
+            if let Some(result) = run.absorb(&report, &self.cache) {
+                break Ok(Some(result));
+            }
+        };
+        self.end_still();
+        outcome
+    }
+}
+
+/// A still in progress, pass by pass: which pass comes next and when the still is done, apart from who
+/// renders the passes and how long they wait (the blocking [`Session::render_still_until`], or a caller
+/// that renders each pass on a later turn of an event loop with [`Session::begin_pass`]).
+///
+/// With `view.settings.spp = S > 1` each sub-pixel position ([`crate::render::subpixel::offset`]) is
+/// converged in turn and the result is the mean of the `S` images; see [`Session::render_still`].
+#[derive(Debug, Clone)]
+pub struct StillRun {
+    view: View,
+    max_passes: u32,
+    spp: u32,
+    /// The sub-pixel position at work and its own pass budget and state.
+    k: u32,
+    sample_view: View,
+    sample_max_passes: u32,
+    own_passes: u32,
+    look_ahead: bool,
+    unfinished: u64,
+    passes: u32,
+    cache: CacheStats,
+    finished: Vec<u64>,
+    rendered: RenderStats,
+    sum: Option<Image>,
+    samples: u32,
+    start: Instant,
+}
+
+impl StillRun {
+    fn new(view: &View, max_passes: u32) -> Self {
+        let spp = view.settings.spp.max(1);
+        let mut run = Self {
+            view: view.clone(),
+            max_passes,
+            spp,
+            k: 0,
+            sample_view: view.clone(),
+            sample_max_passes: 0,
+            own_passes: 0,
+            look_ahead: true,
+            unfinished: 0,
+            passes: 0,
+            cache: CacheStats::default(),
+            finished: Vec::new(),
+            rendered: RenderStats::default(),
+            sum: None,
+            samples: 0,
+            start: Instant::now(),
+        };
+        run.start_sample(0);
+        run
+    }
+
+    /// Sub-pixel position `k` starts, with the passes left.
+    fn start_sample(&mut self, k: u32) {
+        self.k = k;
+        let mut sample_view = self.view.clone();
+        if self.spp > 1 {
+            sample_view.settings.subpixel = crate::render::subpixel::offset(k);
+        }
+        sample_view.settings.spp = 1;
+        self.sample_view = sample_view;
+        self.sample_max_passes = self.max_passes.saturating_sub(self.passes).max(1);
+        self.own_passes = 0;
+        self.look_ahead = true;
+        self.unfinished = u64::from(self.view.width) * u64::from(self.view.height);
+    }
+
+    /// The next pass: its view (one sub-pixel position), whether it restarts the rays, whether stopped
+    /// rays look ahead.
+    pub fn next_pass(&self) -> (View, bool, bool) {
+        (
+            self.sample_view.clone(),
+            self.own_passes == 0,
+            self.look_ahead,
+        )
+    }
+
+    /// Passes rendered so far.
+    pub fn passes(&self) -> u32 {
+        self.passes
+    }
+
+    /// Takes the report of the pass [`Self::next_pass`] described, rendered by the session whose cache
+    /// is `cache`; the still's result once it is done (converged, or stopped by the pools or the pass
+    /// limit).
+    pub fn absorb(&mut self, report: &FrameReport, cache: &CacheManager) -> Option<StillResult> {
+        self.rendered.merge(&report.render);
+        self.rendered.seconds += report.render.seconds;
+        self.own_passes += 1;
+        self.passes += 1;
+        self.cache = self.cache + report.cache;
+        self.finished
+            .push(self.unfinished.saturating_sub(report.render.rays_stopped));
+        self.unfinished = report.render.rays_stopped;
+        // Look ahead while the pools have room for what is asked: with a small pool, prefetched bricks
+        // would only be evicted before their rays reach them.
+        self.look_ahead = report.decision.deferred == 0;
+        let own_passes = self.own_passes;
+        let nothing_left = report.render.rays_stopped == 0
+            && report.decision.actionable == 0
+            && cache.pending() == 0;
+        // A pass that could place nothing, with nothing on its way, will repeat itself forever.
+        let placed_nothing = report.bytes_uploaded == 0 && own_passes > 1;
+        let stalled = placed_nothing
+            && cache.pending() == 0
+            && (report.decision.dispatched == 0 || report.cache.failed_allocations > 0);
+        let stalled =
+            stalled || (cache.stats().failed_allocations > 0 && placed_nothing && own_passes > 2);
+        let ended = if nothing_left {
+            Convergence::Converged
+        } else if stalled {
+            Convergence::PoolTooSmall
+        } else if own_passes >= self.sample_max_passes {
+            Convergence::PassLimit
+        } else {
+            return None;
+        };
+        // This sub-pixel position is done.
+        self.samples += 1;
+        match self.sum.as_mut() {
+            None => self.sum = Some(report.image.clone()),
+            Some(acc) => {
+                for (a, b) in acc.rgba.iter_mut().zip(&report.image.rgba) {
+                    for c in 0..4 {
+                        a[c] += b[c];
                     }
                 }
             }
-            if ended != Convergence::Converged {
-                convergence = ended;
-                break;
-            }
-            if passes >= max_passes && k + 1 < spp {
-                convergence = Convergence::PassLimit;
-                break;
-            }
         }
-        let mut image = sum.expect("at least one sample is rendered");
-        if samples > 1 {
-            let inv = 1.0 / samples as f32;
+        let convergence = if ended != Convergence::Converged {
+            Some(ended)
+        } else if self.k + 1 == self.spp {
+            Some(Convergence::Converged)
+        } else if self.passes >= self.max_passes {
+            Some(Convergence::PassLimit)
+        } else {
+            None
+        };
+        match convergence {
+            None => {
+                self.start_sample(self.k + 1);
+                None
+            }
+            Some(convergence) => Some(self.result(convergence, report.render.clone())),
+        }
+    }
+
+    fn result(&mut self, convergence: Convergence, last_pass: RenderStats) -> StillResult {
+        let mut image = self.sum.take().expect("at least one sample is rendered");
+        if self.samples > 1 {
+            let inv = 1.0 / self.samples as f32;
             for p in &mut image.rgba {
                 for c in p.iter_mut() {
                     *c *= inv;
                 }
             }
         }
-        Ok(Some(StillResult {
+        StillResult {
             image,
-            passes,
+            passes: self.passes,
             convergence,
-            spp: samples,
+            spp: self.samples,
             last_pass,
-            rendered,
-            rays_finished_per_pass: finished,
-            cache,
-            seconds: start.elapsed().as_secs_f64(),
-        }))
-    }
-
-    /// Passes of one sub-pixel position until every ray is done (or the pools or `max_passes` stop it);
-    /// `None` when `on_pass` breaks.
-    #[allow(clippy::too_many_arguments)]
-    fn converge(
-        &mut self,
-        view: &View,
-        max_passes: u32,
-        passes: &mut u32,
-        cache: &mut CacheStats,
-        finished: &mut Vec<u64>,
-        on_pass: &mut impl FnMut(&FrameReport) -> ControlFlow<()>,
-    ) -> Result<Option<(Image, Convergence, RenderStats)>, SessionError> {
-        let mut own_passes = 0;
-        let mut look_ahead = true;
-        let mut unfinished = u64::from(view.width) * u64::from(view.height);
-        self.cache.set_yielding(self.backend.resumes_rays());
-        let outcome = loop {
-            self.cache.wait_for_pending();
-            let report = match self.pass(view, Some((own_passes == 0, look_ahead))) {
-                Ok(report) => report,
-                Err(e) => break Err(e),
-            };
-            own_passes += 1;
-            *passes += 1;
-            if on_pass(&report).is_break() {
-                break Ok(None);
-            }
-            *cache = *cache + report.cache;
-            finished.push(unfinished.saturating_sub(report.render.rays_stopped));
-            unfinished = report.render.rays_stopped;
-            // Look ahead while the pools have room for what is asked: with a small pool, prefetched bricks
-            // would only be evicted before their rays reach them.
-            look_ahead = report.decision.deferred == 0;
-            let nothing_left = report.render.rays_stopped == 0
-                && report.decision.actionable == 0
-                && self.cache.pending() == 0;
-            // A pass that could place nothing, with nothing on its way, will repeat itself forever.
-            let placed_nothing = report.bytes_uploaded == 0 && own_passes > 1;
-            let stalled = placed_nothing
-                && self.cache.pending() == 0
-                && (report.decision.dispatched == 0 || report.cache.failed_allocations > 0);
-            let stalled = stalled
-                || (self.cache.stats().failed_allocations > 0 && placed_nothing && own_passes > 2);
-            let convergence = if nothing_left {
-                Some(Convergence::Converged)
-            } else if stalled {
-                Some(Convergence::PoolTooSmall)
-            } else if own_passes >= max_passes {
-                Some(Convergence::PassLimit)
-            } else {
-                None
-            };
-            if let Some(convergence) = convergence {
-                break Ok(Some((report.image, convergence, report.render)));
-            }
-        };
-        self.cache.set_yielding(false);
-        outcome
+            rendered: std::mem::take(&mut self.rendered),
+            rays_finished_per_pass: std::mem::take(&mut self.finished),
+            cache: self.cache,
+            seconds: self.start.elapsed().as_secs_f64(),
+        }
     }
 }

@@ -45,9 +45,10 @@ pub mod sharing;
 use std::collections::{HashMap, HashSet, VecDeque};
 use std::sync::mpsc::{Receiver, Sender, channel};
 use std::sync::{Arc, Mutex};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use rayon::prelude::*;
+use web_time::Instant;
 
 use crate::brick::{BrickLayout, Normal, Voxel, quantize};
 use crate::node::{Node, pack_range};
