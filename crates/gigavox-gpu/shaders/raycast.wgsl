@@ -32,7 +32,6 @@
 @group(0) @binding(9) var<storage, read_write> out_rgba: array<vec4<f32>>;
 // World distance at which the ray reached depth_opacity, or NO_DEPTH.
 @group(0) @binding(10) var<storage, read_write> out_depth: array<f32>;
-@group(0) @binding(11) var<storage, read_write> stats: array<atomic<u32>>;
 // The bricks' normals (gigavox::brick::normals), Rgba8Snorm, at the same texel addresses as the values:
 // normal i of a slot sits at brick coordinate i + 1 (the dual grid of voxel corners).
 @group(0) @binding(12) var normals: texture_3d<f32>;
@@ -43,12 +42,15 @@
 // frame.first_node_base) the smallest pixel index whose stopped ray needed it this pass, NO_PIXEL where
 // none (gather.wgsl reads and resets the entries it lists). The host sorts the compacted lists by it:
 // they then come in ray order, as the CPU lists them, which the cache manager's progress under tiny pools
-// relies on (gigavox::pool::Feedback). Interactive frames never touch it.
+// relies on (gigavox::pool::Feedback). Interactive frames never touch these sections.
+// Its last STATS_LEN words are the frame's counters (STAT_*), summed per workgroup, in every frame: they
+// share the binding because WebGPU adapters allow as few as 10 storage buffers per stage.
 @group(0) @binding(14) var<storage, read_write> first_pixel: array<atomic<u32>>;
 // Macro-cell value ranges of each slot's brick (gigavox::brick::cell_ranges, packed like node ranges),
 // frame.cells_per_brick words per slot, written with the brick: slot s's cell k (x fastest) is word
-// s · cells_per_brick + k. Every sample a ray takes inside cell k lies in its range.
-@group(0) @binding(15) var<storage, read> cell_ranges: array<u32>;
+// CELL_BASE + s · cells_per_brick + k of `ranges` (after the node ranges: one binding, for WebGPU's
+// storage-buffer limit). Every sample a ray takes inside cell k lies in its range.
+override CELL_BASE: u32;
 
 // The pixel of this invocation's ray, for the first-pixel records.
 var<private> ray_pixel: u32;
@@ -491,7 +493,7 @@ fn noise_widened(range: vec2<f32>, noisy: bool) -> vec2<f32> {
 fn cell_range(fine: BrickRef, coarse: BrickRef, k: vec3<u32>, noisy: bool) -> vec2<f32> {
     let per = frame.cells_per_axis;
     let cells = frame.cells_per_brick;
-    var r = noise_widened(windowed_range(cell_ranges[fine.slot * cells + k.x + per * (k.y + per * k.z)]), noisy);
+    var r = noise_widened(windowed_range(ranges[CELL_BASE + fine.slot * cells + k.x + per * (k.y + per * k.z)]), noisy);
     if coarse.valid {
         let m = vec3<u32>(u32(frame.brick_size));
         let span = CELL_VOXELS * frame.n;
@@ -505,7 +507,7 @@ fn cell_range(fine: BrickRef, coarse: BrickRef, k: vec3<u32>, noisy: bool) -> ve
         for (var cz = from_c.z; cz <= to_c.z; cz = cz + 1u) {
             for (var cy = from_c.y; cy <= to_c.y; cy = cy + 1u) {
                 for (var cx = from_c.x; cx <= to_c.x; cx = cx + 1u) {
-                    let c = noise_widened(windowed_range(cell_ranges[coarse.slot * cells + cx + per * (cy + per * cz)]), noisy);
+                    let c = noise_widened(windowed_range(ranges[CELL_BASE + coarse.slot * cells + cx + per * (cy + per * cz)]), noisy);
                     r = vec2<f32>(min(r.x, c.x), max(r.y, c.y));
                 }
             }
@@ -1088,7 +1090,7 @@ fn main(
     for (var i = lid; i < STATS_LEN; i = i + RAYCAST_INVOCATIONS) {
         let v = atomicLoad(&wg_stats[i]);
         if v != 0u {
-            atomicAdd(&stats[i], v);
+            atomicAdd(&first_pixel[arrayLength(&first_pixel) - STATS_LEN + i], v);
         }
     }
 }

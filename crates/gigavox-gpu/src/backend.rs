@@ -1,7 +1,7 @@
 //! [`GpuBackend`]: gigavox's [`Backend`] with the pools in GPU memory and the rays in WGSL.
 
 use std::sync::Arc;
-use std::time::Instant;
+use web_time::Instant;
 
 use gigavox::backend::{Backend, BackendError, Frame};
 use gigavox::node::Node;
@@ -16,7 +16,7 @@ use wgpu::util::DeviceExt;
 
 use crate::compact::{CompactionPlan, Compactor, Predicate};
 use crate::device::{BrickFormat, GpuDevice, GpuError, catch_device_errors};
-use crate::readback::read_buffers;
+use crate::readback::{self, PendingRead, read_buffers};
 use crate::shaders::{
     LEVEL_STEP_VEC4S, MAX_LEVELS, NO_DEPTH, NO_PIXEL, RAYCAST_WORKGROUP, REQUEST_FLAG_BITS,
     SCAN_WORKGROUP_SIZE, STAT_DESCENTS, STAT_LEVELS, STAT_RAYS, STAT_SAMPLES, STAT_STOPPED,
@@ -46,6 +46,35 @@ struct ImageTargets {
     /// Still passes: the per-pixel ray states, created by the first still pass at this size (interactive
     /// use never pays for them) and kept across passes; a new size starts a new still.
     still: Option<StillTargets>,
+}
+
+/// What a frame in flight was submitted for.
+#[derive(Debug, Clone, Copy)]
+struct Job {
+    frame: u32,
+    width: u32,
+    height: u32,
+    still: bool,
+    /// Bytes of the image's colours in the image staging buffer (its depths follow).
+    rgba_bytes: u64,
+    start: Instant,
+}
+
+/// A frame submitted and not yet read back: the two mappings of a frame, in order.
+#[derive(Debug)]
+enum InFlight {
+    /// The rays and the compaction are submitted; the image, the list counts and the stats are being
+    /// mapped.
+    Rays { job: Job, read: PendingRead },
+    /// The lists' first `count` entries (and a still pass's keys) are being mapped.
+    Lists {
+        job: Job,
+        image: Vec<u8>,
+        meta: Vec<u32>,
+        /// Per list: byte offset and length in the list staging buffer.
+        spans: [(u64, u64); 3],
+        read: PendingRead,
+    },
 }
 
 /// The ray states of a still (one [`RayState`] per pixel, row-major) and the bind group that binds them.
@@ -150,15 +179,18 @@ pub struct GpuBackend {
     layout: PoolLayout,
     brick_format: BrickFormat,
     nodes: wgpu::Buffer,
+    /// The node ranges (one word per node), then each slot's macro-cell ranges
+    /// ([`gigavox::brick::cell_ranges`]) from word [`Self::cell_base`], `cells_per_brick` words per slot,
+    /// written with the slot's brick: the ray caster skips runs of transparent cells with them. One buffer
+    /// because WebGPU adapters allow as few as 10 storage buffers per shader stage.
     ranges: wgpu::Buffer,
     bricks: wgpu::Texture,
     brick_view: wgpu::TextureView,
     /// The bricks' normals ([`gigavox::brick::normals`]), `Rgba8Snorm`, at the same texel addresses.
     normals: wgpu::Texture,
     normal_view: wgpu::TextureView,
-    /// Each slot's macro-cell ranges ([`gigavox::brick::cell_ranges`]), `cells_per_brick` words per slot,
-    /// written with the slot's brick: the ray caster skips runs of transparent cells with them.
-    cell_ranges: wgpu::Buffer,
+    /// The word of `ranges` where the macro-cell ranges begin (the node pool's length).
+    cell_base: u64,
     sampler: wgpu::Sampler,
     tf: wgpu::Buffer,
     /// The tables now in `tf`; a frame with the same `Arc` skips the upload.
@@ -166,7 +198,8 @@ pub struct GpuBackend {
     tile_used: wgpu::Buffer,
     slot_used: wgpu::Buffer,
     request_flags: wgpu::Buffer,
-    stats: wgpu::Buffer,
+    /// Byte offset of the frame's counters (`STATS_LEN` words) in `order.first`, after its sections.
+    stats_offset: u64,
     /// Bound as the ray states in interactive frames, which never touch them.
     dummy_rays: wgpu::Buffer,
     frame_uniforms: wgpu::Buffer,
@@ -181,6 +214,8 @@ pub struct GpuBackend {
     /// The three lists, back to back, at their full capacity.
     list_staging: wgpu::Buffer,
     targets: Option<ImageTargets>,
+    /// The frame submitted and not yet read back (at most one).
+    in_flight: Option<InFlight>,
     max_binding: BindingLimit,
     max_workgroups: u32,
     uploads: UploadCounters,
@@ -290,6 +325,13 @@ impl GpuBackend {
             "macro-cell ranges",
             slots * layout.cells_per_brick() as u64 * 4,
         )?;
+        // The node ranges and the cell ranges share one binding, and the first-pixel sections and the
+        // frame's counters another.
+        max_binding.check("node and macro-cell ranges", nodes_len * 4 + cell_bytes)?;
+        max_binding.check(
+            "still first pixels and frame counters",
+            (tiles + slots + nodes_len + STATS_LEN as u64) * 4,
+        )?;
         let list_staging_bytes = (tiles + slots + nodes_len) * 4;
         if list_staging_bytes > limits.max_buffer_size {
             return Err(GpuError::BufferTooLarge {
@@ -344,9 +386,9 @@ impl GpuBackend {
             })
         };
         let nodes = buffer("nodes", node_bytes);
-        let ranges = buffer("node ranges", word_bytes);
-        // Zeroed: a slot no brick was written to is never sampled (no node points to it).
-        let cell_ranges = buffer("macro-cell ranges", cell_bytes);
+        // Node ranges, then the macro-cell ranges, zeroed: a slot no brick was written to is never
+        // sampled (no node points to it).
+        let ranges = buffer("node and macro-cell ranges", word_bytes + cell_bytes);
         let request_flags = buffer("request flags", word_bytes);
         // Stamps start at u32::MAX ("never used"), as on the CPU; frames are numbered from 1.
         let stamps = |label: &str, len: u64| {
@@ -358,7 +400,6 @@ impl GpuBackend {
         };
         let tile_used = stamps("tile stamps", tiles);
         let slot_used = stamps("slot stamps", slots);
-        let stats = buffer("stats", STATS_LEN as u64 * 4);
         let dummy_rays = buffer("ray states (interactive dummy)", RAY_STATE_BYTES);
         let tf = buffer("tf tables", 2 * TABLE_SIZE as u64 * 16);
         let frame_uniforms = device.create_buffer(&wgpu::BufferDescriptor {
@@ -440,7 +481,6 @@ impl GpuBackend {
                 entry(8, storage(false)),
                 entry(9, storage(false)),
                 entry(10, storage(false)),
-                entry(11, storage(false)),
                 entry(
                     12,
                     wgpu::BindingType::Texture {
@@ -451,7 +491,6 @@ impl GpuBackend {
                 ),
                 entry(13, storage(false)),
                 entry(14, storage(false)),
-                entry(15, storage(true)),
             ],
         });
         let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
@@ -464,7 +503,11 @@ impl GpuBackend {
             layout: Some(&pipeline_layout),
             module: &Stage::Raycast.module(&device),
             entry_point: Some("main"),
-            compilation_options: Default::default(),
+            compilation_options: wgpu::PipelineCompilationOptions {
+                // f64 holds every u32 exactly; `new` checked the node count against the 32-bit index.
+                constants: &[("CELL_BASE", nodes_len as f64)],
+                ..Default::default()
+            },
             cache: None,
         });
 
@@ -507,9 +550,12 @@ impl GpuBackend {
         let list_staging = staging("list staging", list_staging_bytes);
         let order = {
             let words = (tiles + slots + nodes_len) as usize;
+            // The sections, then the frame's counters (cleared before every frame).
+            let mut contents = vec![NO_PIXEL; words];
+            contents.resize(words + STATS_LEN as usize, 0);
             let first = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-                label: Some("still first pixels"),
-                contents: bytemuck::cast_slice(&vec![NO_PIXEL; words]),
+                label: Some("still first pixels and frame counters"),
+                contents: bytemuck::cast_slice(&contents),
                 usage: usage_rw,
             });
             let keys = buffer("still feedback keys", list_staging_bytes);
@@ -574,14 +620,14 @@ impl GpuBackend {
             brick_view,
             normals,
             normal_view,
-            cell_ranges,
+            cell_base: nodes_len,
             sampler,
             tf,
             tf_uploaded: None,
             tile_used,
             slot_used,
             request_flags,
-            stats,
+            stats_offset: (tiles + slots + nodes_len) * 4,
             dummy_rays,
             frame_uniforms,
             compact_key,
@@ -593,6 +639,7 @@ impl GpuBackend {
             meta_staging,
             list_staging,
             targets: None,
+            in_flight: None,
             max_binding,
             max_workgroups: device.limits().max_compute_workgroups_per_dimension,
             uploads: UploadCounters::default(),
@@ -712,14 +759,12 @@ impl GpuBackend {
                 whole(8, &self.request_flags),
                 whole(9, rgba),
                 whole(10, depth),
-                whole(11, &self.stats),
                 wgpu::BindGroupEntry {
                     binding: 12,
                     resource: wgpu::BindingResource::TextureView(&self.normal_view),
                 },
                 whole(13, rays),
                 whole(14, &self.order.first),
-                whole(15, &self.cell_ranges),
             ],
         })
     }
@@ -849,13 +894,31 @@ impl GpuBackend {
     }
 
     /// An interactive frame (`still: None`), or a pass of a still (`Some(restart)`: `true` starts it
-    /// again, every ray fresh).
+    /// again, every ray fresh), waiting for its results: [`Self::submit`], then [`Self::advance`] after
+    /// each wait for the device.
     fn render_frame(
         &mut self,
         view: &View,
         frame: u32,
         still: Option<bool>,
     ) -> Result<Frame, GpuError> {
+        self.submit(view, frame, still)?;
+        loop {
+            readback::wait(&self.device)?;
+            if let Some(frame) = self.advance()? {
+                return Ok(frame);
+            }
+        }
+    }
+
+    /// Records and submits the rays and the compaction of a frame and asks for the mapping of its image,
+    /// counts and stats; nothing waits. At most one frame is in flight.
+    fn submit(&mut self, view: &View, frame: u32, still: Option<bool>) -> Result<(), GpuError> {
+        if self.in_flight.is_some() {
+            return Err(GpuError::Readback(
+                "a frame was submitted while the previous one was still in flight".into(),
+            ));
+        }
         let start = Instant::now();
         let mut uniforms = self.frame_uniforms(view, frame)?;
         uniforms.still = u32::from(still.is_some());
@@ -883,7 +946,11 @@ impl GpuBackend {
 
         // Submission 1: rays, compaction, and the copies of everything of known size.
         let mut encoder = self.device.create_command_encoder(&Default::default());
-        encoder.clear_buffer(&self.stats, 0, None);
+        encoder.clear_buffer(
+            &self.order.first,
+            self.stats_offset,
+            Some(STATS_LEN as u64 * 4),
+        );
         let bind_group = match (still, &targets.still) {
             (Some(restart), Some(still_targets)) => {
                 if restart {
@@ -923,16 +990,62 @@ impl GpuBackend {
             let (buffer, offset) = plan.count();
             encoder.copy_buffer_to_buffer(buffer, offset, &self.meta_staging, i as u64 * 4, 4);
         }
-        encoder.copy_buffer_to_buffer(&self.stats, 0, &self.meta_staging, 12, STATS_LEN as u64 * 4);
+        encoder.copy_buffer_to_buffer(
+            &self.order.first,
+            self.stats_offset,
+            &self.meta_staging,
+            12,
+            STATS_LEN as u64 * 4,
+        );
         self.queue.submit([encoder.finish()]);
-        let meta_bytes = self.meta_staging.size();
-        let data = read_buffers(
-            &self.device,
-            &[
-                (&targets.staging, rgba_bytes + depth_bytes),
-                (&self.meta_staging, meta_bytes),
-            ],
-        )?;
+        let read = PendingRead::start(&[
+            (&targets.staging, rgba_bytes + depth_bytes),
+            (&self.meta_staging, self.meta_staging.size()),
+        ]);
+        self.in_flight = Some(InFlight::Rays {
+            job: Job {
+                frame,
+                width,
+                height,
+                still: still.is_some(),
+                rgba_bytes,
+                start,
+            },
+            read,
+        });
+        Ok(())
+    }
+
+    /// Moves the frame in flight on as far as its mappings allow, never waiting: once the image and
+    /// counts are mapped, submits the copies of the lists' first `count` entries (and, in a still pass,
+    /// their keys) and maps those; once they are mapped, returns the frame. `None`: not yet (or nothing
+    /// in flight).
+    fn advance(&mut self) -> Result<Option<Frame>, GpuError> {
+        match self.in_flight.take() {
+            None => Ok(None),
+            Some(InFlight::Rays { job, read }) if read.ready() => {
+                let data = read.take()?;
+                self.submit_lists(job, data).map(|()| None)
+            }
+            Some(InFlight::Lists {
+                job,
+                image,
+                meta,
+                spans,
+                read,
+            }) if read.ready() => {
+                let lists = read.take()?;
+                Ok(Some(self.frame_of(job, &image, &meta, spans, &lists)))
+            }
+            waiting => {
+                self.in_flight = waiting;
+                Ok(None)
+            }
+        }
+    }
+
+    /// Submission 2: only the first `count` entries of each list travel back.
+    fn submit_lists(&mut self, job: Job, mut data: Vec<Vec<u8>>) -> Result<(), GpuError> {
         let meta: Vec<u32> = bytemuck::pod_collect_to_vec(&data[1]);
         let counts = [meta[0], meta[1], meta[2]];
         for (plan, &count) in self.lists.plans().into_iter().zip(&counts) {
@@ -943,8 +1056,6 @@ impl GpuBackend {
                 )));
             }
         }
-
-        // Submission 2: only the first `count` entries of each list travel back.
         let mut encoder = self.device.create_command_encoder(&Default::default());
         let mut offset = 0u64;
         let mut spans = [(0u64, 0u64); 3];
@@ -952,7 +1063,7 @@ impl GpuBackend {
             let bytes = count as u64 * 4;
             if bytes > 0 {
                 encoder.copy_buffer_to_buffer(plan.list(), 0, &self.list_staging, offset, bytes);
-                if still.is_some() {
+                if job.still {
                     let section = self.order.gathers[i].2 as u64 * 4;
                     encoder.copy_buffer_to_buffer(
                         &self.order.keys,
@@ -968,10 +1079,40 @@ impl GpuBackend {
         }
         self.queue.submit([encoder.finish()]);
         let mut staged = vec![(&self.list_staging, offset)];
-        if still.is_some() {
+        if job.still {
             staged.push((&self.order.key_staging, offset));
         }
-        let lists = read_buffers(&self.device, &staged)?;
+        let read = PendingRead::start(&staged);
+        self.in_flight = Some(InFlight::Lists {
+            job,
+            image: std::mem::take(&mut data[0]),
+            meta,
+            spans,
+            read,
+        });
+        Ok(())
+    }
+
+    /// The frame from its mapped image, counts and stats (`meta`) and lists.
+    fn frame_of(
+        &self,
+        job: Job,
+        image: &[u8],
+        meta: &[u32],
+        spans: [(u64, u64); 3],
+        lists: &[Vec<u8>],
+    ) -> Frame {
+        let Job {
+            frame,
+            width,
+            height,
+            rgba_bytes,
+            start,
+            ..
+        } = job;
+        let still = job.still.then_some(());
+        let offset = spans[2].0 + spans[2].1;
+        let counts = [meta[0], meta[1], meta[2]];
         let list = |i: usize| -> Vec<u32> {
             let (start, bytes) = spans[i];
             let words = |k: usize| -> Vec<u32> {
@@ -1001,9 +1142,9 @@ impl GpuBackend {
         }
 
         let pixels = (width * height) as usize;
-        let rgba: Vec<[f32; 4]> = bytemuck::pod_collect_to_vec(&data[0][..rgba_bytes as usize]);
+        let rgba: Vec<[f32; 4]> = bytemuck::pod_collect_to_vec(&image[..rgba_bytes as usize]);
         let depth: Vec<f32> =
-            bytemuck::pod_collect_to_vec::<u8, f32>(&data[0][rgba_bytes as usize..])
+            bytemuck::pod_collect_to_vec::<u8, f32>(&image[rgba_bytes as usize..])
                 .into_iter()
                 .map(|d| if d == NO_DEPTH { f32::INFINITY } else { d })
                 .collect();
@@ -1022,7 +1163,7 @@ impl GpuBackend {
             rays_stopped: stats_words[STAT_STOPPED as usize] as u64,
             seconds: start.elapsed().as_secs_f64(),
         };
-        Ok(Frame {
+        Frame {
             image: Image {
                 width,
                 height,
@@ -1040,7 +1181,7 @@ impl GpuBackend {
                 bytes_read_back: 12 + offset * (1 + u64::from(still.is_some())),
             },
             stats,
-        })
+        }
     }
 
     /// The queue writes of checked updates, counted in [`UploadCounters`], then one submission.
@@ -1070,8 +1211,9 @@ impl GpuBackend {
             gigavox::brick::cell_ranges(&b.voxels, brick_layout, &mut cells);
             let cell_words: &[u8] = bytemuck::cast_slice(&cells);
             let slot = self.layout.slot_index(b.slot) as u64;
+            let cell_word = self.cell_base + slot * cells_per_brick;
             self.queue
-                .write_buffer(&self.cell_ranges, slot * cells_per_brick * 4, cell_words);
+                .write_buffer(&self.ranges, cell_word * 4, cell_words);
             self.uploads.bricks += 1;
             self.uploads.bytes += (texels.len() + normals.len() + cell_words.len()) as u64;
         }
@@ -1127,6 +1269,44 @@ impl GpuBackend {
     /// Everything `apply` has written so far.
     pub fn uploads(&self) -> UploadCounters {
         self.uploads
+    }
+
+    /// Starts an interactive frame (`still: None`) or a still pass (`Some(restart)`) without waiting for
+    /// it: the non-blocking form of [`Backend::render`] and [`Backend::render_still_pass`] for a caller
+    /// that must not block (a browser's event loop). Call [`Self::collect`] on later turns until it
+    /// returns the frame; until then nothing else may be submitted. [`Backend::apply`] between the two
+    /// is allowed (its writes land after the frame's rays).
+    pub fn submit_frame(
+        &mut self,
+        view: &View,
+        frame: u32,
+        still: Option<bool>,
+    ) -> Result<(), BackendError> {
+        let device = self.device.clone();
+        Ok(catch_device_errors(&device, "render", || {
+            self.submit(view, frame, still)
+        })?)
+    }
+
+    /// The frame [`Self::submit_frame`] started, once its results are mapped; `None` while they are not
+    /// (the mappings' callbacks fire during `Device::poll` natively, which this calls without waiting,
+    /// and from the event loop in a browser). Never waits.
+    pub fn collect(&mut self) -> Result<Option<Frame>, BackendError> {
+        if self.in_flight.is_none() {
+            return Ok(None);
+        }
+        let device = self.device.clone();
+        Ok(catch_device_errors(&device, "render", || {
+            self.device
+                .poll(wgpu::PollType::Poll)
+                .map_err(|e| GpuError::Readback(e.to_string()))?;
+            self.advance()
+        })?)
+    }
+
+    /// A frame is submitted and not yet collected.
+    pub fn in_flight(&self) -> bool {
+        self.in_flight.is_some()
     }
 
     /// The node pool as the device holds it (a copy and a wait: for tests and diagnostics, not frames).

@@ -128,26 +128,121 @@ impl GpuError {
 /// A device error takes precedence over `work`'s own result: work that touches an invalid resource
 /// tends to fail later for a secondary reason (a map callback error, say), and the device's error is the
 /// cause. Scopes are per thread in wgpu, so `work` must record and submit on the calling thread.
+///
+/// On the web the scopes' promises resolve only after the calling task returns, and nothing may wait for
+/// them: their errors are kept and returned by the next call instead (one frame late, still an `Err`).
 pub fn catch_device_errors<T>(
     device: &wgpu::Device,
     during: &'static str,
     work: impl FnOnce() -> Result<T, GpuError>,
 ) -> Result<T, GpuError> {
+    #[cfg(target_arch = "wasm32")]
+    if let Some(late) = late_errors::take() {
+        return Err(late);
+    }
     let internal = device.push_error_scope(wgpu::ErrorFilter::Internal);
     let out_of_memory = device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
     let validation = device.push_error_scope(wgpu::ErrorFilter::Validation);
     let result = work();
     // Scopes pop innermost first; each pop takes effect at once, so the futures may resolve afterwards.
     let pending = [validation.pop(), out_of_memory.pop(), internal.pop()];
-    let mut first = None;
-    for future in pending {
-        if let Some(error) = pollster::block_on(future) {
-            first.get_or_insert(error);
+    #[cfg(target_arch = "wasm32")]
+    {
+        // An earlier call's device error is the likelier cause of a failure here (a map callback's).
+        if result.is_err()
+            && let Some(late) = late_errors::take()
+        {
+            return Err(late);
+        }
+        for future in pending {
+            wasm_bindgen_futures::spawn_local(async move {
+                if let Some(error) = future.await {
+                    late_errors::keep(GpuError::device(during, error));
+                }
+            });
+        }
+        result
+    }
+    #[cfg(not(target_arch = "wasm32"))]
+    {
+        let mut first = None;
+        for future in pending {
+            if let Some(error) = pollster::block_on(future) {
+                first.get_or_insert(error);
+            }
+        }
+        match first {
+            Some(error) => Err(GpuError::device(during, error)),
+            None => result,
         }
     }
-    match first {
-        Some(error) => Err(GpuError::device(during, error)),
-        None => result,
+}
+
+/// Device errors whose scopes resolved after their call returned (the web: one thread, no waiting).
+#[cfg(target_arch = "wasm32")]
+mod late_errors {
+    use std::cell::RefCell;
+
+    use super::GpuError;
+
+    thread_local! {
+        static FIRST: RefCell<Option<GpuError>> = const { RefCell::new(None) };
+    }
+
+    /// Keeps the first error until it is taken.
+    pub(super) fn keep(error: GpuError) {
+        FIRST.with(|f| {
+            f.borrow_mut().get_or_insert(error);
+        });
+    }
+
+    pub(super) fn take() -> Option<GpuError> {
+        FIRST.with(|f| f.borrow_mut().take())
+    }
+}
+
+/// The features and limits the backend asks of `adapter`: the adapter's own limits (the defaults cap
+/// 3D textures at 2048 and storage bindings at 128 MiB) and the best filterable brick format. Shared by
+/// [`GpuDevice::new`] and callers that open the device themselves (the web viewer lets eframe open it
+/// with this descriptor, asynchronously, and then takes it with [`GpuDevice::from_parts`]).
+pub fn device_descriptor(
+    adapter: &wgpu::Adapter,
+) -> Result<(wgpu::DeviceDescriptor<'static>, BrickFormat), GpuError> {
+    let info = adapter.get_info();
+    let (brick_format, required_features) = brick_format_for(adapter.features());
+    let limits = adapter.limits();
+    if limits.max_storage_buffers_per_shader_stage < RAYCAST_STORAGE_BUFFERS {
+        return Err(GpuError::MissingLimit {
+            adapter: info.name.clone(),
+            what: "storage buffers per shader stage",
+            need: RAYCAST_STORAGE_BUFFERS as u64,
+            have: limits.max_storage_buffers_per_shader_stage as u64,
+        });
+    }
+    Ok((
+        wgpu::DeviceDescriptor {
+            label: Some("gigavox"),
+            required_features,
+            required_limits: limits,
+            experimental_features: wgpu::ExperimentalFeatures::disabled(),
+            memory_hints: wgpu::MemoryHints::Performance,
+            trace: wgpu::Trace::Off,
+        },
+        brick_format,
+    ))
+}
+
+/// The best filterable brick format `features` allow, and the feature it needs.
+fn brick_format_for(features: wgpu::Features) -> (BrickFormat, wgpu::Features) {
+    if features.contains(wgpu::Features::TEXTURE_FORMAT_16BIT_NORM) {
+        (
+            BrickFormat::R16Unorm,
+            wgpu::Features::TEXTURE_FORMAT_16BIT_NORM,
+        )
+    } else if features.contains(wgpu::Features::FLOAT32_FILTERABLE) {
+        (BrickFormat::R32Float, wgpu::Features::FLOAT32_FILTERABLE)
+    } else {
+        (BrickFormat::R16Float, wgpu::Features::empty())
     }
 }
 
@@ -190,45 +285,77 @@ impl GpuDevice {
             .next()
             .ok_or(GpuError::NoAdapter { preference, found })?;
         let info = adapter.get_info();
-        let features = adapter.features();
-        let (brick_format, required_features) =
-            if features.contains(wgpu::Features::TEXTURE_FORMAT_16BIT_NORM) {
-                (
-                    BrickFormat::R16Unorm,
-                    wgpu::Features::TEXTURE_FORMAT_16BIT_NORM,
-                )
-            } else if features.contains(wgpu::Features::FLOAT32_FILTERABLE) {
-                (BrickFormat::R32Float, wgpu::Features::FLOAT32_FILTERABLE)
-            } else {
-                (BrickFormat::R16Float, wgpu::Features::empty())
-            };
-        let limits = adapter.limits();
-        if limits.max_storage_buffers_per_shader_stage < RAYCAST_STORAGE_BUFFERS {
-            return Err(GpuError::MissingLimit {
-                adapter: info.name.clone(),
-                what: "storage buffers per shader stage",
-                need: RAYCAST_STORAGE_BUFFERS as u64,
-                have: limits.max_storage_buffers_per_shader_stage as u64,
-            });
-        }
-        let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
-            label: Some("gigavox"),
-            required_features,
-            required_limits: limits,
-            experimental_features: wgpu::ExperimentalFeatures::disabled(),
-            memory_hints: wgpu::MemoryHints::Performance,
-            trace: wgpu::Trace::Off,
-        }))
-        .map_err(|source| GpuError::RequestDevice {
-            adapter: info.name.clone(),
-            source,
-        })?;
+        let (descriptor, brick_format) = device_descriptor(&adapter)?;
+        let (device, queue) =
+            pollster::block_on(adapter.request_device(&descriptor)).map_err(|source| {
+                GpuError::RequestDevice {
+                    adapter: info.name.clone(),
+                    source,
+                }
+            })?;
         Ok(Self {
             device,
             queue,
             info,
             brick_format,
         })
+    }
+
+    /// Opens the adapter `backends` offer first (the web: `Backends::BROWSER_WEBGPU`, whose only
+    /// adapter is the browser's), without blocking: the web viewer awaits it before its UI starts. The
+    /// device is the ray caster's own, apart from the one that draws the page (a lost canvas device,
+    /// as in headless browsers, leaves it working).
+    pub async fn open_async(backends: wgpu::Backends) -> Result<Self, GpuError> {
+        let mut descriptor = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
+        descriptor.backends = backends;
+        let instance = wgpu::Instance::new(descriptor);
+        let adapter = instance
+            .request_adapter(&wgpu::RequestAdapterOptions {
+                power_preference: wgpu::PowerPreference::HighPerformance,
+                ..Default::default()
+            })
+            .await
+            .map_err(|e| GpuError::NoAdapter {
+                preference: AdapterPreference::Any,
+                found: vec![e.to_string()],
+            })?;
+        let info = adapter.get_info();
+        let (descriptor, _) = device_descriptor(&adapter)?;
+        let (device, queue) = adapter
+            .request_device(&descriptor)
+            .await
+            .map_err(|source| GpuError::RequestDevice {
+                adapter: info.name.clone(),
+                source,
+            })?;
+        Ok(Self::from_parts(info, device, queue))
+    }
+
+    /// A device opened elsewhere (by eframe, say) with [`device_descriptor`]'s descriptor; the brick
+    /// format is the best the device's features allow.
+    /// On the web a lost device and errors outside any scope become the next call's error (see
+    /// [`catch_device_errors`]).
+    pub fn from_parts(info: wgpu::AdapterInfo, device: wgpu::Device, queue: wgpu::Queue) -> Self {
+        let (brick_format, _) = brick_format_for(device.features());
+        #[cfg(target_arch = "wasm32")]
+        {
+            device.set_device_lost_callback(|reason, message| {
+                late_errors::keep(GpuError::Device {
+                    during: "running",
+                    kind: "device lost",
+                    description: format!("{reason:?}: {message}"),
+                })
+            });
+            device.on_uncaptured_error(std::sync::Arc::new(|error| {
+                late_errors::keep(GpuError::device("running", error))
+            }));
+        }
+        Self {
+            device,
+            queue,
+            info,
+            brick_format,
+        }
     }
 
     pub fn adapter_name(&self) -> &str {

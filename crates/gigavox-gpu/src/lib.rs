@@ -40,5 +40,5 @@ pub mod uniforms;
 pub use backend::{GpuBackend, UploadCounters};
 pub use device::{
     AdapterPreference, BackendChoice, BrickFormat, GpuDevice, GpuError, catch_device_errors,
-    hardware_gpu_possible,
+    device_descriptor, hardware_gpu_possible,
 };

@@ -1,51 +1,109 @@
-//! Mapping staging buffers for reading.
+//! Mapping staging buffers for reading, without waiting: [`PendingRead::start`] asks for the mappings,
+//! their callbacks fire when the GPU is done (during `Device::poll` natively, from the browser's event
+//! loop on the web), and [`PendingRead::take`] copies the bytes out once [`PendingRead::ready`]. The
+//! blocking [`read_buffers`] is the same path with a wait in the middle.
+
+use std::sync::{Arc, Mutex};
 
 use crate::device::GpuError;
 
+/// Mappings asked for and not yet taken. Each buffer stays mapped (unusable by the GPU) until
+/// [`PendingRead::take`]; dropping it unmapped leaves the buffers mapped, so owners take it or unmap.
+#[derive(Debug)]
+pub(crate) struct PendingRead {
+    buffers: Vec<(wgpu::Buffer, u64)>,
+    /// Per buffer: `None` until its callback fires, then the mapping's outcome (sizes of 0 are
+    /// done from the start).
+    results: Arc<Mutex<Vec<Option<Result<(), String>>>>>,
+}
+
+impl PendingRead {
+    /// Maps the first `size` bytes of each buffer (`MAP_READ`); nothing waits.
+    pub(crate) fn start(buffers: &[(&wgpu::Buffer, u64)]) -> Self {
+        let results = Arc::new(Mutex::new(
+            buffers
+                .iter()
+                .map(|&(_, size)| (size == 0).then_some(Ok(())))
+                .collect::<Vec<_>>(),
+        ));
+        for (i, &(buffer, size)) in buffers.iter().enumerate() {
+            if size == 0 {
+                continue;
+            }
+            let results = results.clone();
+            buffer
+                .slice(..size)
+                .map_async(wgpu::MapMode::Read, move |result| {
+                    if let Ok(mut r) = results.lock() {
+                        r[i] = Some(result.map_err(|e| e.to_string()));
+                    }
+                });
+        }
+        Self {
+            buffers: buffers.iter().map(|&(b, s)| (b.clone(), s)).collect(),
+            results,
+        }
+    }
+
+    /// Every callback has fired.
+    pub(crate) fn ready(&self) -> bool {
+        self.results
+            .lock()
+            .is_ok_and(|r| r.iter().all(Option::is_some))
+    }
+
+    /// The bytes of each buffer (empty for sizes of 0), every buffer unmapped again. Call once
+    /// [`Self::ready`].
+    pub(crate) fn take(self) -> Result<Vec<Vec<u8>>, GpuError> {
+        let results = self
+            .results
+            .lock()
+            .map_err(|_| GpuError::Readback("a map callback panicked".into()))?
+            .clone();
+        let mut out = vec![Vec::new(); self.buffers.len()];
+        let mut failure = None;
+        for (i, ((buffer, size), result)) in self.buffers.iter().zip(results).enumerate() {
+            if *size == 0 {
+                continue;
+            }
+            match result {
+                Some(Ok(())) => {
+                    match buffer.slice(..*size).get_mapped_range() {
+                        Ok(view) => out[i] = view.to_vec(),
+                        Err(e) => failure = Some(e.to_string()),
+                    }
+                    buffer.unmap();
+                }
+                Some(Err(e)) => failure = Some(e),
+                None => failure = Some("a mapping was taken before it was done".into()),
+            }
+        }
+        match failure {
+            Some(reason) => Err(GpuError::Readback(reason)),
+            None => Ok(out),
+        }
+    }
+}
+
 /// Maps the first `size` bytes of each buffer (`MAP_READ`), waits for the GPU once, and copies them out.
-/// Sizes of 0 are skipped (an empty vector). Every buffer is unmapped again before returning.
+/// Sizes of 0 are skipped (an empty vector). Every buffer is unmapped again before returning. Native only
+/// in practice: a browser fires the callbacks only after the calling task returns.
 pub(crate) fn read_buffers(
     device: &wgpu::Device,
     buffers: &[(&wgpu::Buffer, u64)],
 ) -> Result<Vec<Vec<u8>>, GpuError> {
-    let (sender, receiver) = std::sync::mpsc::channel();
-    let mut pending = 0;
-    for (i, &(buffer, size)) in buffers.iter().enumerate() {
-        if size == 0 {
-            continue;
-        }
-        let sender = sender.clone();
-        buffer
-            .slice(..size)
-            .map_async(wgpu::MapMode::Read, move |result| {
-                // The receiver outlives every callback: poll below waits for all of them.
-                let _ = sender.send((i, result));
-            });
-        pending += 1;
+    let pending = PendingRead::start(buffers);
+    wait(device)?;
+    if !pending.ready() {
+        return Err(GpuError::Readback("a map callback was dropped".into()));
     }
+    pending.take()
+}
+
+/// Waits until the device has finished all submitted work and fired its callbacks.
+pub(crate) fn wait(device: &wgpu::Device) -> Result<(), GpuError> {
     device
         .poll(wgpu::PollType::wait_indefinitely())
-        .map_err(|e| GpuError::Readback(e.to_string()))?;
-    let mut out = vec![Vec::new(); buffers.len()];
-    let mut failure = None;
-    for _ in 0..pending {
-        let (i, result) = receiver
-            .recv()
-            .map_err(|_| GpuError::Readback("a map callback was dropped".into()))?;
-        match result {
-            Ok(()) => {
-                let (buffer, size) = buffers[i];
-                match buffer.slice(..size).get_mapped_range() {
-                    Ok(view) => out[i] = view.to_vec(),
-                    Err(e) => failure = Some(e.to_string()),
-                }
-                buffer.unmap();
-            }
-            Err(e) => failure = Some(e.to_string()),
-        }
-    }
-    match failure {
-        Some(reason) => Err(GpuError::Readback(reason)),
-        None => Ok(out),
-    }
+        .map(|_| ())
+        .map_err(|e| GpuError::Readback(e.to_string()))
 }

@@ -39,8 +39,9 @@ pub const NO_DEPTH: f32 = -1.0;
 pub const MAX_RAY_ITERATIONS: u32 = 1 << 22;
 /// Stand-in for 1/0 in ray–box tests (see `safe_recip` in raycast.wgsl).
 pub const HUGE_RECIPROCAL: f32 = 1e30;
-/// Storage buffers bound by the ray caster: a device must allow this many per stage.
-pub const RAYCAST_STORAGE_BUFFERS: u32 = 12;
+/// Storage buffers bound by the ray caster: a device must allow this many per stage. Kept at 10, the
+/// most WebGPU adapters offer (Chromium on SwiftShader among them; the default limit is 8).
+pub const RAYCAST_STORAGE_BUFFERS: u32 = 10;
 /// `RayState::status` of a still's ray (WGSL `RayState`, the CPU caster's `RayStatus`). Fresh is 0 so
 /// that a zeroed ray-state buffer is a still that has not started.
 pub const RAY_FRESH: u32 = 0;
