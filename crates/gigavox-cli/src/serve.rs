@@ -1,10 +1,16 @@
-//! `gigavox serve`: stores made by `gigavox convert`, over HTTP, for `gigavox render` and `gigavox view`
-//! on other machines (`gigavox view http://HOST:PORT/NAME`): bricks stream as the rays ask for them.
+//! `gigavox serve`: the web viewer, and stores made by `gigavox convert` over HTTP for `gigavox render`
+//! and `gigavox view` on other machines (`gigavox view http://HOST:PORT/NAME`): bricks stream as the rays
+//! ask for them.
 //!
 //! Each store is served read-only at `/NAME/…`, NAME being its folder's name, with what a Zarr reader
 //! over HTTP needs: byte ranges (`Range`, `206 Partial Content`, `416` for a range past the end), content
-//! types by extension, `HEAD`, and CORS so that a viewer on another origin may read it. `/` lists the
-//! stores.
+//! types by extension, `HEAD`, and CORS so that a viewer on another origin may read it. `/stores` lists
+//! the stores.
+//!
+//! The web viewer (the folder `web/build.sh` writes: [`WEB_FILES`]) is served at `/`: the folder given
+//! with `--web`, else the first of `web/` next to the binary and `../web/` from it (where `web/build.sh`
+//! puts it by default: `target/web` beside `target/release/gigavox`). Without one, `/` lists the stores
+//! and a one-line note says how to build it. Only the files of [`WEB_FILES`] are served from it.
 //!
 //! What can be read is exactly the files inside the served folders: a request's path is decoded, any
 //! `.`, `..` or empty segment and any backslash or NUL is refused, and the file it names is resolved
@@ -31,9 +37,14 @@ use crate::UserError;
 #[derive(Debug, Args)]
 pub struct ServeArgs {
     /// OME-Zarr stores made by `gigavox convert` (folders). Each is served at /NAME/, NAME being the
-    /// folder's name, and opens with `gigavox render|view http://ADDR:PORT/NAME`.
-    #[arg(required = true, value_name = "STORE")]
+    /// folder's name, and opens with `gigavox render|view http://ADDR:PORT/NAME`. None: only the web
+    /// viewer (its built-in scenes).
+    #[arg(value_name = "STORE")]
     pub stores: Vec<PathBuf>,
+    /// The web viewer's folder (what `web/build.sh` writes), served at /. Default: web/ next to the
+    /// binary, else ../web/ from it (web/build.sh's default output, target/web).
+    #[arg(long, value_name = "DIR")]
+    pub web: Option<PathBuf>,
     /// Port to listen on; 0 picks a free one (the URLs printed say which).
     #[arg(long, default_value_t = 8000)]
     pub port: u16,
@@ -57,12 +68,27 @@ struct Served {
 #[derive(Debug)]
 struct Stores {
     served: Vec<Served>,
+    /// The web viewer's folder, if there is one.
+    web: Option<PathBuf>,
     log: bool,
 }
 
+/// The files of the web viewer's folder (`web/build.sh`'s output), each served at `/FILE`; `/` is the
+/// first.
+pub const WEB_FILES: &[&str] = &["index.html", "gigavox_web.js", "gigavox_web_bg.wasm"];
+
 pub fn run(a: ServeArgs) -> anyhow::Result<()> {
+    let web = find_web(a.web.as_deref())?;
+    if web.is_none() && a.stores.is_empty() {
+        return Err(anyhow::Error::new(UserError(
+            "nothing to serve: no stores given and no web viewer found (build it with web/build.sh, \
+             or pass --web DIR)"
+                .into(),
+        )));
+    }
     let stores = Arc::new(Stores {
         served: check_stores(&a.stores)?,
+        web,
         log: a.log,
     });
     let runtime = tokio::runtime::Builder::new_multi_thread()
@@ -71,6 +97,36 @@ pub fn run(a: ServeArgs) -> anyhow::Result<()> {
         .build()
         .context("cannot start the HTTP server's runtime")?;
     runtime.block_on(serve(stores, SocketAddr::new(a.bind, a.port)))
+}
+
+/// The web viewer's folder: `explicit` (an error if it lacks a file of [`WEB_FILES`]), else the first
+/// folder beside the binary that has them all (`None`, with a one-line note on stderr, when none does).
+fn find_web(explicit: Option<&Path>) -> anyhow::Result<Option<PathBuf>> {
+    let complete = |dir: &Path| WEB_FILES.iter().all(|f| dir.join(f).is_file());
+    if let Some(dir) = explicit {
+        if let Some(missing) = WEB_FILES.iter().find(|f| !dir.join(f).is_file()) {
+            return Err(anyhow::Error::new(UserError(format!(
+                "--web {}: no {missing} in it; web/build.sh writes the viewer's folder",
+                dir.display()
+            ))));
+        }
+        return Ok(Some(dir.to_path_buf()));
+    }
+    let exe = std::env::current_exe().context("cannot find the gigavox binary's folder")?;
+    let beside = exe.parent().map(Path::to_path_buf).unwrap_or_default();
+    let candidates = [beside.join("web"), beside.join("../web")];
+    match candidates.iter().find(|d| complete(d)) {
+        Some(dir) => Ok(Some(dir.canonicalize().unwrap_or_else(|_| dir.clone()))),
+        None => {
+            eprintln!(
+                "gigavox: no web viewer in {} or {}: serving the stores only (build it with \
+                 web/build.sh, or pass --web DIR)",
+                candidates[0].display(),
+                candidates[1].display()
+            );
+            Ok(None)
+        }
+    }
 }
 
 /// Every source must be a gigavox store folder, with a name no other source has.
@@ -117,12 +173,21 @@ async fn serve(stores: Arc<Stores>, address: SocketAddr) -> anyhow::Result<()> {
         .await
         .map_err(|e| anyhow::Error::new(UserError(format!("cannot listen on {address}: {e}"))))?;
     let local = listener.local_addr()?;
+    // Store URLs first (scripts read the first line), then the viewer's.
     for s in &stores.served {
         println!("http://{local}/{}", s.name);
     }
+    if stores.web.is_some() {
+        println!("http://{local}/");
+    }
     eprintln!(
-        "gigavox: serving {} store(s) on http://{local}/ (open one with `gigavox view URL`); Ctrl-C stops",
-        stores.served.len()
+        "gigavox: serving {} store(s) on http://{local}/ (open one with `gigavox view URL`){}; Ctrl-C stops",
+        stores.served.len(),
+        if stores.web.is_some() {
+            format!("; the web viewer: open http://{local}/ in a browser with WebGPU")
+        } else {
+            String::new()
+        }
     );
     if !address.ip().is_loopback() {
         eprintln!(
@@ -156,7 +221,20 @@ async fn answer(State(stores): State<Arc<Stores>>, request: Request) -> Response
     }
     let path = request.uri().path().to_string();
     let method = request.method().clone();
-    let response = if path == "/" {
+    let web_file = stores.web.as_ref().and_then(|dir| {
+        let name = if path == "/" {
+            WEB_FILES[0]
+        } else {
+            path.strip_prefix('/')?
+        };
+        WEB_FILES.contains(&name).then(|| dir.join(name))
+    });
+    let response = if let Some(file) = web_file {
+        match ServeFile::new(file).oneshot(request).await {
+            Ok(response) => response.map(Body::new),
+            Err(never) => match never {},
+        }
+    } else if path == "/" || path == "/stores" {
         index(&stores)
     } else {
         match stores.resolve(&path) {
@@ -265,6 +343,7 @@ mod tests {
                 name: "s.zarr".into(),
                 root: root.canonicalize().unwrap(),
             }],
+            web: None,
             log: false,
         };
         assert!(stores.resolve("/s.zarr/zarr.json").is_some());

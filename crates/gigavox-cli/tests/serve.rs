@@ -253,7 +253,8 @@ fn serves_ranges_content_types_head_and_cors() {
     );
 
     assert_eq!(request(a, "PUT", &path, &[]).status, 405, "read-only");
-    let index = get(a, "/", &[]);
+    // `/` is the web viewer when there is one beside the binary; `/stores` always lists the stores.
+    let index = get(a, "/stores", &[]);
     assert_eq!(index.status, 200);
     assert!(
         index
@@ -402,5 +403,72 @@ fn bad_stores_and_a_busy_port_exit_2_with_one_line() {
     one_line_error(
         &gigavox(&["serve", "s.zarr", "--port", &port], dir.path()),
         "cannot listen",
+    );
+}
+
+/// A folder with the web viewer's three files (their contents are what `serve` must hand back as is).
+fn web_folder(dir: &Path) -> PathBuf {
+    let web = dir.join("web");
+    std::fs::create_dir_all(&web).unwrap();
+    std::fs::write(
+        web.join("index.html"),
+        "<!doctype html><title>gigavox</title>",
+    )
+    .unwrap();
+    std::fs::write(
+        web.join("gigavox_web.js"),
+        "export default function init() {}",
+    )
+    .unwrap();
+    std::fs::write(web.join("gigavox_web_bg.wasm"), b"\0asm\x01\0\0\0").unwrap();
+    std::fs::write(web.join("other.txt"), "not a viewer file").unwrap();
+    web
+}
+
+#[test]
+fn the_web_viewer_is_served_at_the_root_beside_the_stores() {
+    let dir = store();
+    let web = web_folder(dir.path());
+    let server = serve(dir.path(), &["s.zarr", "--web", web.to_str().unwrap()]);
+    let a = &server.address;
+    let page = get(a, "/", &[]);
+    assert_eq!(page.status, 200);
+    assert!(
+        page.header("content-type")
+            .unwrap()
+            .starts_with("text/html")
+    );
+    assert_eq!(page.body, std::fs::read(web.join("index.html")).unwrap());
+    let wasm = get(a, "/gigavox_web_bg.wasm", &[]);
+    assert_eq!(wasm.status, 200);
+    // Browsers compile a module while it streams in only when it says it is wasm.
+    assert_eq!(wasm.header("content-type"), Some("application/wasm"));
+    assert_eq!(wasm.body, b"\0asm\x01\0\0\0");
+    assert!(
+        get(a, "/gigavox_web.js", &[])
+            .header("content-type")
+            .unwrap()
+            .contains("javascript")
+    );
+    // Only the viewer's files: nothing else of its folder, nothing above it.
+    assert_eq!(get(a, "/other.txt", &[]).status, 404);
+    assert_eq!(get(a, "/../web/index.html", &[]).status, 404);
+    assert_eq!(get(a, "/%2e%2e/s.zarr/zarr.json", &[]).status, 404);
+    // The stores are still there, and listed.
+    assert_eq!(get(a, "/s.zarr/zarr.json", &[]).status, 200);
+    assert!(String::from_utf8_lossy(&get(a, "/stores", &[]).body).contains("s.zarr"));
+}
+
+#[test]
+fn a_web_folder_without_the_viewer_exits_2_with_one_line() {
+    let dir = store();
+    let web = web_folder(dir.path());
+    std::fs::remove_file(web.join("gigavox_web_bg.wasm")).unwrap();
+    one_line_error(
+        &gigavox(
+            &["serve", "s.zarr", "--web", "web", "--port", "0"],
+            dir.path(),
+        ),
+        "no gigavox_web_bg.wasm",
     );
 }

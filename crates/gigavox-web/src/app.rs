@@ -1,0 +1,409 @@
+//! The web viewer's eframe app: the native viewer's panels and rules (TF editor, HUD, navigation, the
+//! refiner: moving frames at a scale that holds the frame rate, then the converged still) over a
+//! [`Driver`] that renders on the UI loop without waiting. Drag orbits, right drag pans, the wheel
+//! zooms towards the cursor, R resets the camera; the panel copies the view as a link or as a
+//! `gigavox render` command.
+
+use eframe::egui;
+use gigavox::backend::Backend;
+use gigavox::cache::{CacheConfig, FrameBudget, ProductionMode};
+use gigavox::pool::{PoolBudget, PoolLayout};
+use gigavox::producer::scenes::{self, SceneOptions};
+use gigavox::render::View;
+use gigavox::render::camera::Camera;
+use gigavox::session::Session;
+use gigavox_gpu::{GpuBackend, GpuDevice};
+use gigavox_viewer::histogram::ValueSample;
+use gigavox_viewer::hud::{Hud, HudState};
+use gigavox_viewer::navigation::{self, ORBIT_DEGREES_PER_PIXEL, ZOOM_PER_SCROLL};
+use gigavox_viewer::refine::{Phase, Refiner, SETTLE};
+use gigavox_viewer::tf_editor::TfEditor;
+use gigavox_viewer::url_state::UrlState;
+use gigavox_viewer::view_spec::{self, Look};
+use web_time::Instant;
+
+use crate::driver::{Driver, Reply};
+use crate::page;
+
+/// The web's pool defaults (the CLI's are 16 MiB and 256 MiB): a browser tab shares the GPU's memory
+/// with the page and every other tab.
+pub const DEFAULT_NODE_POOL: u64 = 16 << 20;
+pub const DEFAULT_BRICK_POOL: u64 = 64 << 20;
+/// Frame rate held while the camera moves (`gigavox view --target-fps`'s default).
+const TARGET_FPS: f32 = 20.0;
+/// The per-frame production budget (`gigavox view`'s default count): bricks are produced on the UI
+/// thread, so the time bound is what keeps a frame short.
+const BUDGET_BRICKS: usize = 256;
+const BUDGET_TIME: std::time::Duration = std::time::Duration::from_millis(12);
+
+pub struct WebApp {
+    driver: Driver,
+    state: UrlState,
+    layout: PoolLayout,
+    backend: String,
+    view: View,
+    tf: TfEditor,
+    initial: Camera,
+    camera: Camera,
+    refiner: Refiner,
+    hud: Hud,
+    texture: Option<egui::TextureHandle>,
+    generation: u64,
+    hold_until: Option<Instant>,
+    last_size: (u32, u32),
+    fresh_image: bool,
+    failed: Option<String>,
+    /// Frames and still passes that have come back.
+    hud_frames: u64,
+}
+
+impl std::fmt::Debug for WebApp {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("WebApp")
+            .field("source", &self.state.source)
+            .finish_non_exhaustive()
+    }
+}
+
+impl WebApp {
+    /// The viewer of what `state` names on `gpu`; errors are one line for the page to show.
+    pub fn new(gpu: &GpuDevice, state: UrlState) -> Result<Self, String> {
+        let scene =
+            scenes::procedural(&state.source, SceneOptions::default())?.ok_or_else(|| {
+                format!(
+                    "source {:?}: the web viewer opens the built-in scenes ({})",
+                    state.source,
+                    scenes::SCENES
+                        .iter()
+                        .map(|(n, _)| *n)
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                )
+            })?;
+        let info = scene.producer.info().clone();
+        let look = Look::from(scene.look);
+        let view = view_spec::build_view(&state.view, &info, &look)?;
+        let tf = view_spec::resolve_tf(state.view.tf.as_deref(), &info, &look)?;
+        let editor = TfEditor::new(
+            tf,
+            Some(
+                state
+                    .view
+                    .tf
+                    .clone()
+                    .unwrap_or_else(|| look.default_tf.into()),
+            ),
+            state.view.window.unwrap_or(look.default_window),
+            info.value_range,
+            info.world_extent().max_element(),
+            ValueSample::of(&*scene.producer),
+        );
+        let budget = PoolBudget {
+            node_pool_bytes: state.node_pool.unwrap_or(DEFAULT_NODE_POOL),
+            brick_pool_bytes: state.brick_pool.unwrap_or(DEFAULT_BRICK_POOL),
+        };
+        let layout = PoolLayout::new(&info.tree, budget, gpu.max_texture_edge())
+            .map_err(|e| format!("pools: {e}"))?;
+        let backend =
+            GpuBackend::new(info.clone(), layout, gpu).map_err(|e| format!("GPU backend: {e}"))?;
+        let config = CacheConfig {
+            budget: FrameBudget {
+                max_bricks: BUDGET_BRICKS,
+                max_tiles: BUDGET_BRICKS,
+                max_time: Some(BUDGET_TIME),
+            },
+            // One thread: productions finish within the frame that dispatched them.
+            mode: ProductionMode::Deterministic,
+        };
+        let session = Session::new(scene.producer, backend, config).map_err(|e| e.to_string())?;
+        let backend = session.backend().description();
+        let camera = view.camera;
+        Ok(Self {
+            driver: Driver::new(session),
+            refiner: Refiner::new((view.width, view.height), TARGET_FPS),
+            last_size: (view.width, view.height),
+            layout,
+            backend,
+            view,
+            tf: editor,
+            initial: camera,
+            camera,
+            hud: Hud::default(),
+            texture: None,
+            generation: 0,
+            hold_until: None,
+            fresh_image: false,
+            failed: None,
+            hud_frames: 0,
+            state,
+        })
+    }
+
+    fn move_camera(&mut self, camera: Camera) {
+        if camera != self.camera {
+            self.camera = camera;
+            self.invalidate();
+        }
+    }
+
+    fn invalidate(&mut self) {
+        self.refiner.invalidate();
+        self.generation += 1;
+        self.hold_until = Some(Instant::now() + SETTLE);
+    }
+
+    fn held(&mut self) -> Option<std::time::Duration> {
+        let left = self.hold_until?.saturating_duration_since(Instant::now());
+        if left.is_zero() {
+            self.hold_until = None;
+            None
+        } else {
+            Some(left)
+        }
+    }
+
+    fn fail(&mut self, message: String) {
+        page::fail(message.clone());
+        self.failed.get_or_insert(message);
+    }
+
+    /// The view now, at full resolution, one ray per pixel (a still sets its `spp`).
+    fn full_view(&self) -> View {
+        let mut v = self.view.clone();
+        v.camera = self.camera;
+        v.tf = self.tf.tables();
+        v.window = self.tf.render_window();
+        v.settings.spp = 1;
+        v
+    }
+
+    /// Takes what the driver has brought back; true when something arrived.
+    fn collect(&mut self) -> bool {
+        match self.driver.poll(self.generation) {
+            Ok(None) => false,
+            Ok(Some(reply)) => {
+                self.take(reply);
+                true
+            }
+            Err(e) => {
+                self.fail(format!("{e:#} (after {} frames)", self.hud_frames));
+                false
+            }
+        }
+    }
+
+    fn take(&mut self, reply: Reply) {
+        self.hud_frames += 1;
+        match reply {
+            Reply::Frame {
+                pass,
+                generation,
+                image,
+                seconds,
+                frame_cache,
+            } => {
+                self.hud.record(seconds, &frame_cache);
+                self.last_size = (image.width, image.height);
+                if generation == self.generation {
+                    self.refiner.absorb(pass, image, seconds);
+                } else {
+                    self.refiner.absorb_stale(pass, image, seconds);
+                }
+                self.fresh_image = true;
+            }
+            Reply::StillPass {
+                generation,
+                image,
+                seconds,
+                frame_cache,
+            } => {
+                self.hud.record(seconds, &frame_cache);
+                self.last_size = (image.width, image.height);
+                if generation == self.generation {
+                    self.refiner.absorb_still_pass(image);
+                    self.fresh_image = true;
+                }
+            }
+            Reply::Still(image) => {
+                if let Some(image) = image {
+                    self.refiner.absorb_still(image);
+                    self.fresh_image = true;
+                }
+            }
+        }
+    }
+
+    fn order(&mut self) {
+        if self.driver.busy() || self.failed.is_some() {
+            return;
+        }
+        if self.refiner.phase() == Phase::Refining && self.held().is_some() {
+            return;
+        }
+        let Some(pass) = self.refiner.next() else {
+            return;
+        };
+        let mut view = self.full_view();
+        view.width = pass.width;
+        view.height = pass.height;
+        if pass.still {
+            view.settings.spp = self.view.settings.spp;
+        }
+        if let Err(e) = self.driver.submit(view, pass, self.generation) {
+            self.fail(format!("{e:#}"));
+        }
+    }
+
+    fn status(&self) -> String {
+        let spp = self.view.settings.spp.max(1);
+        match self.refiner.phase() {
+            Phase::Converged => format!("converged ({spp} spp)"),
+            Phase::Moving => "moving".into(),
+            Phase::Refining => format!(
+                "refining: still pass {} ({spp} spp)",
+                self.refiner.still_passes()
+            ),
+        }
+    }
+
+    fn side_panel(&mut self, ui: &mut egui::Ui, ctx: &egui::Context) -> bool {
+        let changed = self.tf.ui(ui);
+        ui.separator();
+        let (tf, window) = (self.tf.spec().map(str::to_owned), self.tf.window());
+        if ui.button("Copy link to this view").clicked() {
+            ctx.copy_text(self.state.query(&self.camera, tf.as_deref(), window));
+        }
+        if ui.button("Copy as `gigavox render`").clicked() {
+            ctx.copy_text(
+                self.state
+                    .render_command(&self.camera, tf.as_deref(), window),
+            );
+        }
+        ui.separator();
+        let status = self.status();
+        let state = HudState {
+            backend: &self.backend,
+            scale: self.last_size.0 as f32 / self.view.width as f32,
+            moving_scale: self.refiner.scale(),
+            width: self.last_size.0,
+            height: self.last_size.1,
+            layout: &self.layout,
+            cache: &self.driver.cache,
+            status: &status,
+        };
+        self.hud.ui(ui, &state);
+        changed
+    }
+
+    fn image_rect(&self, area: egui::Rect) -> egui::Rect {
+        let (w, h) = (self.view.width as f32, self.view.height as f32);
+        let s = (area.width() / w).min(area.height() / h);
+        egui::Rect::from_center_size(area.center(), egui::vec2(w * s, h * s))
+    }
+
+    fn navigate(&mut self, ctx: &egui::Context, response: &egui::Response, area: egui::Rect) {
+        let d = response.drag_delta();
+        if response.dragged_by(egui::PointerButton::Primary) && d != egui::Vec2::ZERO {
+            self.move_camera(navigation::orbit(
+                &self.camera,
+                -d.x * ORBIT_DEGREES_PER_PIXEL,
+                d.y * ORBIT_DEGREES_PER_PIXEL,
+            ));
+        }
+        if (response.dragged_by(egui::PointerButton::Secondary)
+            || response.dragged_by(egui::PointerButton::Middle))
+            && d != egui::Vec2::ZERO
+        {
+            let h = area.height().max(1.0);
+            self.move_camera(navigation::pan(&self.camera, -d.x / h, d.y / h));
+        }
+        if let Some(pos) = response.hover_pos() {
+            let scroll = ctx.input(|i| i.smooth_scroll_delta().y);
+            if scroll != 0.0 {
+                let image = self.image_rect(area);
+                let h = image.height().max(1.0);
+                let at = [
+                    (pos.x - image.center().x) / h,
+                    (image.center().y - pos.y) / h,
+                ];
+                self.move_camera(navigation::zoom_towards(
+                    &self.camera,
+                    (scroll * ZOOM_PER_SCROLL).exp(),
+                    at,
+                ));
+            }
+        }
+        if !ctx.egui_wants_keyboard_input() && ctx.input(|i| i.key_pressed(egui::Key::R)) {
+            self.move_camera(self.initial);
+        }
+    }
+
+    fn show_image(&mut self, ctx: &egui::Context, ui: &egui::Ui, area: egui::Rect) {
+        if self.fresh_image
+            && let Some(image) = self.refiner.shown()
+        {
+            self.fresh_image = false;
+            let colour = egui::ColorImage::from_rgba_unmultiplied(
+                [image.width as usize, image.height as usize],
+                &image.to_rgba8(),
+            );
+            match self.texture.as_mut() {
+                Some(t) => t.set(colour, egui::TextureOptions::LINEAR),
+                None => {
+                    self.texture =
+                        Some(ctx.load_texture("volume", colour, egui::TextureOptions::LINEAR))
+                }
+            }
+        }
+        if let Some(texture) = &self.texture {
+            let rect = self.image_rect(area);
+            ui.painter().rect_filled(rect, 0.0, egui::Color32::BLACK);
+            ui.painter().image(
+                texture.id(),
+                rect,
+                egui::Rect::from_min_max(egui::pos2(0.0, 0.0), egui::pos2(1.0, 1.0)),
+                egui::Color32::WHITE,
+            );
+        }
+    }
+}
+
+impl eframe::App for WebApp {
+    fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
+        let ctx = ui.ctx().clone();
+        let arrived = self.collect();
+        let mut tf_changed = false;
+        egui::Panel::right("tf").default_size(300.0).show(ui, |ui| {
+            egui::ScrollArea::vertical().show(ui, |ui| tf_changed = self.side_panel(ui, &ctx));
+        });
+        if tf_changed {
+            self.invalidate();
+        }
+        egui::CentralPanel::default().show(ui, |ui| {
+            if let Some(message) = &self.failed {
+                ui.colored_label(egui::Color32::LIGHT_RED, format!("gigavox: {message}"));
+            }
+            let area = ui.available_rect_before_wrap();
+            let response = ui.interact(area, ui.scope_id().with("volume"), egui::Sense::drag());
+            self.navigate(&ctx, &response, area);
+            self.order();
+            self.show_image(&ctx, ui, area);
+        });
+        // The page API's image changes only when a frame arrives (a copy of the view's pixels).
+        page::publish(
+            self.refiner.converged(),
+            self.refiner.shown().filter(|_| arrived),
+        );
+        if self.failed.is_some() {
+            return;
+        }
+        if self.driver.busy() {
+            // The GPU's mappings complete between turns: look again on the next animation frame.
+            ctx.request_repaint();
+        } else if let Some(wait) = self.held() {
+            ctx.request_repaint_after(wait);
+        } else if !self.refiner.converged() {
+            ctx.request_repaint();
+        }
+    }
+}
