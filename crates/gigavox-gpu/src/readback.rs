@@ -7,14 +7,16 @@ use std::sync::{Arc, Mutex};
 
 use crate::device::GpuError;
 
+/// Per buffer: `None` until its map callback fires, then the mapping's outcome.
+type MapResults = Arc<Mutex<Vec<Option<Result<(), String>>>>>;
+
 /// Mappings asked for and not yet taken. Each buffer stays mapped (unusable by the GPU) until
 /// [`PendingRead::take`]; dropping it unmapped leaves the buffers mapped, so owners take it or unmap.
 #[derive(Debug)]
 pub(crate) struct PendingRead {
     buffers: Vec<(wgpu::Buffer, u64)>,
-    /// Per buffer: `None` until its callback fires, then the mapping's outcome (sizes of 0 are
-    /// done from the start).
-    results: Arc<Mutex<Vec<Option<Result<(), String>>>>>,
+    /// Sizes of 0 are done from the start.
+    results: MapResults,
 }
 
 impl PendingRead {
