@@ -173,12 +173,20 @@ async fn serve(stores: Arc<Stores>, address: SocketAddr) -> anyhow::Result<()> {
         .await
         .map_err(|e| anyhow::Error::new(UserError(format!("cannot listen on {address}: {e}"))))?;
     let local = listener.local_addr()?;
-    // Store URLs first (scripts read the first line), then the viewer's.
-    for s in &stores.served {
-        println!("http://{local}/{}", s.name);
-    }
+    // Store URLs first (scripts read the first line), then the viewer's, in one write; a reader that
+    // stops after the first line (closing the pipe) must not stop the server, so errors are ignored.
+    let mut urls: String = stores
+        .served
+        .iter()
+        .map(|s| format!("http://{local}/{}\n", s.name))
+        .collect();
     if stores.web.is_some() {
-        println!("http://{local}/");
+        urls += &format!("http://{local}/\n");
+    }
+    {
+        use std::io::Write;
+        let mut out = std::io::stdout().lock();
+        let _ = out.write_all(urls.as_bytes()).and_then(|()| out.flush());
     }
     eprintln!(
         "gigavox: serving {} store(s) on http://{local}/ (open one with `gigavox view URL`){}; Ctrl-C stops",
