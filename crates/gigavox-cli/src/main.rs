@@ -57,8 +57,9 @@ enum Command {
     /// Run the fixed benchmark suite (gigavox cold/warm, the dense baseline, VTK and vdb_render when
     /// installed) and write bench.json, a Markdown table and side-by-side images.
     Bench(bench::BenchArgs),
-    /// Serve stores over HTTP (byte ranges, CORS; this machine only unless --bind says otherwise), so
-    /// that `gigavox render|view http://HOST:PORT/NAME` on another machine streams them.
+    /// Serve the web viewer (at /, built by web/build.sh) and stores over HTTP (byte ranges, CORS; this
+    /// machine only unless --bind says otherwise), so that a browser, or `gigavox render|view
+    /// http://HOST:PORT/NAME` on another machine, streams them.
     Serve(serve::ServeArgs),
 }
 

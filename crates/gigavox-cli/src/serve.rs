@@ -78,14 +78,7 @@ struct Stores {
 pub const WEB_FILES: &[&str] = &["index.html", "gigavox_web.js", "gigavox_web_bg.wasm"];
 
 pub fn run(a: ServeArgs) -> anyhow::Result<()> {
-    let web = find_web(a.web.as_deref())?;
-    if web.is_none() && a.stores.is_empty() {
-        return Err(anyhow::Error::new(UserError(
-            "nothing to serve: no stores given and no web viewer found (build it with web/build.sh, \
-             or pass --web DIR)"
-                .into(),
-        )));
-    }
+    let web = find_web(a.web.as_deref(), !a.stores.is_empty())?;
     let stores = Arc::new(Stores {
         served: check_stores(&a.stores)?,
         web,
@@ -101,7 +94,8 @@ pub fn run(a: ServeArgs) -> anyhow::Result<()> {
 
 /// The web viewer's folder: `explicit` (an error if it lacks a file of [`WEB_FILES`]), else the first
 /// folder beside the binary that has them all (`None`, with a one-line note on stderr, when none does).
-fn find_web(explicit: Option<&Path>) -> anyhow::Result<Option<PathBuf>> {
+/// Without stores to serve, no viewer is an error.
+fn find_web(explicit: Option<&Path>, serving_stores: bool) -> anyhow::Result<Option<PathBuf>> {
     let complete = |dir: &Path| WEB_FILES.iter().all(|f| dir.join(f).is_file());
     if let Some(dir) = explicit {
         if let Some(missing) = WEB_FILES.iter().find(|f| !dir.join(f).is_file()) {
@@ -118,6 +112,14 @@ fn find_web(explicit: Option<&Path>) -> anyhow::Result<Option<PathBuf>> {
     match candidates.iter().find(|d| complete(d)) {
         Some(dir) => Ok(Some(dir.canonicalize().unwrap_or_else(|_| dir.clone()))),
         None => {
+            if !serving_stores {
+                return Err(anyhow::Error::new(UserError(format!(
+                    "nothing to serve: no stores given and no web viewer in {} or {} (build it \
+                     with web/build.sh, or pass --web DIR)",
+                    candidates[0].display(),
+                    candidates[1].display()
+                ))));
+            }
             eprintln!(
                 "gigavox: no web viewer in {} or {}: serving the stores only (build it with \
                  web/build.sh, or pass --web DIR)",
