@@ -3,7 +3,7 @@
 //! Errors: anything wrong with what the user gave (arguments, files, values) is a [`UserError`] and exits
 //! with code 2 after one line on stderr; other failures exit with 1. Usage errors from clap exit with 2.
 
-mod args;
+use gigavox_viewer::args;
 mod bench;
 mod convert;
 mod info;
@@ -57,8 +57,9 @@ enum Command {
     /// Run the fixed benchmark suite (gigavox cold/warm, the dense baseline, VTK and vdb_render when
     /// installed) and write bench.json, a Markdown table and side-by-side images.
     Bench(bench::BenchArgs),
-    /// Serve stores over HTTP (byte ranges, CORS; this machine only unless --bind says otherwise), so
-    /// that `gigavox render|view http://HOST:PORT/NAME` on another machine streams them.
+    /// Serve the web viewer (at /, built by web/build.sh) and stores over HTTP (byte ranges, CORS; this
+    /// machine only unless --bind says otherwise), so that a browser, or `gigavox render|view
+    /// http://HOST:PORT/NAME` on another machine, streams them.
     Serve(serve::ServeArgs),
 }
 
