@@ -15,6 +15,7 @@ pub mod files;
 pub mod histogram;
 pub mod hud;
 pub mod navigation;
+pub mod pointer;
 pub mod refine;
 pub mod tf_editor;
 pub mod url_state;

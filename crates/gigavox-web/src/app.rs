@@ -15,7 +15,7 @@ use gigavox::session::Session;
 use gigavox_gpu::{GpuBackend, GpuDevice};
 use gigavox_viewer::histogram::ValueSample;
 use gigavox_viewer::hud::{Hud, HudState};
-use gigavox_viewer::navigation::{self, ORBIT_DEGREES_PER_PIXEL, ZOOM_PER_SCROLL};
+use gigavox_viewer::pointer;
 use gigavox_viewer::refine::{Phase, Refiner, SETTLE};
 use gigavox_viewer::tf_editor::TfEditor;
 use gigavox_viewer::url_state::UrlState;
@@ -296,43 +296,18 @@ impl WebApp {
     }
 
     fn image_rect(&self, area: egui::Rect) -> egui::Rect {
-        let (w, h) = (self.view.width as f32, self.view.height as f32);
-        let s = (area.width() / w).min(area.height() / h);
-        egui::Rect::from_center_size(area.center(), egui::vec2(w * s, h * s))
+        pointer::fit_image(area, self.view.width, self.view.height)
     }
 
     fn navigate(&mut self, ctx: &egui::Context, response: &egui::Response, area: egui::Rect) {
-        let d = response.drag_delta();
-        if response.dragged_by(egui::PointerButton::Primary) && d != egui::Vec2::ZERO {
-            self.move_camera(navigation::orbit(
-                &self.camera,
-                -d.x * ORBIT_DEGREES_PER_PIXEL,
-                d.y * ORBIT_DEGREES_PER_PIXEL,
-            ));
-        }
-        if (response.dragged_by(egui::PointerButton::Secondary)
-            || response.dragged_by(egui::PointerButton::Middle))
-            && d != egui::Vec2::ZERO
-        {
-            let h = area.height().max(1.0);
-            self.move_camera(navigation::pan(&self.camera, -d.x / h, d.y / h));
-        }
-        if let Some(pos) = response.hover_pos() {
-            let scroll = ctx.input(|i| i.smooth_scroll_delta().y);
-            if scroll != 0.0 {
-                let image = self.image_rect(area);
-                let h = image.height().max(1.0);
-                let at = [
-                    (pos.x - image.center().x) / h,
-                    (image.center().y - pos.y) / h,
-                ];
-                self.move_camera(navigation::zoom_towards(
-                    &self.camera,
-                    (scroll * ZOOM_PER_SCROLL).exp(),
-                    at,
-                ));
-            }
-        }
+        let image = self.image_rect(area);
+        self.move_camera(pointer::moved_camera(
+            ctx,
+            response,
+            &self.camera,
+            (area, image),
+            false,
+        ));
         if !ctx.egui_wants_keyboard_input() && ctx.input(|i| i.key_pressed(egui::Key::R)) {
             self.move_camera(self.initial);
         }

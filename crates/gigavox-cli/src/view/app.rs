@@ -18,7 +18,8 @@ use super::script::{Action, Key, Script};
 use super::worker::{CacheState, RenderWorker, Rendered, Reply};
 use crate::output::{self, FrameRow};
 use gigavox_viewer::hud::{Hud, HudState};
-use gigavox_viewer::navigation::{self, ORBIT_DEGREES_PER_PIXEL, ZOOM_PER_SCROLL};
+use gigavox_viewer::navigation;
+use gigavox_viewer::pointer;
 use gigavox_viewer::refine::SETTLE;
 use gigavox_viewer::refine::{Phase, Refiner};
 use gigavox_viewer::tf_editor::TfEditor;
@@ -235,9 +236,7 @@ impl ViewerApp {
 
     /// Where the volume image is drawn in `area`: the full resolution's aspect, fitted and centred.
     fn image_rect(&self, area: egui::Rect) -> egui::Rect {
-        let (w, h) = (self.setup.view.width as f32, self.setup.view.height as f32);
-        let s = (area.width() / w).min(area.height() / h);
-        egui::Rect::from_center_size(area.center(), egui::vec2(w * s, h * s))
+        pointer::fit_image(area, self.setup.view.width, self.setup.view.height)
     }
 
     /// Writes the converged view (after the order at work, which may converge it); if it has not
@@ -465,43 +464,15 @@ impl eframe::App for ViewerApp {
             let area = ui.available_rect_before_wrap();
             let response = ui.interact(area, ui.scope_id().with("volume"), egui::Sense::drag());
             if new_frame {
-                let d = response.drag_delta();
-                if response.dragged_by(egui::PointerButton::Primary) && d != egui::Vec2::ZERO {
-                    let (yaw, pitch) = (
-                        -d.x * ORBIT_DEGREES_PER_PIXEL,
-                        d.y * ORBIT_DEGREES_PER_PIXEL,
-                    );
-                    let cam = if self.flying {
-                        // Dragging up looks up, as a head turns.
-                        navigation::look(&self.camera, yaw, -pitch)
-                    } else {
-                        navigation::orbit(&self.camera, yaw, pitch)
-                    };
-                    self.move_camera(cam);
-                }
-                if (response.dragged_by(egui::PointerButton::Secondary)
-                    || response.dragged_by(egui::PointerButton::Middle))
-                    && d != egui::Vec2::ZERO
-                {
-                    let h = area.height().max(1.0);
-                    self.move_camera(navigation::pan(&self.camera, -d.x / h, d.y / h));
-                }
-                if let Some(pos) = response.hover_pos() {
-                    let scroll = ctx.input(|i| i.smooth_scroll_delta().y);
-                    if scroll != 0.0 {
-                        let image = self.image_rect(area);
-                        let h = image.height().max(1.0);
-                        let at = [
-                            (pos.x - image.center().x) / h,
-                            (image.center().y - pos.y) / h,
-                        ];
-                        self.move_camera(navigation::zoom_towards(
-                            &self.camera,
-                            (scroll * ZOOM_PER_SCROLL).exp(),
-                            at,
-                        ));
-                    }
-                }
+                let image = self.image_rect(area);
+                let camera = pointer::moved_camera(
+                    &ctx,
+                    &response,
+                    &self.camera,
+                    (area, image),
+                    self.flying,
+                );
+                self.move_camera(camera);
                 self.keys(&ctx);
                 // Scripted steps are due by rendered frames, and play between them.
                 if !self.worker.busy() {
