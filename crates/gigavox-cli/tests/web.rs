@@ -276,13 +276,14 @@ fn the_page_converges_to_the_cpu_render_of_the_view_in_its_url() {
     };
     let dir = tempfile::tempdir().unwrap();
     let (_server, base) = serve(&web);
-    // The default sponge view under small pools (its still resumes rays over many passes; the CPU's
-    // default pools give the same image, as stills are exact whatever the pools), and a sphere with the
-    // camera, transfer function, window and shading in the URL.
+    // The default sponge view at a quarter of the pixel's cone, so the still streams about 180 bricks
+    // through a pool of 28 (at the default bias this size needs only the root brick): its rays resume
+    // over some 27 passes, and the CPU's default pools give the same image, as stills are exact whatever
+    // the pools. And a sphere with the camera, transfer function, window and shading in the URL.
     let views: [(&str, Vec<&str>); 2] = [
         (
-            "source=sponge&size=96x64&spp=1&brick-pool=4MiB&node-pool=1MiB",
-            vec!["sponge"],
+            "source=sponge&size=96x64&spp=1&lod-bias=0.25&brick-pool=4MiB&node-pool=1MiB",
+            vec!["sponge", "--lod-bias", "0.25"],
         ),
         (
             "source=sphere&size=80x60&spp=1&eye=1.8,1.1,1.6&target=0.5,0.45,0.5&tf=fire&window=0.1,0.9&shading=none",
