@@ -25,6 +25,7 @@
 use std::time::Duration;
 
 use gigavox::render::Image;
+use web_time::Instant;
 
 pub const MIN_SCALE: f32 = 1.0 / 8.0;
 
@@ -60,6 +61,10 @@ pub struct Refiner {
     still_passes: u32,
     /// The latest image worth showing.
     shown: Option<Image>,
+    /// Changes of the view so far: orders carry it, so what comes back for an older view is known.
+    generation: u64,
+    /// When the view, unchanged since, will have settled ([`SETTLE`]).
+    settle_until: Option<Instant>,
 }
 
 impl Refiner {
@@ -72,6 +77,8 @@ impl Refiner {
             phase: Phase::Moving,
             still_passes: 0,
             shown: None,
+            generation: 0,
+            settle_until: None,
         }
     }
 
@@ -92,10 +99,33 @@ impl Refiner {
         self.phase == Phase::Converged
     }
 
-    /// Something the image depends on changed: start over (at the moving scale).
+    /// Something the image depends on changed: start over (at the moving scale), in a new generation,
+    /// and let the still wait until the view has settled.
     pub fn invalidate(&mut self) {
         self.phase = Phase::Moving;
         self.still_passes = 0;
+        self.generation += 1;
+        self.settle_until = Some(Instant::now() + SETTLE);
+    }
+
+    /// How many times the view has changed: the tag of what is ordered now.
+    pub fn generation(&self) -> u64 {
+        self.generation
+    }
+
+    /// How much longer the view must stay unchanged before its still may start; `None` once it has
+    /// settled.
+    pub fn settle_wait(&self) -> Option<Duration> {
+        let left = self.settle_until?.saturating_duration_since(Instant::now());
+        (!left.is_zero()).then_some(left)
+    }
+
+    /// What to order now: [`Self::next`], except that the still waits for the view to settle.
+    pub fn order(&self) -> Option<Pass> {
+        if self.phase == Phase::Refining && self.settle_wait().is_some() {
+            return None;
+        }
+        self.next()
     }
 
     /// What to render now; `None` when converged.
@@ -222,6 +252,28 @@ mod tests {
         assert_eq!(r.scale(), MIN_SCALE);
         r.invalidate();
         assert_eq!(r.next().unwrap().width, 50);
+    }
+
+    #[test]
+    fn a_changed_view_is_a_new_generation_whose_still_waits_to_settle() {
+        let mut r = Refiner::new((4, 2), 20.0);
+        assert_eq!((r.generation(), r.settle_wait()), (0, None));
+        r.invalidate();
+        assert_eq!(r.generation(), 1);
+        // Moving frames are ordered at once; the still only after SETTLE unchanged.
+        let p = r.order().unwrap();
+        assert!(!p.still);
+        r.absorb(p, image(4, 2, 1.0), 0.01);
+        assert_eq!(r.phase(), Phase::Refining);
+        assert!(r.settle_wait().is_some_and(|w| w <= SETTLE));
+        assert_eq!(r.order(), None);
+        assert!(
+            r.next().is_some_and(|p| p.still),
+            "next() names the still regardless"
+        );
+        std::thread::sleep(SETTLE);
+        assert_eq!(r.settle_wait(), None);
+        assert!(r.order().is_some_and(|p| p.still));
     }
 
     #[test]

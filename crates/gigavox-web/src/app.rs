@@ -16,18 +16,16 @@ use gigavox_gpu::{GpuBackend, GpuDevice};
 use gigavox_viewer::histogram::ValueSample;
 use gigavox_viewer::hud::{Hud, HudState};
 use gigavox_viewer::pointer;
-use gigavox_viewer::refine::{Phase, Refiner, SETTLE};
+use gigavox_viewer::refine::{Phase, Refiner};
 use gigavox_viewer::tf_editor::TfEditor;
 use gigavox_viewer::url_state::UrlState;
 use gigavox_viewer::view_spec::{self, Look};
-use web_time::Instant;
 
 use crate::driver::{Driver, Reply};
 use crate::page;
 
-/// The web's pool defaults (the CLI's are 16 MiB and 256 MiB): a browser tab shares the GPU's memory
-/// with the page and every other tab.
-pub const DEFAULT_NODE_POOL: u64 = 16 << 20;
+/// The web's brick pool default (the CLI's is [`gigavox::pool::DEFAULT_BRICK_POOL_BYTES`], 256 MiB): a
+/// browser tab shares the GPU's memory with the page and every other tab. The node pool's is the CLI's.
 pub const DEFAULT_BRICK_POOL: u64 = 64 << 20;
 /// Frame rate held while the camera moves (`gigavox view --target-fps`'s default).
 const TARGET_FPS: f32 = 20.0;
@@ -48,8 +46,6 @@ pub struct WebApp {
     refiner: Refiner,
     hud: Hud,
     texture: Option<egui::TextureHandle>,
-    generation: u64,
-    hold_until: Option<Instant>,
     last_size: (u32, u32),
     fresh_image: bool,
     failed: Option<String>,
@@ -99,7 +95,9 @@ impl WebApp {
             ValueSample::of(&*scene.producer),
         );
         let budget = PoolBudget {
-            node_pool_bytes: state.node_pool.unwrap_or(DEFAULT_NODE_POOL),
+            node_pool_bytes: state
+                .node_pool
+                .unwrap_or(gigavox::pool::DEFAULT_NODE_POOL_BYTES),
             brick_pool_bytes: state.brick_pool.unwrap_or(DEFAULT_BRICK_POOL),
         };
         let layout = PoolLayout::new(&info.tree, budget, gpu.max_texture_edge())
@@ -130,8 +128,6 @@ impl WebApp {
             camera,
             hud: Hud::default(),
             texture: None,
-            generation: 0,
-            hold_until: None,
             fresh_image: false,
             failed: None,
             hud_frames: 0,
@@ -148,18 +144,6 @@ impl WebApp {
 
     fn invalidate(&mut self) {
         self.refiner.invalidate();
-        self.generation += 1;
-        self.hold_until = Some(Instant::now() + SETTLE);
-    }
-
-    fn held(&mut self) -> Option<std::time::Duration> {
-        let left = self.hold_until?.saturating_duration_since(Instant::now());
-        if left.is_zero() {
-            self.hold_until = None;
-            None
-        } else {
-            Some(left)
-        }
     }
 
     fn fail(&mut self, message: String) {
@@ -179,7 +163,7 @@ impl WebApp {
 
     /// Takes what the driver has brought back; true when something arrived.
     fn collect(&mut self) -> bool {
-        match self.driver.poll(self.generation) {
+        match self.driver.poll(self.refiner.generation()) {
             Ok(None) => false,
             Ok(Some(reply)) => {
                 self.take(reply);
@@ -204,7 +188,7 @@ impl WebApp {
             } => {
                 self.hud.record(seconds, &frame_cache);
                 self.last_size = (image.width, image.height);
-                if generation == self.generation {
+                if generation == self.refiner.generation() {
                     self.refiner.absorb(pass, image, seconds);
                 } else {
                     self.refiner.absorb_stale(pass, image, seconds);
@@ -219,7 +203,7 @@ impl WebApp {
             } => {
                 self.hud.record(seconds, &frame_cache);
                 self.last_size = (image.width, image.height);
-                if generation == self.generation {
+                if generation == self.refiner.generation() {
                     self.refiner.absorb_still_pass(image);
                     self.fresh_image = true;
                 }
@@ -237,10 +221,7 @@ impl WebApp {
         if self.driver.busy() || self.failed.is_some() {
             return;
         }
-        if self.refiner.phase() == Phase::Refining && self.held().is_some() {
-            return;
-        }
-        let Some(pass) = self.refiner.next() else {
+        let Some(pass) = self.refiner.order() else {
             return;
         };
         let mut view = self.full_view();
@@ -249,7 +230,7 @@ impl WebApp {
         if pass.still {
             view.settings.spp = self.view.settings.spp;
         }
-        if let Err(e) = self.driver.submit(view, pass, self.generation) {
+        if let Err(e) = self.driver.submit(view, pass, self.refiner.generation()) {
             self.fail(format!("{e:#}"));
         }
     }
@@ -375,7 +356,7 @@ impl eframe::App for WebApp {
         if self.driver.busy() {
             // The GPU's mappings complete between turns: look again on the next animation frame.
             ctx.request_repaint();
-        } else if let Some(wait) = self.held() {
+        } else if let Some(wait) = self.refiner.settle_wait() {
             ctx.request_repaint_after(wait);
         } else if !self.refiner.converged() {
             ctx.request_repaint();

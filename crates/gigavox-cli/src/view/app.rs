@@ -20,7 +20,6 @@ use crate::output::{self, FrameRow};
 use gigavox_viewer::hud::{Hud, HudState};
 use gigavox_viewer::navigation;
 use gigavox_viewer::pointer;
-use gigavox_viewer::refine::SETTLE;
 use gigavox_viewer::refine::{Phase, Refiner};
 use gigavox_viewer::tf_editor::TfEditor;
 
@@ -55,7 +54,6 @@ pub struct ViewerApp {
     cache: CacheState,
     /// Counts the changes of the view (camera, transfer function); a frame ordered under an older count
     /// arrives stale.
-    generation: u64,
     setup: Setup,
     backend: String,
     initial: Camera,
@@ -77,8 +75,6 @@ pub struct ViewerApp {
     diagonal: f32,
     /// A frame arrived since the texture was last updated.
     fresh_image: bool,
-    /// No still is ordered before this: the view changed less than [`SETTLE`] ago.
-    hold_until: Option<std::time::Instant>,
 }
 
 const HELP: &str = "left drag: orbit · right/middle drag: pan · wheel: zoom towards the cursor\n\
@@ -104,7 +100,6 @@ impl ViewerApp {
             worker: RenderWorker::spawn(session, ctx)?,
             layout,
             cache: CacheState::default(),
-            generation: 0,
             backend,
             initial: camera,
             camera,
@@ -122,7 +117,6 @@ impl ViewerApp {
             flying: false,
             diagonal: session_diagonal,
             fresh_image: false,
-            hold_until: None,
             setup,
         })
     }
@@ -150,21 +144,7 @@ impl ViewerApp {
     /// The view changed: the refiner starts over, and frames ordered before arrive stale.
     fn invalidate(&mut self) {
         self.refiner.invalidate();
-        self.generation += 1;
-        self.worker.set_generation(self.generation);
-        self.hold_until = Some(std::time::Instant::now() + SETTLE);
-    }
-
-    /// How long a still waits still (see [`SETTLE`]).
-    fn held(&mut self) -> Option<std::time::Duration> {
-        let until = self.hold_until?;
-        let left = until.saturating_duration_since(std::time::Instant::now());
-        if left.is_zero() {
-            self.hold_until = None;
-            None
-        } else {
-            Some(left)
-        }
+        self.worker.set_generation(self.refiner.generation());
     }
 
     fn press(&mut self, key: Key) {
@@ -262,7 +242,7 @@ impl ViewerApp {
     fn take(&mut self, done: anyhow::Result<Reply>) {
         match done {
             Ok(Reply::Frame(r)) => {
-                let current = r.generation == self.generation;
+                let current = r.generation == self.refiner.generation();
                 let (pass, seconds) = (r.pass, r.render_seconds);
                 let image = self.record(*r);
                 if current {
@@ -272,7 +252,7 @@ impl ViewerApp {
                 }
             }
             Ok(Reply::StillPass(r)) => {
-                let current = r.generation == self.generation;
+                let current = r.generation == self.refiner.generation();
                 let image = self.record(*r);
                 if current {
                     self.refiner.absorb_still_pass(image);
@@ -314,10 +294,7 @@ impl ViewerApp {
         if self.worker.busy() {
             return;
         }
-        if self.refiner.phase() == Phase::Refining && self.held().is_some() {
-            return;
-        }
-        let Some(pass) = self.refiner.next() else {
+        let Some(pass) = self.refiner.order() else {
             return;
         };
         let mut view = self.full_view();
@@ -326,7 +303,10 @@ impl ViewerApp {
         if pass.still {
             view.settings.spp = self.setup.view.settings.spp;
         }
-        if let Err(e) = self.worker.submit(view, pass, self.generation, self.frame) {
+        if let Err(e) = self
+            .worker
+            .submit(view, pass, self.refiner.generation(), self.frame)
+        {
             self.fail(e);
             self.exiting = true;
         }
@@ -529,7 +509,7 @@ impl eframe::App for ViewerApp {
             ctx.send_viewport_cmd(egui::ViewportCommand::Close);
         } else if self.worker.busy() {
             // The worker wakes the window when its frame is done.
-        } else if let Some(wait) = self.held() {
+        } else if let Some(wait) = self.refiner.settle_wait() {
             ctx.request_repaint_after(wait);
         } else if !self.refiner.converged() || !script_done {
             ctx.request_repaint();
