@@ -357,8 +357,10 @@ impl StillRun {
         let nothing_left = report.render.rays_stopped == 0
             && report.decision.actionable == 0
             && cache.pending() == 0;
-        // A pass that could place nothing, with nothing on its way, will repeat itself forever.
-        let placed_nothing = report.bytes_uploaded == 0 && own_passes > 1;
+        // A pass that could place nothing, with nothing on its way, will repeat itself forever. Data the
+        // producer is still fetching is on its way.
+        let placed_nothing =
+            report.bytes_uploaded == 0 && own_passes > 1 && report.cache.awaiting_data == 0;
         let stalled = placed_nothing
             && cache.pending() == 0
             && (report.decision.dispatched == 0 || report.cache.failed_allocations > 0);

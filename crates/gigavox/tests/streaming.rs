@@ -9,14 +9,15 @@ use std::time::Duration;
 use common::*;
 use gigavox::cache::{CacheConfig, FrameBudget, ProductionMode};
 use gigavox::pool::PoolBudget;
-use gigavox::producer::Producer;
 use gigavox::producer::latency::Delayed;
 use gigavox::producer::menger::MengerSponge;
 use gigavox::producer::noise::NoiseCloud;
+use gigavox::producer::{ProduceError, Producer};
 use gigavox::render::camera::Camera;
 use gigavox::render::transfer::TransferFunction;
 use gigavox::render::{Shading, View};
 use gigavox::session::{Convergence, StillResult};
+use gigavox::tree::NodeKey;
 
 fn orbit(view: &View, fraction: f32) -> View {
     let c = view.camera;
@@ -308,4 +309,75 @@ fn frames_never_wait_for_slow_producers_and_the_view_converges_when_the_camera_s
     assert_eq!(still.convergence, Convergence::Converged);
     let reference = converge(Arc::new(MengerSponge::new(9, 5).unwrap()), &stopped, BIG);
     assert_eq!(still.image.rgba, reference.image.rgba);
+}
+
+/// A producer whose data arrives later, as over a browser's `fetch`: each node's first two calls
+/// (its children's classification, its brick) answer [`ProduceError::Later`], as when the reads have
+/// only started; later calls answer. The root is at hand from the start.
+#[derive(Debug)]
+struct Fetching {
+    inner: Arc<dyn Producer>,
+    asked: std::sync::Mutex<std::collections::HashMap<(NodeKey, bool), u32>>,
+}
+
+impl Fetching {
+    fn arrived(&self, key: NodeKey, brick: bool) -> Result<(), ProduceError> {
+        let mut asked = self.asked.lock().unwrap();
+        let count = asked.entry((key, brick)).or_insert(0);
+        *count += 1;
+        if *count <= 2 {
+            Err(ProduceError::Later {
+                key,
+                what: "its read".into(),
+            })
+        } else {
+            Ok(())
+        }
+    }
+}
+
+impl Producer for Fetching {
+    fn info(&self) -> &gigavox::volume::VolumeInfo {
+        self.inner.info()
+    }
+    fn classify(&self, key: NodeKey) -> Result<gigavox::producer::NodeClass, ProduceError> {
+        // A subdivision classifies the N³ children together: their reads are the parent's. The root's
+        // class and brick are made when the session starts, before any frame, so they are at hand.
+        if let Some(parent) = key.parent(self.inner.info().tree.n) {
+            self.arrived(parent, false)?;
+        }
+        self.inner.classify(key)
+    }
+    fn produce_brick(
+        &self,
+        key: NodeKey,
+        brick: &mut [gigavox::brick::Voxel],
+    ) -> Result<(), ProduceError> {
+        if key != NodeKey::ROOT {
+            self.arrived(key, true)?;
+        }
+        self.inner.produce_brick(key, brick)
+    }
+}
+
+#[test]
+fn a_still_waits_for_data_on_its_way_and_converges_to_the_image_of_data_at_hand() {
+    let inner: Arc<dyn Producer> = Arc::new(MengerSponge::new(9, 5).unwrap());
+    let view = sponge_view(&*inner, 32);
+    let reference = converge(inner.clone(), &view, BIG);
+    let p: Arc<dyn Producer> = Arc::new(Fetching {
+        inner,
+        asked: Default::default(),
+    });
+    let mut s = session(p, BIG, CacheConfig::default());
+    let still = s.render_still(&view, 400, |_| {}).unwrap();
+    assert_eq!(
+        still.convergence,
+        Convergence::Converged,
+        "not taken for a stall"
+    );
+    assert!(still.cache.awaiting_data > 0, "the producer did say later");
+    assert_eq!(still.cache.produce_errors, 0, "later is not an error");
+    assert!(s.cache().failures().is_empty(), "no node given up");
+    assert_eq!(still.image.rgba, reference.image.rgba, "bit-identical");
 }

@@ -136,6 +136,9 @@ pub struct CacheStats {
     pub stale_results: u64,
     /// Producer errors (the node keeps showing its parent's data).
     pub produce_errors: u64,
+    /// Productions the producer answered with [`ProduceError::Later`]: their data is on its way (a
+    /// network read), and rays ask again in a later frame.
+    pub awaiting_data: u64,
     /// Brick requests served by pointing the node at a slot holding the same content (no production).
     pub bricks_shared: u64,
     /// Subdivision requests served by pointing the node at a tile holding the same subtree's children
@@ -162,6 +165,7 @@ impl CacheStats {
             failed_allocations: op(self.failed_allocations, other.failed_allocations),
             stale_results: op(self.stale_results, other.stale_results),
             produce_errors: op(self.produce_errors, other.produce_errors),
+            awaiting_data: op(self.awaiting_data, other.awaiting_data),
             bricks_shared: op(self.bricks_shared, other.bricks_shared),
             tiles_shared: op(self.tiles_shared, other.tiles_shared),
             slot_hits: op(self.slot_hits, other.slot_hits),
@@ -617,6 +621,11 @@ impl CacheManager {
         self.pending.remove(&(job.node, job.kind));
         let output = match done.output {
             Ok(output) => output,
+            Err(e) if e.is_later() => {
+                self.stats.awaiting_data += 1;
+                self.release_waiters(job);
+                return false;
+            }
             Err(e) => {
                 self.stats.produce_errors += 1;
                 self.failed.insert(job.key, e.to_string());

@@ -23,6 +23,11 @@
 //!   it covers (exactly for sampled data; procedural producers evaluate their prefiltered function at each
 //!   level's resolution and say so in their docs).
 //! - `terminal` is true for nodes at the finest level and for nodes the producer will not refine.
+//! - [`ProduceError::Later`]: a producer whose data arrives asynchronously (a browser's `fetch`, which
+//!   no thread may wait for) may answer `classify` or `produce_brick` with `Later` once it has started
+//!   the reads that will let a later call succeed. It must not answer `Later` forever for a node whose
+//!   reads completed. The root's class and brick are made when the cache manager starts, so they must
+//!   be at hand then (fetched while the producer opened).
 //! - [`Producer::produce_normals`] gives the brick's normal grid ([`crate::brick::normals`]): by default
 //!   derived from the brick's own voxels; a producer that knows its field's gradient exactly (an SDF) may
 //!   give that instead, on the same grid of corners, with the same encoding.
@@ -138,6 +143,18 @@ pub enum ProduceError {
     },
     #[error("brick of node {key} is corrupt: {reason}")]
     Corrupt { key: NodeKey, reason: String },
+    /// Not an error: what the node needs is on its way (a network read the producer has started), and
+    /// a later call will answer. The cache manager treats it as deferred work, never as a failure: the
+    /// node keeps its parent's data meanwhile and rays ask for it again.
+    #[error("node {key} waits for {what}")]
+    Later { key: NodeKey, what: String },
+}
+
+impl ProduceError {
+    /// The producer is still fetching what the node needs (see [`ProduceError::Later`]).
+    pub fn is_later(&self) -> bool {
+        matches!(self, ProduceError::Later { .. })
+    }
 }
 
 /// A source of bricks for one volume. See the module documentation for the contract.
