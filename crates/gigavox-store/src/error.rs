@@ -57,6 +57,7 @@ impl Error {
         !matches!(self, Error::Io { .. } | Error::Write { .. })
     }
 
+    #[cfg_attr(not(feature = "native"), allow(dead_code))] // the format readers' and the writer's
     pub(crate) fn bad(path: impl Into<PathBuf>, reason: impl Into<String>) -> Self {
         Error::BadInput {
             path: path.into(),
@@ -71,6 +72,7 @@ impl Error {
         }
     }
 
+    #[cfg_attr(not(feature = "native"), allow(dead_code))] // the format readers' and the writer's
     pub(crate) fn open(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
         Error::Open {
             path: path.into(),
@@ -78,6 +80,7 @@ impl Error {
         }
     }
 
+    #[cfg_attr(not(feature = "native"), allow(dead_code))] // the format readers' and the writer's
     pub(crate) fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
         Error::Io {
             path: path.into(),
@@ -92,6 +95,7 @@ impl Error {
         }
     }
 
+    #[cfg_attr(not(feature = "native"), allow(dead_code))] // the format readers' and the writer's
     pub(crate) fn write(location: impl Into<String>, reason: impl ToString) -> Self {
         Error::Write {
             location: location.into(),

@@ -46,9 +46,8 @@ impl Samples {
 }
 
 /// A gigavox sample type that zarr can store: the four [`DType`]s.
+#[cfg(feature = "native")]
 pub trait StoreSample: Sample + zarrs::array::ElementOwned {
-    /// The zarr v3 data type name.
-    const ZARR_NAME: &'static str;
     fn zarr_type() -> zarrs::array::DataType;
     /// Zero, the fill value of every gigavox array.
     fn zarr_fill() -> zarrs::array::FillValue;
@@ -57,10 +56,10 @@ pub trait StoreSample: Sample + zarrs::array::ElementOwned {
     fn wrap(values: Vec<Self>) -> Samples;
 }
 
+#[cfg(feature = "native")]
 macro_rules! store_sample {
-    ($t:ty, $variant:ident, $name:literal, $ctor:ident) => {
+    ($t:ty, $variant:ident, $ctor:ident) => {
         impl StoreSample for $t {
-            const ZARR_NAME: &'static str = $name;
             fn zarr_type() -> zarrs::array::DataType {
                 zarrs::array::data_type::$ctor()
             }
@@ -80,18 +79,22 @@ macro_rules! store_sample {
     };
 }
 
-store_sample!(u8, U8, "uint8", uint8);
-store_sample!(u16, U16, "uint16", uint16);
-store_sample!(i16, I16, "int16", int16);
-store_sample!(f32, F32, "float32", float32);
+#[cfg(feature = "native")]
+store_sample!(u8, U8, uint8);
+#[cfg(feature = "native")]
+store_sample!(u16, U16, uint16);
+#[cfg(feature = "native")]
+store_sample!(i16, I16, int16);
+#[cfg(feature = "native")]
+store_sample!(f32, F32, float32);
 
 /// The zarr v3 data type name of `dtype`.
 pub fn zarr_name(dtype: DType) -> &'static str {
     match dtype {
-        DType::U8 => u8::ZARR_NAME,
-        DType::U16 => u16::ZARR_NAME,
-        DType::I16 => i16::ZARR_NAME,
-        DType::F32 => f32::ZARR_NAME,
+        DType::U8 => "uint8",
+        DType::U16 => "uint16",
+        DType::I16 => "int16",
+        DType::F32 => "float32",
     }
 }
 

@@ -19,14 +19,12 @@
 //! node classified as `Data` over the whole range: it renders correctly, without empty-space skipping;
 //! `gigavox convert` of it adds the statistics.
 
-pub mod cache;
 pub mod location;
-pub mod metadata;
 
 use std::collections::HashSet;
 use std::sync::{Arc, Mutex};
 
-use gigavox::brick::{self, Voxel};
+use gigavox::brick::Voxel;
 use gigavox::mip::{self, DType};
 use gigavox::producer::{self as gp, NodeClass, ProduceError, Producer};
 use gigavox::tree::{NodeKey, TreeShape};
@@ -36,10 +34,12 @@ use zarrs::array::{
 };
 use zarrs::storage::{ReadableStorage, ReadableStorageTraits};
 
+use crate::chunk_cache::ChunkCache;
 use crate::error::{Error, Result};
+use crate::geometry::{self, LevelGeometry, Range16, StoreGeometry, level_dims, normaliser};
 use crate::layout;
+use crate::metadata;
 use crate::samples::{self, StoreSample};
-use cache::ChunkCache;
 
 /// How to open a store.
 #[derive(Debug, Clone, PartialEq)]
@@ -62,8 +62,6 @@ impl Default for StoreOptions {
         }
     }
 }
-
-type Range16 = (Voxel, Voxel);
 
 /// Brick-granular facts about one store level, from its statistics.
 #[derive(Debug, Clone, PartialEq)]
@@ -92,33 +90,20 @@ enum LevelData {
     Memory(Arc<Vec<Voxel>>),
 }
 
+/// A level while the store opens: its geometry and where its voxels are.
 struct Level {
-    store_level: usize,
-    dims: [usize; 3],
-    /// Read granularity (x, y, z): the (inner) chunk shape, or the whole level in memory.
-    chunk: [usize; 3],
+    geometry: LevelGeometry,
     data: LevelData,
-    /// Normalised per-brick ranges `[bz][by][bx]`, when the store has statistics.
-    stats: Option<Vec<Range16>>,
-    /// Per-brick ranges of the whole subtree below each brick (its own range and every finer brick it
-    /// covers), same order: what classification reports, since rays skip or treat as constant a node
-    /// together with everything below it. `None` unless this level and every finer one have statistics.
-    subtree: Option<Vec<Range16>>,
-}
-
-impl Level {
-    fn bricks(&self, m: usize) -> [usize; 3] {
-        self.dims.map(|d| d.div_ceil(m))
-    }
 }
 
 /// See the module documentation.
 pub struct StoreProducer {
     location: String,
-    info: VolumeInfo,
     dtype: DType,
-    /// Indexed by tree level.
-    levels: Vec<Level>,
+    /// The levels' shapes and statistics, indexed by tree level.
+    geometry: StoreGeometry,
+    /// Where each level's voxels are, same order.
+    data: Vec<LevelData>,
     cache: ChunkCache,
     /// A missing shard is damage (gigavox stores write every shard), not fill.
     missing_is_damage: bool,
@@ -131,60 +116,11 @@ impl std::fmt::Debug for StoreProducer {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("StoreProducer")
             .field("location", &self.location)
-            .field("info", &self.info)
+            .field("info", &self.geometry.info)
             .field("dtype", &self.dtype)
             .field("cached_chunks", &self.cache.len())
             .finish_non_exhaustive()
     }
-}
-
-/// Fills [`Level::subtree`] from the finest level up (`levels` indexed by tree level): a brick's subtree
-/// range is the union of its own range and its N³ children's subtree ranges. Statistics are one entry per
-/// brick, so this costs a pass over them at open time, a small fraction of the store.
-fn subtree_ranges(levels: &mut [Level], n: usize, m: usize) {
-    let union = |a: Range16, b: Range16| (a.0.min(b.0), a.1.max(b.1));
-    for l in (0..levels.len()).rev() {
-        let (coarser, finer) = levels.split_at_mut(l + 1);
-        let level = &mut coarser[l];
-        let Some(own) = &level.stats else { continue };
-        let subtree = match finer.first() {
-            None => own.clone(),
-            Some(child_level) => {
-                let Some(child) = &child_level.subtree else {
-                    continue;
-                };
-                let [bx, by, bz] = level.bricks(m);
-                let [cx, cy, cz] = child_level.bricks(m);
-                let mut out = own.clone();
-                for z in 0..bz {
-                    for y in 0..by {
-                        for x in 0..bx {
-                            let r = &mut out[(z * by + y) * bx + x];
-                            for kz in (z * n..(z + 1) * n).filter(|&k| k < cz) {
-                                for ky in (y * n..(y + 1) * n).filter(|&k| k < cy) {
-                                    for kx in (x * n..(x + 1) * n).filter(|&k| k < cx) {
-                                        *r = union(*r, child[(kz * cy + ky) * cx + kx]);
-                                    }
-                                }
-                            }
-                        }
-                    }
-                }
-                out
-            }
-        };
-        level.subtree = Some(subtree);
-    }
-}
-
-fn level_dims(dims0: [usize; 3], n: usize, level: usize) -> [usize; 3] {
-    (0..level).fold(dims0, |d, _| mip::reduced_dims(d, n))
-}
-
-/// The stored voxel of a source value: the dense producer's rule ([`mip::Normaliser`]), so a volume gives
-/// bit-identical bricks from memory and from its store.
-fn normaliser(info: &VolumeInfo) -> mip::Normaliser {
-    mip::Normaliser::new(info.value_range)
 }
 
 impl StoreProducer {
@@ -310,27 +246,23 @@ impl StoreProducer {
             };
             let shards = ArrayShardedReadableExtCache::new(&array);
             by_store_level.push(Level {
-                store_level: s,
-                dims,
-                chunk,
+                geometry: LevelGeometry::new(s, dims, chunk, stats),
                 data: LevelData::Zarr {
                     array: Box::new(array),
                     shards,
                     shard_chunks,
                     present: Mutex::new(HashSet::new()),
                 },
-                stats,
-                subtree: None,
             });
         }
         if stored < depth {
             let coarsest = &by_store_level[stored - 1];
-            let voxels: usize = coarsest.dims.iter().product();
+            let voxels: usize = coarsest.geometry.dims.iter().product();
             if voxels > options.max_in_memory_voxels {
                 return Err(bad(format!(
                     "has {stored} levels but the tree (N={n}, M={m}) needs {depth}; its coarsest level \
                      ({:?} voxels) is too large to reduce in memory",
-                    coarsest.dims
+                    coarsest.geometry.dims
                 )));
             }
             let synthesised = crate::with_dtype!(dtype, T => synthesise::<T>(
@@ -339,12 +271,15 @@ impl StoreProducer {
             by_store_level.extend(synthesised);
         }
         by_store_level.reverse();
-        subtree_ranges(&mut by_store_level, n as usize, m as usize);
+        let (levels, data) = by_store_level
+            .into_iter()
+            .map(|l| (l.geometry, l.data))
+            .unzip();
         Ok(Self {
             location,
-            info,
             dtype,
-            levels: by_store_level,
+            geometry: StoreGeometry::new(info, levels),
+            data,
             cache: ChunkCache::new(options.cache_chunks),
             missing_is_damage: meta.gigavox.as_ref().is_some_and(|g| g.all_chunks_written),
             data_range: meta.gigavox.as_ref().map(|g| g.data_range),
@@ -367,11 +302,13 @@ impl StoreProducer {
 
     /// Store levels, finest first, with their brick statistics.
     pub fn level_summaries(&self) -> Vec<LevelSummary> {
-        let m = self.info.tree.brick_size as usize;
-        self.levels
+        let m = self.geometry.info.tree.brick_size as usize;
+        self.geometry
+            .levels
             .iter()
+            .zip(&self.data)
             .rev()
-            .map(|l| {
+            .map(|(l, data)| {
                 let [bx, by, bz] = l.bricks(m);
                 let count = |f: &dyn Fn(&Range16) -> bool| {
                     l.stats.as_ref().map(|s| s.iter().filter(|r| f(r)).count())
@@ -382,69 +319,27 @@ impl StoreProducer {
                     bricks: bx * by * bz,
                     empty: count(&|r| r.0 == r.1 && r.1 == 0),
                     constant: count(&|r| r.0 == r.1 && r.1 != 0),
-                    stored: matches!(l.data, LevelData::Zarr { .. }),
+                    stored: matches!(data, LevelData::Zarr { .. }),
                 }
             })
             .collect()
     }
 
-    fn outside(&self, key: NodeKey) -> bool {
-        let level = &self.levels[key.level as usize];
-        let first = key.first_voxel(self.info.tree.brick_size);
-        (0..3).any(|a| first[a] as usize >= level.dims[a])
-    }
-
-    /// Fills `out` with the node's brick: level voxels `first − 1 .. first + M + 1`, clamped to the level.
+    /// Fills `out` with the node's brick from the chunks it overlaps.
     fn gather(&self, key: NodeKey, out: &mut [Voxel]) -> Result<(), ProduceError> {
-        let level = &self.levels[key.level as usize];
-        let edge = self.info.tree.brick_size as usize + 2;
-        let first = key.first_voxel(self.info.tree.brick_size);
-        // Per axis: the chunk slot and offset within the chunk of every brick voxel.
-        let mut axis_chunks: [Vec<u64>; 3] = Default::default();
-        let mut axis_map: [Vec<(usize, usize)>; 3] = Default::default();
-        for a in 0..3 {
-            let cs = level.chunk[a];
-            for b in 0..edge {
-                let c = (first[a] + b as i64 - 1).clamp(0, level.dims[a] as i64 - 1) as usize;
-                let ci = (c / cs) as u64;
-                if axis_chunks[a].last() != Some(&ci) {
-                    axis_chunks[a].push(ci);
-                }
-                axis_map[a].push((axis_chunks[a].len() - 1, c % cs));
-            }
-        }
-        let [nx, ny] = [axis_chunks[0].len(), axis_chunks[1].len()];
-        let mut chunks = Vec::with_capacity(nx * ny * axis_chunks[2].len());
-        for &cz in &axis_chunks[2] {
-            for &cy in &axis_chunks[1] {
-                for &cx in &axis_chunks[0] {
-                    chunks.push(self.chunk(key, level, [cz, cy, cx])?);
-                }
-            }
-        }
-        let [csx, csy, _] = level.chunk;
-        let mut i = 0;
-        for &(sz, wz) in &axis_map[2] {
-            for &(sy, wy) in &axis_map[1] {
-                let row = (sz * ny + sy) * nx;
-                let within_row = (wz * csy + wy) * csx;
-                for &(sx, wx) in &axis_map[0] {
-                    out[i] = chunks[row + sx][within_row + wx];
-                    i += 1;
-                }
-            }
-        }
+        let plan = self.geometry.brick_chunks(key);
+        let chunks = plan
+            .chunks()
+            .map(|idx| self.chunk(key, idx))
+            .collect::<Result<Vec<_>, _>>()?;
+        self.geometry.gather(key, &plan, &chunks, out);
         Ok(())
     }
 
     /// Chunk `[z, y, x]` of `level`, normalised, through the cache.
-    fn chunk(
-        &self,
-        key: NodeKey,
-        level: &Level,
-        idx: [u64; 3],
-    ) -> Result<Arc<Vec<Voxel>>, ProduceError> {
-        match &level.data {
+    fn chunk(&self, key: NodeKey, idx: [u64; 3]) -> Result<Arc<Vec<Voxel>>, ProduceError> {
+        let level = &self.geometry.levels[key.level as usize];
+        match &self.data[key.level as usize] {
             LevelData::Memory(v) => Ok(v.clone()),
             LevelData::Zarr {
                 array,
@@ -482,7 +377,7 @@ impl StoreProducer {
                 }
                 let expected: usize = level.chunk.iter().product();
                 let voxels = crate::with_dtype!(self.dtype, T => {
-                    read_chunk::<T>(array, shards, idx, &self.info)
+                    read_chunk::<T>(array, shards, idx, &self.geometry.info)
                 })
                 .map_err(|e| match e {
                     zarrs::array::ArrayError::StorageError(s) => ProduceError::Io {
@@ -557,12 +452,7 @@ fn load_stats<T: StoreSample>(
     let raw: Vec<T> = array
         .retrieve_array_subset(&array.subset_all())
         .map_err(|e| Error::bad_store(location, format!("{path}: {e}")))?;
-    let norm = normaliser(info);
-    Ok(Some(
-        raw.chunks_exact(2)
-            .map(|p| (norm.voxel(p[0].to_f64()), norm.voxel(p[1].to_f64())))
-            .collect(),
-    ))
+    Ok(Some(geometry::normalise_stats(&raw, info)))
 }
 
 /// Builds store levels `coarsest.store_level + 1 .. depth` in memory by box-filtering the coarsest one.
@@ -578,22 +468,23 @@ fn synthesise<T: StoreSample>(
     };
     let mut values: Vec<T> = array
         .retrieve_array_subset(&array.subset_all())
-        .map_err(|e| Error::bad_store(location, format!("level {}: {e}", coarsest.store_level)))?;
-    let mut dims = coarsest.dims;
+        .map_err(|e| {
+            Error::bad_store(
+                location,
+                format!("level {}: {e}", coarsest.geometry.store_level),
+            )
+        })?;
+    let mut dims = coarsest.geometry.dims;
     let norm = normaliser(info);
     let mut out = Vec::new();
-    for s in coarsest.store_level + 1..depth {
+    for s in coarsest.geometry.store_level + 1..depth {
         values = mip::reduce(&values, dims, n);
         dims = mip::reduced_dims(dims, n);
         out.push(Level {
-            store_level: s,
-            dims,
-            chunk: dims,
+            geometry: LevelGeometry::new(s, dims, dims, None),
             data: LevelData::Memory(Arc::new(
                 values.iter().map(|v| norm.voxel(v.to_f64())).collect(),
             )),
-            stats: None,
-            subtree: None,
         });
     }
     Ok(out)
@@ -651,44 +542,16 @@ fn scan_range(array: &Array<dyn ReadableStorageTraits>, location: &str) -> Resul
 
 impl Producer for StoreProducer {
     fn info(&self) -> &VolumeInfo {
-        &self.info
+        &self.geometry.info
     }
 
     fn classify(&self, key: NodeKey) -> Result<NodeClass, ProduceError> {
-        gp::check_request(&self.info, key, None)?;
-        if self.outside(key) {
-            return Ok(NodeClass::EMPTY);
-        }
-        let level = &self.levels[key.level as usize];
-        let Some(subtree) = &level.subtree else {
-            // Without statistics for the whole subtree nothing below is known: data, never skipped.
-            // (`gigavox convert` of such a store adds the statistics.)
-            return Ok(NodeClass::data(
-                0.0,
-                1.0,
-                key.level == self.info.tree.finest_level(),
-            ));
-        };
-        let [bx, by, _] = level.bricks(self.info.tree.brick_size as usize);
-        let (lo, hi) = subtree[(key.z as usize * by + key.y as usize) * bx + key.x as usize];
-        Ok(if lo == hi {
-            if lo == 0 {
-                NodeClass::EMPTY
-            } else {
-                NodeClass::constant(brick::dequantize(lo))
-            }
-        } else {
-            NodeClass::data(
-                brick::dequantize(lo),
-                brick::dequantize(hi),
-                key.level == self.info.tree.finest_level(),
-            )
-        })
+        self.geometry.classify(key)
     }
 
     fn produce_brick(&self, key: NodeKey, brick: &mut [Voxel]) -> Result<(), ProduceError> {
-        gp::check_request(&self.info, key, Some(brick.len()))?;
-        if self.outside(key) {
+        gp::check_request(&self.geometry.info, key, Some(brick.len()))?;
+        if self.geometry.outside(key) {
             brick.fill(0);
             return Ok(());
         }

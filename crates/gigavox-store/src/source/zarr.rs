@@ -7,7 +7,8 @@ use zarrs::storage::ReadableStorageTraits;
 
 use super::{Header, SlabReader};
 use crate::error::{Error, Result};
-use crate::producer::{location, metadata};
+use crate::metadata;
+use crate::producer::location;
 use crate::samples::{self, Samples, StoreSample};
 
 pub struct ZarrReader {
