@@ -284,19 +284,16 @@ fn f16_bits(x: f32) -> u16 {
     (half + round) as u16
 }
 
-impl GpuBackend {
-    /// Creates the pools for `layout` on `gpu`. Fails with a typed error when the layout does not fit
-    /// the device (build it with [`GpuDevice::max_texture_edge`]) or the tree is deeper than
-    /// [`MAX_LEVELS`].
-    pub fn new(info: VolumeInfo, layout: PoolLayout, gpu: &GpuDevice) -> Result<Self, GpuError> {
-        let device = gpu.device().clone();
-        let limits = device.limits();
-        if info.tree.depth > MAX_LEVELS {
-            return Err(GpuError::TreeTooDeep {
-                depth: info.tree.depth,
-                max: MAX_LEVELS,
-            });
-        }
+/// The sizes of a layout's buffers, checked against a device's limits.
+struct PoolSizes {
+    max_binding: BindingLimit,
+    node_bytes: u64,
+    cell_bytes: u64,
+    list_staging_bytes: u64,
+}
+
+impl PoolSizes {
+    fn checked(layout: &PoolLayout, limits: &wgpu::Limits) -> Result<Self, GpuError> {
         let extent = layout.texture_extent();
         let max_edge = limits.max_texture_dimension_3d;
         if extent.iter().any(|&e| e > max_edge) {
@@ -305,7 +302,20 @@ impl GpuBackend {
                 limit: max_edge,
             });
         }
-        let max_binding = BindingLimit::of(&limits);
+        // WebGPU bounds a texture by its edge only; how much a device can allocate at once is its own
+        // (a browser's adapter refuses a texture of gigabytes with an opaque validation error). The
+        // largest resource it promises is a buffer of max_buffer_size, so no pool texture is larger.
+        // The normals' (4 bytes a texel) is the larger of the two.
+        let texels: u64 = extent.iter().map(|&e| e as u64).product();
+        if texels * 4 > limits.max_buffer_size {
+            return Err(GpuError::BufferTooLarge {
+                what: "brick pool (its normals texture)",
+                bytes: texels * 4,
+                limit_name: "max_buffer_size",
+                limit: limits.max_buffer_size,
+            });
+        }
+        let max_binding = BindingLimit::of(limits);
         let nodes_len = layout.nodes() as u64;
         let node_bytes = max_binding.check("node pool", nodes_len * 8)?;
         // Request entries pack the node index above REQUEST_FLAG_BITS bits.
@@ -341,6 +351,35 @@ impl GpuBackend {
                 limit: limits.max_buffer_size,
             });
         }
+        Ok(Self {
+            max_binding,
+            node_bytes,
+            cell_bytes,
+            list_staging_bytes,
+        })
+    }
+}
+
+/// Whether the pools of `layout` fit a device with `limits` (the 3D texture edge, buffer and binding
+/// sizes); the error names the limit. [`GpuBackend::new`] checks the same.
+pub fn check_limits(layout: &PoolLayout, limits: &wgpu::Limits) -> Result<(), GpuError> {
+    PoolSizes::checked(layout, limits).map(|_| ())
+}
+
+impl GpuBackend {
+    /// Creates the pools for `layout` on `gpu`. Fails with a typed error when the layout does not fit
+    /// the device (build it with [`GpuDevice::max_texture_edge`]) or the tree is deeper than
+    /// [`MAX_LEVELS`].
+    pub fn new(info: VolumeInfo, layout: PoolLayout, gpu: &GpuDevice) -> Result<Self, GpuError> {
+        let device = gpu.device().clone();
+        let limits = device.limits();
+        if info.tree.depth > MAX_LEVELS {
+            return Err(GpuError::TreeTooDeep {
+                depth: info.tree.depth,
+                max: MAX_LEVELS,
+            });
+        }
+        let sizes = PoolSizes::checked(&layout, &limits)?;
         // Every limit is checked: what fails from here on (out of memory, a driver refusing a
         // pipeline) is the device's to report, through the error scopes.
         catch_device_errors(&device, "creating the GPU pools", || {
@@ -348,10 +387,10 @@ impl GpuBackend {
                 info,
                 layout,
                 gpu,
-                max_binding,
-                node_bytes,
-                cell_bytes,
-                list_staging_bytes,
+                sizes.max_binding,
+                sizes.node_bytes,
+                sizes.cell_bytes,
+                sizes.list_staging_bytes,
             )
         })
     }

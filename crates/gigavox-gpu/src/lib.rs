@@ -33,6 +33,7 @@
 pub mod backend;
 pub mod compact;
 pub mod device;
+pub mod pools;
 mod readback;
 pub mod shaders;
 pub mod uniforms;

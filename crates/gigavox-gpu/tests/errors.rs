@@ -9,6 +9,7 @@ use gigavox::backend::Backend;
 use gigavox::cache::CacheConfig;
 use gigavox::render::Shading;
 use gigavox::session::Session;
+use gigavox_gpu::backend::check_limits;
 use gigavox_gpu::{GpuBackend, GpuError, catch_device_errors};
 
 #[test]
@@ -68,39 +69,56 @@ fn a_node_pool_beyond_the_storage_binding_limit_is_refused_up_front() {
 }
 
 /// The macro-cell ranges (4 bytes per cell, `cells_per_brick` cells per slot) are the largest per-slot
-/// storage buffer: a brick pool whose textures and slot stamps fit but whose cell ranges do not fit one
-/// storage binding is refused by name before anything is allocated.
+/// storage buffer: on an adapter whose storage bindings are smaller than its buffers (128 MiB against
+/// 256 MiB and more is common), a brick pool whose textures and slot stamps fit but whose cell ranges
+/// do not fit one binding is refused by name, by the check `GpuBackend::new` makes before it allocates.
+/// The device's own limits, with such a binding limit: lavapipe's are equal.
 #[test]
 fn macro_cell_ranges_beyond_the_storage_binding_limit_are_refused_up_front() {
     let Some(gpu) = common::gpu() else { return };
     let info = producer(Scene::Sponge, 3).info().clone();
-    let mut layout = layout(gpu, &info.tree, 1 << 20);
-    let limits = gpu.device().limits();
-    let (limit, name) = storage_binding_limit(&limits);
-    let cell_bytes = layout.cells_per_brick() as u64 * 4;
-    let slots = limit / cell_bytes + 1;
-    // The slot grid within the texture limit and the 10-bit slot coordinates of node words.
-    let per_axis = (limits.max_texture_dimension_3d / layout.brick_edge).min(1024) as u64;
-    let layers = slots.div_ceil(per_axis * per_axis);
-    if layers > per_axis {
-        println!("skipping: {name} {limit} is beyond any brick pool this device's textures hold");
-        return;
-    }
-    layout.slot_grid = [per_axis as u32, per_axis as u32, layers as u32];
+    let layout = layout(gpu, &info.tree, 64 << 20);
+    let cell_bytes = layout.slots() as u64 * layout.cells_per_brick() as u64 * 4;
+    let limits = wgpu::Limits {
+        max_storage_buffer_binding_size: cell_bytes - 4,
+        max_buffer_size: 1 << 30,
+        ..gpu.device().limits()
+    };
     assert!(
-        layout.slots() as u64 * 4 <= limit,
-        "the slot stamps fit: only the cell ranges are too large"
+        layout.slots() as u64 * 4 <= limits.max_storage_buffer_binding_size
+            && layout.nodes() as u64 * 8 <= limits.max_storage_buffer_binding_size,
+        "the slot stamps and nodes fit: only the cell ranges are too large"
     );
-    let error = GpuBackend::new(info, layout, gpu).expect_err("cell ranges too large");
+    let error = check_limits(&layout, &limits).expect_err("cell ranges too large");
     assert!(
         matches!(
             error,
-            GpuError::BufferTooLarge { what: "macro-cell ranges", limit_name, limit: l, .. }
-                if limit_name == name && l == limit
+            GpuError::BufferTooLarge { what: "macro-cell ranges", limit_name, limit, .. }
+                if limit_name == "max_storage_buffer_binding_size" && limit == cell_bytes - 4
         ),
         "{error:?}"
     );
-    assert!(error.to_string().contains(name), "{error}");
+    assert!(
+        check_limits(&layout, &gpu.device().limits()).is_ok(),
+        "fits the device itself"
+    );
+}
+
+/// No pool texture is larger than the largest resource the adapter promises (max_buffer_size): a
+/// browser's adapter refuses a texture of gigabytes only with an opaque validation error.
+#[test]
+fn a_brick_pool_texture_beyond_max_buffer_size_is_refused_by_name() {
+    let Some(gpu) = common::gpu() else { return };
+    let info = producer(Scene::Sponge, 3).info().clone();
+    let layout = layout(gpu, &info.tree, 64 << 20);
+    let texels: u64 = layout.texture_extent().iter().map(|&e| e as u64).product();
+    let limits = wgpu::Limits {
+        max_buffer_size: texels * 4 - 1,
+        ..gpu.device().limits()
+    };
+    let error = check_limits(&layout, &limits).expect_err("texture too large");
+    assert!(error.to_string().contains("max_buffer_size"), "{error}");
+    assert!(error.to_string().contains("brick pool"), "{error}");
 }
 
 #[test]
