@@ -153,16 +153,13 @@ fn is_store(source: &str) -> bool {
 
 fn load_store(location: &str) -> anyhow::Result<Scene> {
     let store = gigavox_store::StoreProducer::open(location)?;
-    let info = store.info();
-    let default_window = store
-        .data_range()
-        .filter(|[lo, hi]| hi > lo)
-        .unwrap_or(info.value_range);
+    let look =
+        gigavox_viewer::view_spec::Look::of_store(store.data_range(), store.info().value_range);
     Ok(Scene {
         producer: Arc::new(store),
-        default_tf: "grayscale",
-        default_window,
-        view_direction: THREE_QUARTER,
+        default_tf: look.default_tf,
+        default_window: look.default_window,
+        view_direction: look.view_direction,
     })
 }
 

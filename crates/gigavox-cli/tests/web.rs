@@ -59,11 +59,13 @@ impl Drop for Killed {
     }
 }
 
-/// `gigavox serve --web DIR` on a free port, and its viewer's URL.
-fn serve(web: &Path) -> (Killed, String) {
+/// `gigavox serve --web DIR [STORE…]` on a free port, and the first URL it prints (the first store's,
+/// else the viewer's).
+fn serve(web: &Path, stores: &[&Path]) -> (Killed, String) {
     let mut child = Command::new(env!("CARGO_BIN_EXE_gigavox"))
         .args(["serve", "--port", "0", "--web"])
         .arg(web)
+        .args(stores)
         .stdout(Stdio::piped())
         .stderr(Stdio::null())
         .spawn()
@@ -197,6 +199,23 @@ impl DevTools {
         }
     }
 
+    /// Waits for the page at `url` to load (not the about:blank it starts from), then for its
+    /// `gigavox.converged()`.
+    fn converged(&mut self, url: &str) -> Result<Value, String> {
+        let origin = url.split('?').next().unwrap();
+        let loaded = format!(
+            "new Promise(r => {{ const t = () => location.href.startsWith({origin:?}) && \
+             document.readyState === 'complete' ? r(true) : setTimeout(t, 50); t(); }})"
+        );
+        assert_eq!(self.evaluate(&loaded), Ok(json!(true)));
+        // The module script defines window.gigavox.converged once it runs (before, window.gigavox is
+        // the canvas of that id).
+        self.evaluate(
+            "new Promise((resolve, reject) => { const t = () => window.gigavox?.converged ? \
+             window.gigavox.converged().then(resolve, reject) : setTimeout(t, 50); t(); })",
+        )
+    }
+
     /// Evaluates `expression` in the page, awaiting its promise; the value or the exception's text.
     /// While the page is still navigating from about:blank its context goes away: evaluate again.
     fn evaluate(&mut self, expression: &str) -> Result<Value, String> {
@@ -275,7 +294,7 @@ fn the_page_converges_to_the_cpu_render_of_the_view_in_its_url() {
         return unavailable("the web viewer is not built (web/build.sh)");
     };
     let dir = tempfile::tempdir().unwrap();
-    let (_server, base) = serve(&web);
+    let (_server, base) = serve(&web, &[]);
     // The default sponge view at a quarter of the pixel's cone, so the still streams about 180 bricks
     // through a pool of 28 (at the default bias this size needs only the root brick): its rays resume
     // over some 27 passes, and the CPU's default pools give the same image, as stills are exact whatever
@@ -305,69 +324,394 @@ fn the_page_converges_to_the_cpu_render_of_the_view_in_its_url() {
     for (i, (query, render_args)) in views.iter().enumerate() {
         let url = format!("{base}?{query}");
         let profile = dir.path().join(format!("profile-{i}"));
-        let (_browser, mut page) = DevTools::open(&chromium, &profile, &url);
-        let start = Instant::now();
-        // Wait for the page itself (not the about:blank it starts from).
-        let loaded = format!(
-            "new Promise(r => {{ const t = () => location.href.startsWith({:?}) && \
-             document.readyState === 'complete' ? r(true) : setTimeout(t, 50); t(); }})",
-            base
-        );
-        assert_eq!(page.evaluate(&loaded), Ok(json!(true)));
-        // The module script defines window.gigavox once it runs; converged() then resolves.
-        let converged = page.evaluate(
-            "new Promise((resolve, reject) => { const t = () => window.gigavox ? \
-             window.gigavox.converged().then(resolve, reject) : setTimeout(t, 50); t(); })",
-        );
-        assert_eq!(
-            converged,
-            Ok(json!(true)),
-            "{url}; the page's console:\n{}",
-            page.console.join("\n")
-        );
-        let seconds = start.elapsed().as_secs_f64();
-        let data_url = page.evaluate("window.gigavox.snapshot()").unwrap();
-        let b64 = data_url
-            .as_str()
-            .and_then(|u| u.strip_prefix("data:image/png;base64,"))
-            .unwrap_or_else(|| panic!("a PNG data URL, got {data_url}"));
-        let web_png = base64::engine::general_purpose::STANDARD
-            .decode(b64)
-            .unwrap();
-
+        let (_browser, web_png, seconds) = converged_snapshot(&chromium, &profile, &url);
         let size = query
             .split('&')
             .find_map(|p| p.strip_prefix("size="))
             .unwrap();
-        let cpu_path = dir.path().join(format!("cpu-{i}.png"));
-        let out = Command::new(env!("CARGO_BIN_EXE_gigavox"))
-            .arg("render")
-            .args(render_args)
-            .args(["--size", size, "--spp", "1", "--backend", "cpu", "-o"])
-            .arg(&cpu_path)
-            .output()
-            .unwrap();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        let cpu_png = std::fs::read(&cpu_path).unwrap();
-        let (_, _, cpu_pixels) = premultiplied(&cpu_png);
-        let visible = cpu_pixels.iter().filter(|p| p[3] > 0.05).count();
-        assert!(
-            visible * 10 > cpu_pixels.len(),
-            "{url}: the view shows the volume"
-        );
-        match agree(&cpu_png, &web_png) {
-            Ok(worst) => eprintln!(
-                "{url}: converged in the page after {seconds:.1} s; worst channel difference {worst:.1}/255"
-            ),
-            Err(e) => {
-                std::fs::write(dir.path().join("web.png"), &web_png).unwrap();
-                let keep = dir.keep();
-                panic!("{url}: {e} (images in {})", keep.display());
+        let cpu_png = cpu_render(render_args, size, &dir.path().join(format!("cpu-{i}.png")));
+        expect_agreement(&url, &cpu_png, &web_png, seconds);
+    }
+}
+
+/// Opens `url` in headless Chromium (profile folder `profile`), waits for the page's `converged()`,
+/// and returns the browser, the page's `snapshot()` PNG and the seconds it took.
+fn converged_snapshot(
+    chromium: &Path,
+    profile: &Path,
+    url: &str,
+) -> ((Killed, DevTools), Vec<u8>, f64) {
+    let (browser, mut page) = DevTools::open(chromium, profile, url);
+    let start = Instant::now();
+    let converged = page.converged(url);
+    assert_eq!(
+        converged,
+        Ok(json!(true)),
+        "{url}; the page's console:\n{}",
+        page.console.join("\n")
+    );
+    let seconds = start.elapsed().as_secs_f64();
+    let data_url = page.evaluate("window.gigavox.snapshot()").unwrap();
+    let b64 = data_url
+        .as_str()
+        .and_then(|u| u.strip_prefix("data:image/png;base64,"))
+        .unwrap_or_else(|| panic!("a PNG data URL, got {data_url}"));
+    let png = base64::engine::general_purpose::STANDARD
+        .decode(b64)
+        .unwrap();
+    ((browser, page), png, seconds)
+}
+
+/// `gigavox render ARGS --size SIZE --spp 1 --backend cpu -o OUT`'s PNG; it must show the volume.
+fn cpu_render(args: &[&str], size: &str, out: &Path) -> Vec<u8> {
+    let run = Command::new(env!("CARGO_BIN_EXE_gigavox"))
+        .arg("render")
+        .args(args)
+        .args(["--size", size, "--spp", "1", "--backend", "cpu", "-o"])
+        .arg(out)
+        .output()
+        .unwrap();
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let png = std::fs::read(out).unwrap();
+    let (_, _, pixels) = premultiplied(&png);
+    let visible = pixels.iter().filter(|p| p[3] > 0.05).count();
+    assert!(
+        visible * 10 > pixels.len(),
+        "{args:?}: the view shows the volume"
+    );
+    png
+}
+
+/// The page's image agrees with the CPU's; else both images are kept in a folder the failure names.
+fn expect_agreement(url: &str, cpu_png: &[u8], web_png: &[u8], seconds: f64) {
+    match agree(cpu_png, web_png) {
+        Ok(worst) => eprintln!(
+            "{url}: converged in the page after {seconds:.1} s; worst channel difference {worst:.1}/255"
+        ),
+        Err(e) => {
+            let keep = tempfile::Builder::new()
+                .prefix("gigavox-web-")
+                .tempdir()
+                .unwrap()
+                .keep();
+            std::fs::write(keep.join("web.png"), web_png).unwrap();
+            std::fs::write(keep.join("cpu.png"), cpu_png).unwrap();
+            panic!("{url}: {e} (images in {})", keep.display());
+        }
+    }
+}
+
+/// One request through the [`Proxy`]: path, `Range` header, status answered, body bytes.
+#[derive(Debug, Clone, PartialEq)]
+struct Logged {
+    path: String,
+    range: Option<String>,
+    status: u16,
+    bytes: usize,
+}
+
+/// A proxy in front of `gigavox serve` that logs every request (the server-side count of what the page
+/// read) and, like a flaky network, makes every `fail_every`-th store read fail with 503 and delays the
+/// others by up to `delay_ms`. One connection per request (it answers `Connection: close`).
+struct Proxy {
+    port: u16,
+    log: std::sync::Arc<std::sync::Mutex<Vec<Logged>>>,
+}
+
+impl Proxy {
+    fn start(upstream: u16, store_prefix: &'static str, fail_every: usize, delay_ms: u64) -> Self {
+        use std::io::{Read, Write};
+        use std::sync::atomic::{AtomicUsize, Ordering};
+        let listener = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+        let port = listener.local_addr().unwrap().port();
+        let log = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
+        let count = std::sync::Arc::new(AtomicUsize::new(0));
+        let shared = log.clone();
+        std::thread::spawn(move || {
+            for client in listener.incoming().flatten() {
+                let (log, count) = (shared.clone(), count.clone());
+                std::thread::spawn(move || {
+                    let mut reader = BufReader::new(client.try_clone().unwrap());
+                    let mut head = Vec::new();
+                    let mut line = String::new();
+                    while reader.read_line(&mut line).unwrap_or(0) > 0 && line != "\r\n" {
+                        head.push(line.trim_end().to_string());
+                        line.clear();
+                    }
+                    let Some(request) = head.first() else { return };
+                    let path = request.split(' ').nth(1).unwrap_or("").to_string();
+                    let range = head.iter().find_map(|h| {
+                        let (k, v) = h.split_once(':')?;
+                        k.eq_ignore_ascii_case("range")
+                            .then(|| v.trim().to_string())
+                    });
+                    let mut client = client;
+                    let store_read = path.starts_with(store_prefix);
+                    if store_read {
+                        let n = count.fetch_add(1, Ordering::SeqCst);
+                        if n % fail_every == fail_every - 1 {
+                            let _ = client.write_all(
+                                b"HTTP/1.1 503 Service Unavailable\r\nContent-Length: 0\r\n\
+                                  Connection: close\r\n\r\n",
+                            );
+                            log.lock().unwrap().push(Logged {
+                                path,
+                                range,
+                                status: 503,
+                                bytes: 0,
+                            });
+                            return;
+                        }
+                        // 0..delay_ms, varied by request.
+                        let delay = (n as u64 * 7919) % (delay_ms + 1);
+                        std::thread::sleep(std::time::Duration::from_millis(delay));
+                    }
+                    let mut upstream = TcpStream::connect(("127.0.0.1", upstream)).unwrap();
+                    let mut forwarded = String::new();
+                    for h in &head {
+                        if !h.to_ascii_lowercase().starts_with("connection:") {
+                            forwarded.push_str(h);
+                            forwarded.push_str("\r\n");
+                        }
+                    }
+                    forwarded.push_str("Connection: close\r\n\r\n");
+                    upstream.write_all(forwarded.as_bytes()).unwrap();
+                    let mut response = Vec::new();
+                    let _ = upstream.read_to_end(&mut response);
+                    let _ = client.write_all(&response);
+                    let end = response
+                        .windows(4)
+                        .position(|w| w == b"\r\n\r\n")
+                        .map_or(0, |p| p + 4);
+                    let status = String::from_utf8_lossy(&response[..end.min(response.len())])
+                        .split(' ')
+                        .nth(1)
+                        .and_then(|s| s.parse().ok())
+                        .unwrap_or(0);
+                    log.lock().unwrap().push(Logged {
+                        path,
+                        range,
+                        status,
+                        bytes: response.len() - end,
+                    });
+                });
+            }
+        });
+        Self { port, log }
+    }
+
+    fn log(&self) -> Vec<Logged> {
+        self.log.lock().unwrap().clone()
+    }
+}
+
+/// Chunk `[z, y, x]` of a store level.
+type ChunkId = (u32, [u64; 3]);
+
+/// The chunk that a logged read of the store at `store` (served under `prefix`, e.g. `/t.zarr/`)
+/// brought, found in its shard's index on disk (shards of `per`³ chunks); `None` for reads of
+/// metadata, statistics or a shard's index.
+fn chunk_read(store: &Path, prefix: &str, per: u64, read: &Logged) -> Option<ChunkId> {
+    let key = read.path.strip_prefix(prefix)?;
+    let parts: Vec<&str> = key.split('/').collect();
+    let [level, "c", z, y, x] = parts.as_slice() else {
+        return None;
+    };
+    let level: u32 = level.parse().ok()?;
+    let shard = [z, y, x].map(|v| v.parse::<u64>().unwrap());
+    // An index read is a suffix ("bytes=-N") or starts where no chunk does.
+    let start: u64 = read
+        .range
+        .as_deref()?
+        .strip_prefix("bytes=")?
+        .split('-')
+        .next()?
+        .parse()
+        .ok()?;
+    let bytes = std::fs::read(store.join(key)).unwrap();
+    let entries = (per * per * per) as usize;
+    let index = &bytes[bytes.len() - 16 * entries - 4..];
+    let within = (0..entries)
+        .find(|&i| u64::from_le_bytes(index[16 * i..16 * i + 8].try_into().unwrap()) == start)?
+        as u64;
+    let (wz, wy, wx) = (within / (per * per), within / per % per, within % per);
+    Some((
+        level,
+        [
+            shard[0] * per + wz,
+            shard[1] * per + wy,
+            shard[2] * per + wx,
+        ],
+    ))
+}
+
+#[test]
+fn a_served_store_streams_into_the_page_as_its_rays_ask_and_survives_a_flaky_network() {
+    let Some(chromium) = chromium() else {
+        return unavailable("chromium is not installed");
+    };
+    let Some(web) = web_dir() else {
+        return unavailable("the web viewer is not built (web/build.sh)");
+    };
+    let dir = tempfile::tempdir().unwrap();
+    // A torus shell of 128³ voxels in bricks of 16³ (chunks of 8 KiB), shards of 2³ chunks: 585 chunks
+    // over 4 levels.
+    let store = dir.path().join("t.zarr");
+    let per = 2;
+    let convert = Command::new(env!("CARGO_BIN_EXE_gigavox"))
+        .args(["convert", "torus"])
+        .arg(&store)
+        .args(["--dims", "128,128,128", "--brick", "16", "--shard", "2"])
+        .output()
+        .unwrap();
+    assert!(
+        convert.status.success(),
+        "{}",
+        String::from_utf8_lossy(&convert.stderr)
+    );
+    let (_server, store_url) = serve(&web, &[&store]);
+    let upstream: u16 = store_url
+        .trim_start_matches("http://127.0.0.1:")
+        .split('/')
+        .next()
+        .unwrap()
+        .parse()
+        .unwrap();
+    // A close view of part of the ring: the rays need fine bricks of that part only.
+    let view = [
+        "--eye",
+        "0.75,-0.1,0.62",
+        "--target",
+        "0.6,0.5,0.5",
+        "--fov",
+        "30",
+    ];
+    let size = "96x64";
+
+    // What `gigavox render` reads of the store over HTTP for its converged still: the oracle of what
+    // rays ask for (a proxy without faults logs it).
+    let oracle = Proxy::start(upstream, "/t.zarr/", usize::MAX, 0);
+    let mut args = vec![format!("http://127.0.0.1:{}/t.zarr", oracle.port)];
+    args.extend(view.iter().map(|s| s.to_string()));
+    let args: Vec<&str> = args.iter().map(String::as_str).collect();
+    let cpu_png = cpu_render(&args, size, &dir.path().join("cpu.png"));
+    let cpu_reads: std::collections::HashSet<ChunkId> = oracle
+        .log()
+        .iter()
+        .filter_map(|r| chunk_read(&store, "/t.zarr/", per, r))
+        .collect();
+
+    // The page, through a network where every 5th store read fails and the others take up to 40 ms.
+    let flaky = Proxy::start(upstream, "/t.zarr/", 5, 40);
+    let query: Vec<String> = view
+        .chunks(2)
+        .map(|kv| format!("{}={}", &kv[0][2..], kv[1]))
+        .collect();
+    let url = format!(
+        "http://127.0.0.1:{}/?source=/t.zarr&size={size}&spp=1&{}",
+        flaky.port,
+        query.join("&")
+    );
+    let (mut browser, web_png, seconds) =
+        converged_snapshot(&chromium, &dir.path().join("profile"), &url);
+    expect_agreement(&url, &cpu_png, &web_png, seconds);
+
+    let log = flaky.log();
+    let failed = log.iter().filter(|r| r.status == 503).count();
+    assert!(failed >= 3, "the network did fail ({failed} reads)");
+    let ok: Vec<&Logged> = log
+        .iter()
+        .filter(|r| r.path.starts_with("/t.zarr/") && r.status != 503)
+        .collect();
+    assert!(
+        ok.iter().all(|r| r.status == 200 || r.status == 206),
+        "{ok:?}"
+    );
+    let mut read_count: std::collections::HashMap<ChunkId, usize> = Default::default();
+    for r in &ok {
+        if let Some(id) = chunk_read(&store, "/t.zarr/", per, r) {
+            *read_count.entry(id).or_default() += 1;
+        }
+    }
+    let twice: Vec<_> = read_count.iter().filter(|(_, n)| **n > 1).collect();
+    assert!(twice.is_empty(), "chunks read twice: {twice:?}");
+    let web_reads: std::collections::HashSet<ChunkId> = read_count.keys().copied().collect();
+
+    // Every chunk the page read is one the CLI's rays read, or lies within one chunk of an ancestor of
+    // one (the page's first frames are coarser: a moving view's pixels are larger); and the page read
+    // (nearly) all that the CLI read, so the two converged on the same data.
+    let depth = 4;
+    let mut allowed = std::collections::HashSet::new();
+    for &(level, idx) in &cpu_reads {
+        for k in 0..depth - level {
+            let up = idx.map(|c| (c >> k) as i64);
+            for d in 0..27 {
+                let near = [d / 9 - 1, d / 3 % 3 - 1, d % 3 - 1];
+                if (0..3).all(|a| up[a] + near[a] >= 0) {
+                    allowed.insert((level + k, [0, 1, 2].map(|a| (up[a] + near[a]) as u64)));
+                }
             }
         }
     }
+    let strays: Vec<_> = web_reads.difference(&allowed).collect();
+    assert!(
+        strays.is_empty(),
+        "the page read chunks no ray asked for: {strays:?}"
+    );
+    let missed = cpu_reads.difference(&web_reads).count();
+    assert!(
+        missed * 10 <= cpu_reads.len(),
+        "the page missed {missed} of the {} chunks the CLI read",
+        cpu_reads.len()
+    );
+    let total = 512 + 64 + 8 + 1;
+    assert!(
+        web_reads.len() * 2 < total,
+        "a part of the volume: {} of {total} chunks read",
+        web_reads.len()
+    );
+    let stats = browser.1.evaluate("window.gigavox.stats()").unwrap();
+    let bytes: usize = ok.iter().map(|r| r.bytes).sum();
+    eprintln!(
+        "{url}: {} chunks read by the page ({} by the CLI), {failed} reads failed and were tried again; \
+         {} requests, {bytes} bytes served; page stats {stats}",
+        web_reads.len(),
+        cpu_reads.len(),
+        ok.len(),
+    );
+    assert_eq!(
+        stats["bytes"].as_u64(),
+        Some(
+            ok.iter()
+                .filter(|r| r.path.starts_with("/t.zarr/"))
+                .map(|r| r.bytes as u64)
+                .sum()
+        ),
+        "the page counts the bytes the server sent"
+    );
+}
+
+#[test]
+fn a_pool_the_adapter_cannot_hold_is_refused_in_one_line() {
+    let Some(chromium) = chromium() else {
+        return unavailable("chromium is not installed");
+    };
+    let Some(web) = web_dir() else {
+        return unavailable("the web viewer is not built (web/build.sh)");
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let (_server, base) = serve(&web, &[]);
+    // 8 GiB of bricks: within SwiftShader's 3D texture edge (2048), but textures of gigabytes.
+    let url = format!("{base}?source=sphere&size=32x32&brick-pool=8GiB");
+    let (_browser, mut page) = DevTools::open(&chromium, &dir.path().join("profile"), &url);
+    let refused = page.converged(&url);
+    let message = refused.expect_err("converged() rejects");
+    assert!(
+        message.contains("do not fit this adapter") && message.contains("max_buffer_size"),
+        "{message}"
+    );
 }

@@ -23,6 +23,19 @@ pub struct Look {
     pub view_direction: Vec3,
 }
 
+impl Look {
+    /// A store's: greyscale over the data's own range (when the store records one that is not a single
+    /// value, else over the normalisation range), from three-quarters above. The CLI and the web
+    /// viewer open stores with it.
+    pub fn of_store(data_range: Option<[f64; 2]>, value_range: [f64; 2]) -> Self {
+        Self {
+            default_tf: "grayscale",
+            default_window: data_range.filter(|[lo, hi]| hi > lo).unwrap_or(value_range),
+            view_direction: gigavox::producer::scenes::THREE_QUARTER,
+        }
+    }
+}
+
 impl From<gigavox::producer::scenes::Look> for Look {
     fn from(l: gigavox::producer::scenes::Look) -> Self {
         Self {

@@ -7,11 +7,13 @@
 use eframe::egui;
 use gigavox::backend::Backend;
 use gigavox::cache::{CacheConfig, FrameBudget, ProductionMode};
-use gigavox::pool::{PoolBudget, PoolLayout};
+use gigavox::pool::PoolLayout;
+use gigavox::producer::Producer;
 use gigavox::producer::scenes::{self, SceneOptions};
 use gigavox::render::View;
 use gigavox::render::camera::Camera;
 use gigavox::session::Session;
+use gigavox_gpu::pools::{self, RequestedPools};
 use gigavox_gpu::{GpuBackend, GpuDevice};
 use gigavox_viewer::histogram::ValueSample;
 use gigavox_viewer::hud::{Hud, HudState};
@@ -24,8 +26,55 @@ use gigavox_viewer::view_spec::{self, Look};
 use crate::driver::{Driver, Reply};
 use crate::page;
 
+/// What the page shows: a producer, how it is shown by default, and the store's reader when it is one
+/// (for what its reads have brought).
+#[derive(Debug)]
+pub struct Source {
+    pub producer: std::sync::Arc<dyn Producer>,
+    pub look: Look,
+    pub store: Option<gigavox_store::remote::RemoteStore>,
+}
+
+impl Source {
+    /// The built-in scene `name`.
+    pub fn scene(name: &str) -> Result<Self, String> {
+        let scene = scenes::procedural(name, SceneOptions::default())?.ok_or_else(|| {
+            format!(
+                "source {name:?}: neither a store's URL nor a built-in scene ({})",
+                scenes::SCENES
+                    .iter()
+                    .map(|(n, _)| *n)
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            )
+        })?;
+        Ok(Self {
+            producer: scene.producer,
+            look: Look::from(scene.look),
+            store: None,
+        })
+    }
+
+    /// A store opened with `store`.
+    pub fn store(store: gigavox_store::remote::RemoteStore) -> Self {
+        let look = Look::of_store(Some(store.data_range()), store.info().value_range);
+        Self {
+            producer: std::sync::Arc::new(store.clone()),
+            look,
+            store: Some(store),
+        }
+    }
+}
+
+/// Whether the URL's `source` names a store: an absolute URL or a path on the page's server (a store
+/// `gigavox serve` serves is at `/NAME`).
+pub fn is_store(source: &str) -> bool {
+    source.starts_with("http://") || source.starts_with("https://") || source.starts_with('/')
+}
+
 /// The web's brick pool default (the CLI's is [`gigavox::pool::DEFAULT_BRICK_POOL_BYTES`], 256 MiB): a
-/// browser tab shares the GPU's memory with the page and every other tab. The node pool's is the CLI's.
+/// browser tab shares the GPU's memory with the page and every other tab. The node pool follows it
+/// ([`pools::node_pool_for`]), and both shrink to the adapter's limits ([`pools::fit_layout`]).
 pub const DEFAULT_BRICK_POOL: u64 = 64 << 20;
 /// Frame rate held while the camera moves (`gigavox view --target-fps`'s default).
 const TARGET_FPS: f32 = 20.0;
@@ -51,6 +100,8 @@ pub struct WebApp {
     failed: Option<String>,
     /// Frames and still passes that have come back.
     hud_frames: u64,
+    /// The store's reader, when the source is a store.
+    store: Option<gigavox_store::remote::RemoteStore>,
 }
 
 impl std::fmt::Debug for WebApp {
@@ -62,22 +113,10 @@ impl std::fmt::Debug for WebApp {
 }
 
 impl WebApp {
-    /// The viewer of what `state` names on `gpu`; errors are one line for the page to show.
-    pub fn new(gpu: &GpuDevice, state: UrlState) -> Result<Self, String> {
-        let scene =
-            scenes::procedural(&state.source, SceneOptions::default())?.ok_or_else(|| {
-                format!(
-                    "source {:?}: the web viewer opens the built-in scenes ({})",
-                    state.source,
-                    scenes::SCENES
-                        .iter()
-                        .map(|(n, _)| *n)
-                        .collect::<Vec<_>>()
-                        .join(", ")
-                )
-            })?;
-        let info = scene.producer.info().clone();
-        let look = Look::from(scene.look);
+    /// The viewer of `source` (what `state` names) on `gpu`; errors are one line for the page to show.
+    pub fn new(gpu: &GpuDevice, state: UrlState, source: Source) -> Result<Self, String> {
+        let info = source.producer.info().clone();
+        let look = source.look;
         let view = view_spec::build_view(&state.view, &info, &look)?;
         let tf = view_spec::resolve_tf(state.view.tf.as_deref(), &info, &look)?;
         let editor = TfEditor::new(
@@ -92,16 +131,20 @@ impl WebApp {
             state.view.window.unwrap_or(look.default_window),
             info.value_range,
             info.world_extent().max_element(),
-            ValueSample::of(&*scene.producer),
+            ValueSample::of(&*source.producer),
         );
-        let budget = PoolBudget {
-            node_pool_bytes: state
-                .node_pool
-                .unwrap_or(gigavox::pool::DEFAULT_NODE_POOL_BYTES),
-            brick_pool_bytes: state.brick_pool.unwrap_or(DEFAULT_BRICK_POOL),
+        // Pools the URL does not size are fitted to the adapter; those it sizes are kept or refused.
+        let requested = RequestedPools {
+            node_pool_bytes: state.node_pool,
+            brick_pool_bytes: state.brick_pool,
         };
-        let layout = PoolLayout::new(&info.tree, budget, gpu.max_texture_edge())
-            .map_err(|e| format!("pools: {e}"))?;
+        let layout = pools::fit_layout(
+            &info.tree,
+            requested,
+            DEFAULT_BRICK_POOL,
+            &gpu.device().limits(),
+        )
+        .map_err(|e| format!("pools: {e}"))?;
         let backend =
             GpuBackend::new(info.clone(), layout, gpu).map_err(|e| format!("GPU backend: {e}"))?;
         let config = CacheConfig {
@@ -113,7 +156,7 @@ impl WebApp {
             // One thread: productions finish within the frame that dispatched them.
             mode: ProductionMode::Deterministic,
         };
-        let session = Session::new(scene.producer, backend, config).map_err(|e| e.to_string())?;
+        let session = Session::new(source.producer, backend, config).map_err(|e| e.to_string())?;
         let backend = session.backend().description();
         let camera = view.camera;
         Ok(Self {
@@ -132,6 +175,7 @@ impl WebApp {
             failed: None,
             hud_frames: 0,
             state,
+            store: source.store,
         })
     }
 
@@ -187,6 +231,7 @@ impl WebApp {
                 frame_cache,
             } => {
                 self.hud.record(seconds, &frame_cache);
+                page::frame(seconds);
                 self.last_size = (image.width, image.height);
                 if generation == self.refiner.generation() {
                     self.refiner.absorb(pass, image, seconds);
@@ -202,6 +247,7 @@ impl WebApp {
                 frame_cache,
             } => {
                 self.hud.record(seconds, &frame_cache);
+                page::frame(seconds);
                 self.last_size = (image.width, image.height);
                 if generation == self.refiner.generation() {
                     self.refiner.absorb_still_pass(image);
@@ -273,6 +319,20 @@ impl WebApp {
             status: &status,
         };
         self.hud.ui(ui, &state);
+        if let Some(store) = &self.store {
+            let f = store.fetch_stats();
+            ui.label(format!(
+                "store: {} reads, {:.1} MiB fetched, {} chunks decoded{}",
+                f.requests,
+                f.bytes as f64 / (1 << 20) as f64,
+                f.chunks,
+                if f.failures > 0 {
+                    format!(", {} reads failed", f.failures)
+                } else {
+                    String::new()
+                }
+            ));
+        }
         changed
     }
 
@@ -350,6 +410,10 @@ impl eframe::App for WebApp {
             self.refiner.converged(),
             self.refiner.shown().filter(|_| arrived),
         );
+        if let Some(store) = &self.store {
+            let f = store.fetch_stats();
+            page::fetched(f.requests, f.bytes, f.failures);
+        }
         if self.failed.is_some() {
             return;
         }

@@ -1,10 +1,11 @@
-//! What the page API (`window.gigavox.converged()`, `window.gigavox.snapshot()`; see web/index.html)
+//! What the page API (`window.gigavox.converged()`, `snapshot()`, `stats()`; see web/index.html)
 //! reads: the app publishes here after each turn of its loop. One thread, so a thread-local cell.
 
 use std::cell::RefCell;
 
 use base64::Engine;
 use gigavox::render::Image;
+use web_time::Instant;
 
 #[derive(Debug, Default)]
 struct Published {
@@ -14,6 +15,66 @@ struct Published {
     image: Option<Image>,
     /// Why the viewer stopped, if it did.
     error: Option<String>,
+    timing: Timing,
+    /// The store's reads: started, bytes brought, failed.
+    fetched: (u64, u64, u64),
+}
+
+/// When things happened, in seconds since [`start`].
+#[derive(Debug, Default)]
+struct Timing {
+    start: Option<Instant>,
+    first_image: Option<f64>,
+    converged: Option<f64>,
+    frames: u64,
+    frame_seconds: f64,
+    slowest_frame: f64,
+}
+
+impl Timing {
+    fn now(&self) -> Option<f64> {
+        self.start.map(|s| s.elapsed().as_secs_f64())
+    }
+}
+
+/// The page started the viewer: the clock of [`stats_json`] starts.
+pub fn start() {
+    PAGE.with(|p| p.borrow_mut().timing.start = Some(Instant::now()));
+}
+
+/// A frame or still pass came back after its rays took `seconds`.
+pub fn frame(seconds: f64) {
+    PAGE.with(|p| {
+        let t = &mut p.borrow_mut().timing;
+        t.frames += 1;
+        t.frame_seconds += seconds;
+        t.slowest_frame = t.slowest_frame.max(seconds);
+    });
+}
+
+/// What the store's reads have brought (requests, bytes, failures).
+pub fn fetched(requests: u64, bytes: u64, failures: u64) {
+    PAGE.with(|p| p.borrow_mut().fetched = (requests, bytes, failures));
+}
+
+/// The page API's `stats()`: seconds from start to the first image and to the first convergence,
+/// frames and their mean and slowest ray time, and the store's reads.
+pub fn stats_json() -> String {
+    PAGE.with(|p| {
+        let p = p.borrow();
+        let t = &p.timing;
+        serde_json::json!({
+            "first_image_s": t.first_image,
+            "converged_s": t.converged,
+            "frames": t.frames,
+            "mean_frame_ms": if t.frames > 0 { 1e3 * t.frame_seconds / t.frames as f64 } else { 0.0 },
+            "slowest_frame_ms": 1e3 * t.slowest_frame,
+            "requests": p.fetched.0,
+            "bytes": p.fetched.1,
+            "failures": p.fetched.2,
+        })
+        .to_string()
+    })
 }
 
 thread_local! {
@@ -25,8 +86,15 @@ pub fn publish(converged: bool, image: Option<&Image>) {
     PAGE.with(|p| {
         let mut p = p.borrow_mut();
         p.converged = converged;
+        let now = p.timing.now();
+        if converged && p.timing.converged.is_none() {
+            p.timing.converged = now;
+        }
         if let Some(image) = image {
             p.image = Some(image.clone());
+            if p.timing.first_image.is_none() {
+                p.timing.first_image = now;
+            }
         }
     });
 }

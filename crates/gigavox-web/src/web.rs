@@ -1,6 +1,7 @@
-//! The browser entry: `start(canvas_id)` reads the view from the page's URL ([`UrlState`]), opens a
+//! The browser entry: `start(canvas_id)` reads the view from the page's URL ([`UrlState`]), opens the
+//! source (a built-in scene, or a store over HTTP: its metadata, statistics and root brick), opens a
 //! WebGPU device with the limits and features the GPU backend asks for ([`GpuDevice::open_async`]:
-//! nothing here blocks), and runs [`WebApp`] with it in eframe's web runner.
+//! nothing here blocks), and runs [`WebApp`] with them in eframe's web runner.
 //! The page API's functions are exported for web/index.html's `window.gigavox`.
 
 use gigavox_gpu::GpuDevice;
@@ -8,7 +9,12 @@ use gigavox_viewer::url_state::UrlState;
 use wasm_bindgen::JsCast;
 use wasm_bindgen::prelude::*;
 
-use crate::app::WebApp;
+use std::sync::Arc;
+
+use gigavox_store::remote::{RemoteOptions, RemoteStore};
+
+use crate::app::{self, Source, WebApp};
+use crate::fetch::HttpFetch;
 use crate::page;
 
 thread_local! {
@@ -30,12 +36,31 @@ pub async fn start(canvas_id: String) -> Result<(), JsValue> {
         previous(info);
     }));
     let _ = eframe::WebLogger::init(log::LevelFilter::Warn);
+    page::start();
     let window = web_sys::window().ok_or_else(|| fail("no window".into()))?;
     let query = window
         .location()
         .search()
         .map_err(|_| fail("cannot read the page's URL".into()))?;
-    let state = UrlState::parse(&query).map_err(fail)?;
+    let mut state = UrlState::parse(&query).map_err(fail)?;
+    if state.source.starts_with('/') {
+        // A store on the page's server: its absolute URL, so that a copied link or `gigavox render`
+        // command names it from anywhere.
+        let origin = window
+            .location()
+            .origin()
+            .map_err(|_| fail("cannot read the page's origin".into()))?;
+        state.source = format!("{origin}{}", state.source);
+    }
+    let source = if app::is_store(&state.source) {
+        let fetch = Arc::new(HttpFetch::new(&state.source));
+        let store = RemoteStore::open(&state.source, fetch, RemoteOptions::default())
+            .await
+            .map_err(|e| fail(e.to_string()))?;
+        Source::store(store)
+    } else {
+        Source::scene(&state.source).map_err(fail)?
+    };
     let canvas = window
         .document()
         .and_then(|d| d.get_element_by_id(&canvas_id))
@@ -59,7 +84,8 @@ pub async fn start(canvas_id: String) -> Result<(), JsValue> {
             canvas,
             options,
             Box::new(move |_cc| {
-                let app = WebApp::new(&gpu, state).inspect_err(|e| page::fail(e.clone()))?;
+                let app =
+                    WebApp::new(&gpu, state, source).inspect_err(|e| page::fail(e.clone()))?;
                 Ok(Box::new(app))
             }),
         )
@@ -82,6 +108,12 @@ pub fn error() -> Option<String> {
 #[wasm_bindgen]
 pub fn has_image() -> bool {
     page::has_image()
+}
+
+/// Timings and the store's reads as JSON (the page's `gigavox.stats()`).
+#[wasm_bindgen]
+pub fn stats() -> String {
+    page::stats_json()
 }
 
 /// The volume view as a PNG data URL (the page's `gigavox.snapshot()`).

@@ -72,10 +72,20 @@ pub trait Fetch: Send + Sync + fmt::Debug {
     fn fetch(&self, key: &str, range: ByteRange, done: FetchDone);
 }
 
-/// Reads `range` of `key`, as a future (open time: metadata and statistics).
-async fn get(fetch: &dyn Fetch, key: &str, range: ByteRange, tries: u32) -> FetchResult {
+/// Reads `range` of `key`, as a future (open time: metadata, statistics, the root's chunks), trying
+/// up to `tries` times; counts the reads in `stats`.
+async fn get(
+    fetch: &dyn Fetch,
+    key: &str,
+    range: ByteRange,
+    tries: u32,
+    stats: &Mutex<FetchStats>,
+) -> FetchResult {
+    let count =
+        |f: &dyn Fn(&mut FetchStats)| f(&mut stats.lock().unwrap_or_else(|p| p.into_inner()));
     let mut last = String::new();
     for _ in 0..tries.max(1) {
+        count(&|s| s.requests += 1);
         let (send, receive) = futures_channel::oneshot::channel();
         fetch.fetch(
             key,
@@ -86,10 +96,15 @@ async fn get(fetch: &dyn Fetch, key: &str, range: ByteRange, tries: u32) -> Fetc
             }),
         );
         match receive.await {
-            Ok(Ok(bytes)) => return Ok(bytes),
+            Ok(Ok(bytes)) => {
+                let n = bytes.as_ref().map_or(0, Vec::len) as u64;
+                count(&|s| s.bytes += n);
+                return Ok(bytes);
+            }
             Ok(Err(e)) => last = e,
             Err(_) => last = "the read was abandoned".into(),
         }
+        count(&|s| s.failures += 1);
     }
     Err(format!("{key}: {last}"))
 }
@@ -199,11 +214,13 @@ impl RemoteStore {
         let location = location.trim_end_matches('/').to_owned();
         let bad = |reason: String| Error::bad_store(location.as_str(), reason);
         let tries = options.max_tries;
+        let opening = Mutex::new(FetchStats::default());
         let json = |key: String| {
             let fetch = fetch.clone();
             let location = location.clone();
+            let opening = &opening;
             async move {
-                let bytes = get(&*fetch, &key, ByteRange::All, tries)
+                let bytes = get(&*fetch, &key, ByteRange::All, tries, opening)
                     .await
                     .map_err(|reason| Error::Unreachable {
                         url: location.clone(),
@@ -277,8 +294,14 @@ impl RemoteStore {
             }
             let read = format.read_chunk();
             let chunk = [read[2], read[1], read[0]].map(|c| c as usize);
-            let stats =
-                read_stats(&json, &*fetch, &location, s, dims, m as usize, &info, tries).await?;
+            let stats = read_stats(
+                &json,
+                (&*fetch, tries, &opening),
+                &location,
+                (s, dims, m as usize),
+                &info,
+            )
+            .await?;
             let per_shard = format.sharding.as_ref().map(|sh| {
                 let p = sh.per_shard(&format.chunk);
                 [p[0], p[1], p[2]]
@@ -310,7 +333,7 @@ impl RemoteStore {
                     after_index: HashMap::new(),
                     failures: HashMap::new(),
                     broken: HashMap::new(),
-                    stats: FetchStats::default(),
+                    stats: opening.into_inner().unwrap_or_else(|p| p.into_inner()),
                 }),
             }),
         };
@@ -363,12 +386,26 @@ impl RemoteStore {
                 let Step::Start(read, name, range) = step else {
                     break;
                 };
-                let result = get(&*shared.fetch, &name, range, shared.options.max_tries)
-                    .await
-                    .map_err(|reason| Error::Unreachable {
-                        url: self.location().to_owned(),
-                        reason,
-                    })?;
+                let counted = Mutex::new(FetchStats::default());
+                let result = get(
+                    &*shared.fetch,
+                    &name,
+                    range,
+                    shared.options.max_tries,
+                    &counted,
+                )
+                .await;
+                let counted = counted.into_inner().unwrap_or_else(|p| p.into_inner());
+                {
+                    // `arrived` counts the bytes.
+                    let stats = &mut shared.lock().stats;
+                    stats.requests += counted.requests;
+                    stats.failures += counted.failures;
+                }
+                let result = result.map_err(|reason| Error::Unreachable {
+                    url: self.location().to_owned(),
+                    reason,
+                })?;
                 shared.clone().arrived(read, &name, Ok(result));
                 if let Some(reason) = shared.lock().broken.get(&id) {
                     return Err(Error::bad_store(self.location(), reason.clone()));
@@ -379,17 +416,14 @@ impl RemoteStore {
     }
 }
 
-/// Reads and normalises `stats/s`; `None` when the store has none.
-#[allow(clippy::too_many_arguments)]
+/// Reads and normalises `stats/s` of level `s` (`dims` voxels, bricks of `m`); `None` when the store
+/// has none. `json` reads a JSON document; `reads` are the fetch, its tries and the counters.
 async fn read_stats<J, F>(
     json: &J,
-    fetch: &dyn Fetch,
+    (fetch, tries, counted): (&dyn Fetch, u32, &Mutex<FetchStats>),
     location: &str,
-    s: usize,
-    dims: [usize; 3],
-    m: usize,
+    (s, dims, m): (usize, [usize; 3], usize),
     info: &VolumeInfo,
-    tries: u32,
 ) -> Result<Option<Vec<geometry::Range16>>>
 where
     J: Fn(String) -> F,
@@ -418,7 +452,7 @@ where
             for gy in 0..grid[1] {
                 for gx in 0..grid[2] {
                     let key = format.chunk_key(&path, &[gz, gy, gx, 0]);
-                    let bytes = get(fetch, &key, ByteRange::All, tries)
+                    let bytes = get(fetch, &key, ByteRange::All, tries, counted)
                         .await
                         .map_err(|reason| Error::Unreachable { url: location.to_owned(), reason })?
                         .ok_or_else(|| bad(format!("chunk {key} is missing")))?;
