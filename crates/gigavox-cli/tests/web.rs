@@ -49,6 +49,19 @@ fn web_dir() -> Option<PathBuf> {
     dir.join("gigavox_web_bg.wasm").is_file().then_some(dir)
 }
 
+/// Chromium and the built viewer; without either, skips (or fails when required) and gives `None`.
+fn prerequisites() -> Option<(PathBuf, PathBuf)> {
+    let Some(chromium) = chromium() else {
+        unavailable("chromium is not installed");
+        return None;
+    };
+    let Some(web) = web_dir() else {
+        unavailable("the web viewer is not built (web/build.sh)");
+        return None;
+    };
+    Some((chromium, web))
+}
+
 /// A child process killed when dropped.
 struct Killed(Child);
 
@@ -287,11 +300,8 @@ fn agree(cpu: &[u8], web: &[u8]) -> Result<f32, String> {
 
 #[test]
 fn the_page_converges_to_the_cpu_render_of_the_view_in_its_url() {
-    let Some(chromium) = chromium() else {
-        return unavailable("chromium is not installed");
-    };
-    let Some(web) = web_dir() else {
-        return unavailable("the web viewer is not built (web/build.sh)");
+    let Some((chromium, web)) = prerequisites() else {
+        return;
     };
     let dir = tempfile::tempdir().unwrap();
     let (_server, base) = serve(&web, &[]);
@@ -364,6 +374,18 @@ fn converged_snapshot(
 
 /// `gigavox render ARGS --size SIZE --spp 1 --backend cpu -o OUT`'s PNG; it must show the volume.
 fn cpu_render(args: &[&str], size: &str, out: &Path) -> Vec<u8> {
+    let png = render_cpu(args, size, out);
+    let (_, _, pixels) = premultiplied(&png);
+    let visible = pixels.iter().filter(|p| p[3] > 0.05).count();
+    assert!(
+        visible * 10 > pixels.len(),
+        "{args:?}: the view shows the volume"
+    );
+    png
+}
+
+/// `gigavox render ARGS --size SIZE --spp 1 --backend cpu -o OUT`'s PNG.
+fn render_cpu(args: &[&str], size: &str, out: &Path) -> Vec<u8> {
     let run = Command::new(env!("CARGO_BIN_EXE_gigavox"))
         .arg("render")
         .args(args)
@@ -376,14 +398,7 @@ fn cpu_render(args: &[&str], size: &str, out: &Path) -> Vec<u8> {
         "{}",
         String::from_utf8_lossy(&run.stderr)
     );
-    let png = std::fs::read(out).unwrap();
-    let (_, _, pixels) = premultiplied(&png);
-    let visible = pixels.iter().filter(|p| p[3] > 0.05).count();
-    assert!(
-        visible * 10 > pixels.len(),
-        "{args:?}: the view shows the volume"
-    );
-    png
+    std::fs::read(out).unwrap()
 }
 
 /// The page's image agrees with the CPU's; else both images are kept in a folder the failure names.
@@ -551,11 +566,8 @@ fn chunk_read(store: &Path, prefix: &str, per: u64, read: &Logged) -> Option<Chu
 
 #[test]
 fn a_served_store_streams_into_the_page_as_its_rays_ask_and_survives_a_flaky_network() {
-    let Some(chromium) = chromium() else {
-        return unavailable("chromium is not installed");
-    };
-    let Some(web) = web_dir() else {
-        return unavailable("the web viewer is not built (web/build.sh)");
+    let Some((chromium, web)) = prerequisites() else {
+        return;
     };
     let dir = tempfile::tempdir().unwrap();
     // A torus shell of 128³ voxels in bricks of 16³ (chunks of 8 KiB), shards of 2³ chunks: 585 chunks
@@ -697,11 +709,8 @@ fn a_served_store_streams_into_the_page_as_its_rays_ask_and_survives_a_flaky_net
 
 #[test]
 fn a_pool_the_adapter_cannot_hold_is_refused_in_one_line() {
-    let Some(chromium) = chromium() else {
-        return unavailable("chromium is not installed");
-    };
-    let Some(web) = web_dir() else {
-        return unavailable("the web viewer is not built (web/build.sh)");
+    let Some((chromium, web)) = prerequisites() else {
+        return;
     };
     let dir = tempfile::tempdir().unwrap();
     let (_server, base) = serve(&web, &[]);
@@ -714,4 +723,136 @@ fn a_pool_the_adapter_cannot_hold_is_refused_in_one_line() {
         message.contains("do not fit this adapter") && message.contains("max_buffer_size"),
         "{message}"
     );
+}
+
+/// The page's benchmark (not a test: `cargo test --release -p gigavox-cli --test web -- --ignored
+/// --nocapture bench_the_page`; BENCHMARKS.md has its results). For the sponge and the CT bunny's
+/// store, each in a fresh browser (no HTTP cache) `GIGAVOX_WEB_BENCH_RUNS` times (default 3): seconds
+/// to the first image and to convergence (the page's clock, from `start`), wall seconds from the
+/// navigation to convergence, frames and their mean ray time, requests and bytes the server sent
+/// (counted by a proxy). Prints medians as a Markdown table. The size is `GIGAVOX_WEB_BENCH_SIZE`
+/// (default 320x240). The bunny's store is
+/// `GIGAVOX_WEB_BENCH_STORE`, else converted from ../shared/data (bricks of 32).
+#[test]
+#[ignore = "a benchmark: minutes of SwiftShader"]
+fn bench_the_page() {
+    let chromium = chromium().expect("chromium");
+    let web = web_dir().expect("the built viewer (web/build.sh)");
+    let dir = tempfile::tempdir().unwrap();
+    let store = match std::env::var_os("GIGAVOX_WEB_BENCH_STORE") {
+        Some(s) => PathBuf::from(s),
+        None => {
+            let raw = Path::new(env!("CARGO_MANIFEST_DIR"))
+                .join("../../../shared/data/bunny/bunny_512x512x361_int16le.raw.zst");
+            let out = dir.path().join("bunny.zarr");
+            let run = Command::new(env!("CARGO_BIN_EXE_gigavox"))
+                .arg("convert")
+                .arg(&raw)
+                .arg(&out)
+                .args(["--dims", "512,512,361", "--dtype", "i16"])
+                .args(["--spacing", "0.337891,0.337891,0.5", "--brick", "32"])
+                .output()
+                .unwrap();
+            assert!(
+                run.status.success(),
+                "{}",
+                String::from_utf8_lossy(&run.stderr)
+            );
+            out
+        }
+    };
+    let name = store.file_name().unwrap().to_string_lossy().to_string();
+    let runs: usize = std::env::var("GIGAVOX_WEB_BENCH_RUNS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(3);
+    let (_server, store_url) = serve(&web, &[&store]);
+    let upstream: u16 = store_url
+        .trim_start_matches("http://127.0.0.1:")
+        .split('/')
+        .next()
+        .unwrap()
+        .parse()
+        .unwrap();
+    let size = std::env::var("GIGAVOX_WEB_BENCH_SIZE").unwrap_or_else(|_| "320x240".into());
+    let cases = [
+        ("sponge", format!("source=sponge&size={size}")),
+        (
+            "bunny store",
+            format!("source=/{name}&size={size}&tf=bone&window=0,4095&up=0,0,-1"),
+        ),
+    ];
+    println!(
+        "| view | first image (s) | converged (s) | wall to converged (s) | frames | mean frame (ms) | requests | bytes |"
+    );
+    println!("|---|---|---|---|---|---|---|---|");
+    for (label, query) in cases {
+        let mut rows = Vec::new();
+        for run in 0..runs {
+            let proxy = Proxy::start(upstream, "/", usize::MAX, 0);
+            let url = format!("http://127.0.0.1:{}/?{query}", proxy.port);
+            let profile = dir.path().join(format!("{label}-{run}"));
+            let ((_browser, mut page), _png, wall) = converged_snapshot(&chromium, &profile, &url);
+            let stats = page.evaluate("window.gigavox.stats()").unwrap();
+            let store_reads: Vec<Logged> = proxy
+                .log()
+                .into_iter()
+                .filter(|r| r.path.starts_with(&format!("/{name}/")))
+                .collect();
+            let bytes: usize = store_reads.iter().map(|r| r.bytes).sum();
+            eprintln!("{label} run {run}: wall {wall:.1} s, {stats}");
+            rows.push([
+                stats["first_image_s"].as_f64().unwrap_or(f64::NAN),
+                stats["converged_s"].as_f64().unwrap_or(f64::NAN),
+                wall,
+                stats["frames"].as_f64().unwrap_or(f64::NAN),
+                stats["mean_frame_ms"].as_f64().unwrap_or(f64::NAN),
+                store_reads.len() as f64,
+                bytes as f64,
+            ]);
+        }
+        let median = |k: usize| {
+            let mut v: Vec<f64> = rows.iter().map(|r| r[k]).collect();
+            v.sort_by(f64::total_cmp);
+            v[v.len() / 2]
+        };
+        if label == "bunny store" {
+            // The baseline in the same run: `gigavox render` (CPU) of the same view over HTTP.
+            let mut walls = Vec::new();
+            let mut reads = (0, 0);
+            for run in 0..runs {
+                let proxy = Proxy::start(upstream, "/", usize::MAX, 0);
+                let start = Instant::now();
+                let source = format!("http://127.0.0.1:{}/{name}", proxy.port);
+                let args = [
+                    &source, "--tf", "bone", "--window", "0,4095", "--up", "0,0,-1",
+                ];
+                render_cpu(&args, &size, &dir.path().join(format!("cli-{run}.png")));
+                walls.push(start.elapsed().as_secs_f64());
+                let log = proxy.log();
+                let gets: Vec<&Logged> = log
+                    .iter()
+                    .filter(|r| r.status != 0 && r.bytes > 0)
+                    .collect();
+                reads = (gets.len(), gets.iter().map(|r| r.bytes).sum::<usize>());
+            }
+            walls.sort_by(f64::total_cmp);
+            println!(
+                "| bunny store, `gigavox render --backend cpu` over HTTP | | | {:.1} | | | {} | {} |",
+                walls[walls.len() / 2],
+                reads.0,
+                reads.1
+            );
+        }
+        println!(
+            "| {label} | {:.1} | {:.1} | {:.1} | {:.0} | {:.0} | {:.0} | {:.0} |",
+            median(0),
+            median(1),
+            median(2),
+            median(3),
+            median(4),
+            median(5),
+            median(6)
+        );
+    }
 }

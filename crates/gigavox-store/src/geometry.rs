@@ -233,6 +233,27 @@ fn subtree_ranges(levels: &mut [LevelGeometry], n: usize, m: usize) {
     }
 }
 
+/// The volume a store describes: named `name`, or `location` when it has none; the tree covering
+/// `dims` with factor `n` and bricks of `m`.
+pub fn volume_info(
+    name: &str,
+    location: &str,
+    (n, m): (u32, u32),
+    dims: [u64; 3],
+    spacing: [f64; 3],
+    value_range: [f64; 2],
+) -> Result<VolumeInfo, String> {
+    let max_dim = *dims.iter().max().unwrap_or(&1);
+    let tree = gigavox::tree::TreeShape::covering(n, m, max_dim).map_err(|e| e.to_string())?;
+    Ok(VolumeInfo {
+        name: if name.is_empty() { location } else { name }.to_owned(),
+        tree,
+        dims,
+        spacing,
+        value_range,
+    })
+}
+
 /// Dims of store level `level` of a pyramid over `dims0` reduced by `n` per level.
 pub fn level_dims(dims0: [usize; 3], n: usize, level: usize) -> [usize; 3] {
     (0..level).fold(dims0, |d, _| mip::reduced_dims(d, n))

@@ -8,32 +8,10 @@ use std::path::{Path, PathBuf};
 use gigavox::mip::DType;
 use gigavox::producer::{ProduceError, Producer};
 use gigavox::tree::NodeKey;
-use gigavox_store::source::{self, RawOptions, StoredType};
-use gigavox_store::{ConvertOptions, NoProgress, StoreProducer, convert};
+use gigavox_store::StoreProducer;
 
 fn make_store(dir: &Path) -> PathBuf {
-    let vol = common::synthetic([40, 24, 20], DType::U16);
-    let raw = dir.join("v.raw");
-    common::write_raw(&raw, &vol, DType::U16);
-    let opts = RawOptions {
-        dims: Some(vol.dims),
-        dtype: StoredType::parse("u16"),
-        ..Default::default()
-    };
-    let out = dir.join("v.zarr");
-    let co = ConvertOptions {
-        brick_size: 8,
-        shard: 2,
-        ..Default::default()
-    };
-    convert(
-        source::open(&raw, &opts).expect("open"),
-        &out,
-        &co,
-        &NoProgress,
-    )
-    .expect("convert");
-    out
+    common::converted_store(dir, [40, 24, 20], DType::U16, 8, 2)
 }
 
 fn all_bricks(p: &StoreProducer) -> Vec<Result<Vec<u16>, String>> {

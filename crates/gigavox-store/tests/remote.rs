@@ -10,41 +10,8 @@ use std::sync::{Arc, Mutex};
 use gigavox::mip::DType;
 use gigavox::producer::{ProduceError, Producer};
 use gigavox::tree::NodeKey;
+use gigavox_store::StoreProducer;
 use gigavox_store::remote::{ByteRange, Fetch, FetchDone, RemoteOptions, RemoteStore};
-use gigavox_store::source::{self, RawOptions, StoredType};
-use gigavox_store::{ConvertOptions, NoProgress, StoreProducer, convert};
-
-fn make_store(dir: &Path, dims: [usize; 3], dtype: DType, brick: u32, n: u32) -> PathBuf {
-    let vol = common::synthetic(dims, dtype);
-    let raw = dir.join("v.raw");
-    common::write_raw(&raw, &vol, dtype);
-    let name = match dtype {
-        DType::U8 => "u8",
-        DType::U16 => "u16",
-        DType::I16 => "i16",
-        DType::F32 => "f32",
-    };
-    let opts = RawOptions {
-        dims: Some(dims),
-        dtype: StoredType::parse(name),
-        ..Default::default()
-    };
-    let out = dir.join("v.zarr");
-    let co = ConvertOptions {
-        brick_size: brick,
-        shard: 2,
-        n,
-        ..Default::default()
-    };
-    convert(
-        source::open(&raw, &opts).expect("open"),
-        &out,
-        &co,
-        &NoProgress,
-    )
-    .expect("convert");
-    out
-}
 
 /// How the folder source answers.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -176,7 +143,7 @@ fn every_class_and_brick_equals_the_zarrs_readers() {
         ([21, 19, 9], DType::F32, 4, 2),
     ] {
         let dir = tempfile::tempdir().unwrap();
-        let store = make_store(dir.path(), dims, dtype, brick, n);
+        let store = common::converted_store(dir.path(), dims, dtype, brick, n);
         let zarrs = StoreProducer::open(store.to_str().unwrap()).unwrap();
         let folder = Folder::new(&store, Answer::AtOnce, None);
         let remote = open(&store, folder, RemoteOptions::default());
@@ -203,7 +170,7 @@ fn every_class_and_brick_equals_the_zarrs_readers() {
 #[test]
 fn a_brick_reads_only_its_chunks_and_arrives_later() {
     let dir = tempfile::tempdir().unwrap();
-    let store = make_store(dir.path(), [40, 24, 20], DType::U16, 8, 2);
+    let store = common::converted_store(dir.path(), [40, 24, 20], DType::U16, 8, 2);
     let zarrs = StoreProducer::open(store.to_str().unwrap()).unwrap();
     let folder = Folder::new(&store, Answer::Queued, None);
     // Opening waits for its reads: answer them as they come.
@@ -265,7 +232,7 @@ fn a_brick_reads_only_its_chunks_and_arrives_later() {
 #[test]
 fn reads_that_fail_are_tried_again_and_a_lasting_failure_gives_the_brick_up() {
     let dir = tempfile::tempdir().unwrap();
-    let store = make_store(dir.path(), [40, 24, 20], DType::U16, 8, 2);
+    let store = common::converted_store(dir.path(), [40, 24, 20], DType::U16, 8, 2);
     let zarrs = StoreProducer::open(store.to_str().unwrap()).unwrap();
     // Every third read fails, opening's too.
     let folder = Folder::new(&store, Answer::AtOnce, Some(3));
@@ -306,7 +273,7 @@ fn reads_that_fail_are_tried_again_and_a_lasting_failure_gives_the_brick_up() {
 #[test]
 fn a_store_not_written_by_gigavox_is_refused_in_one_line() {
     let dir = tempfile::tempdir().unwrap();
-    let store = make_store(dir.path(), [16, 16, 16], DType::U8, 8, 2);
+    let store = common::converted_store(dir.path(), [16, 16, 16], DType::U8, 8, 2);
     let root = store.join("zarr.json");
     let mut json: serde_json::Value =
         serde_json::from_slice(&std::fs::read(&root).unwrap()).unwrap();

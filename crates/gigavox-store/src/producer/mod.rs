@@ -27,7 +27,7 @@ use std::sync::{Arc, Mutex};
 use gigavox::brick::Voxel;
 use gigavox::mip::{self, DType};
 use gigavox::producer::{self as gp, NodeClass, ProduceError, Producer};
-use gigavox::tree::{NodeKey, TreeShape};
+use gigavox::tree::NodeKey;
 use gigavox::volume::VolumeInfo;
 use zarrs::array::{
     Array, ArrayShardedExt, ArrayShardedReadableExt, ArrayShardedReadableExtCache, CodecOptions,
@@ -190,19 +190,16 @@ impl StoreProducer {
                 (n, m, spacing, range)
             }
         };
-        let max_dim = *dims0.iter().max().unwrap_or(&1) as u64;
-        let tree = TreeShape::covering(n, m, max_dim).map_err(|e| bad(e.to_string()))?;
-        let info = VolumeInfo {
-            name: if meta.name.is_empty() {
-                location.clone()
-            } else {
-                meta.name.clone()
-            },
-            tree,
-            dims: dims0.map(|d| d as u64),
+        let info = geometry::volume_info(
+            &meta.name,
+            &location,
+            (n, m),
+            dims0.map(|d| d as u64),
             spacing,
             value_range,
-        };
+        )
+        .map_err(bad)?;
+        let tree = info.tree;
 
         let depth = tree.depth as usize;
         let stored = arrays.len().min(depth);

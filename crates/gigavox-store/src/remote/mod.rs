@@ -24,7 +24,7 @@ use std::sync::{Arc, Mutex, MutexGuard};
 use gigavox::brick::Voxel;
 use gigavox::mip::DType;
 use gigavox::producer::{self as gp, NodeClass, ProduceError, Producer};
-use gigavox::tree::{NodeKey, TreeShape};
+use gigavox::tree::NodeKey;
 use gigavox::volume::VolumeInfo;
 
 use crate::error::{Error, Result};
@@ -250,19 +250,16 @@ impl RemoteStore {
         })?;
         let (n, m) = (attrs.n, attrs.brick_size);
         let dims0 = attrs.dims.map(|d| d as usize);
-        let max_dim = *attrs.dims.iter().max().unwrap_or(&1);
-        let tree = TreeShape::covering(n, m, max_dim).map_err(|e| bad(e.to_string()))?;
-        let info = VolumeInfo {
-            name: if meta.name.is_empty() {
-                location.clone()
-            } else {
-                meta.name.clone()
-            },
-            tree,
-            dims: attrs.dims,
-            spacing: attrs.spacing,
-            value_range: attrs.value_range,
-        };
+        let info = geometry::volume_info(
+            &meta.name,
+            &location,
+            (n, m),
+            attrs.dims,
+            attrs.spacing,
+            attrs.value_range,
+        )
+        .map_err(bad)?;
+        let tree = info.tree;
         let depth = tree.depth as usize;
         if meta.datasets.len() < depth {
             return Err(bad(format!(

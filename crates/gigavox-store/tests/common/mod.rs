@@ -6,7 +6,7 @@
 pub mod files;
 pub mod http;
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use gigavox::mip::DType;
 
@@ -174,4 +174,38 @@ pub fn read_array(store: &Path, path: &str, dtype: DType) -> (Vec<u64>, Vec<f64>
             .collect(),
     };
     (array.shape().to_vec(), v)
+}
+
+/// `convert` of a synthetic volume into `dir/v.zarr`: bricks of `brick`, tree factor `n`, shards of 2³
+/// chunks.
+pub fn converted_store(dir: &Path, dims: [usize; 3], dtype: DType, brick: u32, n: u32) -> PathBuf {
+    let vol = synthetic(dims, dtype);
+    let raw = dir.join("v.raw");
+    write_raw(&raw, &vol, dtype);
+    let name = match dtype {
+        DType::U8 => "u8",
+        DType::U16 => "u16",
+        DType::I16 => "i16",
+        DType::F32 => "f32",
+    };
+    let opts = gigavox_store::source::RawOptions {
+        dims: Some(dims),
+        dtype: gigavox_store::source::StoredType::parse(name),
+        ..Default::default()
+    };
+    let out = dir.join("v.zarr");
+    let co = gigavox_store::ConvertOptions {
+        brick_size: brick,
+        shard: 2,
+        n,
+        ..Default::default()
+    };
+    gigavox_store::convert(
+        gigavox_store::source::open(&raw, &opts).expect("open"),
+        &out,
+        &co,
+        &gigavox_store::NoProgress,
+    )
+    .expect("convert");
+    out
 }
