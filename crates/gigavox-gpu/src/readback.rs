@@ -96,8 +96,15 @@ pub(crate) fn read_buffers(
 ) -> Result<Vec<Vec<u8>>, GpuError> {
     let pending = PendingRead::start(buffers);
     wait(device)?;
-    if !pending.ready() {
-        return Err(GpuError::Readback("a map callback was dropped".into()));
+    // A device shared by threads: another thread's poll may have collected these callbacks and still be
+    // running them when ours returns. Look again briefly before calling a callback lost.
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(10);
+    while !pending.ready() {
+        if std::time::Instant::now() > deadline {
+            return Err(GpuError::Readback("a map callback was dropped".into()));
+        }
+        std::thread::sleep(std::time::Duration::from_millis(1));
+        wait(device)?;
     }
     pending.take()
 }
