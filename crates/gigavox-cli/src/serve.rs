@@ -193,10 +193,15 @@ async fn serve(stores: Arc<Stores>, address: SocketAddr) -> anyhow::Result<()> {
     eprintln!(
         "gigavox: serving {} store(s) on http://{local}/ (open one with `gigavox view URL`){}; Ctrl-C stops",
         stores.served.len(),
-        if stores.web.is_some() {
-            format!("; the web viewer: open http://{local}/ in a browser with WebGPU")
-        } else {
-            String::new()
+        match (&stores.web, stores.served.first()) {
+            (Some(_), Some(first)) => format!(
+                "; the web viewer: open http://{local}/?source=/{} in a browser with WebGPU \
+                 (the stores are listed at http://{local}/stores)",
+                first.name
+            ),
+            (Some(_), None) =>
+                format!("; the web viewer: open http://{local}/ in a browser with WebGPU"),
+            (None, _) => String::new(),
         }
     );
     if !address.ip().is_loopback() {
@@ -279,8 +284,13 @@ fn index(stores: &Stores) -> Response {
     );
     for s in &stores.served {
         let name = html_escape(&s.name);
+        let open = if stores.web.is_some() {
+            format!(" (<a href=\"/?source=/{name}\">open in the web viewer</a>)")
+        } else {
+            String::new()
+        };
         html += &format!(
-            "<li><a href=\"{name}/zarr.json\">{name}</a>: <code>gigavox view http://HOST/{name}</code></li>"
+            "<li><a href=\"{name}/zarr.json\">{name}</a>{open}: <code>gigavox view http://HOST/{name}</code></li>"
         );
     }
     html += "</ul>";

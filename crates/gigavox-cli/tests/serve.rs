@@ -456,7 +456,11 @@ fn the_web_viewer_is_served_at_the_root_beside_the_stores() {
     assert_eq!(get(a, "/%2e%2e/s.zarr/zarr.json", &[]).status, 404);
     // The stores are still there, and listed.
     assert_eq!(get(a, "/s.zarr/zarr.json", &[]).status, 200);
-    assert!(String::from_utf8_lossy(&get(a, "/stores", &[]).body).contains("s.zarr"));
+    let listing = String::from_utf8_lossy(&get(a, "/stores", &[]).body).to_string();
+    assert!(
+        listing.contains("href=\"/?source=/s.zarr\""),
+        "the listing opens each store in the viewer: {listing}"
+    );
 }
 
 #[test]
