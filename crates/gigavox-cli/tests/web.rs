@@ -708,21 +708,34 @@ fn a_served_store_streams_into_the_page_as_its_rays_ask_and_survives_a_flaky_net
 }
 
 #[test]
-fn a_pool_the_adapter_cannot_hold_is_refused_in_one_line() {
+fn a_missing_store_and_a_pool_the_adapter_cannot_hold_are_refused_in_one_line() {
     let Some((chromium, web)) = prerequisites() else {
         return;
     };
     let dir = tempfile::tempdir().unwrap();
     let (_server, base) = serve(&web, &[]);
-    // 8 GiB of bricks: within SwiftShader's 3D texture edge (2048), but textures of gigabytes.
-    let url = format!("{base}?source=sphere&size=32x32&brick-pool=8GiB");
-    let (_browser, mut page) = DevTools::open(&chromium, &dir.path().join("profile"), &url);
-    let refused = page.converged(&url);
-    let message = refused.expect_err("converged() rejects");
-    assert!(
-        message.contains("do not fit this adapter") && message.contains("max_buffer_size"),
-        "{message}"
-    );
+    let cases = [
+        // 8 GiB of bricks: within SwiftShader's 3D texture edge (2048), but textures of gigabytes.
+        (
+            "source=sphere&size=32x32&brick-pool=8GiB",
+            ["do not fit this adapter", "max_buffer_size"],
+        ),
+        // A store the server does not have.
+        (
+            "source=/missing.zarr&size=32x32",
+            ["missing.zarr", "has no zarr.json"],
+        ),
+    ];
+    for (i, (query, expected)) in cases.iter().enumerate() {
+        let url = format!("{base}?{query}");
+        let profile = dir.path().join(format!("profile-{i}"));
+        let (_browser, mut page) = DevTools::open(&chromium, &profile, &url);
+        let message = page.converged(&url).expect_err("converged() rejects");
+        assert!(
+            expected.iter().all(|e| message.contains(e)),
+            "{url}: {message}"
+        );
+    }
 }
 
 /// The page's benchmark (not a test: `cargo test --release -p gigavox-cli --test web -- --ignored
