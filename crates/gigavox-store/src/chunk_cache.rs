@@ -1,4 +1,5 @@
-//! A bounded, thread-safe LRU cache of decoded chunks, already normalised to unorm16.
+//! A bounded, thread-safe LRU cache of decoded chunks, already normalised to unorm16: the zarrs
+//! reader's and the fetch-driven reader's.
 //!
 //! Chunks are cached normalised because normalisation is per voxel: the brick of a node is then a pure
 //! gather, and a cached chunk costs 2 bytes per voxel whatever the source type. The lock is held only to
@@ -39,6 +40,21 @@ impl ChunkCache {
         let chunk = Arc::new(load()?);
         self.lock().put(id, chunk.clone());
         Ok(chunk)
+    }
+
+    /// The cached chunk `id`, if there is one (marked as recently used).
+    pub fn get(&self, id: ChunkId) -> Option<Arc<Vec<Voxel>>> {
+        self.lock().get(&id).cloned()
+    }
+
+    /// Whether chunk `id` is cached (its recency unchanged).
+    pub fn contains(&self, id: ChunkId) -> bool {
+        self.lock().contains(&id)
+    }
+
+    /// Caches `chunk` as `id`, evicting the least recently used chunk when full.
+    pub fn put(&self, id: ChunkId, chunk: Arc<Vec<Voxel>>) {
+        self.lock().put(id, chunk);
     }
 
     pub fn len(&self) -> usize {

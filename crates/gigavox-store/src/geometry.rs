@@ -60,11 +60,6 @@ impl LevelGeometry {
     pub fn bricks(&self, m: usize) -> [usize; 3] {
         self.dims.map(|d| d.div_ceil(m))
     }
-
-    /// Chunks per axis (x, y, z).
-    pub fn chunk_grid(&self) -> [usize; 3] {
-        [0, 1, 2].map(|a| self.dims[a].div_ceil(self.chunk[a]))
-    }
 }
 
 /// The chunks a node's brick overlaps and where each brick voxel lies in them.

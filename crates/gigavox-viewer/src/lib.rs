@@ -20,3 +20,4 @@ pub mod refine;
 pub mod tf_editor;
 pub mod url_state;
 pub mod view_spec;
+pub mod volume_image;

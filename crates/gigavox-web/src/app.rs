@@ -6,7 +6,7 @@
 
 use eframe::egui;
 use gigavox::backend::Backend;
-use gigavox::cache::{CacheConfig, FrameBudget, ProductionMode};
+use gigavox::cache::{CacheConfig, CacheStats, FrameBudget, ProductionMode};
 use gigavox::pool::PoolLayout;
 use gigavox::producer::Producer;
 use gigavox::producer::scenes::{self, SceneOptions};
@@ -22,6 +22,7 @@ use gigavox_viewer::refine::{Phase, Refiner};
 use gigavox_viewer::tf_editor::TfEditor;
 use gigavox_viewer::url_state::UrlState;
 use gigavox_viewer::view_spec::{self, Look};
+use gigavox_viewer::volume_image::VolumeImage;
 
 use crate::driver::{Driver, Reply};
 use crate::page;
@@ -94,7 +95,7 @@ pub struct WebApp {
     camera: Camera,
     refiner: Refiner,
     hud: Hud,
-    texture: Option<egui::TextureHandle>,
+    image: VolumeImage,
     last_size: (u32, u32),
     fresh_image: bool,
     failed: Option<String>,
@@ -170,7 +171,7 @@ impl WebApp {
             initial: camera,
             camera,
             hud: Hud::default(),
-            texture: None,
+            image: VolumeImage::default(),
             fresh_image: false,
             failed: None,
             hud_frames: 0,
@@ -220,6 +221,13 @@ impl WebApp {
         }
     }
 
+    /// What the HUD and the page API keep of a frame or still pass that came back.
+    fn record(&mut self, image: &gigavox::render::Image, seconds: f64, cache: &CacheStats) {
+        self.hud.record(seconds, cache);
+        page::frame(seconds);
+        self.last_size = (image.width, image.height);
+    }
+
     fn take(&mut self, reply: Reply) {
         self.hud_frames += 1;
         match reply {
@@ -230,9 +238,7 @@ impl WebApp {
                 seconds,
                 frame_cache,
             } => {
-                self.hud.record(seconds, &frame_cache);
-                page::frame(seconds);
-                self.last_size = (image.width, image.height);
+                self.record(&image, seconds, &frame_cache);
                 if generation == self.refiner.generation() {
                     self.refiner.absorb(pass, image, seconds);
                 } else {
@@ -246,9 +252,7 @@ impl WebApp {
                 seconds,
                 frame_cache,
             } => {
-                self.hud.record(seconds, &frame_cache);
-                page::frame(seconds);
-                self.last_size = (image.width, image.height);
+                self.record(&image, seconds, &frame_cache);
                 if generation == self.refiner.generation() {
                     self.refiner.absorb_still_pass(image);
                     self.fresh_image = true;
@@ -359,28 +363,9 @@ impl WebApp {
             && let Some(image) = self.refiner.shown()
         {
             self.fresh_image = false;
-            let colour = egui::ColorImage::from_rgba_unmultiplied(
-                [image.width as usize, image.height as usize],
-                &image.to_rgba8(),
-            );
-            match self.texture.as_mut() {
-                Some(t) => t.set(colour, egui::TextureOptions::LINEAR),
-                None => {
-                    self.texture =
-                        Some(ctx.load_texture("volume", colour, egui::TextureOptions::LINEAR))
-                }
-            }
+            self.image.set(ctx, image);
         }
-        if let Some(texture) = &self.texture {
-            let rect = self.image_rect(area);
-            ui.painter().rect_filled(rect, 0.0, egui::Color32::BLACK);
-            ui.painter().image(
-                texture.id(),
-                rect,
-                egui::Rect::from_min_max(egui::pos2(0.0, 0.0), egui::pos2(1.0, 1.0)),
-                egui::Color32::WHITE,
-            );
-        }
+        self.image.paint(ui, self.image_rect(area));
     }
 }
 

@@ -22,6 +22,7 @@ use gigavox_viewer::navigation;
 use gigavox_viewer::pointer;
 use gigavox_viewer::refine::{Phase, Refiner};
 use gigavox_viewer::tf_editor::TfEditor;
+use gigavox_viewer::volume_image::VolumeImage;
 
 /// What the run leaves behind, read after the window closes.
 #[derive(Debug, Default)]
@@ -60,7 +61,7 @@ pub struct ViewerApp {
     camera: Camera,
     refiner: Refiner,
     hud: Hud,
-    texture: Option<egui::TextureHandle>,
+    image: VolumeImage,
     rows: Vec<FrameRow>,
     frame: u32,
     last_pass_nr: Option<u64>,
@@ -105,7 +106,7 @@ impl ViewerApp {
             camera,
             refiner,
             hud: Hud::default(),
-            texture: None,
+            image: VolumeImage::default(),
             rows: Vec::new(),
             frame: 0,
             last_pass_nr: None,
@@ -465,32 +466,10 @@ impl eframe::App for ViewerApp {
                     && let Some(image) = self.refiner.shown()
                 {
                     self.fresh_image = false;
-                    let colour = egui::ColorImage::from_rgba_unmultiplied(
-                        [image.width as usize, image.height as usize],
-                        &image.to_rgba8(),
-                    );
-                    match self.texture.as_mut() {
-                        Some(t) => t.set(colour, egui::TextureOptions::LINEAR),
-                        None => {
-                            self.texture = Some(ctx.load_texture(
-                                "volume",
-                                colour,
-                                egui::TextureOptions::LINEAR,
-                            ))
-                        }
-                    }
+                    self.image.set(&ctx, image);
                 }
             }
-            if let Some(texture) = &self.texture {
-                let rect = self.image_rect(area);
-                ui.painter().rect_filled(rect, 0.0, egui::Color32::BLACK);
-                ui.painter().image(
-                    texture.id(),
-                    rect,
-                    egui::Rect::from_min_max(egui::pos2(0.0, 0.0), egui::pos2(1.0, 1.0)),
-                    egui::Color32::WHITE,
-                );
-            }
+            self.image.paint(ui, self.image_rect(area));
         });
 
         if self.show_help {

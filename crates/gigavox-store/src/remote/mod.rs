@@ -18,7 +18,6 @@ pub mod array;
 
 use std::collections::{HashMap, HashSet};
 use std::fmt;
-use std::num::NonZeroUsize;
 use std::sync::{Arc, Mutex, MutexGuard};
 
 use gigavox::brick::Voxel;
@@ -27,6 +26,7 @@ use gigavox::producer::{self as gp, NodeClass, ProduceError, Producer};
 use gigavox::tree::NodeKey;
 use gigavox::volume::VolumeInfo;
 
+use crate::chunk_cache::{ChunkCache, ChunkId};
 use crate::error::{Error, Result};
 use crate::geometry::{self, LevelGeometry, StoreGeometry, level_dims, normaliser};
 use crate::layout;
@@ -143,9 +143,6 @@ pub struct FetchStats {
     pub chunks: u64,
 }
 
-/// Chunk `[z, y, x]` of a tree level.
-type ChunkId = (u32, [u64; 3]);
-
 /// A read the store makes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 enum Read {
@@ -164,7 +161,6 @@ struct Level {
 
 #[derive(Debug)]
 struct State {
-    chunks: lru::LruCache<ChunkId, Arc<Vec<Voxel>>>,
     indices: HashMap<(u32, [u64; 3]), Arc<ShardIndex>>,
     in_flight: HashSet<Read>,
     /// Chunks whose read starts when their shard's index arrives.
@@ -185,6 +181,8 @@ struct Shared {
     options: RemoteOptions,
     missing_is_damage: bool,
     data_range: [f64; 2],
+    /// Decoded chunks (its own lock: gathering a brick does not wait for the read bookkeeping).
+    chunks: ChunkCache,
     state: Mutex<State>,
 }
 
@@ -312,7 +310,7 @@ impl RemoteStore {
         }
         shapes.reverse();
         levels.reverse();
-        let capacity = NonZeroUsize::new(options.cache_chunks).unwrap_or(NonZeroUsize::MIN);
+        let chunks = ChunkCache::new(options.cache_chunks);
         let store = Self {
             shared: Arc::new(Shared {
                 location,
@@ -323,8 +321,8 @@ impl RemoteStore {
                 options,
                 missing_is_damage: attrs.all_chunks_written,
                 data_range: attrs.data_range,
+                chunks,
                 state: Mutex::new(State {
-                    chunks: lru::LruCache::new(capacity),
                     indices: HashMap::new(),
                     in_flight: HashSet::new(),
                     after_index: HashMap::new(),
@@ -347,18 +345,9 @@ impl RemoteStore {
         &self.shared.location
     }
 
-    pub fn dtype(&self) -> DType {
-        self.shared.dtype
-    }
-
     /// What the reads have brought so far.
     pub fn fetch_stats(&self) -> FetchStats {
         self.shared.lock().stats
-    }
-
-    /// The shapes and statistics of the levels.
-    pub fn geometry(&self) -> &StoreGeometry {
-        &self.shared.geometry
     }
 
     /// Reads the root brick's chunks, waiting for each: the cache manager makes the root's brick when it
@@ -511,7 +500,7 @@ impl Shared {
     /// when the index arrives), or its bytes. A chunk the shard does not hold is fill, cached here.
     fn next_step(&self, state: &mut State, id: ChunkId, queue: bool) -> Step {
         let (level, idx) = id;
-        if state.chunks.contains(&id) {
+        if self.chunks.contains(id) {
             return Step::AtHand;
         }
         let array = &self.levels[level as usize];
@@ -543,8 +532,7 @@ impl Shared {
             Some(None) => {
                 // Not in the shard: the fill value, 0.
                 let fill = normaliser(&self.geometry.info).voxel(0.0);
-                state
-                    .chunks
+                self.chunks
                     .put(id, Arc::new(vec![fill; format.read_chunk_len()]));
                 Step::AtHand
             }
@@ -633,7 +621,7 @@ impl Shared {
                         match decoded {
                             Ok(voxels) => {
                                 state.stats.chunks += 1;
-                                state.chunks.put(id, Arc::new(voxels));
+                                self.chunks.put(id, Arc::new(voxels));
                             }
                             Err(e) => self.give_up(&mut state, read, format!("{key}: {e}")),
                         }
@@ -728,7 +716,7 @@ impl RemoteStore {
         let mut chunks = Vec::with_capacity(plan.len());
         let mut missing = Vec::new();
         {
-            let mut state = shared.lock();
+            let state = shared.lock();
             for idx in plan.chunks() {
                 let id = (key.level, idx);
                 if let Some(reason) = state.broken.get(&id) {
@@ -737,8 +725,8 @@ impl RemoteStore {
                         reason: format!("{}: {reason}", shared.location),
                     });
                 }
-                match state.chunks.get(&id) {
-                    Some(chunk) => chunks.push(chunk.clone()),
+                match shared.chunks.get(id) {
+                    Some(chunk) => chunks.push(chunk),
                     None => missing.push(id),
                 }
             }
