@@ -192,7 +192,8 @@ fn a_served_store_streams_into_the_page_as_its_rays_ask_and_survives_a_flaky_net
         .filter_map(|r| chunk_read(&store, "/t.zarr/", per, r))
         .collect();
 
-    // The page, through a network where every 5th store read fails and the others take up to 40 ms.
+    // The page, through a network where every 5th store read fails (first tries only) and the others
+    // take up to 40 ms.
     let flaky = Proxy::start(upstream, "/t.zarr/", 5, 40);
     let query: Vec<String> = view
         .chunks(2)

@@ -364,8 +364,13 @@ pub struct Logged {
 }
 
 /// A proxy in front of `gigavox serve` that logs every request (the server-side count of what the page
-/// read) and, like a flaky network, makes every `fail_every`-th store read fail with 503 and delays the
-/// others by up to `delay_ms`. One connection per request (it answers `Connection: close`).
+/// read) and, like a flaky network, fails every `fail_every`-th store read with 503 if it is that
+/// read's first try, and delays the others by up to `delay_ms`. One connection per request (it answers
+/// `Connection: close`).
+///
+/// Only first tries fail, so every read succeeds when tried again: the reader gives a brick up after a
+/// few failed tries of one chunk (the store tests check that), and failing every n-th request whatever
+/// it is would, now and then, fail one chunk's every retry and make the converged image wrong by chance.
 pub struct Proxy {
     pub port: u16,
     log: std::sync::Arc<std::sync::Mutex<Vec<Logged>>>,
@@ -384,10 +389,11 @@ impl Proxy {
         let port = listener.local_addr().unwrap().port();
         let log = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
         let count = std::sync::Arc::new(AtomicUsize::new(0));
+        let tried = std::sync::Arc::new(std::sync::Mutex::new(std::collections::HashSet::new()));
         let shared = log.clone();
         std::thread::spawn(move || {
             for client in listener.incoming().flatten() {
-                let (log, count) = (shared.clone(), count.clone());
+                let (log, count, tried) = (shared.clone(), count.clone(), tried.clone());
                 std::thread::spawn(move || {
                     let mut reader = BufReader::new(client.try_clone().unwrap());
                     let mut head = Vec::new();
@@ -406,8 +412,9 @@ impl Proxy {
                     let mut client = client;
                     let store_read = path.starts_with(store_prefix);
                     if store_read {
+                        let first_try = tried.lock().unwrap().insert((path.clone(), range.clone()));
                         let n = count.fetch_add(1, Ordering::SeqCst);
-                        if n % fail_every == fail_every - 1 {
+                        if first_try && n % fail_every == fail_every - 1 {
                             let _ = client.write_all(
                                 b"HTTP/1.1 503 Service Unavailable\r\nContent-Length: 0\r\n\
                                   Connection: close\r\n\r\n",
