@@ -25,6 +25,18 @@ pub fn floor_ceil_index(lo: f32, hi: f32) -> (usize, usize) {
     (l.max(0) as usize, h.saturating_neg().max(0) as usize)
 }
 
+/// `[x, y, z].map(|v| (v as u32).min(max))` (Rust's saturating casts: negatives to 0) for values below
+/// 2³¹, in one conversion: the child cell of a point within a node.
+#[inline(always)]
+pub fn cell_index3(x: f32, y: f32, z: f32, max: u32) -> [u32; 3] {
+    let [a, b, c, _] = f32x4::new([x, y, z, 0.0])
+        .fast_trunc_int()
+        .max(i32x4::ZERO)
+        .min(i32x4::splat(max as i32))
+        .to_array();
+    [a as u32, b as u32, c as u32]
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -47,5 +59,14 @@ mod tests {
             }
         }
         assert_eq!(trunc_index(f32::NAN), 0);
+        for &v in &values {
+            for (w, max) in [(-v, 1), (v * 0.001 - 0.5, 2), (v, 4095)] {
+                assert_eq!(
+                    cell_index3(v, w, -0.0, max),
+                    [v, w, -0.0].map(|u| (u as u32).min(max)),
+                    "{v} {w} {max}"
+                );
+            }
+        }
     }
 }

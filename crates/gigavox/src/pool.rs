@@ -323,6 +323,9 @@ pub struct CpuPools {
     pub slot_used: Vec<AtomicU32>,
     /// Per-node request bits ([`RequestKind::flag`]), set by rays, cleared after each frame.
     pub request_flags: Vec<AtomicU8>,
+    /// The CPU caster's per-render table of the cells' transfer-function entries, kept between renders
+    /// so that it is allocated once ([`crate::render::cell_entries`]).
+    pub cell_entries: std::sync::Mutex<Option<crate::render::cell_entries::CellEntries>>,
 }
 
 impl CpuPools {
@@ -341,6 +344,7 @@ impl CpuPools {
                 .collect(),
             slot_used: (0..slots).map(|_| AtomicU32::new(u32::MAX)).collect(),
             request_flags: (0..nodes).map(|_| AtomicU8::new(0)).collect(),
+            cell_entries: std::sync::Mutex::new(None),
         }
     }
 

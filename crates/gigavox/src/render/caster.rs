@@ -15,7 +15,8 @@
 //!    (no logarithm per sample), whether the parent is needed at all. Shading reads the bricks'
 //!    precomputed normals, blended like the values. Runs of macro cells (4³ voxels, with their value
 //!    ranges stored beside the brick) that the transfer function makes transparent are jumped over in
-//!    one step, also inside the blend (see `FrameConstants::skip_transparent_cells`).
+//!    one step, also inside the blend (see `FrameConstants::skip_transparent_cells`), tested as
+//!    transfer-function table entries converted once per slot and render ([`super::cell_entries`]).
 //! 5. Composite front to back with pre-integrated segments; stop at `termination_opacity`.
 //!
 //! Every tile and brick slot a ray uses is stamped with the frame number; each stamp or request that is new
@@ -37,20 +38,21 @@
 //!   along as prefetch requests, which the cache manager serves after the stopped rays' own requests.
 
 use std::collections::HashSet;
-use std::sync::atomic::Ordering;
+use std::sync::atomic::{AtomicU32, Ordering};
 
 use glam::{UVec3, Vec3, Vec4};
 use rayon::prelude::*;
 
 use super::amplify::AmplifyConstants;
 use super::camera::{RayGenerator, intersect_box};
+use super::cell_entries::{self, CellEntries};
 use super::lod::{Lod, LodLine, MAX_LEVELS, fine_weight, target_of};
 use super::shading::phong;
-use super::transfer::{Segment, TfTables, Window};
+use super::transfer::{EntryRange, Segment, TfTables, Window};
 use super::{Image, RenderSettings, RenderStats, Shading, View};
 use crate::brick::{BrickLayout, CELL_VOXELS, Normal, sample_normal, sample_trilinear};
-use crate::float_index::trunc_index;
-use crate::node::{SlotCoord, unpack_range};
+use crate::float_index::{cell_index3, trunc_index};
+use crate::node::SlotCoord;
 use crate::pool::{CpuPools, Feedback, Request, RequestKind};
 use crate::tree::child_index;
 use crate::volume::VolumeInfo;
@@ -84,11 +86,14 @@ struct FrameConstants<'a> {
     width: usize,
     /// Macro cells per brick axis.
     cells_per_axis: usize,
+    /// The cells' transfer-function entries for this render.
+    cell_entries: &'a CellEntries,
+    /// [`coarse_spans`] of the tree.
+    coarse_spans: Vec<[u8; 2]>,
 }
 
 /// Per-thread feedback and counters. Rayon folds contiguous bands in order and merges accumulators in
 /// order, so lists built without the shared atomic stamps (a still's) come out in ray order.
-#[derive(Default)]
 struct Scratch {
     used_tiles: Vec<u32>,
     used_slots: Vec<u32>,
@@ -97,6 +102,9 @@ struct Scratch {
     /// What a still pass has listed already (per accumulator; the cache manager takes repeats).
     still_seen: StillSeen,
     stats: RenderStats,
+    /// Descents by the level they ended at. A descent visits one node per level down to its last, so
+    /// these give [`RenderStats::nodes_visited`] at the end (one count per descent, not per visit).
+    descent_ends: [u64; MAX_LEVELS],
 }
 
 #[derive(Default)]
@@ -106,8 +114,25 @@ struct StillSeen {
     requests: HashSet<Request>,
 }
 
+impl Default for Scratch {
+    fn default() -> Self {
+        Self {
+            used_tiles: Vec::new(),
+            used_slots: Vec::new(),
+            requests: Vec::new(),
+            prefetch: Vec::new(),
+            still_seen: StillSeen::default(),
+            stats: RenderStats::default(),
+            descent_ends: [0; MAX_LEVELS],
+        }
+    }
+}
+
 impl Scratch {
     fn merge(mut self, mut other: Scratch) -> Scratch {
+        for (a, b) in self.descent_ends.iter_mut().zip(other.descent_ends) {
+            *a += b;
+        }
         self.used_tiles.append(&mut other.used_tiles);
         self.used_slots.append(&mut other.used_slots);
         self.requests.append(&mut other.requests);
@@ -196,13 +221,16 @@ struct BrickRef<'a> {
     slot: u32,
     voxels: &'a [u16],
     normals: &'a [Normal],
-    /// Macro-cell ranges of the brick, for skipping transparent cells inside it.
-    cells: &'a [u32],
+    /// Macro-cell ranges of the brick as this render's transfer-function entries ([`cell_entries`]),
+    /// for skipping transparent cells inside it (the packed unorm16 ones are `CpuPools::cells`).
+    entries: &'a [AtomicU32],
     lo: Vec3,
     inv_size: f32,
     level: u32,
     /// Integer coordinates of the node within its level (the noise lattice's address).
     node: UVec3,
+    /// Which child of its parent the node is, per axis (`node mod N`): its row of [`coarse_spans`].
+    child: [u8; 3],
 }
 
 /// A brick found on the way down, before its slices are taken ([`FrameConstants::brick_ref`]).
@@ -213,6 +241,8 @@ struct BrickAt {
     size: f32,
     level: u32,
     node: UVec3,
+    /// `node mod N`: which child of its parent the node is.
+    child: [u8; 3],
 }
 
 /// Where a descent ended.
@@ -370,6 +400,7 @@ fn render_with(
         .rays(view.width, view.height)
         .expect("View cameras are validated when built");
     let tree = info.tree;
+    let cell_entries = take_cell_entries(pools);
     let constants = FrameConstants {
         pools,
         rays,
@@ -386,6 +417,8 @@ fn render_with(
         edge: BrickLayout::new(tree.brick_size).edge(),
         cells_per_axis: crate::brick::cells_per_axis(tree.brick_size),
         width: view.width as usize,
+        cell_entries: &cell_entries,
+        coarse_spans: coarse_spans(tree.n, tree.brick_size),
     };
     let width = view.width as usize;
     let pixels = width * view.height as usize;
@@ -425,14 +458,17 @@ fn render_with(
             )
             .reduce(Scratch::default, Scratch::merge),
     };
+    give_back_cell_entries(pools, cell_entries);
     let Scratch {
         mut used_tiles,
         mut used_slots,
         mut requests,
         mut prefetch,
         mut stats,
+        descent_ends,
         ..
     } = scratch;
+    stats.nodes_visited = nodes_visited(&descent_ends);
     if !still_pass {
         // Two threads may both see a stamp change in the same frame: deduplicate.
         used_tiles.sort_unstable();
@@ -464,6 +500,74 @@ fn render_with(
         feedback,
         stats,
     )
+}
+
+/// For each child position `o ∈ [0, N)` and macro cell `k` of a brick along one axis (row `o`, column
+/// `k`), the parent brick's cells that cover cell `k` of child `o`, as `[first, last]`: where the level of
+/// detail blends a node with its parent, a fine cell's value range is widened by these.
+///
+/// Fine voxel u (from the node's low corner) sits at coarse voxel (o·M + u)/N, and coarse cell c covers
+/// coarse voxels [4c, 4c+4] (with the interpolation margin), so fine cell k lies in coarse cells
+/// ⌊(o·M + 4k)/4N⌋ ..= ⌈(o·M + 4k + 4)/4N⌉ − 1 (one cell for N = 2, at most two for N = 3). Made once per
+/// frame: the blend checks it for every cell a blended ray tests.
+fn coarse_spans(n: u32, brick_size: u32) -> Vec<[u8; 2]> {
+    let (n, m) = (n as usize, brick_size as usize);
+    let per = crate::brick::cells_per_axis(brick_size);
+    let width = CELL_VOXELS * n;
+    let mut spans = Vec::with_capacity(n * per);
+    for o in 0..n {
+        for k in 0..per {
+            let node_lo = o * m;
+            let base = node_lo + CELL_VOXELS * k;
+            let from = (base / width).min(per - 1);
+            // ⌈v / w⌉ − 1 = ⌊(v − 1) / w⌋ for v ≥ 1 (v > base ≥ 0 here).
+            let end = (base + CELL_VOXELS).min(node_lo + m);
+            let to = ((end - 1) / width).clamp(from, per - 1);
+            // At most MAX_BRICK_SIZE / 4 = 32 cells per axis, and a few children: both fit a byte.
+            spans.push([from as u8, to as u8]);
+        }
+    }
+    spans
+}
+
+/// Node visits per level from the levels descents ended at: each visited one node on every level above.
+fn nodes_visited(descent_ends: &[u64; MAX_LEVELS]) -> Vec<u64> {
+    let Some(deepest) = descent_ends.iter().rposition(|&n| n > 0) else {
+        return Vec::new();
+    };
+    let mut visits: Vec<u64> = descent_ends[..=deepest]
+        .iter()
+        .rev()
+        .scan(0, |below, &n| {
+            *below += n;
+            Some(*below)
+        })
+        .collect();
+    visits.reverse();
+    visits
+}
+
+/// The pools' cell-entry table, begun for a new render (a fresh one if another render holds it).
+fn take_cell_entries(pools: &CpuPools) -> CellEntries {
+    let (slots, cells) = (
+        pools.layout.slots() as usize,
+        pools.layout.cells_per_brick(),
+    );
+    let kept = pools
+        .cell_entries
+        .lock()
+        .ok()
+        .and_then(|mut kept| kept.take())
+        .filter(|t| t.fits(slots, cells));
+    let mut table = kept.unwrap_or_else(|| CellEntries::new(slots, cells));
+    table.begin();
+    table
+}
+
+fn give_back_cell_entries(pools: &CpuPools, table: CellEntries) {
+    if let Ok(mut kept) = pools.cell_entries.lock() {
+        *kept = Some(table);
+    }
 }
 
 impl FrameConstants<'_> {
@@ -549,8 +653,8 @@ impl FrameConstants<'_> {
             let descent = self.descend(p, level_wanted, prev.map(|q| q.x), mode, scratch);
             let exit = exit_distance(origin, inv_dir, descent.lo, descent.size).min(t_far);
             // The level along the ray inside a data node: its chord, exact at entry and exit.
-            let line =
-                matches!(descent.located, Located::Data { .. }).then(|| self.lod.line(t, exit));
+            let line = matches!(descent.located, Located::Data { .. })
+                .then(|| self.lod.line_from(level_wanted, t, exit));
             match mode {
                 Mode::Frame => self.stamp_descent(&descent, mode, scratch),
                 Mode::Still if !self.all_resident(&descent, line.as_ref(), exit, scratch) => {
@@ -597,8 +701,9 @@ impl FrameConstants<'_> {
                     // Every sample inside is x (a constant node) or transparent (a skipped data node):
                     // integrate to the last grid point inside in one segment, and resume on the grid of
                     // the level wanted at the exit.
-                    let t_next = self.next_sample_after(exit, t, t_near);
-                    let t_last = (t_next - self.lod.step(self.lod.target_level(exit))).max(t);
+                    let exit_step = self.lod.step(self.lod.target_level(exit));
+                    let t_next = next_sample_on_grid(exit, t, t_near, exit_step);
+                    let t_last = (t_next - exit_step).max(t);
                     let i_x = self.tf.integral_at(x);
                     if t_last > t {
                         composite(
@@ -621,7 +726,7 @@ impl FrameConstants<'_> {
                     t = t_next;
                 }
                 Located::Data { fine, coarse } => {
-                    let line = line.unwrap_or_else(|| self.lod.line(t, exit));
+                    let line = line.unwrap_or_else(|| self.lod.line_from(level_wanted, t, exit));
                     let step = self.lod.march_step(fine.level, line.level(t));
                     // Noise may apply somewhere inside (the level only coarsens along the ray).
                     let noisy = self.amplify.active(fine.level, line.level(t));
@@ -630,8 +735,9 @@ impl FrameConstants<'_> {
                     let coarse = coarse.filter(|_| fine_weight(line.level(exit), fine.level) < 1.0);
                     let fine_line = self.brick_line(&fine, origin, dir);
                     let coarse_line = coarse.as_ref().map(|c| self.brick_line(c, origin, dir));
-                    // The macro cell last found to hold visible values: no need to check it again.
-                    let mut visible_cell = usize::MAX;
+                    // Where the ray leaves the macro cell last found to hold visible values: no need to
+                    // check it again before.
+                    let mut visible_until = f32::NEG_INFINITY;
                     if let Some(q) = prev.as_mut().filter(|q| q.estimated) {
                         let at = origin + dir * q.t;
                         q.x = self.field_at(&fine, coarse.as_ref(), at, self.lod.level(q.t));
@@ -652,7 +758,7 @@ impl FrameConstants<'_> {
                                     step,
                                     noisy,
                                 },
-                                &mut visible_cell,
+                                &mut visible_until,
                             )
                         {
                             t = t_skip;
@@ -803,10 +909,7 @@ impl FrameConstants<'_> {
     /// finer-level march would take (the dense reference's, when the finest level is forced).
     #[inline]
     fn next_sample_after(&self, exit: f32, t: f32, t_near: f32) -> f32 {
-        let step = self.lod.step(self.lod.target_level(exit));
-        // A hair of tolerance keeps a grid point that lies on the exit from being taken twice.
-        let k = ((exit - t_near) / step + 1e-4).floor() + 1.0;
-        (t_near + k * step).max(t + step)
+        next_sample_on_grid(exit, t, t_near, self.lod.step(self.lod.target_level(exit)))
     }
 
     /// kd-restart: from the root down to the node containing `p` at the wanted level, or as far as the
@@ -837,16 +940,13 @@ impl FrameConstants<'_> {
         let mut path_len = 1;
         let mut subdivided = true;
         let mut coords = UVec3::ZERO;
+        let mut child = [0u8; 3];
         // Noise may apply below this point: value ranges widen by what it can add (amplify::widen).
         let noisy = self.amplify.octaves > 0 && level_wanted > self.amplify.finest as f32;
         scratch.stats.descents += 1;
         loop {
-            if scratch.stats.nodes_visited.len() <= level as usize {
-                scratch.stats.nodes_visited.resize(level as usize + 1, 0);
-            }
-            scratch.stats.nodes_visited[level as usize] += 1;
             let node = pools.nodes[node_index as usize];
-            let (x_lo, x_hi) = self.windowed_range(pools.ranges[node_index as usize]);
+            let (x_lo, x_hi) = self.window.range(pools.ranges[node_index as usize]);
             let (w_lo, w_hi) = self.noise_widened((x_lo, x_hi), noisy);
             let uniform = if node.is_constant() {
                 Some(Located::Uniform {
@@ -862,6 +962,7 @@ impl FrameConstants<'_> {
                 None
             };
             if let Some(located) = uniform {
+                scratch.descent_ends[level as usize] += 1;
                 return Descent {
                     located,
                     lo,
@@ -881,6 +982,7 @@ impl FrameConstants<'_> {
                 size,
                 level,
                 node: coords,
+                child,
             });
             deepest_has_brick = here.is_some();
             if let Some(b) = here {
@@ -903,15 +1005,12 @@ impl FrameConstants<'_> {
             // A tree has at most MAX_LEVELS levels, so the path (one tile per level) fits.
             path[path_len] = tile;
             path_len += 1;
+            // The child holding p; rounding may put p a hair outside the node: the nearest child then.
             let rel = (p - lo) * (n as f32 / size);
-            let c = rel.as_uvec3().min(glam::UVec3::splat(n - 1));
-            let c = [
-                if rel.x < 0.0 { 0 } else { c.x },
-                if rel.y < 0.0 { 0 } else { c.y },
-                if rel.z < 0.0 { 0 } else { c.z },
-            ];
+            let c = cell_index3(rel.x, rel.y, rel.z, n - 1);
             size /= n as f32;
             lo += Vec3::new(c[0] as f32, c[1] as f32, c[2] as f32) * size;
+            child = c.map(|c| c as u8);
             coords = coords
                 .wrapping_mul(UVec3::splat(n))
                 .wrapping_add(UVec3::from(c));
@@ -931,6 +1030,7 @@ impl FrameConstants<'_> {
         }
         // Only the bricks a ray samples count as used: ancestors passed on the way down may be evicted
         // (the root's brick, pinned, is the last fallback).
+        scratch.descent_ends[level as usize] += 1;
         let located = match best {
             // Blend only when the sampled brick is the deepest node's own (not a fallback ancestor's).
             Some(fine) => {
@@ -985,8 +1085,13 @@ impl FrameConstants<'_> {
             step,
             noisy,
         }: Span,
-        visible_cell: &mut usize,
+        visible_until: &mut f32,
     ) -> Option<f32> {
+        // Still inside the cell last found visible: nothing to skip (an early answer only ever means
+        // a sample taken instead of skipped, which changes no pixel).
+        if t < *visible_until {
+            return None;
+        }
         let c = fine_line.at(t);
         let per = self.cells_per_axis;
         let cell_of = |v: f32| {
@@ -994,42 +1099,23 @@ impl FrameConstants<'_> {
                 .min(per - 1)
         };
         let mut k = [cell_of(c.x), cell_of(c.y), cell_of(c.z)];
-        let first = k[0] + per * (k[1] + per * k[2]);
-        if first == *visible_cell {
-            return None;
-        }
+        // In transfer-function entries: the same decisions as in windowed values, and unions are
+        // integer min/max ([`cell_entries`]).
         let range_of = |k: [usize; 3]| self.cell_range(fine, coarse, k, noisy);
-        let (x_lo, x_hi) = range_of(k);
-        if !self.tf.is_transparent(x_lo, x_hi) {
-            *visible_cell = first;
+        let cell = range_of(k);
+        if !self.tf.is_transparent_entries(cell) {
+            *visible_until = self.cell_exit(fine_line, k, exit).0;
             return None;
         }
-        let (mut u_lo, mut u_hi) = prev.map_or((x_lo, x_hi), |q| (x_lo.min(q.x), x_hi.max(q.x)));
-        if !self.tf.is_transparent(u_lo, u_hi) {
+        let mut union = prev.map_or(cell, |q| cell.union(TfTables::entry_range(q.x, q.x)));
+        if !self.tf.is_transparent_entries(union) {
             return None;
         }
         // Walk on while the next cell keeps the union transparent; `t_end` is where the run leaves the
         // last cell taken.
-        let (dc, inv_dc) = (fine_line.dc, fine_line.inv_dc);
-        let region_hi = self.brick_size + 1.0;
+        let dc = fine_line.dc;
         let t_end = loop {
-            let mut t_cell = exit;
-            let mut axis = None;
-            for a in 0..3 {
-                let cell_lo = 1.0 + (k[a] * CELL_VOXELS) as f32;
-                let bound = if dc[a] > 0.0 {
-                    (cell_lo + CELL_VOXELS as f32).min(region_hi)
-                } else if dc[a] < 0.0 {
-                    cell_lo
-                } else {
-                    continue;
-                };
-                let t_a = (bound - fine_line.c0[a]) * inv_dc[a];
-                if t_a < t_cell {
-                    t_cell = t_a;
-                    axis = Some(a);
-                }
-            }
+            let (t_cell, axis) = self.cell_exit(fine_line, k, exit);
             let Some(a) = axis else { break t_cell };
             let next = if dc[a] > 0.0 {
                 k[a] + 1
@@ -1040,24 +1126,45 @@ impl FrameConstants<'_> {
                 break t_cell;
             }
             k[a] = next;
-            let (x_lo, x_hi) = range_of(k);
-            let (n_lo, n_hi) = (u_lo.min(x_lo), u_hi.max(x_hi));
-            if !self.tf.is_transparent(n_lo, n_hi) {
+            let widened = union.union(range_of(k));
+            if !self.tf.is_transparent_entries(widened) {
                 break t_cell;
             }
-            (u_lo, u_hi) = (n_lo, n_hi);
+            union = widened;
         };
         let steps = ((t_end - t) / step).floor();
         (steps >= 1.0).then_some(t + steps * step)
     }
 
+    /// Where the ray leaves macro cell `k` (or the node, at `exit`, if sooner), and through which axis's
+    /// face (`None`: the node's exit).
+    #[inline(always)]
+    fn cell_exit(&self, line: &BrickLine, k: [usize; 3], exit: f32) -> (f32, Option<usize>) {
+        let region_hi = self.brick_size + 1.0;
+        let mut t_cell = exit;
+        let mut axis = None;
+        for (a, &k_a) in k.iter().enumerate() {
+            let cell_lo = 1.0 + (k_a * CELL_VOXELS) as f32;
+            let bound = if line.dc[a] > 0.0 {
+                (cell_lo + CELL_VOXELS as f32).min(region_hi)
+            } else if line.dc[a] < 0.0 {
+                cell_lo
+            } else {
+                continue;
+            };
+            let t_a = (bound - line.c0[a]) * line.inv_dc[a];
+            if t_a < t_cell {
+                t_cell = t_a;
+                axis = Some(a);
+            }
+        }
+        (t_cell, axis)
+    }
+
     /// The windowed value range of macro cell `k` of `fine`, widened by the noise when `noisy`, and by
-    /// the cells of `coarse` (its parent's brick) that cover it when the march blends the two.
-    ///
-    /// The fine node is child `o` of the coarse brick's node: fine voxel u (from the node's low corner)
-    /// sits at coarse voxel (o·M + u)/N, and coarse cell c covers coarse voxels [4c, 4c+4] (with the
-    /// interpolation margin), so fine cell k lies in coarse cells ⌊(o·M + 4k)/4N⌋ ..=
-    /// ⌈(o·M + 4k + 4)/4N⌉ − 1 per axis (one cell for N = 2, at most two for N = 3).
+    /// the cells of `coarse` (its parent's brick) that cover it when the march blends the two; as
+    /// transfer-function entries (this render's table, or converted here where the noise widens). The
+    /// coarse cells covering a fine one come from [`coarse_spans`].
     #[inline(always)]
     fn cell_range(
         &self,
@@ -1065,52 +1172,33 @@ impl FrameConstants<'_> {
         coarse: Option<&BrickRef>,
         k: [usize; 3],
         noisy: bool,
-    ) -> (f32, f32) {
+    ) -> EntryRange {
         let per = self.cells_per_axis;
-        let windowed = |packed: u32| self.noise_widened(self.windowed_range(packed), noisy);
-        let (mut lo, mut hi) = windowed(fine.cells[k[0] + per * (k[1] + per * k[2])]);
+        let entries = |brick: &BrickRef, i: usize| {
+            if noisy {
+                let packed = self.pools.cells(brick.slot)[i];
+                let (lo, hi) = self.noise_widened(self.window.range(packed), true);
+                TfTables::entry_range(lo, hi)
+            } else {
+                cell_entries::cell(brick.entries, i)
+            }
+        };
+        let mut range = entries(fine, k[0] + per * (k[1] + per * k[2]));
         if let Some(cb) = coarse {
-            let m = self.brick_size as usize;
-            let n = self.n as usize;
-            let o = (fine.node % UVec3::splat(self.n)).to_array();
-            // Division by the coarse cell's width in fine voxels, a constant for the common trees (the
-            // compiler turns it into a multiplication; a division by a variable costs tens of cycles,
-            // and this runs for every cell a blended ray checks).
-            let coarse_cell = |v: usize| match n {
-                2 => v / (CELL_VOXELS * 2),
-                3 => v / (CELL_VOXELS * 3),
-                _ => v / (CELL_VOXELS * n),
-            };
             let span = |a: usize| {
-                let node_lo = o[a] as usize * m;
-                let base = node_lo + CELL_VOXELS * k[a];
-                let from = coarse_cell(base).min(per - 1);
-                // ⌈v / w⌉ − 1 = ⌊(v − 1) / w⌋ for v ≥ 1 (v > base ≥ 0 here).
-                let end = (base + CELL_VOXELS).min(node_lo + m);
-                let to = coarse_cell(end - 1).clamp(from, per - 1);
-                from..=to
+                let [from, to] = self.coarse_spans[fine.child[a] as usize * per + k[a]];
+                from as usize..to as usize + 1
             };
+            let (xs, ys) = (span(0), span(1));
             for cz in span(2) {
-                for cy in span(1) {
-                    for cx in span(0) {
-                        let (c_lo, c_hi) = windowed(cb.cells[cx + per * (cy + per * cz)]);
-                        lo = lo.min(c_lo);
-                        hi = hi.max(c_hi);
+                for cy in ys.clone() {
+                    for cx in xs.clone() {
+                        range = range.union(entries(cb, cx + per * (cy + per * cz)));
                     }
                 }
             }
         }
-        (lo, hi)
-    }
-
-    /// A packed value range (of a node or a macro cell) in transfer-function coordinates.
-    #[inline(always)]
-    fn windowed_range(&self, packed: u32) -> (f32, f32) {
-        let (lo, hi) = unpack_range(packed);
-        (
-            self.window.apply(lo as f32 / 65535.0),
-            self.window.apply(hi as f32 / 65535.0),
-        )
+        range
     }
 
     /// `range` widened by the most the noise can add where it applies (`noisy`), for skipping.
@@ -1187,11 +1275,14 @@ impl FrameConstants<'_> {
             slot: index,
             voxels: pools.brick(at.slot),
             normals: pools.normals(index),
-            cells: pools.cells(index),
+            entries: self
+                .cell_entries
+                .slot(index, pools.cells(index), &self.window),
             lo: at.lo,
             inv_size: 1.0 / at.size,
             level: at.level,
             node: at.node,
+            child: at.child,
         }
     }
 
@@ -1238,6 +1329,14 @@ impl FrameConstants<'_> {
     }
 }
 
+/// [`FrameConstants::next_sample_after`] given the step of the level wanted at `exit`.
+#[inline]
+fn next_sample_on_grid(exit: f32, t: f32, t_near: f32, step: f32) -> f32 {
+    // A hair of tolerance keeps a grid point that lies on the exit from being taken twice.
+    let k = ((exit - t_near) / step + 1e-4).floor() + 1.0;
+    (t_near + k * step).max(t + step)
+}
+
 /// Distance at which the ray `origin + t·dir` (tree space, `inv_dir = 1/dir`) leaves the box
 /// `[lo, lo+size]`. Zero direction components give ±∞ and never bound the exit.
 #[inline]
@@ -1246,4 +1345,56 @@ fn exit_distance(origin: Vec3, inv_dir: Vec3, lo: Vec3, size: f32) -> f32 {
     let t0 = (lo - origin) * inv_dir;
     let t1 = (hi - origin) * inv_dir;
     t0.max(t1).min_element()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every point of a fine macro cell, mapped into its parent's brick, lies in the coarse cells
+    /// `coarse_spans` lists for it (at most two per axis), for N = 2, 3, 4 and brick edges that do and
+    /// do not divide into cells.
+    #[test]
+    fn coarse_spans_cover_every_point_of_the_fine_cell() {
+        for (n, m) in [(2u32, 8u32), (2, 32), (3, 9), (3, 10), (3, 32), (4, 6)] {
+            let per = crate::brick::cells_per_axis(m);
+            let spans = coarse_spans(n, m);
+            assert_eq!(spans.len(), n as usize * per);
+            for o in 0..n as usize {
+                for k in 0..per {
+                    let [from, to] = spans[o * per + k].map(usize::from);
+                    assert!(
+                        from <= to && to < per && to - from <= 1,
+                        "{n} {m}: {from}..={to}"
+                    );
+                    // Fine cell k spans fine voxels [4k, 4k + 4] of the node (its last cell may be
+                    // cut by the node's edge M); fine voxel u is coarse voxel (o·M + u) / N.
+                    let (lo, hi) = (
+                        (CELL_VOXELS * k) as f32,
+                        ((CELL_VOXELS * (k + 1)).min(m as usize)) as f32,
+                    );
+                    for s in 0..=64 {
+                        let u = lo + (hi - lo) * s as f32 / 64.0;
+                        let v = (o as f32 * m as f32 + u) / n as f32;
+                        // A coarse cell covers coarse voxels [4c, 4c + 4]: both cells at a shared face.
+                        let below = ((v / CELL_VOXELS as f32).ceil() as usize).max(1) - 1;
+                        let above = (v / CELL_VOXELS as f32).floor() as usize;
+                        let held =
+                            (below.min(per - 1)..=above.min(per - 1)).any(|c| from <= c && c <= to);
+                        assert!(held, "{n} {m}: child {o} cell {k} point {u}: {from}..={to}");
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn nodes_visited_counts_every_level_above_where_descents_ended() {
+        let mut ends = [0u64; MAX_LEVELS];
+        assert!(nodes_visited(&ends).is_empty());
+        ends[0] = 2;
+        ends[3] = 5;
+        ends[1] = 1;
+        assert_eq!(nodes_visited(&ends), vec![8, 6, 5, 5]);
+    }
 }

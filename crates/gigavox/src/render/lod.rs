@@ -143,7 +143,14 @@ impl Lod {
     /// The chord of `λ` over `[t_entry, t_exit]`: what a ray uses for every sample inside one node.
     #[inline]
     pub fn line(&self, t_entry: f32, t_exit: f32) -> LodLine {
-        let (l0, l1) = (self.level(t_entry), self.level(t_exit));
+        self.line_from(self.level(t_entry), t_entry, t_exit)
+    }
+
+    /// [`Self::line`] given `l0 = λ(t_entry)`, which a descent at `t_entry` has already computed: one
+    /// logarithm fewer per node.
+    #[inline]
+    pub fn line_from(&self, l0: f32, t_entry: f32, t_exit: f32) -> LodLine {
+        let l1 = self.level(t_exit);
         let span = t_exit - t_entry;
         if span > 0.0 && span.is_finite() {
             let b = (l1 - l0) / span;

@@ -5,6 +5,7 @@
 pub mod amplify;
 pub mod camera;
 pub mod caster;
+pub mod cell_entries;
 pub mod dense;
 pub mod lod;
 pub mod shading;

@@ -254,6 +254,16 @@ impl Window {
     pub fn apply(&self, v: f32) -> f32 {
         (v * self.scale + self.offset).clamp(0.0, 1.0)
     }
+
+    /// A packed unorm16 value range ([`crate::node::pack_range`]: of a node or a macro cell) windowed.
+    #[inline(always)]
+    pub fn range(&self, packed: u32) -> (f32, f32) {
+        let (lo, hi) = crate::node::unpack_range(packed);
+        (
+            self.apply(lo as f32 / 65535.0),
+            self.apply(hi as f32 / 65535.0),
+        )
+    }
 }
 
 /// The tables rays sample: point values and cumulative integrals over `TABLE_SIZE` evenly spaced `x`.
@@ -381,15 +391,65 @@ impl TfTables {
     /// in it is invisible and rays skip it without sampling.
     #[inline]
     pub fn is_transparent(&self, x_lo: f32, x_hi: f32) -> bool {
+        self.is_transparent_entries(Self::entry_range(x_lo, x_hi))
+    }
+
+    /// The table entries `[⌊x_lo·(T−1)⌋, ⌈x_hi·(T−1)⌉]` (clamped to the table) that decide whether
+    /// `[x_lo, x_hi]` is transparent. Both ends are monotone in `x`, so the entry range of a union of
+    /// ranges is the union (min, max) of their entry ranges, exactly: ranges converted once can be
+    /// merged without going back to `x`.
+    #[inline]
+    pub fn entry_range(x_lo: f32, x_hi: f32) -> EntryRange {
         let last = (TABLE_SIZE - 1) as f32;
         let (lo, hi) = crate::float_index::floor_ceil_index(
             x_lo.clamp(0.0, 1.0) * last,
             x_hi.clamp(0.0, 1.0) * last,
         );
-        let (lo, hi) = (lo.min(TABLE_SIZE - 1), hi.min(TABLE_SIZE - 1));
+        EntryRange {
+            lo: lo.min(TABLE_SIZE - 1) as u16,
+            hi: hi.min(TABLE_SIZE - 1) as u16,
+        }
+    }
+
+    /// [`Self::is_transparent`] of the values an [`EntryRange`] stands for.
+    #[inline]
+    pub fn is_transparent_entries(&self, r: EntryRange) -> bool {
         // Every σ sample in [lo, hi] is 0 (equivalently: S is flat there and σ vanishes at both ends, the
         // form the GPU evaluates from the integral table).
-        self.next_opaque[lo] as usize > hi
+        self.next_opaque[r.lo as usize] > r.hi as u32
+    }
+}
+
+/// A value range as the transfer-function table entries that decide its transparency
+/// ([`TfTables::entry_range`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct EntryRange {
+    pub lo: u16,
+    pub hi: u16,
+}
+
+impl EntryRange {
+    /// The entry range of the union of the two value ranges.
+    #[inline]
+    pub fn union(self, other: EntryRange) -> EntryRange {
+        EntryRange {
+            lo: self.lo.min(other.lo),
+            hi: self.hi.max(other.hi),
+        }
+    }
+
+    /// Packed in one word (`lo | hi << 16`), for tables of them.
+    #[inline]
+    pub fn pack(self) -> u32 {
+        self.lo as u32 | (self.hi as u32) << 16
+    }
+
+    #[inline]
+    pub fn unpack(bits: u32) -> EntryRange {
+        EntryRange {
+            lo: bits as u16,
+            hi: (bits >> 16) as u16,
+        }
     }
 }
 
