@@ -37,7 +37,7 @@
 //!   on with coarser fallbacks, composite nothing, stamp nothing, and report what it will want further
 //!   along as prefetch requests, which the cache manager serves after the stopped rays' own requests.
 
-use std::collections::HashSet;
+use rustc_hash::FxHashSet;
 use std::sync::atomic::{AtomicU32, Ordering};
 
 use glam::{UVec3, Vec3, Vec4};
@@ -107,11 +107,13 @@ struct Scratch {
     descent_ends: [u64; MAX_LEVELS],
 }
 
+/// Keys are pool indices the caster made, not input an attacker picks: a fast hash without DoS
+/// resistance is the right one.
 #[derive(Default)]
 struct StillSeen {
-    tiles: HashSet<u32>,
-    slots: HashSet<u32>,
-    requests: HashSet<Request>,
+    tiles: FxHashSet<u32>,
+    slots: FxHashSet<u32>,
+    requests: FxHashSet<Request>,
 }
 
 impl Default for Scratch {
@@ -291,8 +293,9 @@ struct Prev {
 struct BrickLine {
     c0: Vec3,
     dc: Vec3,
-    /// `1 / dc` per axis (infinite where the ray is parallel to it).
-    inv_dc: Vec3,
+    /// `c0`, `dc` and `1 / dc` (infinite where the ray is parallel to an axis) as arrays, for the cell
+    /// walk's per-axis loop (indexing a `Vec3` by a variable is a three-way match).
+    axes: [[f32; 3]; 3],
 }
 
 impl BrickLine {
@@ -1113,7 +1116,7 @@ impl FrameConstants<'_> {
         }
         // Walk on while the next cell keeps the union transparent; `t_end` is where the run leaves the
         // last cell taken.
-        let dc = fine_line.dc;
+        let dc = fine_line.axes[1];
         let t_end = loop {
             let (t_cell, axis) = self.cell_exit(fine_line, k, exit);
             let Some(a) = axis else { break t_cell };
@@ -1141,18 +1144,19 @@ impl FrameConstants<'_> {
     #[inline(always)]
     fn cell_exit(&self, line: &BrickLine, k: [usize; 3], exit: f32) -> (f32, Option<usize>) {
         let region_hi = self.brick_size + 1.0;
+        let [c0, dc, inv_dc] = &line.axes;
         let mut t_cell = exit;
         let mut axis = None;
         for (a, &k_a) in k.iter().enumerate() {
             let cell_lo = 1.0 + (k_a * CELL_VOXELS) as f32;
-            let bound = if line.dc[a] > 0.0 {
+            let bound = if dc[a] > 0.0 {
                 (cell_lo + CELL_VOXELS as f32).min(region_hi)
-            } else if line.dc[a] < 0.0 {
+            } else if dc[a] < 0.0 {
                 cell_lo
             } else {
                 continue;
             };
-            let t_a = (bound - line.c0[a]) * line.inv_dc[a];
+            let t_a = (bound - c0[a]) * inv_dc[a];
             if t_a < t_cell {
                 t_cell = t_a;
                 axis = Some(a);
@@ -1185,16 +1189,16 @@ impl FrameConstants<'_> {
         };
         let mut range = entries(fine, k[0] + per * (k[1] + per * k[2]));
         if let Some(cb) = coarse {
-            let span = |a: usize| {
-                let [from, to] = self.coarse_spans[fine.child[a] as usize * per + k[a]];
-                from as usize..to as usize + 1
-            };
-            let (xs, ys) = (span(0), span(1));
-            for cz in span(2) {
-                for cy in ys.clone() {
-                    for cx in xs.clone() {
-                        range = range.union(entries(cb, cx + per * (cy + per * cz)));
-                    }
+            // At most two covering cells per axis (`coarse_spans`): the eight corners of the span,
+            // repeats included (a union takes a cell twice at no harm), without a loop.
+            let span = |a: usize| self.coarse_spans[fine.child[a] as usize * per + k[a]];
+            let ([x0, x1], [y0, y1], [z0, z1]) = (span(0), span(1), span(2));
+            for z in [z0, z1] {
+                for y in [y0, y1] {
+                    let row = per * (y as usize + per * z as usize);
+                    range = range
+                        .union(entries(cb, row + x0 as usize))
+                        .union(entries(cb, row + x1 as usize));
                 }
             }
         }
@@ -1259,10 +1263,12 @@ impl FrameConstants<'_> {
     fn brick_line(&self, brick: &BrickRef, origin: Vec3, dir: Vec3) -> BrickLine {
         let scale = brick.inv_size * self.brick_size;
         let dc = dir * scale;
+        let c0 = Vec3::ONE + (origin - brick.lo) * scale;
+        let inv_dc = dc.recip();
         BrickLine {
-            c0: Vec3::ONE + (origin - brick.lo) * scale,
+            c0,
             dc,
-            inv_dc: dc.recip(),
+            axes: [c0.to_array(), dc.to_array(), inv_dc.to_array()],
         }
     }
 
