@@ -51,7 +51,7 @@ use super::shading::phong;
 use super::transfer::{EntryRange, Segment, TfTables, Window};
 use super::{Image, RenderSettings, RenderStats, Shading, View};
 use crate::brick::{BrickLayout, CELL_VOXELS, Normal, sample_normal, sample_trilinear};
-use crate::float_index::{cell_index3, trunc_index};
+use crate::float_index::cell_index3;
 use crate::node::SlotCoord;
 use crate::pool::{CpuPools, Feedback, Request, RequestKind};
 use crate::tree::child_index;
@@ -94,6 +94,7 @@ struct FrameConstants<'a> {
 
 /// Per-thread feedback and counters. Rayon folds contiguous bands in order and merges accumulators in
 /// order, so lists built without the shared atomic stamps (a still's) come out in ray order.
+#[derive(Default)]
 struct Scratch {
     used_tiles: Vec<u32>,
     used_slots: Vec<u32>,
@@ -114,20 +115,6 @@ struct StillSeen {
     tiles: FxHashSet<u32>,
     slots: FxHashSet<u32>,
     requests: FxHashSet<Request>,
-}
-
-impl Default for Scratch {
-    fn default() -> Self {
-        Self {
-            used_tiles: Vec::new(),
-            used_slots: Vec::new(),
-            requests: Vec::new(),
-            prefetch: Vec::new(),
-            still_seen: StillSeen::default(),
-            stats: RenderStats::default(),
-            descent_ends: [0; MAX_LEVELS],
-        }
-    }
 }
 
 impl Scratch {
@@ -293,9 +280,8 @@ struct Prev {
 struct BrickLine {
     c0: Vec3,
     dc: Vec3,
-    /// `c0`, `dc` and `1 / dc` (infinite where the ray is parallel to an axis) as arrays, for the cell
-    /// walk's per-axis loop (indexing a `Vec3` by a variable is a three-way match).
-    axes: [[f32; 3]; 3],
+    /// `1 / dc` per axis (infinite where the ray is parallel to it).
+    inv_dc: Vec3,
 }
 
 impl BrickLine {
@@ -1097,11 +1083,14 @@ impl FrameConstants<'_> {
         }
         let c = fine_line.at(t);
         let per = self.cells_per_axis;
-        let cell_of = |v: f32| {
-            trunc_index(((v - 1.0) * (1.0 / CELL_VOXELS as f32)).clamp(0.0, per as f32))
-                .min(per - 1)
-        };
-        let mut k = [cell_of(c.x), cell_of(c.y), cell_of(c.z)];
+        let cell_coord = |v: f32| (v - 1.0) * (1.0 / CELL_VOXELS as f32);
+        let mut k = cell_index3(
+            cell_coord(c.x),
+            cell_coord(c.y),
+            cell_coord(c.z),
+            per as u32 - 1,
+        )
+        .map(|k| k as usize);
         // In transfer-function entries: the same decisions as in windowed values, and unions are
         // integer min/max ([`cell_entries`]).
         let range_of = |k: [usize; 3]| self.cell_range(fine, coarse, k, noisy);
@@ -1116,7 +1105,7 @@ impl FrameConstants<'_> {
         }
         // Walk on while the next cell keeps the union transparent; `t_end` is where the run leaves the
         // last cell taken.
-        let dc = fine_line.axes[1];
+        let dc = fine_line.dc.to_array();
         let t_end = loop {
             let (t_cell, axis) = self.cell_exit(fine_line, k, exit);
             let Some(a) = axis else { break t_cell };
@@ -1144,7 +1133,12 @@ impl FrameConstants<'_> {
     #[inline(always)]
     fn cell_exit(&self, line: &BrickLine, k: [usize; 3], exit: f32) -> (f32, Option<usize>) {
         let region_hi = self.brick_size + 1.0;
-        let [c0, dc, inv_dc] = &line.axes;
+        // As arrays: indexing a `Vec3` by a variable is a three-way match.
+        let (c0, dc, inv_dc) = (
+            line.c0.to_array(),
+            line.dc.to_array(),
+            line.inv_dc.to_array(),
+        );
         let mut t_cell = exit;
         let mut axis = None;
         for (a, &k_a) in k.iter().enumerate() {
@@ -1263,12 +1257,10 @@ impl FrameConstants<'_> {
     fn brick_line(&self, brick: &BrickRef, origin: Vec3, dir: Vec3) -> BrickLine {
         let scale = brick.inv_size * self.brick_size;
         let dc = dir * scale;
-        let c0 = Vec3::ONE + (origin - brick.lo) * scale;
-        let inv_dc = dc.recip();
         BrickLine {
-            c0,
+            c0: Vec3::ONE + (origin - brick.lo) * scale,
             dc,
-            axes: [c0.to_array(), dc.to_array(), inv_dc.to_array()],
+            inv_dc: dc.recip(),
         }
     }
 
