@@ -4,10 +4,16 @@
 //! Requests go over raw TCP, so that paths reach the server exactly as written (an HTTP client would
 //! normalise `..` away before sending).
 
-use std::io::{BufRead, BufReader, Read, Write};
+use std::io::{Read, Write};
 use std::net::TcpStream;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Output, Stdio};
+use std::process::{Command, Output, Stdio};
+
+// `gigavox serve` as a child process, as the web viewer's test starts it.
+#[allow(dead_code)] // the page's parts of the harness
+mod web_page;
+
+use web_page::{Killed, serve_in};
 
 fn gigavox(args: &[&str], dir: &Path) -> Output {
     Command::new(env!("CARGO_BIN_EXE_gigavox"))
@@ -39,20 +45,13 @@ fn store() -> tempfile::TempDir {
     dir
 }
 
-/// A running `gigavox serve`, killed on drop.
+/// A running `gigavox serve` (killed on drop).
 struct Server {
-    child: Child,
+    child: Killed,
     /// `127.0.0.1:PORT`.
     address: String,
     /// The first store's URL as printed.
     url: String,
-}
-
-impl Drop for Server {
-    fn drop(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
 }
 
 fn serve(dir: &Path, args: &[&str]) -> Server {
@@ -60,24 +59,12 @@ fn serve(dir: &Path, args: &[&str]) -> Server {
 }
 
 fn serve_with(dir: &Path, args: &[&str], stderr: Stdio) -> Server {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_gigavox"))
-        .arg("serve")
-        .args(args)
-        .args(["--port", "0"])
-        .current_dir(dir)
-        .stdout(Stdio::piped())
-        .stderr(stderr)
-        .spawn()
-        .unwrap();
-    let mut line = String::new();
-    BufReader::new(child.stdout.take().unwrap())
-        .read_line(&mut line)
-        .unwrap();
-    let url = line.trim().to_string();
+    let args: Vec<&std::ffi::OsStr> = args.iter().map(std::ffi::OsStr::new).collect();
+    let (child, url) = serve_in(Some(dir), &args, stderr);
     let address = url
         .strip_prefix("http://")
         .and_then(|rest| rest.split('/').next())
-        .unwrap_or_else(|| panic!("a URL on stdout, got {line:?}"))
+        .unwrap_or_else(|| panic!("a URL on stdout, got {url:?}"))
         .to_string();
     Server {
         child,
@@ -315,10 +302,11 @@ fn the_log_has_a_line_per_request_with_its_status_and_bytes() {
     get(&a, "/s.zarr/missing", &[]);
     get(&a, "/s.zarr/zarr.json", &["Range: bytes=0-9"]);
     request(&a, "HEAD", "/s.zarr/zarr.json", &[]);
-    server.child.kill().unwrap();
+    server.child.0.kill().unwrap();
     let mut stderr = String::new();
     server
         .child
+        .0
         .stderr
         .take()
         .unwrap()

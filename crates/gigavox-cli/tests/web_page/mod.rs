@@ -86,7 +86,7 @@ pub fn prerequisites() -> Option<(PathBuf, PathBuf)> {
 }
 
 /// A child process killed when dropped.
-pub struct Killed(Child);
+pub struct Killed(pub Child);
 
 impl Drop for Killed {
     fn drop(&mut self) {
@@ -98,22 +98,28 @@ impl Drop for Killed {
 /// `gigavox serve --web DIR [STORE…]` on a free port, and the first URL it prints (the first store's,
 /// else the viewer's).
 pub fn serve(web: &Path, stores: &[&Path]) -> (Killed, String) {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_gigavox"))
-        .args(["serve", "--port", "0", "--web"])
-        .arg(web)
-        .args(stores)
+    let mut args = vec![std::ffi::OsStr::new("--web"), web.as_os_str()];
+    args.extend(stores.iter().map(|s| s.as_os_str()));
+    serve_in(None, &args, Stdio::null())
+}
+
+/// `gigavox serve ARGS --port 0` (in `dir`, if given), and the first line it prints, trimmed: a URL.
+pub fn serve_in(dir: Option<&Path>, args: &[&std::ffi::OsStr], stderr: Stdio) -> (Killed, String) {
+    let mut command = Command::new(env!("CARGO_BIN_EXE_gigavox"));
+    command.arg("serve").args(args).args(["--port", "0"]);
+    if let Some(dir) = dir {
+        command.current_dir(dir);
+    }
+    let mut child = command
         .stdout(Stdio::piped())
-        .stderr(Stdio::null())
+        .stderr(stderr)
         .spawn()
         .unwrap();
     let mut line = String::new();
     BufReader::new(child.stdout.take().unwrap())
         .read_line(&mut line)
         .unwrap();
-    assert!(
-        line.starts_with("http://"),
-        "the viewer's URL, got {line:?}"
-    );
+    assert!(line.starts_with("http://"), "a URL on stdout, got {line:?}");
     (Killed(child), line.trim().to_string())
 }
 
