@@ -1194,6 +1194,8 @@ impl GpuBackend {
             rays: stats_words[STAT_RAYS as usize] as u64,
             samples: stats_words[STAT_SAMPLES as usize] as u64,
             descents: stats_words[STAT_DESCENTS as usize] as u64,
+            // Every GPU ray descends from the root.
+            descents_reused: 0,
             nodes_visited: stats_words[STAT_LEVELS as usize..STAT_LEVELS as usize + levels]
                 .iter()
                 .map(|&v| v as u64)

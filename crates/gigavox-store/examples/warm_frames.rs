@@ -85,8 +85,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     );
     if let Some(r) = last {
         println!(
-            "last frame: {} rays, {} samples, {} descents, nodes visited per level {:?}",
-            r.rays, r.samples, r.descents, r.nodes_visited
+            "last frame: {} rays, {} samples, {} descents ({} reused), nodes visited per level {:?}",
+            r.rays, r.samples, r.descents, r.descents_reused, r.nodes_visited
         );
     }
     Ok(())

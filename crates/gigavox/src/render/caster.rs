@@ -4,7 +4,9 @@
 //! 1. Clip to the volume's real bounds (world box); outside it there is nothing.
 //! 2. March sample positions `t_k` along the ray. At each new node, *kd-restart*: descend from the root to
 //!    the node containing `p(t)` at the fine level of the level-of-detail rule ([`super::lod`]) for the
-//!    pixel's cone at `t`. No stack: the next node is found again from the root.
+//!    pixel's cone at `t`. No stack: the next node is found again from the root — or taken from the
+//!    previous ray of the tile, which crossed about the same nodes, where one of its descents provably
+//!    ends at the same node ([`super::recent_descents`]: five descents in six at 512² on the CT bunny).
 //! 3. Stop descending early where the tree ends (terminal), where the children are not resident (a
 //!    *subdivision request*), at a constant node (integrated in closed form), or at a node whose value
 //!    range the transfer function makes transparent (skipped without touching a brick).
@@ -47,6 +49,7 @@ use super::amplify::AmplifyConstants;
 use super::camera::{RayGenerator, intersect_box};
 use super::cell_entries::{self, CellEntries};
 use super::lod::{Lod, LodLine, MAX_LEVELS, fine_weight, target_of};
+use super::recent_descents::{Reach, RecentDescents};
 use super::shading::phong;
 use super::transfer::{EntryRange, Segment, TfTables, Window};
 use super::{Image, RenderSettings, RenderStats, Shading, View};
@@ -235,11 +238,12 @@ struct BrickAt {
 }
 
 /// Where a descent ended.
+#[derive(Clone, Copy)]
 enum Located<'a> {
-    /// A region of one transfer-function coordinate: constant nodes (`exact`: the field is `x` throughout),
-    /// and data nodes whose whole range is transparent (`x` is the range value nearest the previous
-    /// sample, standing in for values that only matter at the region's two ends).
-    Uniform { x: f32, exact: bool },
+    /// A region of one transfer-function coordinate: constant nodes (`exact`: the field is `lo = hi`
+    /// throughout), and data nodes whose whole windowed range `[lo, hi]` is transparent (see
+    /// [`stand_in`]).
+    Uniform { lo: f32, hi: f32, exact: bool },
     /// A data region sampled from `fine`, blended with `coarse` (its parent) when present.
     Data {
         fine: BrickRef<'a>,
@@ -249,6 +253,14 @@ enum Located<'a> {
     Nothing,
 }
 
+/// The value a uniform region stands for: a constant node's, or for a transparent data node the range
+/// value nearest the previous sample `x_prev` (values inside only matter at the region's two ends).
+#[inline]
+fn stand_in(lo: f32, hi: f32, x_prev: Option<f32>) -> f32 {
+    x_prev.map_or(lo, |x| x.clamp(lo, hi))
+}
+
+#[derive(Clone, Copy)]
 struct Descent<'a> {
     located: Located<'a>,
     /// Tree-space box of the deepest node reached: the ray samples this result until it leaves it.
@@ -263,6 +275,14 @@ struct Descent<'a> {
     /// Node tiles passed on the way down, root tile first: what the ray needs resident to get here.
     path: [u32; MAX_LEVELS],
     path_len: usize,
+    /// Pool index of the deepest node, whether it has a brick, and whether it stopped the descent for
+    /// want of children (not subdivided): what [`FrameConstants::file_requests`] asks for.
+    node: u32,
+    has_brick: bool,
+    unsubdivided: bool,
+    /// Target levels (inclusive) whose descents to the same point stop at this node: one where the
+    /// level of detail stopped it, all from its level down where the tree did ([`RecentDescents`]).
+    targets: [u32; 2],
 }
 
 /// The previous sample of a ray: position, transfer-function coordinate and its integral entry.
@@ -384,31 +404,8 @@ fn render_with(
     still: Option<(&mut [RayState], bool)>,
 ) -> (Image, Feedback, RenderStats) {
     let start = std::time::Instant::now();
-    let rays = view
-        .camera
-        .rays(view.width, view.height)
-        .expect("View cameras are validated when built");
-    let tree = info.tree;
     let cell_entries = take_cell_entries(pools);
-    let constants = FrameConstants {
-        pools,
-        rays,
-        tf: &view.tf,
-        window: view.window,
-        settings: view.settings,
-        frame,
-        world_hi: info.world_extent(),
-        tree_from_world: info.tree_extent().recip(),
-        lod: Lod::new(info, &view.settings, &rays),
-        amplify: AmplifyConstants::new(&view.settings.amplify, &tree),
-        n: tree.n,
-        brick_size: tree.brick_size as f32,
-        edge: BrickLayout::new(tree.brick_size).edge(),
-        cells_per_axis: crate::brick::cells_per_axis(tree.brick_size),
-        width: view.width as usize,
-        cell_entries: &cell_entries,
-        coarse_spans: coarse_spans(tree.n, tree.brick_size),
-    };
+    let constants = FrameConstants::new(pools, info, view, frame, &cell_entries);
     let width = view.width as usize;
     let pixels = width * view.height as usize;
     let mut rgba = vec![[0.0f32; 4]; pixels];
@@ -559,6 +556,41 @@ fn give_back_cell_entries(pools: &CpuPools, table: CellEntries) {
     }
 }
 
+impl<'a> FrameConstants<'a> {
+    fn new(
+        pools: &'a CpuPools,
+        info: &VolumeInfo,
+        view: &'a View,
+        frame: u32,
+        cell_entries: &'a CellEntries,
+    ) -> Self {
+        let rays = view
+            .camera
+            .rays(view.width, view.height)
+            .expect("View cameras are validated when built");
+        let tree = info.tree;
+        Self {
+            pools,
+            rays,
+            tf: &view.tf,
+            window: view.window,
+            settings: view.settings,
+            frame,
+            world_hi: info.world_extent(),
+            tree_from_world: info.tree_extent().recip(),
+            lod: Lod::new(info, &view.settings, &rays),
+            amplify: AmplifyConstants::new(&view.settings.amplify, &tree),
+            n: tree.n,
+            brick_size: tree.brick_size as f32,
+            edge: BrickLayout::new(tree.brick_size).edge(),
+            cells_per_axis: crate::brick::cells_per_axis(tree.brick_size),
+            width: view.width as usize,
+            cell_entries,
+            coarse_spans: coarse_spans(tree.n, tree.brick_size),
+        }
+    }
+}
+
 impl FrameConstants<'_> {
     /// One band of `TILE` rows, cast in square tiles: neighbouring rays walk the same nodes and bricks, so
     /// a tile's rays find them in cache. `states` holds the band's ray states in a still pass.
@@ -573,26 +605,35 @@ impl FrameConstants<'_> {
     ) {
         let width = self.width;
         let rows = colour_rows.len() / width;
+        let mut recent = RecentDescents::default();
         for x0 in (0..width).step_by(TILE) {
             for y in 0..rows {
                 for x in x0..(x0 + TILE).min(width) {
                     let i = y * width + x;
                     let (px, py) = (x as u32, (band * TILE + y) as u32);
+                    recent.begin_ray();
                     let state = match states.as_deref_mut() {
                         Some(states) => {
                             let state = &mut states[i];
                             if !state.is_done() {
-                                self.march(px, py, state, Mode::Still, scratch);
+                                self.march(px, py, state, Mode::Still, &mut recent, scratch);
                                 if look_ahead && state.status == RayStatus::Stopped {
                                     let mut probe = *state;
-                                    self.march(px, py, &mut probe, Mode::LookAhead, scratch);
+                                    self.march(
+                                        px,
+                                        py,
+                                        &mut probe,
+                                        Mode::LookAhead,
+                                        &mut recent,
+                                        scratch,
+                                    );
                                 }
                             }
                             *state
                         }
                         None => {
                             let mut state = RayState::default();
-                            self.march(px, py, &mut state, Mode::Frame, scratch);
+                            self.march(px, py, &mut state, Mode::Frame, &mut recent, scratch);
                             state
                         }
                     };
@@ -605,7 +646,15 @@ impl FrameConstants<'_> {
 
     /// Marches one ray from where `state` stands until it leaves the volume or becomes opaque — or, in a
     /// still pass, until it reaches data that is not resident (see the module docs).
-    fn march(&self, px: u32, py: u32, state: &mut RayState, mode: Mode, scratch: &mut Scratch) {
+    fn march<'d>(
+        &'d self,
+        px: u32,
+        py: u32,
+        state: &mut RayState,
+        mode: Mode,
+        recent: &mut RecentDescents<Descent<'d>>,
+        scratch: &mut Scratch,
+    ) {
         if mode != Mode::LookAhead {
             scratch.stats.rays += 1;
         }
@@ -639,16 +688,18 @@ impl FrameConstants<'_> {
         'ray: while t <= t_far && 1.0 - transmittance < done_opacity {
             let level_wanted = self.lod.level(t);
             let p = origin + dir * t;
-            let descent = self.descend(p, level_wanted, prev.map(|q| q.x), mode, scratch);
+            let (descent, new) = self.locate(p, level_wanted, mode, recent, scratch);
             let exit = exit_distance(origin, inv_dir, descent.lo, descent.size).min(t_far);
             // The level along the ray inside a data node: its chord, exact at entry and exit.
             let line = matches!(descent.located, Located::Data { .. })
                 .then(|| self.lod.line_from(level_wanted, t, exit));
             match mode {
-                Mode::Frame => self.stamp_descent(&descent, mode, scratch),
-                Mode::Still if !self.all_resident(&descent, line.as_ref(), exit, scratch) => {
+                // A reused descent was stamped when it was new, this frame.
+                Mode::Frame if new => self.stamp_descent(descent, mode, scratch),
+                Mode::Frame => {}
+                Mode::Still if !self.all_resident(descent, line.as_ref(), exit, scratch) => {
                     // Stop before sampling anything here; what the ray needs to go on stays protected.
-                    self.stamp_descent(&descent, mode, scratch);
+                    self.stamp_descent(descent, mode, scratch);
                     *state = RayState {
                         status: RayStatus::Stopped,
                         t,
@@ -671,7 +722,8 @@ impl FrameConstants<'_> {
                     last_data = None;
                     t = self.next_sample_after(exit, t, t_near);
                 }
-                Located::Uniform { x, exact } => {
+                Located::Uniform { lo, hi, exact } => {
+                    let x = stand_in(lo, hi, prev.map(|q| q.x));
                     // Entering a transparent data node: its first sample lies within a step of the region
                     // just left, whose brick border holds the true value there.
                     let x_here = match (exact, last_data) {
@@ -901,20 +953,71 @@ impl FrameConstants<'_> {
         next_sample_on_grid(exit, t, t_near, self.lod.step(self.lod.target_level(exit)))
     }
 
-    /// kd-restart: from the root down to the node containing `p` at the wanted level, or as far as the
-    /// resident tree allows. `x_prev` is the previous sample's coordinate (for transparent skips). Files
-    /// the requests for what is missing (as prefetch when looking ahead); stamps nothing — the caller
-    /// decides what counts as used ([`Self::stamp_descent`]).
-    fn descend(
-        &self,
+    /// The node containing `p` at the wanted level: a recent descent of this band that answers it
+    /// ([`RecentDescents`]), or a new descent (kept for the next rays). Files what the descent asks for
+    /// either way. Returns whether the descent is new: only a new one has anything to stamp in a frame.
+    #[inline]
+    fn locate<'d, 'r>(
+        &'d self,
         p: Vec3,
         level_wanted: f32,
-        x_prev: Option<f32>,
         mode: Mode,
+        recent: &'r mut RecentDescents<Descent<'d>>,
         scratch: &mut Scratch,
-    ) -> Descent<'_> {
-        let pools = self.pools;
+    ) -> (&'r Descent<'d>, bool) {
         let target = target_of(level_wanted);
+        let noisy = self.noisy_below(level_wanted);
+        if let Some(i) = recent.find(p, target, noisy) {
+            scratch.stats.descents_reused += 1;
+            let descent = recent.get(i);
+            self.file_requests(descent, level_wanted, mode, scratch);
+            return (descent, false);
+        }
+        let descent = self.descend(p, target, noisy, scratch);
+        self.file_requests(&descent, level_wanted, mode, scratch);
+        let reach = Reach::new(
+            descent.lo,
+            descent.size,
+            descent.level,
+            descent.targets,
+            noisy,
+        );
+        (recent.insert(reach, descent), true)
+    }
+
+    /// Noise may apply below `level_wanted`: value ranges widen by what it can add (`amplify::widen`).
+    #[inline]
+    fn noisy_below(&self, level_wanted: f32) -> bool {
+        self.amplify.octaves > 0 && level_wanted > self.amplify.finest as f32
+    }
+
+    /// Files the requests a descent makes for what is missing where it ended (as prefetch when looking
+    /// ahead): the deepest node's children if it stopped for want of them, its brick, or else its
+    /// parent's brick if the level of detail blends the two. Ancestors higher up are never needed again
+    /// once a finer brick is resident, so asking for them would only churn the pool.
+    #[inline]
+    fn file_requests(&self, d: &Descent, level_wanted: f32, mode: Mode, scratch: &mut Scratch) {
+        if matches!(d.located, Located::Uniform { .. }) {
+            return;
+        }
+        if d.unsubdivided {
+            self.request(d.node, RequestKind::Subdivide, mode, scratch);
+        }
+        if !d.has_brick {
+            self.request(d.node, RequestKind::Brick, mode, scratch);
+        } else if let Some((parent, false)) = d.parent
+            && level_wanted < d.level as f32
+        {
+            self.request(parent, RequestKind::Brick, mode, scratch);
+        }
+    }
+
+    /// kd-restart: from the root down to the node containing `p` at level `target`, or as far as the
+    /// resident tree allows, with value ranges widened by the noise where `noisy`. Files no requests
+    /// ([`Self::file_requests`]) and stamps nothing — the caller decides what counts as used
+    /// ([`Self::stamp_descent`]).
+    fn descend(&self, p: Vec3, target: u32, noisy: bool, scratch: &mut Scratch) -> Descent<'_> {
+        let pools = self.pools;
         let n = self.n;
         let mut node_index = 0u32;
         let mut level = 0u32;
@@ -927,24 +1030,27 @@ impl FrameConstants<'_> {
         let mut parent_index: Option<(u32, bool)> = None;
         let mut path = [0u32; MAX_LEVELS];
         let mut path_len = 1;
-        let mut subdivided = true;
+        let mut unsubdivided = false;
         let mut coords = UVec3::ZERO;
         let mut child = [0u8; 3];
-        // Noise may apply below this point: value ranges widen by what it can add (amplify::widen).
-        let noisy = self.amplify.octaves > 0 && level_wanted > self.amplify.finest as f32;
         scratch.stats.descents += 1;
-        loop {
+        // Where the tree stops a descent, every deeper target stops there too; where the target does,
+        // only that target.
+        let targets = loop {
             let node = pools.nodes[node_index as usize];
             let (x_lo, x_hi) = self.window.range(pools.ranges[node_index as usize]);
             let (w_lo, w_hi) = self.noise_widened((x_lo, x_hi), noisy);
             let uniform = if node.is_constant() {
+                let x = self.window.apply(node.constant_value());
                 Some(Located::Uniform {
-                    x: self.window.apply(node.constant_value()),
+                    lo: x,
+                    hi: x,
                     exact: true,
                 })
             } else if self.tf.is_transparent(w_lo, w_hi) {
                 Some(Located::Uniform {
-                    x: x_prev.map_or(x_lo, |x| x.clamp(x_lo, x_hi)),
+                    lo: x_lo,
+                    hi: x_hi,
                     exact: false,
                 })
             } else {
@@ -961,6 +1067,10 @@ impl FrameConstants<'_> {
                     parent: parent_index,
                     path,
                     path_len,
+                    node: node_index,
+                    has_brick: node.brick().is_some(),
+                    unsubdivided: false,
+                    targets: [level, u32::MAX],
                 };
             }
             // Only where a brick is, and without building its slices: most levels of a descent are passed
@@ -982,14 +1092,16 @@ impl FrameConstants<'_> {
                 };
                 best = Some(b);
             }
-            if level >= target || node.is_terminal() {
-                break;
+            if node.is_terminal() {
+                break [level, u32::MAX];
+            }
+            if level >= target {
+                break [level, level];
             }
             let tile = node.child_tile();
             if tile == 0 {
-                self.request(node_index, RequestKind::Subdivide, mode, scratch);
-                subdivided = false;
-                break;
+                unsubdivided = true;
+                break [level + 1, u32::MAX];
             }
             // A tree has at most MAX_LEVELS levels, so the path (one tile per level) fits.
             path[path_len] = tile;
@@ -1006,17 +1118,7 @@ impl FrameConstants<'_> {
             parent_index = Some((node_index, deepest_has_brick));
             node_index = tile * pools.layout.tile_nodes + child_index(n, c);
             level += 1;
-        }
-        // Bricks are requested only where they would be sampled: the deepest node's, and its parent's
-        // for the blend between the two levels. Ancestors higher up are never needed again once a finer
-        // brick is resident, so asking for them would only churn the pool.
-        if !deepest_has_brick {
-            self.request(node_index, RequestKind::Brick, mode, scratch);
-        } else if let Some((parent, false)) = parent_index
-            && level_wanted < level as f32
-        {
-            self.request(parent, RequestKind::Brick, mode, scratch);
-        }
+        };
         // Only the bricks a ray samples count as used: ancestors passed on the way down may be evicted
         // (the root's brick, pinned, is the last fallback).
         scratch.descent_ends[level as usize] += 1;
@@ -1039,11 +1141,15 @@ impl FrameConstants<'_> {
             located,
             lo,
             size,
-            complete: subdivided && deepest_has_brick,
+            complete: !unsubdivided && deepest_has_brick,
             level,
             parent: parent_index,
             path,
             path_len,
+            node: node_index,
+            has_brick: deepest_has_brick,
+            unsubdivided,
+            targets,
         }
     }
 
@@ -1384,6 +1490,125 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// What a descent found, comparable: where it ended and what it located there.
+    fn summary(d: &Descent) -> (Vec3, f32, u32, [u32; 2], u32, bool, bool, Vec<u32>, String) {
+        let located = match d.located {
+            Located::Uniform { lo, hi, exact } => format!("uniform {lo} {hi} {exact}"),
+            Located::Data { fine, coarse } => {
+                format!("data {} {:?}", fine.slot, coarse.map(|c| c.slot))
+            }
+            Located::Nothing => "nothing".into(),
+        };
+        (
+            d.lo,
+            d.size,
+            d.level,
+            d.targets,
+            d.node,
+            d.complete,
+            d.unsubdivided,
+            d.path[..d.path_len].to_vec(),
+            located,
+        )
+    }
+
+    /// The claim `RecentDescents` rests on: wherever a stored descent's reach answers a point, a new
+    /// descent to that point ends at the same node with the same result. Points are drawn near node
+    /// faces (within a few margins), where rounding could send a descent elsewhere, and anywhere; the
+    /// tree is a converged still's, for N = 2 and N = 3, every target level, with and without noise.
+    #[test]
+    fn a_reused_descent_is_the_descent_a_new_one_makes() {
+        use crate::backend::CpuBackend;
+        use crate::cache::CacheConfig;
+        use crate::pool::{PoolBudget, PoolLayout};
+        use crate::producer::Producer;
+        use crate::producer::menger::MengerSponge;
+        use crate::producer::sdf::{SdfProducer, SdfShape};
+        use crate::render::camera::Camera;
+        use crate::render::transfer::TransferFunction;
+        use crate::session::Session;
+        use std::sync::Arc;
+
+        let sphere = SdfShape::SphereShell {
+            centre: [0.5; 3],
+            radius: 0.35,
+            thickness: 0.05,
+        };
+        let producers: Vec<Arc<dyn Producer>> = vec![
+            Arc::new(SdfProducer::new(sphere, 2, 8, 5).expect("sphere")),
+            Arc::new(MengerSponge::new(9, 4).expect("sponge")),
+        ];
+        let mut checked = 0usize;
+        for producer in producers {
+            let info = producer.info().clone();
+            let layout = PoolLayout::new(
+                &info.tree,
+                PoolBudget::default(),
+                crate::pool::CPU_MAX_TEXTURE_EDGE,
+            )
+            .expect("layout");
+            let tf = TransferFunction::preset("sponge", 1.0).expect("preset");
+            let view = View {
+                camera: Camera::framing(info.world_extent()),
+                width: 48,
+                height: 48,
+                tf: std::sync::Arc::new(TfTables::new(&tf)),
+                window: Window::IDENTITY,
+                settings: RenderSettings::default(),
+            };
+            let mut session = Session::new(
+                producer.clone(),
+                CpuBackend::new(info.clone(), layout),
+                CacheConfig::default(),
+            )
+            .expect("session");
+            session.render_still(&view, 64, |_| {}).expect("still");
+            let pools = session.backend().pools();
+            let cell_entries = take_cell_entries(pools);
+            let frame = FrameConstants::new(pools, &info, &view, 1, &cell_entries);
+            let depth = info.tree.depth;
+            // A small deterministic generator (xorshift): the test needs spread, not statistics.
+            let mut state = 0x2545_f491_4f6c_dd1du64;
+            let mut unit = move || {
+                state ^= state << 13;
+                state ^= state >> 7;
+                state ^= state << 17;
+                (state >> 40) as f32 / (1u64 << 24) as f32
+            };
+            for _ in 0..4000 {
+                let target = (unit() * depth as f32) as u32;
+                let noisy = unit() < 0.25;
+                let p = Vec3::new(unit(), unit(), unit()) * 0.98 + Vec3::splat(0.01);
+                let mut scratch = Scratch::default();
+                let first = frame.descend(p, target, noisy, &mut scratch);
+                let reach = Reach::new(first.lo, first.size, first.level, first.targets, noisy);
+                let m = crate::render::recent_descents::margin(first.level);
+                for _ in 0..8 {
+                    // Near a face or a corner of the node (either side), or anywhere inside.
+                    let mut q = first.lo + Vec3::new(unit(), unit(), unit()) * first.size;
+                    for a in 0..3 {
+                        let pick = unit();
+                        let offset = (unit() * 2.0 - 1.0) * 3.0 * m;
+                        if pick < 0.3 {
+                            q[a] = first.lo[a] + offset;
+                        } else if pick < 0.6 {
+                            q[a] = first.lo[a] + first.size + offset;
+                        }
+                    }
+                    let t = target + (unit() * 3.0) as u32;
+                    if !reach.answers(q, t, noisy) {
+                        continue;
+                    }
+                    let again = frame.descend(q, t, noisy, &mut scratch);
+                    assert_eq!(summary(&again), summary(&first), "{q} at target {t}");
+                    checked += 1;
+                }
+            }
+            give_back_cell_entries(pools, cell_entries);
+        }
+        assert!(checked > 5_000, "only {checked} points answered");
     }
 
     #[test]

@@ -8,6 +8,7 @@ pub mod caster;
 pub mod cell_entries;
 pub mod dense;
 pub mod lod;
+pub mod recent_descents;
 pub mod shading;
 pub mod subpixel;
 pub mod transfer;
@@ -139,6 +140,9 @@ pub struct RenderStats {
     pub nodes_visited: Vec<u64>,
     /// Descents (kd-restart steps) taken.
     pub descents: u64,
+    /// Descents answered by a recent one of a neighbouring ray instead (CPU caster,
+    /// [`recent_descents`]); not counted in `descents` or `nodes_visited`.
+    pub descents_reused: u64,
     /// Rays of a still pass that stopped at data not yet resident; they continue in the next pass (0 in
     /// interactive frames, whose rays never stop).
     pub rays_stopped: u64,
@@ -150,6 +154,7 @@ impl RenderStats {
         self.rays += other.rays;
         self.samples += other.samples;
         self.descents += other.descents;
+        self.descents_reused += other.descents_reused;
         self.rays_stopped += other.rays_stopped;
         if self.nodes_visited.len() < other.nodes_visited.len() {
             self.nodes_visited.resize(other.nodes_visited.len(), 0);
