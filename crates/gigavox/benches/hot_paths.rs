@@ -110,6 +110,17 @@ fn sampling(c: &mut Criterion) {
         })
     });
     g.finish();
+    // A brick's normal grid, made once per brick produced: part of every cold still.
+    let mut g = c.benchmark_group("brick");
+    g.throughput(Throughput::Elements(layout.voxels() as u64));
+    let mut out = Vec::new();
+    g.bench_function("normals_m32", |b| {
+        b.iter(|| {
+            gigavox::brick::normals(black_box(&brick), layout, &mut out);
+            out.len()
+        })
+    });
+    g.finish();
 }
 
 fn reduction(c: &mut Criterion) {

@@ -116,21 +116,30 @@ pub fn normals(brick: &[Voxel], layout: BrickLayout, out: &mut Vec<Normal>) {
     debug_assert_eq!(brick.len(), e * e * e);
     out.clear();
     out.resize(e * e * e, [0; 4]);
-    let (sy, sz) = (e, e * e);
+    // Per column x of the four rows (y, z), (y+1, z), (y, z+1), (y+1, z+1) around a row of corners: the
+    // sum of its four voxels and its differences along y and along z. A corner's gradient is, per axis,
+    // the sum of the four differences of the eight voxels around it: along x the difference of its two
+    // columns' sums, along y and z the sum of its two columns' differences. The voxels are integers
+    // below 2¹⁶ and every sum here is below 2²⁴, so these are exact in f32 in any order: the same normals
+    // as differencing the eight voxels corner by corner, with half the reads and adds.
+    let mut sum = vec![0.0f32; e];
+    let mut dy = vec![0.0f32; e];
+    let mut dz = vec![0.0f32; e];
     for k in 0..e - 1 {
         for j in 0..e - 1 {
-            for i in 0..e - 1 {
-                let at = layout.index(i, j, k);
-                let v = |d: usize| brick[at + d] as f32;
-                let (v000, v100, v010, v110) = (v(0), v(1), v(sy), v(sy + 1));
-                let (v001, v101, v011, v111) = (v(sz), v(sz + 1), v(sz + sy), v(sz + sy + 1));
-                let g = [
-                    (v100 - v000) + (v110 - v010) + (v101 - v001) + (v111 - v011),
-                    (v010 - v000) + (v110 - v100) + (v011 - v001) + (v111 - v101),
-                    (v001 - v000) + (v101 - v100) + (v011 - v010) + (v111 - v110),
-                ]
-                .map(|d| d * (0.25 / 65535.0));
-                out[at] = encode_normal(g);
+            let row = |y: usize, z: usize| &brick[layout.index(0, y, z)..][..e];
+            let (r00, r10, r01, r11) = (row(j, k), row(j + 1, k), row(j, k + 1), row(j + 1, k + 1));
+            for i in 0..e {
+                let (a, b, c, d) = (r00[i] as f32, r10[i] as f32, r01[i] as f32, r11[i] as f32);
+                sum[i] = (a + b) + (c + d);
+                dy[i] = (b - a) + (d - c);
+                dz[i] = (c - a) + (d - b);
+            }
+            let at = layout.index(0, j, k);
+            for (i, normal) in out[at..at + e - 1].iter_mut().enumerate() {
+                let g = [sum[i + 1] - sum[i], dy[i] + dy[i + 1], dz[i] + dz[i + 1]]
+                    .map(|d| d * (0.25 / 65535.0));
+                *normal = encode_normal(g);
             }
         }
     }
@@ -323,6 +332,69 @@ mod tests {
                 n.map(f32::to_bits),
                 "{c:?}"
             );
+        }
+    }
+
+    /// The normal of each corner as the docs of [`normals`] define it, from its eight voxels alone.
+    fn corner_normal_reference(
+        brick: &[Voxel],
+        layout: BrickLayout,
+        i: usize,
+        j: usize,
+        k: usize,
+    ) -> Normal {
+        let v = |x: usize, y: usize, z: usize| brick[layout.index(i + x, j + y, k + z)] as f32;
+        let mut g = [0.0f32; 3];
+        for a in 0..2 {
+            for b in 0..2 {
+                g[0] += v(1, a, b) - v(0, a, b);
+                g[1] += v(a, 1, b) - v(a, 0, b);
+                g[2] += v(a, b, 1) - v(a, b, 0);
+            }
+        }
+        encode_normal(g.map(|d| d * (0.25 / 65535.0)))
+    }
+
+    #[test]
+    fn normals_equal_the_corner_by_corner_definition() {
+        for m in [4u32, 9, 32] {
+            let layout = BrickLayout::new(m);
+            let e = layout.edge();
+            let mut seed = 0x1234_5677u32 ^ m;
+            let mut next = move || {
+                seed ^= seed << 13;
+                seed ^= seed >> 17;
+                seed ^= seed << 5;
+                seed
+            };
+            // Random values, runs of the extremes (the largest sums), and flat patches (zero gradients).
+            let brick: Vec<Voxel> = (0..layout.voxels())
+                .map(|idx| match (idx / 7) % 4 {
+                    0 => next() as u16,
+                    1 => [0, u16::MAX][(next() % 2) as usize],
+                    2 => 1000,
+                    _ => (next() % 64) as u16,
+                })
+                .collect();
+            let mut got = Vec::new();
+            normals(&brick, layout, &mut got);
+            assert_eq!(got.len(), layout.voxels());
+            for k in 0..e {
+                for j in 0..e {
+                    for i in 0..e {
+                        let want = if i < e - 1 && j < e - 1 && k < e - 1 {
+                            corner_normal_reference(&brick, layout, i, j, k)
+                        } else {
+                            [0; 4]
+                        };
+                        assert_eq!(
+                            got[layout.index(i, j, k)],
+                            want,
+                            "M = {m} corner {i} {j} {k}"
+                        );
+                    }
+                }
+            }
         }
     }
 
