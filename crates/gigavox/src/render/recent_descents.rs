@@ -20,8 +20,9 @@
 
 use glam::Vec3;
 
-/// Descents kept per band: more than the nodes one ray crosses through the CT bunny at 512² (up to
-/// about twenty), so the previous ray's are all still there for the next.
+/// Descents kept per band. The next ray follows the previous one's trail, so the ring must hold that
+/// ray's whole trail: the CT bunny at 512² averages four descents per ray, and 32 leave room for the
+/// long ones.
 pub const RECENT: usize = 32;
 
 /// How far inside a node of `level` a point must lie for its descent to be reused (tree space, where
