@@ -266,9 +266,6 @@ struct Descent<'a> {
     /// Tree-space box of the deepest node reached: the ray samples this result until it leaves it.
     lo: Vec3,
     size: f32,
-    /// The descent reached the node the level of detail wants (or a terminal, constant or transparent
-    /// node above it) and that node's own brick: nothing coarser stands in.
-    complete: bool,
     /// Level and pool index of the deepest node, and of its parent with whether the parent has a brick.
     level: u32,
     parent: Option<(u32, bool)>,
@@ -283,6 +280,14 @@ struct Descent<'a> {
     /// Target levels (inclusive) whose descents to the same point stop at this node: one where the
     /// level of detail stopped it, all from its level down where the tree did ([`RecentDescents`]).
     targets: [u32; 2],
+}
+
+impl Descent<'_> {
+    /// The descent reached the node the level of detail wants (or a terminal, constant or transparent
+    /// node above it) and that node's own brick: nothing coarser stands in.
+    fn complete(&self) -> bool {
+        matches!(self.located, Located::Uniform { .. }) || (!self.unsubdivided && self.has_brick)
+    }
 }
 
 /// The previous sample of a ray: position, transfer-function coordinate and its integral entry.
@@ -908,7 +913,7 @@ impl FrameConstants<'_> {
                 if coarse_missing && let Some((parent, false)) = descent.parent {
                     self.request(parent, RequestKind::Brick, Mode::Still, scratch);
                 }
-                descent.complete && !coarse_missing
+                descent.complete() && !coarse_missing
             }
         }
     }
@@ -1062,7 +1067,6 @@ impl FrameConstants<'_> {
                     located,
                     lo,
                     size,
-                    complete: true,
                     level,
                     parent: parent_index,
                     path,
@@ -1141,7 +1145,6 @@ impl FrameConstants<'_> {
             located,
             lo,
             size,
-            complete: !unsubdivided && deepest_has_brick,
             level,
             parent: parent_index,
             path,
@@ -1507,7 +1510,7 @@ mod tests {
             d.level,
             d.targets,
             d.node,
-            d.complete,
+            d.complete(),
             d.unsubdivided,
             d.path[..d.path_len].to_vec(),
             located,

@@ -133,7 +133,7 @@ impl<T> RecentDescents<T> {
     #[inline]
     pub fn begin_ray(&mut self) {
         if self.current.len > 0 {
-            self.previous = self.current;
+            std::mem::swap(&mut self.previous, &mut self.current);
             self.current.len = 0;
         }
         self.cursor = 0;
