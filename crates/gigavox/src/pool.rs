@@ -355,20 +355,44 @@ impl CpuPools {
             self.nodes[base..base + tile_nodes].copy_from_slice(&t.nodes);
             self.ranges[base..base + tile_nodes].copy_from_slice(&t.ranges);
         }
-        let voxels = self.layout.brick_voxels();
-        let cells = self.layout.cells_per_brick();
-        let brick_layout = BrickLayout::new(self.layout.brick_edge - 2);
-        let mut ranges = Vec::with_capacity(cells);
-        for b in &updates.bricks {
-            let slot = self.layout.slot_index(b.slot) as usize;
-            self.bricks[slot * voxels..(slot + 1) * voxels].copy_from_slice(&b.voxels);
-            self.normals[slot * voxels..(slot + 1) * voxels].copy_from_slice(&b.normals);
-            crate::brick::cell_ranges(&b.voxels, brick_layout, &mut ranges);
-            self.cell_ranges[slot * cells..(slot + 1) * cells].copy_from_slice(&ranges);
-        }
+        self.write_bricks(&updates.bricks);
         for p in &updates.patches {
             self.nodes[p.node as usize] = p.value;
         }
+    }
+
+    /// Copies bricks into their slots and derives their macro-cell ranges, slots in parallel: a still's
+    /// first passes write hundreds of bricks, and on one thread these copies (and the first touch of the
+    /// pool's pages) were a serial stretch between parallel passes. Where one update names a slot twice,
+    /// the later brick is the one kept, as if they were written in order.
+    fn write_bricks(&mut self, bricks: &[BrickWrite]) {
+        use rayon::prelude::*;
+        let voxels = self.layout.brick_voxels();
+        let cells = self.layout.cells_per_brick();
+        let brick_layout = BrickLayout::new(self.layout.brick_edge - 2);
+        // (slot index, update index): ascending slots, and for a repeated slot its latest write first.
+        let mut order: Vec<(usize, usize)> = bricks
+            .iter()
+            .enumerate()
+            .map(|(i, b)| (self.layout.slot_index(b.slot) as usize, i))
+            .collect();
+        order.sort_unstable_by_key(|&(slot, i)| (slot, std::cmp::Reverse(i)));
+        order.dedup_by_key(|&mut (slot, _)| slot);
+        let slots = || order.iter().map(|&(slot, _)| slot);
+        let targets: Vec<_> = slot_chunks(&mut self.bricks, voxels, slots())
+            .into_iter()
+            .zip(slot_chunks(&mut self.normals, voxels, slots()))
+            .zip(slot_chunks(&mut self.cell_ranges, cells, slots()))
+            .zip(order.iter().map(|&(_, i)| &bricks[i]))
+            .collect();
+        targets
+            .into_par_iter()
+            .for_each_init(Vec::new, |ranges, (((v, n), c), b)| {
+                v.copy_from_slice(&b.voxels);
+                n.copy_from_slice(&b.normals);
+                crate::brick::cell_ranges(&b.voxels, brick_layout, ranges);
+                c.copy_from_slice(ranges);
+            });
     }
 
     /// The macro-cell ranges of the brick in slot index `slot`.
@@ -400,6 +424,26 @@ impl CpuPools {
             self.request_flags[r.node as usize].store(0, Ordering::Relaxed);
         }
     }
+}
+
+/// The chunks `slot * per_slot .. (slot + 1) * per_slot` of `data` for `slots` in strictly ascending
+/// order, as disjoint mutable slices (so they can be written in parallel).
+fn slot_chunks<T>(
+    data: &mut [T],
+    per_slot: usize,
+    slots: impl Iterator<Item = usize>,
+) -> Vec<&mut [T]> {
+    let mut rest = data;
+    let mut start = 0;
+    let mut chunks = Vec::new();
+    for slot in slots {
+        let (_, tail) = std::mem::take(&mut rest).split_at_mut(slot * per_slot - start);
+        let (chunk, tail) = tail.split_at_mut(per_slot);
+        chunks.push(chunk);
+        rest = tail;
+        start = (slot + 1) * per_slot;
+    }
+    chunks
 }
 
 #[cfg(test)]
@@ -463,5 +507,61 @@ mod tests {
             )
             .is_err()
         );
+    }
+
+    /// Bricks written in parallel land in their own slots, with their own normals and cell ranges, and
+    /// a slot an update names twice keeps the later brick — what writing them one by one in order gives.
+    #[test]
+    fn bricks_written_in_parallel_are_those_written_in_order() {
+        let tree = TreeShape::new(2, 8, 4).unwrap();
+        let budget = PoolBudget {
+            node_pool_bytes: 1 << 20,
+            brick_pool_bytes: 1 << 20,
+        };
+        let layout = PoolLayout::new(&tree, budget, 2048).unwrap();
+        let brick_layout = BrickLayout::new(8);
+        let voxels = layout.brick_voxels();
+        // A distinct brick per write: voxel values depend on the write's number and the voxel's index.
+        let brick = |k: usize| -> BrickWrite {
+            let v: Vec<Voxel> = (0..voxels)
+                .map(|i| ((i * 7 + k * 1009) % 65536) as Voxel)
+                .collect();
+            let mut n = Vec::new();
+            crate::brick::normals(&v, brick_layout, &mut n);
+            BrickWrite {
+                slot: layout.slot_coord(0),
+                voxels: v.into(),
+                normals: n.into(),
+            }
+        };
+        let slots = [5, 0, layout.slots() - 1, 5, 3, 0];
+        let writes: Vec<BrickWrite> = slots
+            .iter()
+            .enumerate()
+            .map(|(k, &s)| BrickWrite {
+                slot: layout.slot_coord(s),
+                ..brick(k)
+            })
+            .collect();
+        let mut pools = CpuPools::new(layout);
+        pools.apply(&PoolUpdates {
+            bricks: writes.clone(),
+            ..PoolUpdates::default()
+        });
+        let mut expected_cells = Vec::new();
+        for (k, &s) in slots.iter().enumerate() {
+            let latest = slots.iter().rposition(|&t| t == s).unwrap();
+            if k != latest {
+                continue;
+            }
+            let w = &writes[k];
+            assert_eq!(pools.brick(w.slot), &w.voxels[..], "slot {s}");
+            assert_eq!(pools.normals(s), &w.normals[..], "slot {s}");
+            crate::brick::cell_ranges(&w.voxels, brick_layout, &mut expected_cells);
+            assert_eq!(pools.cells(s), &expected_cells[..], "slot {s}");
+        }
+        // Slots no write named stay as they were.
+        assert!(pools.brick(layout.slot_coord(1)).iter().all(|&v| v == 0));
+        assert!(pools.cells(1).iter().all(|&c| c == 0));
     }
 }

@@ -230,7 +230,9 @@ struct Job {
 #[derive(Debug)]
 enum Output {
     Children(Vec<NodeClass>),
-    Brick(Vec<Voxel>, Vec<Normal>),
+    /// Shared slices already, made on the producing thread: the conversion copies, and on the frame
+    /// loop's thread it was a serial copy of every brick.
+    Brick(Arc<[Voxel]>, Arc<[Normal]>),
     /// The content is resident (or was when the request came): point the node at its slot or tile.
     Shared(ShareKey),
 }
@@ -728,8 +730,8 @@ impl CacheManager {
                 self.attach(job.node, slot, updates);
                 updates.bricks.push(crate::pool::BrickWrite {
                     slot: coord,
-                    voxels: voxels.into(),
-                    normals: normals.into(),
+                    voxels,
+                    normals,
                 });
                 self.stats.bricks_produced += 1;
                 if !self.produced_bricks.insert(job.key) {
@@ -1187,7 +1189,7 @@ fn produce(
             // Normals are made with the brick, on the producing thread: off the frame loop, once.
             let mut normals = Vec::new();
             producer.produce_normals(job.key, &brick, &mut normals)?;
-            Ok(Output::Brick(brick, normals))
+            Ok(Output::Brick(brick.into(), normals.into()))
         }
     }
 }
