@@ -110,6 +110,8 @@ pub struct StoreProducer {
     /// The data's own min and max, when the store records them.
     data_range: Option<[f64; 2]>,
     storage: ReadableStorage,
+    /// [`voxel_table`] of the store's sample type (`None` for `float32`).
+    voxel_table: Option<Vec<Voxel>>,
 }
 
 impl std::fmt::Debug for StoreProducer {
@@ -272,6 +274,7 @@ impl StoreProducer {
             .into_iter()
             .map(|l| (l.geometry, l.data))
             .unzip();
+        let voxel_table = crate::with_dtype!(dtype, T => voxel_table::<T>(&info));
         Ok(Self {
             location,
             dtype,
@@ -281,6 +284,7 @@ impl StoreProducer {
             missing_is_damage: meta.gigavox.as_ref().is_some_and(|g| g.all_chunks_written),
             data_range: meta.gigavox.as_ref().map(|g| g.data_range),
             storage,
+            voxel_table,
         })
     }
 
@@ -374,7 +378,13 @@ impl StoreProducer {
                 }
                 let expected: usize = level.chunk.iter().product();
                 let voxels = crate::with_dtype!(self.dtype, T => {
-                    read_chunk::<T>(array, shards, idx, &self.geometry.info)
+                    read_chunk::<T>(
+                        array,
+                        shards,
+                        idx,
+                        &self.geometry.info,
+                        self.voxel_table.as_deref(),
+                    )
                 })
                 .map_err(|e| match e {
                     zarrs::array::ArrayError::StorageError(s) => ProduceError::Io {
@@ -411,15 +421,57 @@ fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
     m.lock().unwrap_or_else(|p| p.into_inner())
 }
 
+/// Chunk `idx` of `array` as stored voxels: through `table` ([`voxel_table`]) where the sample type has
+/// one, else normalised one by one.
 fn read_chunk<T: StoreSample>(
     array: &Array<dyn ReadableStorageTraits>,
     shards: &ArrayShardedReadableExtCache,
     idx: [u64; 3],
     info: &VolumeInfo,
+    table: Option<&[Voxel]>,
 ) -> Result<Vec<Voxel>, zarrs::array::ArrayError> {
     let values: Vec<T> = array.retrieve_subchunk_opt(shards, &idx, &CodecOptions::default())?;
+    Ok(match table {
+        Some(table) => values.iter().map(|v| table[sample_bits(v)]).collect(),
+        None => {
+            let norm = normaliser(info);
+            values.iter().map(|v| norm.voxel(v.to_f64())).collect()
+        }
+    })
+}
+
+/// The stored voxel of every value of a sample type of at most 16 bits, indexed by the value's bits
+/// ([`sample_bits`]); `None` for wider types. Normalising a chunk is then one look-up per voxel instead
+/// of an f64 division and a rounding each (a tenth of a cold still's work on a CT): the same voxels,
+/// since each entry is [`mip::Normaliser::voxel`] of its value.
+fn voxel_table<T: StoreSample>(info: &VolumeInfo) -> Option<Vec<Voxel>> {
+    let width = std::mem::size_of::<T>();
+    if width > 2 {
+        return None;
+    }
     let norm = normaliser(info);
-    Ok(values.iter().map(|v| norm.voxel(v.to_f64())).collect())
+    let value = |bits: usize| -> T {
+        if width == 1 {
+            bytemuck::pod_read_unaligned(&[bits as u8])
+        } else {
+            bytemuck::pod_read_unaligned(&(bits as u16).to_ne_bytes())
+        }
+    };
+    Some(
+        (0..1usize << (8 * width))
+            .map(|bits| norm.voxel(value(bits).to_f64()))
+            .collect(),
+    )
+}
+
+/// The bits of a sample of at most 16 bits, as an index into its [`voxel_table`].
+#[inline]
+fn sample_bits<T: StoreSample>(v: &T) -> usize {
+    match bytemuck::bytes_of(v) {
+        [b] => *b as usize,
+        [lo, hi, ..] => u16::from_ne_bytes([*lo, *hi]) as usize,
+        [] => 0,
+    }
 }
 
 /// Reads `stats/s` (raw `[bz, by, bx, 2]`) and normalises it; `None` when the store has none.
@@ -553,5 +605,37 @@ impl Producer for StoreProducer {
             return Ok(());
         }
         self.gather(key, brick)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use gigavox::tree::TreeShape;
+
+    /// Each value of every sample type with a table finds, through its bits, the voxel the normaliser
+    /// gives it: over the type's natural range and over a narrower one (values outside saturate).
+    #[test]
+    fn the_voxel_table_holds_the_normalised_voxel_of_every_value() {
+        fn check<T: StoreSample>(values: impl Iterator<Item = T>, range: [f64; 2]) {
+            let mut info = VolumeInfo::unit_cube("table", TreeShape::new(2, 8, 2).unwrap());
+            info.value_range = range;
+            let table = voxel_table::<T>(&info).expect("a table for a type of at most 16 bits");
+            let norm = normaliser(&info);
+            for v in values {
+                assert_eq!(table[sample_bits(&v)], norm.voxel(v.to_f64()), "{v:?}");
+            }
+        }
+        for range in [[0.0, 255.0], [10.0, 100.0]] {
+            check(0..=u8::MAX, range);
+        }
+        for range in [[0.0, 65535.0], [1000.0, 4095.0]] {
+            check(0..=u16::MAX, range);
+        }
+        for range in [[-32768.0, 32767.0], [-1024.0, 3071.0]] {
+            check(i16::MIN..=i16::MAX, range);
+        }
+        let info = VolumeInfo::unit_cube("table", TreeShape::new(2, 8, 2).unwrap());
+        assert!(voxel_table::<f32>(&info).is_none());
     }
 }
