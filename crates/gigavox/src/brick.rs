@@ -20,7 +20,7 @@
 //! of detail has averaged away. Cost: 4 bytes per voxel beside the 2 of the value, so a brick pool of a
 //! given byte budget holds a third as many bricks ([`BrickLayout::bytes`]).
 
-use wide::{f32x4, i32x4};
+use wide::{CmpGe, CmpLt, f32x4, i32x4};
 
 /// One stored voxel: a unorm16 normalised value.
 pub type Voxel = u16;
@@ -136,10 +136,31 @@ pub fn normals(brick: &[Voxel], layout: BrickLayout, out: &mut Vec<Normal>) {
                 dz[i] = (c - a) + (d - b);
             }
             let at = layout.index(0, j, k);
-            for (i, normal) in out[at..at + e - 1].iter_mut().enumerate() {
-                let g = [sum[i + 1] - sum[i], dy[i] + dy[i + 1], dz[i] + dz[i + 1]]
-                    .map(|d| d * (0.25 / 65535.0));
-                *normal = encode_normal(g);
+            let row = &mut out[at..at + e - 1];
+            let gradient = |i: usize| {
+                [sum[i + 1] - sum[i], dy[i] + dy[i + 1], dz[i] + dz[i + 1]]
+                    .map(|d| d * (0.25 / 65535.0))
+            };
+            // Four corners at a time, each lane the scalar operations ([`encode_normals4`]).
+            let mut quads = row.chunks_exact_mut(4);
+            for (q, normals4) in (&mut quads).enumerate() {
+                let i = 4 * q;
+                // Columns i..i+4 and i+1..i+5 of a row of sums or differences.
+                let at = |a: &[f32], from: usize| {
+                    let four: [f32; 4] = a[from..from + 4].try_into().expect("four lanes");
+                    f32x4::from(four)
+                };
+                let scale = f32x4::splat(0.25 / 65535.0);
+                normals4.copy_from_slice(&encode_normals4([
+                    (at(&sum, i + 1) - at(&sum, i)) * scale,
+                    (at(&dy, i) + at(&dy, i + 1)) * scale,
+                    (at(&dz, i) + at(&dz, i + 1)) * scale,
+                ]));
+            }
+            let rest = quads.into_remainder();
+            let done = e - 1 - rest.len();
+            for (r, normal) in rest.iter_mut().enumerate() {
+                *normal = encode_normal(gradient(done + r));
             }
         }
     }
@@ -155,6 +176,30 @@ pub fn encode_normal(g: [f32; 3]) -> Normal {
     let inv = 127.0 / len2.sqrt();
     let q = |v: f32| (v * inv).round().clamp(-127.0, 127.0) as i8;
     [q(g[0]), q(g[1]), q(g[2]), 0]
+}
+
+/// [`encode_normal`] of four gradients given per component (`[x, y, z]`, one gradient per lane): per lane
+/// the same operations — `f32::round`'s halfway cases away from zero included — so the same normals.
+#[inline]
+fn encode_normals4([x, y, z]: [f32x4; 3]) -> [Normal; 4] {
+    let len2 = x * x + y * y + z * z;
+    let vanishes = len2.cmp_lt(f32x4::splat(crate::render::shading::MIN_GRADIENT_SQUARED));
+    let inv = f32x4::splat(127.0) / len2.sqrt();
+    let quantise = |v: f32x4| {
+        let v = v * inv;
+        // Round half away from zero: the truncation, plus one toward v's sign where the dropped
+        // fraction (exact: |v| < 2²³) is at least a half.
+        let t = v.trunc_int().round_float();
+        let up = (v - t).abs().cmp_ge(f32x4::splat(0.5));
+        let r = t + (f32x4::ONE.copysign(v) & up);
+        let q = r
+            .fast_max(f32x4::splat(-127.0))
+            .fast_min(f32x4::splat(127.0));
+        // Vanishing gradients encode as zero (their lanes may hold NaN before this).
+        vanishes.blend(f32x4::ZERO, q).trunc_int().to_array()
+    };
+    let (qx, qy, qz) = (quantise(x), quantise(y), quantise(z));
+    std::array::from_fn(|l| [qx[l] as i8, qy[l] as i8, qz[l] as i8, 0])
 }
 
 /// Trilinear interpolation of a brick's normal grid ([`normals`]) at brick coordinates `c`, clamped to the
@@ -353,6 +398,48 @@ mod tests {
             }
         }
         encode_normal(g.map(|d| d * (0.25 / 65535.0)))
+    }
+
+    /// The four-lane encoding is the scalar one: random directions and lengths (vanishing ones and
+    /// ones just above the threshold included), axis directions, and components whose scaled value
+    /// lands on a half, where rounding conventions differ.
+    #[test]
+    fn four_normals_encode_as_one_does() {
+        let mut seed = 0x9e37_79b9u32;
+        let mut next = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 17;
+            seed ^= seed << 5;
+            seed as f32 / u32::MAX as f32 * 2.0 - 1.0
+        };
+        let mut gradients: Vec<[f32; 3]> = (0..40_000)
+            .map(|k| {
+                let scale = [1.0, 1e-3, 1e-5, 1.0000001e-5, 0.0][k % 5];
+                [next() * scale, next() * scale, next() * scale]
+            })
+            .collect();
+        for axis in 0..3 {
+            for sign in [1.0, -1.0] {
+                let mut g = [0.0; 3];
+                g[axis] = sign;
+                gradients.push(g);
+            }
+        }
+        // |g| = 254 with a component of ±k + ½ gives a scaled component of exactly that half.
+        for k in 0..127 {
+            for sign in [1.0f32, -1.0] {
+                let x = sign * (k as f32 + 0.5) * 2.0;
+                let y = (254.0f32 * 254.0 - x * x).sqrt();
+                gradients.push([x, y, 0.0]);
+            }
+        }
+        for quad in gradients.chunks_exact(4) {
+            let lanes = |a: usize| f32x4::new(std::array::from_fn(|l| quad[l][a]));
+            let got = encode_normals4([lanes(0), lanes(1), lanes(2)]);
+            for (l, g) in quad.iter().enumerate() {
+                assert_eq!(got[l], encode_normal(*g), "{g:?}");
+            }
+        }
     }
 
     #[test]
