@@ -175,18 +175,56 @@ impl StoreGeometry {
         let level = &self.levels[key.level as usize];
         let [nx, ny] = [plan.axis_chunks[0].len(), plan.axis_chunks[1].len()];
         let [csx, csy, _] = level.chunk;
-        let mut i = 0;
+        // A brick row crosses few chunks (its border voxels are a neighbour's, or clamped repeats):
+        // copy it as runs of consecutive voxels of one chunk row instead of voxel by voxel.
+        let runs = x_runs(&plan.axis_map[0]);
+        let mut rows = out.chunks_exact_mut(plan.axis_map[0].len());
         for &(sz, wz) in &plan.axis_map[2] {
             for &(sy, wy) in &plan.axis_map[1] {
+                let Some(out_row) = rows.next() else { return };
                 let row = (sz * ny + sy) * nx;
                 let within_row = (wz * csy + wy) * csx;
-                for &(sx, wx) in &plan.axis_map[0] {
-                    out[i] = chunks[row + sx][within_row + wx];
-                    i += 1;
+                for &XRun {
+                    at,
+                    len,
+                    chunk,
+                    from,
+                } in &runs
+                {
+                    let source = &chunks[row + chunk][within_row + from..][..len];
+                    out_row[at..at + len].copy_from_slice(source);
                 }
             }
         }
     }
+}
+
+/// Brick voxels `at..at + len` of a row: voxels `from..from + len` of the row of chunk `chunk` (position
+/// along x in the plan).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+struct XRun {
+    at: usize,
+    len: usize,
+    chunk: usize,
+    from: usize,
+}
+
+/// The x axis map of a plan (chunk position and offset per brick voxel) as runs of one chunk and
+/// consecutive offsets.
+fn x_runs(map: &[(usize, usize)]) -> Vec<XRun> {
+    let mut runs: Vec<XRun> = Vec::new();
+    for (at, &(chunk, from)) in map.iter().enumerate() {
+        match runs.last_mut() {
+            Some(r) if r.chunk == chunk && r.from + r.len == from => r.len += 1,
+            _ => runs.push(XRun {
+                at,
+                len: 1,
+                chunk,
+                from,
+            }),
+        }
+    }
+    runs
 }
 
 /// Fills [`LevelGeometry::subtree`] from the finest level up (`levels` indexed by tree level): a brick's
@@ -266,4 +304,33 @@ pub fn normalise_stats<T: mip::Sample>(raw: &[T], info: &VolumeInfo) -> Vec<Rang
     raw.chunks_exact(2)
         .map(|p| (norm.voxel(p[0].to_f64()), norm.voxel(p[1].to_f64())))
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Runs expand back to the map they came from, and split it only where the chunk changes or the
+    /// offsets stop being consecutive (a clamped border repeats a voxel).
+    #[test]
+    fn x_runs_expand_to_the_axis_map() {
+        let map = [
+            (0, 31),
+            (1, 0),
+            (1, 1),
+            (1, 2),
+            (2, 0),
+            (2, 0),
+            (2, 1),
+            (2, 5),
+        ];
+        let runs = x_runs(&map);
+        let expanded: Vec<(usize, usize)> = runs
+            .iter()
+            .flat_map(|r| (0..r.len).map(move |k| (r.chunk, r.from + k)))
+            .collect();
+        assert_eq!(expanded, map);
+        assert_eq!(runs.len(), 5, "{runs:?}");
+        assert!(runs.windows(2).all(|w| w[0].at + w[0].len == w[1].at));
+    }
 }
