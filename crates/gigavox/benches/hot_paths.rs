@@ -120,6 +120,14 @@ fn sampling(c: &mut Criterion) {
             out.len()
         })
     });
+    // Its macro-cell ranges, made where a brick enters a pool.
+    let mut cells = Vec::new();
+    g.bench_function("cell_ranges_m32", |b| {
+        b.iter(|| {
+            gigavox::brick::cell_ranges(black_box(&brick), layout, &mut cells);
+            cells.len()
+        })
+    });
     g.finish();
 }
 

@@ -276,26 +276,50 @@ pub fn cells_per_axis(brick_size: u32) -> usize {
 pub fn cell_ranges(brick: &[Voxel], layout: BrickLayout, out: &mut Vec<u32>) {
     let cells = cells_per_axis(layout.brick_size);
     let e = layout.edge();
-    out.clear();
-    for cz in 0..cells {
-        for cy in 0..cells {
-            for cx in 0..cells {
-                let span =
-                    |c: usize| CELL_VOXELS * c..=(CELL_VOXELS * c + CELL_VOXELS + 1).min(e - 1);
-                let (mut lo, mut hi) = (Voxel::MAX, Voxel::MIN);
-                let xs = span(cx);
-                for z in span(cz) {
-                    for y in span(cy) {
-                        let row = layout.index(0, y, z);
-                        for &v in &brick[row + xs.start()..=row + xs.end()] {
-                            lo = lo.min(v);
-                            hi = hi.max(v);
-                        }
-                    }
+    // The voxels of cell `c` along one axis: the cell's four, its neighbours' shared faces, and the
+    // trilinear reach beyond them (six, fewer at the brick's far side).
+    let span = |c: usize| CELL_VOXELS * c..=(CELL_VOXELS * c + CELL_VOXELS + 1).min(e - 1);
+    let empty = (Voxel::MAX, Voxel::MIN);
+    let union = |(lo, hi): (Voxel, Voxel), (l, h): (Voxel, Voxel)| (lo.min(l), hi.max(h));
+    // Separably, one axis at a time — a box's min and max are those of its rows' — so each voxel is
+    // read about twice instead of once per cell that reaches it (up to eight times).
+    // x: per row (y, z) and cell column cx.
+    let mut by_row = vec![empty; e * e * cells];
+    for (row, ranges) in brick.chunks_exact(e).zip(by_row.chunks_exact_mut(cells)) {
+        for (cx, range) in ranges.iter_mut().enumerate() {
+            *range = row[span(cx)]
+                .iter()
+                .fold(empty, |(lo, hi), &v| (lo.min(v), hi.max(v)));
+        }
+    }
+    // y: per slice z, cell row cy and column cx.
+    let mut by_slice = vec![empty; e * cells * cells];
+    for (z, slice) in by_slice.chunks_exact_mut(cells * cells).enumerate() {
+        for (cy, ranges) in slice.chunks_exact_mut(cells).enumerate() {
+            for y in span(cy) {
+                let rows = &by_row[(z * e + y) * cells..][..cells];
+                for (range, &r) in ranges.iter_mut().zip(rows) {
+                    *range = union(*range, r);
                 }
-                out.push(crate::node::pack_range(lo, hi));
             }
         }
+    }
+    // z: per cell, x fastest.
+    out.clear();
+    let mut plane = vec![empty; cells * cells];
+    for cz in 0..cells {
+        plane.fill(empty);
+        for z in span(cz) {
+            let slice = &by_slice[z * cells * cells..][..cells * cells];
+            for (range, &r) in plane.iter_mut().zip(slice) {
+                *range = union(*range, r);
+            }
+        }
+        out.extend(
+            plane
+                .iter()
+                .map(|&(lo, hi)| crate::node::pack_range(lo, hi)),
+        );
     }
 }
 
@@ -482,6 +506,58 @@ mod tests {
                     }
                 }
             }
+        }
+    }
+
+    /// Each cell's range read directly from every voxel it spans: the definition the separable
+    /// [`cell_ranges`] must equal.
+    fn cell_ranges_reference(brick: &[Voxel], layout: BrickLayout) -> Vec<u32> {
+        let cells = cells_per_axis(layout.brick_size);
+        let e = layout.edge();
+        let span = |c: usize| CELL_VOXELS * c..=(CELL_VOXELS * c + CELL_VOXELS + 1).min(e - 1);
+        let mut out = Vec::new();
+        for cz in 0..cells {
+            for cy in 0..cells {
+                for cx in 0..cells {
+                    let (mut lo, mut hi) = (Voxel::MAX, Voxel::MIN);
+                    for z in span(cz) {
+                        for y in span(cy) {
+                            for x in span(cx) {
+                                let v = brick[layout.index(x, y, z)];
+                                lo = lo.min(v);
+                                hi = hi.max(v);
+                            }
+                        }
+                    }
+                    out.push(crate::node::pack_range(lo, hi));
+                }
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn cell_ranges_are_the_ranges_of_every_voxel_each_cell_spans() {
+        for m in [4u32, 9, 27, 32] {
+            let layout = BrickLayout::new(m);
+            let mut seed = 0x5eed_0001u32 ^ m;
+            let mut next = move || {
+                seed ^= seed << 13;
+                seed ^= seed >> 17;
+                seed ^= seed << 5;
+                seed
+            };
+            // Random voxels, with rare extremes so that one voxel decides a cell's range.
+            let brick: Vec<Voxel> = (0..layout.voxels())
+                .map(|_| match next() % 64 {
+                    0 => 0,
+                    1 => Voxel::MAX,
+                    _ => 20_000 + (next() % 20_000) as Voxel,
+                })
+                .collect();
+            let mut got = Vec::new();
+            cell_ranges(&brick, layout, &mut got);
+            assert_eq!(got, cell_ranges_reference(&brick, layout), "M = {m}");
         }
     }
 
