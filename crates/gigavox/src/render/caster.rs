@@ -1204,8 +1204,11 @@ impl FrameConstants<'_> {
         // integer min/max ([`cell_entries`]).
         let range_of = |k: [usize; 3]| self.cell_range(fine, coarse, k, noisy);
         let cell = range_of(k);
+        // Where the ray leaves the current cell's column along each axis: only the axis stepped
+        // along changes from one cell to the next.
+        let mut faces = [0, 1, 2].map(|a| self.cell_face(fine_line, a, k[a]));
         if !self.tf.is_transparent_entries(cell) {
-            *visible_until = self.cell_exit(fine_line, k, exit).0;
+            *visible_until = earliest_face(faces, exit).0;
             return None;
         }
         let mut union = prev.map_or(cell, |q| cell.union(TfTables::entry_range(q.x, q.x)));
@@ -1216,7 +1219,7 @@ impl FrameConstants<'_> {
         // last cell taken.
         let dc = fine_line.dc.to_array();
         let t_end = loop {
-            let (t_cell, axis) = self.cell_exit(fine_line, k, exit);
+            let (t_cell, axis) = earliest_face(faces, exit);
             let Some(a) = axis else { break t_cell };
             let next = if dc[a] > 0.0 {
                 k[a] + 1
@@ -1227,6 +1230,7 @@ impl FrameConstants<'_> {
                 break t_cell;
             }
             k[a] = next;
+            faces[a] = self.cell_face(fine_line, a, next);
             let widened = union.union(range_of(k));
             if !self.tf.is_transparent_entries(widened) {
                 break t_cell;
@@ -1237,35 +1241,25 @@ impl FrameConstants<'_> {
         (steps >= 1.0).then_some(t + steps * step)
     }
 
-    /// Where the ray leaves macro cell `k` (or the node, at `exit`, if sooner), and through which axis's
-    /// face (`None`: the node's exit).
+    /// Where the ray crosses the far face, along axis `a`, of the macro cells in column `k_a` of that
+    /// axis; `+∞` where the ray runs parallel to the axis.
     #[inline(always)]
-    fn cell_exit(&self, line: &BrickLine, k: [usize; 3], exit: f32) -> (f32, Option<usize>) {
-        let region_hi = self.brick_size + 1.0;
+    fn cell_face(&self, line: &BrickLine, a: usize, k_a: usize) -> f32 {
         // As arrays: indexing a `Vec3` by a variable is a three-way match.
         let (c0, dc, inv_dc) = (
-            line.c0.to_array(),
-            line.dc.to_array(),
-            line.inv_dc.to_array(),
+            line.c0.to_array()[a],
+            line.dc.to_array()[a],
+            line.inv_dc.to_array()[a],
         );
-        let mut t_cell = exit;
-        let mut axis = None;
-        for (a, &k_a) in k.iter().enumerate() {
-            let cell_lo = 1.0 + (k_a * CELL_VOXELS) as f32;
-            let bound = if dc[a] > 0.0 {
-                (cell_lo + CELL_VOXELS as f32).min(region_hi)
-            } else if dc[a] < 0.0 {
-                cell_lo
-            } else {
-                continue;
-            };
-            let t_a = (bound - c0[a]) * inv_dc[a];
-            if t_a < t_cell {
-                t_cell = t_a;
-                axis = Some(a);
-            }
-        }
-        (t_cell, axis)
+        let cell_lo = 1.0 + (k_a * CELL_VOXELS) as f32;
+        let bound = if dc > 0.0 {
+            (cell_lo + CELL_VOXELS as f32).min(self.brick_size + 1.0)
+        } else if dc < 0.0 {
+            cell_lo
+        } else {
+            return f32::INFINITY;
+        };
+        (bound - c0) * inv_dc
     }
 
     /// The windowed value range of macro cell `k` of `fine`, widened by the noise when `noisy`, and by
@@ -1434,6 +1428,22 @@ impl FrameConstants<'_> {
             list.push(request);
         }
     }
+}
+
+/// Where the ray leaves a macro cell whose far faces it crosses at `faces` (per axis, from
+/// [`FrameConstants::cell_face`]) — or the node, at `exit`, if sooner — and through which axis's face
+/// (`None`: the node's exit; the lowest axis on a tie).
+#[inline(always)]
+fn earliest_face(faces: [f32; 3], exit: f32) -> (f32, Option<usize>) {
+    let mut t_cell = exit;
+    let mut axis = None;
+    for (a, &t_a) in faces.iter().enumerate() {
+        if t_a < t_cell {
+            t_cell = t_a;
+            axis = Some(a);
+        }
+    }
+    (t_cell, axis)
 }
 
 /// [`FrameConstants::next_sample_after`] given the step of the level wanted at `exit`.
