@@ -1286,16 +1286,18 @@ impl FrameConstants<'_> {
         };
         let mut range = entries(fine, k[0] + per * (k[1] + per * k[2]));
         if let Some(cb) = coarse {
-            // At most two covering cells per axis (`coarse_spans`): the eight corners of the span,
-            // repeats included (a union takes a cell twice at no harm), without a loop.
+            // One or two covering cells per axis (`coarse_spans`), each taken once: one wherever a
+            // coarse cell holds the fine one whole (always for N = 2 with M a multiple of 4, like a
+            // store's M = 32).
             let span = |a: usize| self.coarse_spans[fine.child[a] as usize * per + k[a]];
             let ([x0, x1], [y0, y1], [z0, z1]) = (span(0), span(1), span(2));
-            for z in [z0, z1] {
-                for y in [y0, y1] {
+            for z in z0..=z1 {
+                for y in y0..=y1 {
                     let row = per * (y as usize + per * z as usize);
-                    range = range
-                        .union(entries(cb, row + x0 as usize))
-                        .union(entries(cb, row + x1 as usize));
+                    range = range.union(entries(cb, row + x0 as usize));
+                    if x1 != x0 {
+                        range = range.union(entries(cb, row + x1 as usize));
+                    }
                 }
             }
         }
