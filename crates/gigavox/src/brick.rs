@@ -334,6 +334,16 @@ pub fn voxel_range(brick: &[Voxel]) -> (Voxel, Voxel) {
 mod tests {
     use super::*;
 
+    /// A xorshift32 stream from `seed` (≠ 0): reproducible test data without a dependency.
+    fn xorshift(mut seed: u32) -> impl FnMut() -> u32 {
+        move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 17;
+            seed ^= seed << 5;
+            seed
+        }
+    }
+
     /// Scalar trilinear filtering, one lerp at a time: the reference the SIMD sampling must equal.
     fn trilinear_reference<T: Copy>(
         grid: &[T],
@@ -365,13 +375,7 @@ mod tests {
     fn simd_sampling_equals_the_scalar_reference_bit_for_bit() {
         let layout = BrickLayout::new(9);
         let e = layout.edge();
-        let mut seed = 0x9e37_79b9u32;
-        let mut next = move || {
-            seed ^= seed << 13;
-            seed ^= seed >> 17;
-            seed ^= seed << 5;
-            seed
-        };
+        let mut next = xorshift(0x9e37_79b9u32);
         let brick: Vec<Voxel> = (0..layout.voxels()).map(|_| next() as u16).collect();
         let normal_grid: Vec<Normal> = (0..layout.voxels())
             .map(|_| next().to_le_bytes().map(|b| b as i8))
@@ -429,13 +433,8 @@ mod tests {
     /// lands on a half, where rounding conventions differ.
     #[test]
     fn four_normals_encode_as_one_does() {
-        let mut seed = 0x9e37_79b9u32;
-        let mut next = move || {
-            seed ^= seed << 13;
-            seed ^= seed >> 17;
-            seed ^= seed << 5;
-            seed as f32 / u32::MAX as f32 * 2.0 - 1.0
-        };
+        let mut random = xorshift(0x9e37_79b9u32);
+        let mut next = move || random() as f32 / u32::MAX as f32 * 2.0 - 1.0;
         let mut gradients: Vec<[f32; 3]> = (0..40_000)
             .map(|k| {
                 let scale = [1.0, 1e-3, 1e-5, 1.0000001e-5, 0.0][k % 5];
@@ -471,13 +470,7 @@ mod tests {
         for m in [4u32, 9, 32] {
             let layout = BrickLayout::new(m);
             let e = layout.edge();
-            let mut seed = 0x1234_5677u32 ^ m;
-            let mut next = move || {
-                seed ^= seed << 13;
-                seed ^= seed >> 17;
-                seed ^= seed << 5;
-                seed
-            };
+            let mut next = xorshift(0x1234_5677u32 ^ m);
             // Random values, runs of the extremes (the largest sums), and flat patches (zero gradients).
             let brick: Vec<Voxel> = (0..layout.voxels())
                 .map(|idx| match (idx / 7) % 4 {
@@ -540,13 +533,7 @@ mod tests {
     fn cell_ranges_are_the_ranges_of_every_voxel_each_cell_spans() {
         for m in [4u32, 9, 27, 32] {
             let layout = BrickLayout::new(m);
-            let mut seed = 0x5eed_0001u32 ^ m;
-            let mut next = move || {
-                seed ^= seed << 13;
-                seed ^= seed >> 17;
-                seed ^= seed << 5;
-                seed
-            };
+            let mut next = xorshift(0x5eed_0001u32 ^ m);
             // Random voxels, with rare extremes so that one voxel decides a cell's range.
             let brick: Vec<Voxel> = (0..layout.voxels())
                 .map(|_| match next() % 64 {
