@@ -333,16 +333,7 @@ pub fn voxel_range(brick: &[Voxel]) -> (Voxel, Voxel) {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    /// A xorshift32 stream from `seed` (≠ 0): reproducible test data without a dependency.
-    fn xorshift(mut seed: u32) -> impl FnMut() -> u32 {
-        move || {
-            seed ^= seed << 13;
-            seed ^= seed >> 17;
-            seed ^= seed << 5;
-            seed
-        }
-    }
+    use crate::test_random::xorshift;
 
     /// Scalar trilinear filtering, one lerp at a time: the reference the SIMD sampling must equal.
     fn trilinear_reference<T: Copy>(

@@ -21,5 +21,7 @@ pub mod producer;
 pub mod render;
 pub mod session;
 pub mod stats;
+#[cfg(test)]
+mod test_random;
 pub mod tree;
 pub mod volume;

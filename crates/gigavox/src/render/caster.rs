@@ -1584,14 +1584,7 @@ mod tests {
             let cell_entries = take_cell_entries(pools);
             let frame = FrameConstants::new(pools, &info, &view, 1, &cell_entries);
             let depth = info.tree.depth;
-            // A small deterministic generator (xorshift): the test needs spread, not statistics.
-            let mut state = 0x2545_f491_4f6c_dd1du64;
-            let mut unit = move || {
-                state ^= state << 13;
-                state ^= state >> 7;
-                state ^= state << 17;
-                (state >> 40) as f32 / (1u64 << 24) as f32
-            };
+            let mut unit = crate::test_random::unit_stream(0x4f6c_dd1d);
             for _ in 0..4000 {
                 let target = (unit() * depth as f32) as u32;
                 let noisy = unit() < 0.25;

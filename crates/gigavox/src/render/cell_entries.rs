@@ -95,13 +95,7 @@ mod tests {
     #[test]
     fn entries_decide_transparency_as_the_windowed_ranges_do() {
         let tf = TfTables::new(&TransferFunction::preset("bone", 1.0).expect("preset"));
-        let mut seed = 0x2545_f491u32;
-        let mut next = move || {
-            seed ^= seed << 13;
-            seed ^= seed >> 17;
-            seed ^= seed << 5;
-            seed
-        };
+        let mut next = crate::test_random::xorshift(0x2545_f491);
         // Narrow and wide ranges anywhere in the values: some transparent under each window, some not.
         let ranges: Vec<u32> = (0..64)
             .map(|_| {
