@@ -128,6 +128,13 @@ fn sampling(c: &mut Criterion) {
             cells.len()
         })
     });
+    // A child cell's footprints in its parent's brick, derived where a march first blends the two.
+    g.bench_function("footprint_ranges_m32", |b| {
+        b.iter(|| {
+            gigavox::brick::footprint_ranges(black_box(&brick), layout, 2, [1, 0, 1], &mut cells);
+            cells.len()
+        })
+    });
     g.finish();
 }
 

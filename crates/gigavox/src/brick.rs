@@ -20,6 +20,8 @@
 //! of detail has averaged away. Cost: 4 bytes per voxel beside the 2 of the value, so a brick pool of a
 //! given byte budget holds a third as many bricks ([`BrickLayout::bytes`]).
 
+use std::ops::RangeInclusive;
+
 use wide::{CmpGe, CmpLt, f32x4, i32x4};
 
 /// One stored voxel: a unorm16 normalised value.
@@ -274,43 +276,104 @@ pub fn cells_per_axis(brick_size: u32) -> usize {
 /// `4k ..= 4k + 5` (a sample at `c` reads voxels `⌊c − ½⌋` and the next) — so any sample inside the cell
 /// lies within it.
 pub fn cell_ranges(brick: &[Voxel], layout: BrickLayout, out: &mut Vec<u32>) {
-    let cells = cells_per_axis(layout.brick_size);
     let e = layout.edge();
     // The voxels of cell `c` along one axis: the cell's four, its neighbours' shared faces, and the
     // trilinear reach beyond them (six, fewer at the brick's far side).
-    let span = |c: usize| CELL_VOXELS * c..=(CELL_VOXELS * c + CELL_VOXELS + 1).min(e - 1);
+    let spans: Vec<_> = (0..cells_per_axis(layout.brick_size))
+        .map(|c| CELL_VOXELS * c..=(CELL_VOXELS * c + CELL_VOXELS + 1).min(e - 1))
+        .collect();
+    box_ranges(brick, e, [&spans, &spans, &spans], out);
+}
+
+/// How far beyond a child's macro cell, in voxels of its parent, [`footprint_ranges`] reaches on each
+/// side: more than rounding moves a sample's brick coordinates (a few ulps of `M`), less than the sixth of
+/// a parent voxel by which, for N = 2 with even `M` and for N = 3, a cell's footprint already clears the
+/// voxel boundaries — so it adds no voxel there.
+const FOOTPRINT_MARGIN: f64 = 0.125;
+
+/// For each macro cell of child `child` (per axis, `node mod N`) of the node whose brick is `parent`: the
+/// packed range of every parent voxel that trilinear filtering reads at the parent's brick coordinates of
+/// the cell's points (x fastest, as [`cell_ranges`]). A march that blends a child with its parent
+/// ([`crate::render::lod`]) takes its values between the two levels' samples, so the union of a cell's own
+/// range and this one bounds every blended sample inside the cell.
+///
+/// Child brick coordinate `c` is parent brick coordinate `1 + (child·M + c − 1) / N`, so child cell `k`,
+/// `[1 + 4k, 1 + min(4k + 4, M)]`, is the parent's `[a₀, a₁]` and reads parent voxels
+/// `⌊a₀ − ½⌋ ..= ⌊a₁ − ½⌋ + 1`, widened by [`FOOTPRINT_MARGIN`]: for N = 2, four per axis, where the
+/// parent's own macro cell holding it reaches six.
+pub fn footprint_ranges(
+    parent: &[Voxel],
+    layout: BrickLayout,
+    n: u32,
+    child: [u8; 3],
+    out: &mut Vec<u32>,
+) {
+    let (m, e) = (layout.brick_size as usize, layout.edge());
+    let cells = cells_per_axis(layout.brick_size);
+    let span = |o: u8, k: usize| {
+        let coordinate = |c: usize| 1.0 + (o as usize * m + c) as f64 / n as f64;
+        let a0 = coordinate(CELL_VOXELS * k);
+        let a1 = coordinate((CELL_VOXELS * (k + 1)).min(m));
+        let first = (a0 - 0.5 - FOOTPRINT_MARGIN).floor().max(0.0) as usize;
+        let last = ((a1 - 0.5 + FOOTPRINT_MARGIN).floor() as usize + 1).min(e - 1);
+        first..=last
+    };
+    let spans = child.map(|o| (0..cells).map(|k| span(o, k)).collect::<Vec<_>>());
+    box_ranges(parent, e, [&spans[0], &spans[1], &spans[2]], out);
+}
+
+/// The packed range of each box `spans[0][i] × spans[1][j] × spans[2][k]` of a brick of edge `e`, x
+/// fastest. Each axis's spans ascend (start and end alike).
+///
+/// Separably, one axis at a time — a box's min and max are those of its rows' — so each voxel is read
+/// about twice instead of once per box that reaches it (up to eight times for macro cells).
+fn box_ranges(
+    brick: &[Voxel],
+    e: usize,
+    [xs, ys, zs]: [&[RangeInclusive<usize>]; 3],
+    out: &mut Vec<u32>,
+) {
+    out.clear();
+    // The rows the boxes reach: from the first span's start to the last one's end, per axis.
+    let (Some(y_first), Some(y_last), Some(z_first), Some(z_last)) =
+        (ys.first(), ys.last(), zs.first(), zs.last())
+    else {
+        return;
+    };
+    let (y0, z0) = (*y_first.start(), *z_first.start());
+    let (ny, nz, nx) = (y_last.end() + 1 - y0, z_last.end() + 1 - z0, xs.len());
     let empty = (Voxel::MAX, Voxel::MIN);
     let union = |(lo, hi): (Voxel, Voxel), (l, h): (Voxel, Voxel)| (lo.min(l), hi.max(h));
-    // Separably, one axis at a time — a box's min and max are those of its rows' — so each voxel is
-    // read about twice instead of once per cell that reaches it (up to eight times).
-    // x: per row (y, z) and cell column cx.
-    let mut by_row = vec![empty; e * e * cells];
-    for (row, ranges) in brick.chunks_exact(e).zip(by_row.chunks_exact_mut(cells)) {
-        for (cx, range) in ranges.iter_mut().enumerate() {
-            *range = row[span(cx)]
+    // x: per row (y, z) the rows reach, and box column i.
+    let mut by_row = vec![empty; nz * ny * nx];
+    for (r, ranges) in by_row.chunks_exact_mut(nx).enumerate() {
+        let (y, z) = (y0 + r % ny, z0 + r / ny);
+        let row = &brick[e * (y + e * z)..][..e];
+        for (range, span) in ranges.iter_mut().zip(xs) {
+            *range = row[span.clone()]
                 .iter()
                 .fold(empty, |(lo, hi), &v| (lo.min(v), hi.max(v)));
         }
     }
-    // y: per slice z, cell row cy and column cx.
-    let mut by_slice = vec![empty; e * cells * cells];
-    for (z, slice) in by_slice.chunks_exact_mut(cells * cells).enumerate() {
-        for (cy, ranges) in slice.chunks_exact_mut(cells).enumerate() {
-            for y in span(cy) {
-                let rows = &by_row[(z * e + y) * cells..][..cells];
+    // y: per slice z, box row j and column i.
+    let mut by_slice = vec![empty; by_row.len() / ny * ys.len()];
+    for (zi, slice) in by_slice.chunks_exact_mut(ys.len() * nx).enumerate() {
+        for (ranges, span) in slice.chunks_exact_mut(nx).zip(ys) {
+            for y in span.clone() {
+                let rows = &by_row[(zi * ny + y - y0) * nx..][..nx];
                 for (range, &r) in ranges.iter_mut().zip(rows) {
                     *range = union(*range, r);
                 }
             }
         }
     }
-    // z: per cell, x fastest.
-    out.clear();
-    let mut plane = vec![empty; cells * cells];
-    for cz in 0..cells {
+    // z: per box, x fastest.
+    let plane_len = ys.len() * nx;
+    let mut plane = vec![empty; plane_len];
+    for span in zs {
         plane.fill(empty);
-        for z in span(cz) {
-            let slice = &by_slice[z * cells * cells..][..cells * cells];
+        for z in span.clone() {
+            let slice = &by_slice[(z - z0) * plane_len..][..plane_len];
             for (range, &r) in plane.iter_mut().zip(slice) {
                 *range = union(*range, r);
             }
@@ -567,6 +630,79 @@ mod tests {
                         crate::node::unpack_range(cells[k[0] + per * (k[1] + per * k[2])]);
                     assert!(lo <= v && v <= hi, "{c:?}: {v} outside [{lo}, {hi}]");
                 }
+            }
+        }
+    }
+
+    /// A brick whose voxels increase along every axis, all distinct and as far apart as unorm16 allows:
+    /// every box's range is its corner voxels, so a range that misses a voxel its samples read shows at
+    /// once.
+    fn increasing_brick(layout: BrickLayout) -> Vec<Voxel> {
+        let e = layout.edge();
+        let apart = Voxel::MAX as usize / layout.voxels();
+        (0..layout.voxels())
+            .map(|i| {
+                let (x, y, z) = (i % e, (i / e) % e, i / (e * e));
+                ((x + y * e + z * e * e) * apart) as Voxel
+            })
+            .collect()
+    }
+
+    /// Every point of a child's macro cell (and points 10⁻³ voxels beyond it, far more than rounding), sampled in the parent's
+    /// brick at the corresponding coordinates, lies in the cell's footprint range; for N = 2 and M = 32 the
+    /// footprint spans four parent voxels per axis, tighter than the six of the parent's own macro cell.
+    #[test]
+    fn footprint_ranges_bound_the_parent_samples_of_each_child_cell() {
+        for (n, m) in [(2u32, 32u32), (2, 8), (3, 9), (3, 10), (4, 6), (2, 9)] {
+            let layout = BrickLayout::new(m);
+            let e = layout.edge();
+            let parent = increasing_brick(layout);
+            let per = cells_per_axis(m);
+            for child in [[0u8, 0, 0], [1, 0, 1], [(n - 1) as u8, 1, (n - 1) as u8]] {
+                let mut ranges = Vec::new();
+                footprint_ranges(&parent, layout, n, child, &mut ranges);
+                assert_eq!(ranges.len(), per * per * per);
+                for k in [
+                    [0, 0, 0],
+                    [per - 1, 1 % per, per / 2],
+                    [1 % per, per - 1, per - 1],
+                ] {
+                    let (lo, hi) =
+                        crate::node::unpack_range(ranges[k[0] + per * (k[1] + per * k[2])]);
+                    // Per axis, the cell's child coordinates, a little beyond both faces.
+                    let bounds = k.map(|k| {
+                        let c0 = 1.0 + (CELL_VOXELS * k) as f32;
+                        let c1 = 1.0 + ((CELL_VOXELS * (k + 1)).min(m as usize)) as f32;
+                        (c0 - 1e-3, c1 + 1e-3)
+                    });
+                    let steps: usize = 12;
+                    for s in 0..(steps + 1) * (steps + 1) * (steps + 1) {
+                        let i = [
+                            s % (steps + 1),
+                            s / (steps + 1) % (steps + 1),
+                            s / (steps + 1).pow(2),
+                        ];
+                        let c = std::array::from_fn(|a| {
+                            let (c0, c1) = bounds[a];
+                            let fine = c0 + (c1 - c0) * i[a] as f32 / steps as f32;
+                            1.0 + (child[a] as f32 * m as f32 + fine - 1.0) / n as f32
+                        });
+                        let v = sample_trilinear(&parent, e, c) * 65535.0;
+                        assert!(
+                            lo as f32 - 1e-2 <= v && v <= hi as f32 + 1e-2,
+                            "N={n} M={m} child {child:?} cell {k:?} at {c:?}: {v} outside [{lo}, {hi}]"
+                        );
+                    }
+                }
+            }
+            if (n, m) == (2, 32) {
+                let mut ranges = Vec::new();
+                footprint_ranges(&parent, layout, n, [1, 0, 1], &mut ranges);
+                // Cell (2, 3, 4) of child (1, 0, 1): parent coordinates from 1 + (32 + 8) / 2 = 21 on x,
+                // 1 + 12 / 2 = 7 on y, 1 + (32 + 16) / 2 = 25 on z; four voxels from 20, 6, 24.
+                let (lo, hi) = crate::node::unpack_range(ranges[2 + per * (3 + per * 4)]);
+                assert_eq!(lo, parent[layout.index(20, 6, 24)]);
+                assert_eq!(hi, parent[layout.index(23, 9, 27)]);
             }
         }
     }

@@ -318,6 +318,12 @@ pub struct CpuPools {
     /// Macro-cell ranges of each slot's brick ([`crate::brick::cell_ranges`]), computed when the brick
     /// is written: rays skip transparent cells inside a brick without sampling them.
     pub cell_ranges: Vec<u32>,
+    /// Each slot's write number: the count of bricks written to the pools when its brick was (0: never
+    /// written). Unique per write, so a table derived from bricks can tell whether they are still the
+    /// ones it was derived from ([`crate::render::cell_entries`]).
+    pub slot_writes: Vec<u64>,
+    /// Bricks written so far.
+    writes: u64,
     /// Frame number of each tile's and slot's last use, written by rays.
     pub tile_used: Vec<AtomicU32>,
     pub slot_used: Vec<AtomicU32>,
@@ -339,6 +345,8 @@ impl CpuPools {
             bricks: vec![0; slots * layout.brick_voxels()],
             normals: vec![[0; 4]; slots * layout.brick_voxels()],
             cell_ranges: vec![0; slots * layout.cells_per_brick()],
+            slot_writes: vec![0; slots],
+            writes: 0,
             tile_used: (0..layout.tiles)
                 .map(|_| AtomicU32::new(u32::MAX))
                 .collect(),
@@ -378,6 +386,10 @@ impl CpuPools {
             .collect();
         order.sort_unstable_by_key(|&(slot, i)| (slot, std::cmp::Reverse(i)));
         order.dedup_by_key(|&mut (slot, _)| slot);
+        for &(slot, _) in &order {
+            self.writes += 1;
+            self.slot_writes[slot] = self.writes;
+        }
         let slots = || order.iter().map(|&(slot, _)| slot);
         let targets: Vec<_> = slot_chunks(&mut self.bricks, voxels, slots())
             .into_iter()

@@ -47,7 +47,7 @@ use rayon::prelude::*;
 
 use super::amplify::AmplifyConstants;
 use super::camera::{RayGenerator, intersect_box};
-use super::cell_entries::{self, CellEntries};
+use super::cell_entries::{self, BlendCells, CellEntries};
 use super::lod::{Lod, LodLine, MAX_LEVELS, fine_weight, target_of};
 use super::recent_descents::{Reach, RecentDescents};
 use super::shading::phong;
@@ -91,8 +91,8 @@ struct FrameConstants<'a> {
     cells_per_axis: usize,
     /// The cells' transfer-function entries for this render.
     cell_entries: &'a CellEntries,
-    /// [`coarse_spans`] of the tree.
-    coarse_spans: Vec<[u8; 2]>,
+    /// The tree's bricks.
+    brick_layout: BrickLayout,
 }
 
 /// Per-thread feedback and counters. Rayon folds contiguous bands in order and merges accumulators in
@@ -221,7 +221,8 @@ struct BrickRef<'a> {
     level: u32,
     /// Integer coordinates of the node within its level (the noise lattice's address).
     node: UVec3,
-    /// Which child of its parent the node is, per axis (`node mod N`): its row of [`coarse_spans`].
+    /// Which child of its parent the node is, per axis (`node mod N`): where its cells lie in the parent's
+    /// brick ([`crate::brick::footprint_ranges`]).
     child: [u8; 3],
 }
 
@@ -493,34 +494,6 @@ fn render_with(
     )
 }
 
-/// For each child position `o ∈ [0, N)` and macro cell `k` of a brick along one axis (row `o`, column
-/// `k`), the parent brick's cells that cover cell `k` of child `o`, as `[first, last]`: where the level of
-/// detail blends a node with its parent, a fine cell's value range is widened by these.
-///
-/// Fine voxel u (from the node's low corner) sits at coarse voxel (o·M + u)/N, and coarse cell c covers
-/// coarse voxels [4c, 4c+4] (with the interpolation margin), so fine cell k lies in coarse cells
-/// ⌊(o·M + 4k)/4N⌋ ..= ⌈(o·M + 4k + 4)/4N⌉ − 1 (one cell for N = 2, at most two for N = 3). Made once per
-/// frame: the blend checks it for every cell a blended ray tests.
-fn coarse_spans(n: u32, brick_size: u32) -> Vec<[u8; 2]> {
-    let (n, m) = (n as usize, brick_size as usize);
-    let per = crate::brick::cells_per_axis(brick_size);
-    let width = CELL_VOXELS * n;
-    let mut spans = Vec::with_capacity(n * per);
-    for o in 0..n {
-        for k in 0..per {
-            let node_lo = o * m;
-            let base = node_lo + CELL_VOXELS * k;
-            let from = (base / width).min(per - 1);
-            // ⌈v / w⌉ − 1 = ⌊(v − 1) / w⌋ for v ≥ 1 (v > base ≥ 0 here).
-            let end = (base + CELL_VOXELS).min(node_lo + m);
-            let to = ((end - 1) / width).clamp(from, per - 1);
-            // At most MAX_BRICK_SIZE / 4 = 32 cells per axis, and a few children: both fit a byte.
-            spans.push([from as u8, to as u8]);
-        }
-    }
-    spans
-}
-
 /// Node visits per level from the levels descents ended at: each visited one node on every level above.
 fn nodes_visited(descent_ends: &[u64; MAX_LEVELS]) -> Vec<u64> {
     let Some(deepest) = descent_ends.iter().rposition(|&n| n > 0) else {
@@ -591,7 +564,7 @@ impl<'a> FrameConstants<'a> {
             cells_per_axis: crate::brick::cells_per_axis(tree.brick_size),
             width: view.width as usize,
             cell_entries,
-            coarse_spans: coarse_spans(tree.n, tree.brick_size),
+            brick_layout: BrickLayout::new(tree.brick_size),
         }
     }
 }
@@ -779,6 +752,7 @@ impl FrameConstants<'_> {
                     // The level of detail only coarsens along a ray: if the fine level's weight is still 1
                     // where the ray leaves the node, no sample here blends, and the coarse brick is idle.
                     let coarse = coarse.filter(|_| fine_weight(line.level(exit), fine.level) < 1.0);
+                    let blend = coarse.as_ref().map(|cb| self.blend_cells(&fine, cb));
                     let fine_line = self.brick_line(&fine, origin, dir);
                     let coarse_line = coarse.as_ref().map(|c| self.brick_line(c, origin, dir));
                     // Where the ray leaves the macro cell last found to hold visible values: no need to
@@ -796,7 +770,7 @@ impl FrameConstants<'_> {
                             && let Some(t_skip) = self.skip_transparent_cells(
                                 &fine,
                                 &fine_line,
-                                coarse.as_ref(),
+                                blend,
                                 prev.as_ref(),
                                 Span {
                                     t,
@@ -1168,14 +1142,15 @@ impl FrameConstants<'_> {
     /// (pre-integrated over the values in between) has σ = 0. Checking each cell alone would not do:
     /// two transparent ranges may have a visible band between them.
     ///
-    /// Where the level of detail blends in the parent's brick (`coarse`), a blended value lies between
-    /// the two levels' values, so each fine cell's range is widened by the parent's cells that cover it.
+    /// Where the level of detail blends in the parent's brick, a blended value lies between the two
+    /// levels' values, so each fine cell's range is joined with every parent voxel its samples read there
+    /// (`blend`, [`cell_entries::BlendCells`]).
     #[inline]
     fn skip_transparent_cells(
         &self,
         fine: &BrickRef,
         fine_line: &BrickLine,
-        coarse: Option<&BrickRef>,
+        blend: Option<BlendCells>,
         prev: Option<&Prev>,
         Span {
             t,
@@ -1202,7 +1177,7 @@ impl FrameConstants<'_> {
         .map(|k| k as usize);
         // In transfer-function entries: the same decisions as in windowed values, and unions are
         // integer min/max ([`cell_entries`]).
-        let range_of = |k: [usize; 3]| self.cell_range(fine, coarse, k, noisy);
+        let range_of = |k: [usize; 3]| self.cell_range(fine, blend, k, noisy);
         let cell = range_of(k);
         // Where the ray leaves the current cell's column along each axis: only the axis stepped
         // along changes from one cell to the next.
@@ -1262,46 +1237,41 @@ impl FrameConstants<'_> {
         (bound - c0) * inv_dc
     }
 
-    /// The windowed value range of macro cell `k` of `fine`, widened by the noise when `noisy`, and by
-    /// the cells of `coarse` (its parent's brick) that cover it when the march blends the two; as
-    /// transfer-function entries (this render's table, or converted here where the noise widens). The
-    /// coarse cells covering a fine one come from [`coarse_spans`].
+    /// The windowed value range of macro cell `k` of `fine` — joined with its footprint in the parent's
+    /// brick (`blend`, [`cell_entries::BlendCells`]) when the march blends the two — as transfer-function
+    /// entries: this render's table, or converted here where the noise widens the range (`noisy`).
     #[inline(always)]
     fn cell_range(
         &self,
         fine: &BrickRef,
-        coarse: Option<&BrickRef>,
+        blend: Option<BlendCells>,
         k: [usize; 3],
         noisy: bool,
     ) -> EntryRange {
         let per = self.cells_per_axis;
-        let entries = |brick: &BrickRef, i: usize| {
-            if noisy {
-                let packed = self.pools.cells(brick.slot)[i];
-                let (lo, hi) = self.noise_widened(self.window.range(packed), true);
-                TfTables::entry_range(lo, hi)
-            } else {
-                cell_entries::cell(brick.entries, i)
-            }
+        let i = k[0] + per * (k[1] + per * k[2]);
+        let widened = |packed: u32| {
+            let (lo, hi) = self.noise_widened(self.window.range(packed), true);
+            TfTables::entry_range(lo, hi)
         };
-        let mut range = entries(fine, k[0] + per * (k[1] + per * k[2]));
-        if let Some(cb) = coarse {
-            // One or two covering cells per axis (`coarse_spans`), each taken once: one wherever a
-            // coarse cell holds the fine one whole (always for N = 2 with M a multiple of 4, like a
-            // store's M = 32).
-            let span = |a: usize| self.coarse_spans[fine.child[a] as usize * per + k[a]];
-            let ([x0, x1], [y0, y1], [z0, z1]) = (span(0), span(1), span(2));
-            for z in z0..=z1 {
-                for y in y0..=y1 {
-                    let row = per * (y as usize + per * z as usize);
-                    range = range.union(entries(cb, row + x0 as usize));
-                    if x1 != x0 {
-                        range = range.union(entries(cb, row + x1 as usize));
-                    }
-                }
-            }
+        match (blend, noisy) {
+            (None, false) => cell_entries::cell(fine.entries, i),
+            (None, true) => widened(self.pools.cells(fine.slot)[i]),
+            (Some(b), false) => cell_entries::cell(b.entries, i),
+            (Some(b), true) => widened(b.packed[i].load(Ordering::Relaxed)),
         }
-        range
+    }
+
+    /// The blend cells of `fine`, whose parent's brick is `coarse`, for this render.
+    fn blend_cells<'s>(&'s self, fine: &BrickRef, coarse: &BrickRef) -> BlendCells<'s> {
+        self.cell_entries.blend_slot(
+            fine.slot,
+            self.pools.cells(fine.slot),
+            coarse.voxels,
+            [fine.slot, coarse.slot].map(|slot| self.pools.slot_writes[slot as usize]),
+            (self.brick_layout, self.n, fine.child),
+            &self.window,
+        )
     }
 
     /// `range` widened by the most the noise can add where it applies (`noisy`), for skipping.
@@ -1469,43 +1439,6 @@ fn exit_distance(origin: Vec3, inv_dir: Vec3, lo: Vec3, size: f32) -> f32 {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    /// Every point of a fine macro cell, mapped into its parent's brick, lies in the coarse cells
-    /// `coarse_spans` lists for it (at most two per axis), for N = 2, 3, 4 and brick edges that do and
-    /// do not divide into cells.
-    #[test]
-    fn coarse_spans_cover_every_point_of_the_fine_cell() {
-        for (n, m) in [(2u32, 8u32), (2, 32), (3, 9), (3, 10), (3, 32), (4, 6)] {
-            let per = crate::brick::cells_per_axis(m);
-            let spans = coarse_spans(n, m);
-            assert_eq!(spans.len(), n as usize * per);
-            for o in 0..n as usize {
-                for k in 0..per {
-                    let [from, to] = spans[o * per + k].map(usize::from);
-                    assert!(
-                        from <= to && to < per && to - from <= 1,
-                        "{n} {m}: {from}..={to}"
-                    );
-                    // Fine cell k spans fine voxels [4k, 4k + 4] of the node (its last cell may be
-                    // cut by the node's edge M); fine voxel u is coarse voxel (o·M + u) / N.
-                    let (lo, hi) = (
-                        (CELL_VOXELS * k) as f32,
-                        ((CELL_VOXELS * (k + 1)).min(m as usize)) as f32,
-                    );
-                    for s in 0..=64 {
-                        let u = lo + (hi - lo) * s as f32 / 64.0;
-                        let v = (o as f32 * m as f32 + u) / n as f32;
-                        // A coarse cell covers coarse voxels [4c, 4c + 4]: both cells at a shared face.
-                        let below = ((v / CELL_VOXELS as f32).ceil() as usize).max(1) - 1;
-                        let above = (v / CELL_VOXELS as f32).floor() as usize;
-                        let held =
-                            (below.min(per - 1)..=above.min(per - 1)).any(|c| from <= c && c <= to);
-                        assert!(held, "{n} {m}: child {o} cell {k} point {u}: {from}..={to}");
-                    }
-                }
-            }
-        }
-    }
 
     /// What a descent found, comparable: where it ended and what it located there.
     fn summary(d: &Descent) -> (Vec3, f32, u32, [u32; 2], u32, bool, bool, Vec<u32>, String) {
