@@ -482,9 +482,11 @@ fn noise_widened(range: vec2<f32>, noisy: bool) -> vec2<f32> {
     return range;
 }
 
-// The CPU's cell_range: the windowed value range of macro cell k of `fine`, widened by the noise when
-// noisy, and by the cells of `coarse` (its parent's brick; valid only where the march blends the two) that
-// cover it: a blended value lies between the two levels' values.
+// The windowed value range of macro cell k of `fine`, widened by the noise when noisy, and by the cells of
+// `coarse` (its parent's brick; valid only where the march blends the two) that cover it: a blended value
+// lies between the two levels' values. The CPU's cell_range joins the tighter footprint of the cell in the
+// parent's brick instead (gigavox::brick::footprint_ranges, derived once per pair of bricks, which this
+// shader has no storage for); either bound skips only samples that contribute nothing.
 //
 // The fine node is child o of the coarse brick's node: fine voxel u (from the node's low corner) sits at
 // coarse voxel (o·M + u)/N, and coarse cell c covers coarse voxels [4c, 4c+4] (with the interpolation
