@@ -482,38 +482,44 @@ fn noise_widened(range: vec2<f32>, noisy: bool) -> vec2<f32> {
     return range;
 }
 
-// The windowed value range of macro cell k of `fine`, widened by the noise when noisy, and by the cells of
-// `coarse` (its parent's brick; valid only where the march blends the two) that cover it: a blended value
-// lies between the two levels' values. The CPU's cell_range joins the tighter footprint of the cell in the
-// parent's brick instead (gigavox::brick::footprint_ranges, derived once per pair of bricks, which this
-// shader has no storage for); either bound skips only samples that contribute nothing.
+// The CPU's cell_range: the windowed value range of macro cell k of `fine`, widened by the noise when
+// noisy, and, where the march blends it with `coarse` (its parent's brick; valid only then), joined with
+// the cell's footprint there: a blended value lies between the two levels' values.
 //
-// The fine node is child o of the coarse brick's node: fine voxel u (from the node's low corner) sits at
-// coarse voxel (o·M + u)/N, and coarse cell c covers coarse voxels [4c, 4c+4] (with the interpolation
-// margin), so fine cell k lies in coarse cells ⌊(o·M + 4k)/4N⌋ ..= ⌈min(o·M + 4k + 4, o·M + M)/4N⌉ − 1
-// per axis (one cell for N = 2, at most two for N = 3).
+// The footprint is gigavox::brick::footprint_ranges for one cell: the fine node is child o of the coarse
+// brick's node, so fine brick coordinate c is coarse coordinate 1 + (o·M + c − 1)/N, fine cell k,
+// [1 + 4k, 1 + min(4k + 4, M)], is the coarse [a0, a1], and trilinear filtering there reads coarse texels
+// ⌊a0 − ½⌋ ..= ⌊a1 − ½⌋ + 1 per axis, widened by FOOTPRINT_MARGIN (four per axis for N = 2). The CPU
+// derives these once per pair of bricks; here they are read where a cell is tested.
 fn cell_range(fine: BrickRef, coarse: BrickRef, k: vec3<u32>, noisy: bool) -> vec2<f32> {
     let per = frame.cells_per_axis;
     let cells = frame.cells_per_brick;
     var r = noise_widened(windowed_range(ranges[CELL_BASE + fine.slot * cells + k.x + per * (k.y + per * k.z)]), noisy);
     if coarse.valid {
-        let m = vec3<u32>(u32(frame.brick_size));
-        let span = CELL_VOXELS * frame.n;
-        let last = vec3<u32>(per - 1u);
-        let node_lo = (fine.node % vec3<u32>(frame.n)) * m;
-        let base = node_lo + CELL_VOXELS * k;
-        let from_c = min(base / span, last);
-        // ⌈end / span⌉ − 1, saturating at 0, and never before the first cell.
-        let end = min(base + vec3<u32>(CELL_VOXELS), node_lo + m);
-        let to_c = clamp(max((end + vec3<u32>(span - 1u)) / span, vec3<u32>(1u)) - vec3<u32>(1u), from_c, last);
-        for (var cz = from_c.z; cz <= to_c.z; cz = cz + 1u) {
-            for (var cy = from_c.y; cy <= to_c.y; cy = cy + 1u) {
-                for (var cx = from_c.x; cx <= to_c.x; cx = cx + 1u) {
-                    let c = noise_widened(windowed_range(ranges[CELL_BASE + coarse.slot * cells + cx + per * (cy + per * cz)]), noisy);
-                    r = vec2<f32>(min(r.x, c.x), max(r.y, c.y));
+        let m = u32(frame.brick_size);
+        let n = f32(frame.n);
+        let off = vec3<f32>((fine.node % vec3<u32>(frame.n)) * m);
+        let a0 = vec3<f32>(1.0) + (off + vec3<f32>(CELL_VOXELS * k)) / n;
+        let a1 = vec3<f32>(1.0) + (off + vec3<f32>(min(CELL_VOXELS * (k + vec3<u32>(1u)), vec3<u32>(m)))) / n;
+        let first = max(vec3<i32>(floor(a0 - vec3<f32>(0.5 + FOOTPRINT_MARGIN))), vec3<i32>(0));
+        let last = min(
+            vec3<i32>(floor(a1 - vec3<f32>(0.5 - FOOTPRINT_MARGIN))) + vec3<i32>(1),
+            vec3<i32>(i32(frame.edge) - 1),
+        );
+        let o = vec3<i32>(coarse.origin);
+        var lo = 1.0;
+        var hi = 0.0;
+        for (var z = first.z; z <= last.z; z = z + 1) {
+            for (var y = first.y; y <= last.y; y = y + 1) {
+                for (var x = first.x; x <= last.x; x = x + 1) {
+                    let v = textureLoad(bricks, o + vec3<i32>(x, y, z), 0).r;
+                    lo = min(lo, v);
+                    hi = max(hi, v);
                 }
             }
         }
+        let c = noise_widened(vec2<f32>(apply_window(lo), apply_window(hi)), noisy);
+        r = vec2<f32>(min(r.x, c.x), max(r.y, c.y));
     }
     return r;
 }

@@ -5,7 +5,7 @@
 //! size, the shading constants, the request bits, workgroup sizes) so that there is one source of truth for every number; `shaders/common.wgsl`,
 //! the structs the host fills (layout checked by `tests/layout.rs`); and the stage's own file.
 
-use gigavox::brick::CELL_VOXELS;
+use gigavox::brick::{CELL_VOXELS, FOOTPRINT_MARGIN};
 use gigavox::node::{
     CHILD_MASK, CONSTANT_BIT, MAX_SLOT_COORD, NO_BRICK, NODE_LAYOUT_VERSION, TERMINAL_BIT,
 };
@@ -166,6 +166,7 @@ const RAY_PREV_ESTIMATED: u32 = {RAY_PREV_ESTIMATED}u;
 const RAY_HAS_BORDER: u32 = {RAY_HAS_BORDER}u;
 const RAY_PREV_TRANSPARENT: u32 = {RAY_PREV_TRANSPARENT}u;
 const CELL_VOXELS: u32 = {CELL_VOXELS}u;
+const FOOTPRINT_MARGIN: f32 = {FOOTPRINT_MARGIN:?};
 const NO_CELL: u32 = {NO_CELL:#x}u;
 const STATS_LEN: u32 = {STATS_LEN}u;
 const RAYCAST_WORKGROUP_X: u32 = {wx}u;

@@ -288,8 +288,8 @@ pub fn cell_ranges(brick: &[Voxel], layout: BrickLayout, out: &mut Vec<u32>) {
 /// How far beyond a child's macro cell, in voxels of its parent, [`footprint_ranges`] reaches on each
 /// side: more than rounding moves a sample's brick coordinates (a few ulps of `M`), less than the sixth of
 /// a parent voxel by which, for N = 2 with even `M` and for N = 3, a cell's footprint already clears the
-/// voxel boundaries — so it adds no voxel there.
-const FOOTPRINT_MARGIN: f64 = 0.125;
+/// voxel boundaries — so it adds no voxel there. Shared with the GPU's `cell_range`.
+pub const FOOTPRINT_MARGIN: f32 = 0.125;
 
 /// For each macro cell of child `child` (per axis, `node mod N`) of the node whose brick is `parent`: the
 /// packed range of every parent voxel that trilinear filtering reads at the parent's brick coordinates of
@@ -310,8 +310,10 @@ pub fn footprint_ranges(
 ) {
     let (m, e) = (layout.brick_size as usize, layout.edge());
     let cells = cells_per_axis(layout.brick_size);
+    // In f32, as the GPU's `cell_range` computes it: the coordinates are multiples of 1/N below 2¹²,
+    // and the margin keeps every floor ⅛ voxel away from where rounding could move it.
     let span = |o: u8, k: usize| {
-        let coordinate = |c: usize| 1.0 + (o as usize * m + c) as f64 / n as f64;
+        let coordinate = |c: usize| 1.0 + (o as usize * m + c) as f32 / n as f32;
         let a0 = coordinate(CELL_VOXELS * k);
         let a1 = coordinate((CELL_VOXELS * (k + 1)).min(m));
         let first = (a0 - 0.5 - FOOTPRINT_MARGIN).floor().max(0.0) as usize;
