@@ -608,14 +608,7 @@ mod tests {
     fn cell_ranges_bound_every_sample_in_their_cell() {
         let layout = BrickLayout::new(9);
         let e = layout.edge();
-        // Distinct values in every voxel, increasing along each axis: every cell's range is tight, so a
-        // cell that misses a voxel its samples read shows at once.
-        let brick: Vec<u16> = (0..layout.voxels())
-            .map(|i| {
-                let (x, y, z) = (i % e, (i / e) % e, i / (e * e));
-                (x * 3 + y * 3 * e + z * 3 * e * e) as u16
-            })
-            .collect();
+        let brick = increasing_brick(layout);
         let mut cells = Vec::new();
         cell_ranges(&brick, layout, &mut cells);
         let per = cells_per_axis(9);

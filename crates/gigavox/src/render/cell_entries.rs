@@ -61,6 +61,13 @@ pub struct BlendCells<'a> {
     pub entries: &'a [AtomicU32],
 }
 
+/// The packed entry range of a packed unorm16 range under `window`.
+#[inline]
+fn entries_of(packed: u32, window: &Window) -> u32 {
+    let (lo, hi) = window.range(packed);
+    TfTables::entry_range(lo, hi).pack()
+}
+
 fn zeroed(words: usize) -> Vec<AtomicU32> {
     (0..words).map(|_| AtomicU32::new(0)).collect()
 }
@@ -107,8 +114,7 @@ impl CellEntries {
         let out = &self.entries[s * self.cells..(s + 1) * self.cells];
         if self.filled[s].load(Ordering::Acquire) != self.render {
             for (entry, &packed) in out.iter().zip(ranges) {
-                let (lo, hi) = window.range(packed);
-                entry.store(TfTables::entry_range(lo, hi).pack(), Ordering::Relaxed);
+                entry.store(entries_of(packed, window), Ordering::Relaxed);
             }
             self.filled[s].store(self.render, Ordering::Release);
         }
@@ -152,8 +158,10 @@ impl CellEntries {
                 }
             }
             for (p, e) in packed.iter().zip(entries) {
-                let (x_lo, x_hi) = window.range(p.load(Ordering::Relaxed));
-                e.store(TfTables::entry_range(x_lo, x_hi).pack(), Ordering::Relaxed);
+                e.store(
+                    entries_of(p.load(Ordering::Relaxed), window),
+                    Ordering::Relaxed,
+                );
             }
             self.blend_filled[s].store(self.render, Ordering::Release);
         }
