@@ -84,16 +84,26 @@ impl BrickLayout {
 /// node's region `[1, M+1]` the clamp never acts, and gradients taken half a voxel beyond it stay defined.
 #[inline(always)]
 pub fn sample_trilinear(brick: &[Voxel], edge: usize, c: [f32; 3]) -> f32 {
+    trilinear_at(brick, edge, f32x4::new([c[0], c[1], c[2], 0.5]))
+}
+
+/// [`sample_trilinear`] at brick coordinates `c` in lanes x, y, z (lane 3 is ignored): for a caster that
+/// keeps its positions in lanes, so each fetch does not gather them again.
+#[inline(always)]
+pub fn trilinear_at(brick: &[Voxel], edge: usize, c: f32x4) -> f32 {
     debug_assert_eq!(brick.len(), edge * edge * edge);
     let (i0, f) = trilinear_cell(edge, c);
     let (sy, sz) = (edge, edge * edge);
     // One bounds check for the whole 2×2×2 neighbourhood: every offset below is < sz + sy + 2.
     let w = &brick[i0..i0 + sz + sy + 2];
-    let v = |i: usize| w[i] as f32;
+    // Gathered as integers and converted four at once (exact: every u16 is an f32).
+    let lanes = |o: usize| {
+        let v = |i: usize| w[i + o] as i32;
+        i32x4::new([v(0), v(sy), v(sz), v(sz + sy)]).round_float()
+    };
     // The four x-edges of the cell interpolated at once, lanes (y, z) = (0,0), (1,0), (0,1), (1,1); per
     // lane the same operations as one scalar lerp, so the result is the scalar one bit for bit.
-    let lo = f32x4::new([v(0), v(sy), v(sz), v(sz + sy)]);
-    let hi = f32x4::new([v(1), v(sy + 1), v(sz + 1), v(sz + sy + 1)]);
+    let (lo, hi) = (lanes(0), lanes(1));
     let [c00, c10, c01, c11] = (lo + (hi - lo) * f32x4::splat(f[0])).to_array();
     let c0 = c00 + (c10 - c00) * f[1];
     let c1 = c01 + (c11 - c01) * f[1];
@@ -208,10 +218,16 @@ fn encode_normals4([x, y, z]: [f32x4; 3]) -> [Normal; 4] {
 /// node's region `[1, M+1]`; in snorm units (length about 1 for agreeing unit normals; not renormalised).
 #[inline(always)]
 pub fn sample_normal(normals: &[Normal], edge: usize, c: [f32; 3]) -> [f32; 3] {
+    normal_at(normals, edge, f32x4::new([c[0], c[1], c[2], 1.0]))
+}
+
+/// [`sample_normal`] at brick coordinates `c` in lanes x, y, z (lane 3 is ignored).
+#[inline(always)]
+pub fn normal_at(normals: &[Normal], edge: usize, c: f32x4) -> [f32; 3] {
     debug_assert_eq!(normals.len(), edge * edge * edge);
     // Normal i sits at brick coordinate i + 1; M + 1 of them per axis.
     let last = edge as f32 - 2.0;
-    let p = (f32x4::new([c[0], c[1], c[2], 1.0]) - f32x4::ONE)
+    let p = (c - f32x4::ONE)
         .fast_max(f32x4::ZERO)
         .fast_min(f32x4::splat(last));
     let (i0, f) = cell_of(p, edge as i32 - 3, edge);
@@ -222,7 +238,7 @@ pub fn sample_normal(normals: &[Normal], edge: usize, c: [f32; 3]) -> [f32; 3] {
     // scalar operations, so the result is the scalar one bit for bit.
     let v = |i: usize| {
         let n = w[i];
-        f32x4::new([n[0] as f32, n[1] as f32, n[2] as f32, 0.0])
+        i32x4::new([n[0] as i32, n[1] as i32, n[2] as i32, 0]).round_float()
     };
     let lerp = |a: f32x4, b: f32x4, t: f32| a + (b - a) * f32x4::splat(t);
     let c00 = lerp(v(0), v(1), f[0]);
@@ -238,13 +254,10 @@ pub fn sample_normal(normals: &[Normal], edge: usize, c: [f32; 3]) -> [f32; 3] {
 /// The first voxel of the 2×2×2 neighbourhood trilinear filtering reads at `c`, and the weights
 /// (clamped as [`sample_trilinear`] documents).
 #[inline(always)]
-fn trilinear_cell(edge: usize, c: [f32; 3]) -> (usize, [f32; 3]) {
+fn trilinear_cell(edge: usize, c: f32x4) -> (usize, [f32; 3]) {
     let hi = edge as f32 - 0.5;
     // p ∈ [0, edge−1]; the upper neighbour of the last voxel is itself (weight 0).
-    let p = f32x4::new([c[0], c[1], c[2], 0.5])
-        .fast_max(f32x4::splat(0.5))
-        .fast_min(f32x4::splat(hi))
-        - f32x4::splat(0.5);
+    let p = c.fast_max(f32x4::splat(0.5)).fast_min(f32x4::splat(hi)) - f32x4::splat(0.5);
     cell_of(p, edge as i32 - 2, edge)
 }
 
@@ -450,6 +463,18 @@ mod tests {
             assert_eq!(
                 sample_trilinear(&brick, e, c).to_bits(),
                 (value * (1.0 / 65535.0)).to_bits(),
+                "{c:?}"
+            );
+            // Coordinates in lanes: the fourth lane, whatever it holds, changes nothing.
+            let lanes = f32x4::new([c[0], c[1], c[2], coord(next())]);
+            assert_eq!(
+                trilinear_at(&brick, e, lanes).to_bits(),
+                (value * (1.0 / 65535.0)).to_bits(),
+                "{c:?}"
+            );
+            assert_eq!(
+                normal_at(&normal_grid, e, lanes).map(f32::to_bits),
+                sample_normal(&normal_grid, e, c).map(f32::to_bits),
                 "{c:?}"
             );
             let n = trilinear_reference(&normal_grid, e, c, (1.0, e - 3), |n| {

@@ -44,6 +44,7 @@ use std::sync::atomic::{AtomicU32, Ordering};
 
 use glam::{UVec3, Vec3, Vec4};
 use rayon::prelude::*;
+use wide::f32x4;
 
 use super::amplify::AmplifyConstants;
 use super::camera::{RayGenerator, intersect_box};
@@ -53,7 +54,7 @@ use super::recent_descents::{Reach, RecentDescents};
 use super::shading::phong;
 use super::transfer::{EntryRange, Segment, TfTables, Window};
 use super::{Image, RenderSettings, RenderStats, Shading, View};
-use crate::brick::{BrickLayout, CELL_VOXELS, Normal, sample_normal, sample_trilinear};
+use crate::brick::{BrickLayout, CELL_VOXELS, Normal, normal_at, sample_trilinear, trilinear_at};
 use crate::float_index::cell_index3;
 use crate::node::SlotCoord;
 use crate::pool::{CpuPools, Feedback, Request, RequestKind};
@@ -304,16 +305,37 @@ struct Prev {
 /// Brick coordinates along a ray inside one node: `c(t) = c0 + dc·t`, with no per-sample transform.
 #[derive(Clone, Copy)]
 struct BrickLine {
-    c0: Vec3,
-    dc: Vec3,
+    // As arrays: indexing a `Vec3` by a variable (the skip's walk does) is a three-way match.
+    c0: [f32; 3],
+    dc: [f32; 3],
     /// `1 / dc` per axis (infinite where the ray is parallel to it).
-    inv_dc: Vec3,
+    inv_dc: [f32; 3],
+    /// `c0` and `dc` in lanes x, y, z (lane 3 zero), for the samples' fetches ([`trilinear_at`]).
+    c0_lanes: f32x4,
+    dc_lanes: f32x4,
 }
 
 impl BrickLine {
+    fn new(c0: Vec3, dc: Vec3) -> Self {
+        let lanes = |v: Vec3| f32x4::new([v.x, v.y, v.z, 0.0]);
+        Self {
+            c0: c0.to_array(),
+            dc: dc.to_array(),
+            inv_dc: dc.recip().to_array(),
+            c0_lanes: lanes(c0),
+            dc_lanes: lanes(dc),
+        }
+    }
+
     #[inline]
     fn at(&self, t: f32) -> Vec3 {
-        self.c0 + self.dc * t
+        Vec3::from(self.c0) + Vec3::from(self.dc) * t
+    }
+
+    /// [`Self::at`] in lanes: per lane the same product and sum, so the same coordinates bit for bit.
+    #[inline]
+    fn lanes_at(&self, t: f32) -> f32x4 {
+        self.c0_lanes + self.dc_lanes * f32x4::splat(t)
     }
 }
 
@@ -783,16 +805,15 @@ impl FrameConstants<'_> {
                         {
                             t = t_skip;
                         }
-                        let c_fine = fine_line.at(t);
-                        let mut value = sample_trilinear(fine.voxels, self.edge, c_fine.to_array());
+                        let c_fine = fine_line.lanes_at(t);
+                        let mut value = trilinear_at(fine.voxels, self.edge, c_fine);
                         // The coarse level's brick coordinates and the fine level's weight, if blending.
                         let mut blend = None;
                         if let (Some(cb), Some(cl)) = (&coarse, &coarse_line) {
                             let w = fine_weight(line.level(t), fine.level);
                             if w < 1.0 {
-                                let c_coarse = cl.at(t);
-                                let vc =
-                                    sample_trilinear(cb.voxels, self.edge, c_coarse.to_array());
+                                let c_coarse = cl.lanes_at(t);
+                                let vc = trilinear_at(cb.voxels, self.edge, c_coarse);
                                 value = vc + (value - vc) * w;
                                 blend = Some((cb, c_coarse, w));
                             }
@@ -800,24 +821,19 @@ impl FrameConstants<'_> {
                         scratch.stats.samples += 1;
                         let mut x = self.window.apply(value);
                         if noisy {
-                            x = self.amplify.apply(x, c_fine, fine.node, line.level(t));
+                            let [cx, cy, cz, _] = c_fine.to_array();
+                            let c = Vec3::new(cx, cy, cz);
+                            x = self.amplify.apply(x, c, fine.node, line.level(t));
                         }
                         let i_x = self.tf.integral_at(x);
                         if let Some(q) = prev {
                             let mut seg = self.tf.segment(q.x, q.integral, x, i_x, t - q.t);
                             if shaded && seg.alpha > 1e-4 {
-                                let n = Vec3::from(sample_normal(
-                                    fine.normals,
-                                    self.edge,
-                                    c_fine.to_array(),
-                                ));
+                                let n = Vec3::from(normal_at(fine.normals, self.edge, c_fine));
                                 let n = match blend {
                                     Some((cb, c_coarse, w)) => {
-                                        let nc = Vec3::from(sample_normal(
-                                            cb.normals,
-                                            self.edge,
-                                            c_coarse.to_array(),
-                                        ));
+                                        let nc =
+                                            Vec3::from(normal_at(cb.normals, self.edge, c_coarse));
                                         nc + (n - nc) * w
                                     }
                                     None => n,
@@ -1192,7 +1208,7 @@ impl FrameConstants<'_> {
         }
         // Walk on while the next cell keeps the union transparent; `t_end` is where the run leaves the
         // last cell taken.
-        let dc = fine_line.dc.to_array();
+        let dc = fine_line.dc;
         let t_end = loop {
             let (t_cell, axis) = earliest_face(faces, exit);
             let Some(a) = axis else { break t_cell };
@@ -1220,12 +1236,7 @@ impl FrameConstants<'_> {
     /// axis; `+∞` where the ray runs parallel to the axis.
     #[inline(always)]
     fn cell_face(&self, line: &BrickLine, a: usize, k_a: usize) -> f32 {
-        // As arrays: indexing a `Vec3` by a variable is a three-way match.
-        let (c0, dc, inv_dc) = (
-            line.c0.to_array()[a],
-            line.dc.to_array()[a],
-            line.inv_dc.to_array()[a],
-        );
+        let (c0, dc, inv_dc) = (line.c0[a], line.dc[a], line.inv_dc[a]);
         let cell_lo = 1.0 + (k_a * CELL_VOXELS) as f32;
         let bound = if dc > 0.0 {
             (cell_lo + CELL_VOXELS as f32).min(self.brick_size + 1.0)
@@ -1331,12 +1342,7 @@ impl FrameConstants<'_> {
     #[inline]
     fn brick_line(&self, brick: &BrickRef, origin: Vec3, dir: Vec3) -> BrickLine {
         let scale = brick.inv_size * self.brick_size;
-        let dc = dir * scale;
-        BrickLine {
-            c0: Vec3::ONE + (origin - brick.lo) * scale,
-            dc,
-            inv_dc: dc.recip(),
-        }
+        BrickLine::new(Vec3::ONE + (origin - brick.lo) * scale, dir * scale)
     }
 
     /// The slices of the brick a descent chose.
@@ -1439,6 +1445,27 @@ fn exit_distance(origin: Vec3, inv_dir: Vec3, lo: Vec3, size: f32) -> f32 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The samples' coordinates in lanes are the skip walk's `Vec3` ones bit for bit, lane 3 zero: the
+    /// fetches and the cell ranges look at the same points.
+    #[test]
+    fn brick_line_lanes_are_its_coordinates() {
+        let mut next = crate::test_random::xorshift(0x1a7e_5eed);
+        let mut float = || (next() as f32 / u32::MAX as f32 - 0.5) * 80.0;
+        for _ in 0..10_000 {
+            let line = BrickLine::new(
+                Vec3::new(float(), float(), float()),
+                Vec3::new(float(), float(), float()) * 0.01,
+            );
+            let t = float().abs() * 4.0;
+            let [x, y, z, w] = line.lanes_at(t).to_array();
+            assert_eq!(
+                [x, y, z].map(f32::to_bits),
+                line.at(t).to_array().map(f32::to_bits)
+            );
+            assert_eq!(w, 0.0);
+        }
+    }
 
     /// What a descent found, comparable: where it ended and what it located there.
     fn summary(d: &Descent) -> (Vec3, f32, u32, [u32; 2], u32, bool, bool, Vec<u32>, String) {

@@ -271,10 +271,11 @@ impl Window {
 /// two RGBA32F 1D textures).
 #[derive(Debug, Clone)]
 pub struct TfTables {
-    /// `(c, σ)`: colour and extinction at `x_i`.
-    pub point: Vec<Vec4>,
+    /// `(c, σ)`: colour and extinction at `x_i`. Fixed-size, so look-ups at indices clamped below
+    /// `TABLE_SIZE` carry no bounds check.
+    pub point: Box<[Vec4; TABLE_SIZE]>,
     /// `(K_r, K_g, K_b, S)` at `x_i`: cumulative integrals of `σ·c` and `σ` from 0.
-    pub integral: Vec<Vec4>,
+    pub integral: Box<[Vec4; TABLE_SIZE]>,
     /// For each entry `i`, the first entry `j ≥ i` with `σ_j > 0` (`TABLE_SIZE` if none): transparency
     /// of a range of entries in one lookup.
     next_opaque: Vec<u32>,
@@ -321,15 +322,21 @@ impl TfTables {
             };
         }
         next_opaque.truncate(TABLE_SIZE);
+        let fixed = |table: Vec<Vec4>| -> Box<[Vec4; TABLE_SIZE]> {
+            table
+                .into_boxed_slice()
+                .try_into()
+                .unwrap_or_else(|_| unreachable!("both tables have TABLE_SIZE entries"))
+        };
         Self {
-            point,
-            integral,
+            point: fixed(point),
+            integral: fixed(integral),
             next_opaque,
         }
     }
 
     #[inline]
-    fn lerp_table(table: &[Vec4], x: f32) -> Vec4 {
+    fn lerp_table(table: &[Vec4; TABLE_SIZE], x: f32) -> Vec4 {
         let p = x.clamp(0.0, 1.0) * (TABLE_SIZE - 1) as f32;
         let i = crate::float_index::trunc_index(p).min(TABLE_SIZE - 2);
         let f = p - i as f32;
