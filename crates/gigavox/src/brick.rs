@@ -22,7 +22,7 @@
 
 use std::ops::RangeInclusive;
 
-use wide::{CmpGe, CmpLt, f32x4, i32x4};
+use wide::{CmpGe, CmpLt, f32x4, i32x4, u32x4};
 
 /// One stored voxel: a unorm16 normalised value.
 pub type Voxel = u16;
@@ -96,14 +96,17 @@ pub fn trilinear_at(brick: &[Voxel], edge: usize, c: f32x4) -> f32 {
     let (sy, sz) = (edge, edge * edge);
     // One bounds check for the whole 2×2×2 neighbourhood: every offset below is < sz + sy + 2.
     let w = &brick[i0..i0 + sz + sy + 2];
-    // Gathered as integers and converted four at once (exact: every u16 is an f32).
-    let lanes = |o: usize| {
-        let v = |i: usize| w[i + o] as i32;
-        i32x4::new([v(0), v(sy), v(sz), v(sz + sy)]).round_float()
-    };
+    // Each x-edge's two voxels, neighbours in memory, as one word (the lower voxel in the low half): four
+    // reads for the eight, split and converted four at once (exact: every u16 is an f32).
+    let pair = |i: usize| u32::from(w[i]) | u32::from(w[i + 1]) << 16;
+    let pairs = u32x4::new([pair(0), pair(sy), pair(sz), pair(sz + sy)]);
+    let as_floats = |v: u32x4| bytemuck::cast::<u32x4, i32x4>(v).round_float();
     // The four x-edges of the cell interpolated at once, lanes (y, z) = (0,0), (1,0), (0,1), (1,1); per
     // lane the same operations as one scalar lerp, so the result is the scalar one bit for bit.
-    let (lo, hi) = (lanes(0), lanes(1));
+    let (lo, hi) = (
+        as_floats(pairs & u32x4::splat(0xffff)),
+        as_floats(pairs >> 16),
+    );
     let [c00, c10, c01, c11] = (lo + (hi - lo) * f32x4::splat(f[0])).to_array();
     let c0 = c00 + (c10 - c00) * f[1];
     let c1 = c01 + (c11 - c01) * f[1];
@@ -236,9 +239,12 @@ pub fn normal_at(normals: &[Normal], edge: usize, c: f32x4) -> [f32; 3] {
     let w = &normals[i0..i0 + sz + sy + 2];
     // A normal as a vector (x, y, z, 0): one lane-wise lerp per corner pair performs, per component, the
     // scalar operations, so the result is the scalar one bit for bit.
+    // The normal's four bytes as one word, copied to every lane; each lane shifts its byte to the top
+    // (a product by a power of two) and back down with its sign: x, y, z and a zero lane from one read.
+    let to_top = i32x4::new([1 << 24, 1 << 16, 1 << 8, 0]);
     let v = |i: usize| {
-        let n = w[i];
-        i32x4::new([n[0] as i32, n[1] as i32, n[2] as i32, 0]).round_float()
+        let word = i32::from_le_bytes(bytemuck::cast::<Normal, [u8; 4]>(w[i]));
+        ((i32x4::splat(word) * to_top) >> 24_i32).round_float()
     };
     let lerp = |a: f32x4, b: f32x4, t: f32| a + (b - a) * f32x4::splat(t);
     let c00 = lerp(v(0), v(1), f[0]);
@@ -271,8 +277,10 @@ fn cell_of(p: f32x4, max_index: i32, edge: usize) -> (usize, [f32; 3]) {
         .max(i32x4::ZERO)
         .min(i32x4::splat(max_index));
     let [fx, fy, fz, _] = (p - f32x4::from_i32x4(i)).to_array();
-    let [ix, iy, iz, _] = i.to_array().map(|i| i as usize);
-    (ix + edge * (iy + edge * iz), [fx, fy, fz])
+    // The linear index `x + edge·(y + edge·z)` as one lane-wise product and a sum (below edge³ < 2³¹).
+    let e = edge as i32;
+    let index = (i * i32x4::new([1, e, e * e, 0])).reduce_add();
+    (index as usize, [fx, fy, fz])
 }
 
 /// Edge, in voxels, of the *macro cells* a brick is divided into for empty-space skipping inside it.
