@@ -2,6 +2,7 @@
 
 import _thread
 import os
+import signal
 import threading
 import time
 import zlib
@@ -66,12 +67,18 @@ def test_transfer_functions(volume):
 
 def test_ctrl_c_interrupts_a_long_render_cleanly():
     r = gigavox.Renderer(gigavox.scene("sponge", levels=6), backend="cpu")
-    timer = threading.Timer(0.5, _thread.interrupt_main)
-    start = time.monotonic()
-    timer.start()
-    with pytest.raises(KeyboardInterrupt):
-        r.render(size=(512, 512), spp=64, max_passes=10_000)
-    assert time.monotonic() - start < 20
+    # Python's own Ctrl-C handler, as in an interactive session: a process started in the background
+    # (`cmd &` in a script) inherits SIGINT ignored, and then `interrupt_main` does nothing.
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        timer = threading.Timer(0.5, _thread.interrupt_main)
+        start = time.monotonic()
+        timer.start()
+        with pytest.raises(KeyboardInterrupt):
+            r.render(size=(512, 512), spp=64, max_passes=10_000)
+        assert time.monotonic() - start < 20
+    finally:
+        signal.signal(signal.SIGINT, previous)
     # The renderer is usable afterwards.
     assert r.render(size=(16, 16), spp=1)[..., 3].any()
 
