@@ -303,39 +303,37 @@ struct Prev {
 }
 
 /// Brick coordinates along a ray inside one node: `c(t) = c0 + dc·t`, with no per-sample transform.
+/// In lanes x, y, z (lane 3 zero), as the fetches take them ([`trilinear_at`]); the skip walk reads one
+/// axis at a time through `as_array_ref` (indexing a `Vec3` by a variable is a three-way match).
 #[derive(Clone, Copy)]
 struct BrickLine {
-    // As arrays: indexing a `Vec3` by a variable (the skip's walk does) is a three-way match.
-    c0: [f32; 3],
-    dc: [f32; 3],
+    c0: f32x4,
+    dc: f32x4,
     /// `1 / dc` per axis (infinite where the ray is parallel to it).
     inv_dc: [f32; 3],
-    /// `c0` and `dc` in lanes x, y, z (lane 3 zero), for the samples' fetches ([`trilinear_at`]).
-    c0_lanes: f32x4,
-    dc_lanes: f32x4,
 }
 
 impl BrickLine {
     fn new(c0: Vec3, dc: Vec3) -> Self {
         let lanes = |v: Vec3| f32x4::new([v.x, v.y, v.z, 0.0]);
         Self {
-            c0: c0.to_array(),
-            dc: dc.to_array(),
+            c0: lanes(c0),
+            dc: lanes(dc),
             inv_dc: dc.recip().to_array(),
-            c0_lanes: lanes(c0),
-            dc_lanes: lanes(dc),
         }
+    }
+
+    /// `c(t)` in lanes: per lane the product and sum `Vec3` arithmetic does (no fused multiply-add), so
+    /// the same coordinates bit for bit.
+    #[inline]
+    fn lanes_at(&self, t: f32) -> f32x4 {
+        self.c0 + self.dc * f32x4::splat(t)
     }
 
     #[inline]
     fn at(&self, t: f32) -> Vec3 {
-        Vec3::from(self.c0) + Vec3::from(self.dc) * t
-    }
-
-    /// [`Self::at`] in lanes: per lane the same product and sum, so the same coordinates bit for bit.
-    #[inline]
-    fn lanes_at(&self, t: f32) -> f32x4 {
-        self.c0_lanes + self.dc_lanes * f32x4::splat(t)
+        let [x, y, z, _] = self.lanes_at(t).to_array();
+        Vec3::new(x, y, z)
     }
 }
 
@@ -821,9 +819,9 @@ impl FrameConstants<'_> {
                         scratch.stats.samples += 1;
                         let mut x = self.window.apply(value);
                         if noisy {
-                            let [cx, cy, cz, _] = c_fine.to_array();
-                            let c = Vec3::new(cx, cy, cz);
-                            x = self.amplify.apply(x, c, fine.node, line.level(t));
+                            x = self
+                                .amplify
+                                .apply(x, fine_line.at(t), fine.node, line.level(t));
                         }
                         let i_x = self.tf.integral_at(x);
                         if let Some(q) = prev {
@@ -1208,7 +1206,7 @@ impl FrameConstants<'_> {
         }
         // Walk on while the next cell keeps the union transparent; `t_end` is where the run leaves the
         // last cell taken.
-        let dc = fine_line.dc;
+        let dc = fine_line.dc.as_array_ref();
         let t_end = loop {
             let (t_cell, axis) = earliest_face(faces, exit);
             let Some(a) = axis else { break t_cell };
@@ -1236,7 +1234,11 @@ impl FrameConstants<'_> {
     /// axis; `+∞` where the ray runs parallel to the axis.
     #[inline(always)]
     fn cell_face(&self, line: &BrickLine, a: usize, k_a: usize) -> f32 {
-        let (c0, dc, inv_dc) = (line.c0[a], line.dc[a], line.inv_dc[a]);
+        let (c0, dc, inv_dc) = (
+            line.c0.as_array_ref()[a],
+            line.dc.as_array_ref()[a],
+            line.inv_dc[a],
+        );
         let cell_lo = 1.0 + (k_a * CELL_VOXELS) as f32;
         let bound = if dc > 0.0 {
             (cell_lo + CELL_VOXELS as f32).min(self.brick_size + 1.0)
@@ -1446,22 +1448,23 @@ fn exit_distance(origin: Vec3, inv_dir: Vec3, lo: Vec3, size: f32) -> f32 {
 mod tests {
     use super::*;
 
-    /// The samples' coordinates in lanes are the skip walk's `Vec3` ones bit for bit, lane 3 zero: the
-    /// fetches and the cell ranges look at the same points.
+    /// A brick line's coordinates in lanes are `c0 + dc·t` as `Vec3` arithmetic computes it, bit for bit
+    /// (it fails if either side fuses the multiply-add), lane 3 zero.
     #[test]
     fn brick_line_lanes_are_its_coordinates() {
         let mut next = crate::test_random::xorshift(0x1a7e_5eed);
         let mut float = || (next() as f32 / u32::MAX as f32 - 0.5) * 80.0;
         for _ in 0..10_000 {
-            let line = BrickLine::new(
+            let (c0, dc) = (
                 Vec3::new(float(), float(), float()),
                 Vec3::new(float(), float(), float()) * 0.01,
             );
+            let line = BrickLine::new(c0, dc);
             let t = float().abs() * 4.0;
             let [x, y, z, w] = line.lanes_at(t).to_array();
             assert_eq!(
                 [x, y, z].map(f32::to_bits),
-                line.at(t).to_array().map(f32::to_bits)
+                (c0 + dc * t).to_array().map(f32::to_bits)
             );
             assert_eq!(w, 0.0);
         }
