@@ -61,6 +61,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     )?;
     session.render_still(&view, 64, |_| {})?;
     let mut times = Vec::new();
+    let mut cast_times = Vec::new();
     let mut samples = 0u64;
     let mut last = None;
     for k in 1..=frames {
@@ -73,14 +74,17 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let start = Instant::now();
         let frame = session.frame(&v)?;
         times.push(start.elapsed().as_secs_f64() * 1e3);
+        cast_times.push(frame.render.seconds * 1e3);
         samples += frame.render.samples;
         last = Some(frame.render);
     }
     let total: f64 = times.iter().sum();
     times.sort_by(f64::total_cmp);
+    cast_times.sort_by(f64::total_cmp);
     println!(
-        "{frames} warm frames {size}²: median {:.1} ms, {:.1} Msamples/s",
+        "{frames} warm frames {size}²: median {:.1} ms (casting {:.1} ms), {:.1} Msamples/s",
         times[times.len() / 2],
+        cast_times[cast_times.len() / 2],
         samples as f64 / total / 1e3
     );
     if let Some(r) = last {

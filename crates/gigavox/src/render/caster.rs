@@ -309,8 +309,6 @@ struct Prev {
 struct BrickLine {
     c0: f32x4,
     dc: f32x4,
-    /// `1 / dc` per axis (infinite where the ray is parallel to it).
-    inv_dc: [f32; 3],
 }
 
 impl BrickLine {
@@ -319,7 +317,6 @@ impl BrickLine {
         Self {
             c0: lanes(c0),
             dc: lanes(dc),
-            inv_dc: dc.recip().to_array(),
         }
     }
 
@@ -334,6 +331,40 @@ impl BrickLine {
     fn at(&self, t: f32) -> Vec3 {
         let [x, y, z, _] = self.lanes_at(t).to_array();
         Vec3::new(x, y, z)
+    }
+}
+
+/// What the skip walk needs of a brick line's direction, per axis and fixed for the node, so that a step
+/// from macro cell to macro cell selects by the direction's sign instead of branching on it: the axis a
+/// step crosses follows the ray's path, a pattern a branch predictor guesses badly.
+#[derive(Clone, Copy)]
+struct CellWalk {
+    /// `1 / dc` (infinite where the ray is parallel to the axis).
+    inv_dc: [f32; 3],
+    /// Added to a cell's low face to give the face the ray leaves it through: one cell where the
+    /// coordinate rises, nothing where it falls.
+    far: [f32; 3],
+    /// The last face the ray can leave through: the node's far face (brick coordinate M + 1) where the
+    /// coordinate rises, none (+∞) where it falls.
+    cap: [f32; 3],
+    /// The index step to the next cell: +1, or −1 as a wrapping `usize`.
+    step: [usize; 3],
+    /// The ray runs parallel to the axis and never leaves a cell through it.
+    parallel: [bool; 3],
+}
+
+impl CellWalk {
+    fn new(line: &BrickLine, brick_size: f32) -> Self {
+        let [x, y, z, _] = line.dc.to_array();
+        let dc = [x, y, z];
+        let rising = dc.map(|d| d > 0.0);
+        Self {
+            inv_dc: dc.map(|d| 1.0 / d),
+            far: rising.map(|r| if r { CELL_VOXELS as f32 } else { 0.0 }),
+            cap: rising.map(|r| if r { brick_size + 1.0 } else { f32::INFINITY }),
+            step: rising.map(|r| if r { 1 } else { usize::MAX }),
+            parallel: dc.map(|d| d == 0.0),
+        }
     }
 }
 
@@ -774,6 +805,7 @@ impl FrameConstants<'_> {
                     let coarse = coarse.filter(|_| fine_weight(line.level(exit), fine.level) < 1.0);
                     let blend = coarse.as_ref().map(|cb| self.blend_cells(&fine, cb));
                     let fine_line = self.brick_line(&fine, origin, dir);
+                    let walk = CellWalk::new(&fine_line, self.brick_size);
                     let coarse_line = coarse.as_ref().map(|c| self.brick_line(c, origin, dir));
                     // Where the ray leaves the macro cell last found to hold visible values: no need to
                     // check it again before.
@@ -789,7 +821,7 @@ impl FrameConstants<'_> {
                         if prev_transparent
                             && let Some(t_skip) = self.skip_transparent_cells(
                                 &fine,
-                                &fine_line,
+                                (&fine_line, &walk),
                                 blend,
                                 prev.as_ref(),
                                 Span {
@@ -1163,7 +1195,7 @@ impl FrameConstants<'_> {
     fn skip_transparent_cells(
         &self,
         fine: &BrickRef,
-        fine_line: &BrickLine,
+        (fine_line, walk): (&BrickLine, &CellWalk),
         blend: Option<BlendCells>,
         prev: Option<&Prev>,
         Span {
@@ -1195,7 +1227,7 @@ impl FrameConstants<'_> {
         let cell = range_of(k);
         // Where the ray leaves the current cell's column along each axis: only the axis stepped
         // along changes from one cell to the next.
-        let mut faces = [0, 1, 2].map(|a| self.cell_face(fine_line, a, k[a]));
+        let mut faces = [0, 1, 2].map(|a| cell_face(fine_line, walk, a, k[a]));
         if !self.tf.is_transparent_entries(cell) {
             *visible_until = earliest_face(faces, exit).0;
             return None;
@@ -1206,20 +1238,15 @@ impl FrameConstants<'_> {
         }
         // Walk on while the next cell keeps the union transparent; `t_end` is where the run leaves the
         // last cell taken.
-        let dc = fine_line.dc.as_array_ref();
         let t_end = loop {
             let (t_cell, axis) = earliest_face(faces, exit);
             let Some(a) = axis else { break t_cell };
-            let next = if dc[a] > 0.0 {
-                k[a] + 1
-            } else {
-                k[a].wrapping_sub(1)
-            };
+            let next = k[a].wrapping_add(walk.step[a]);
             if next >= per {
                 break t_cell;
             }
             k[a] = next;
-            faces[a] = self.cell_face(fine_line, a, next);
+            faces[a] = cell_face(fine_line, walk, a, next);
             let widened = union.union(range_of(k));
             if !self.tf.is_transparent_entries(widened) {
                 break t_cell;
@@ -1228,26 +1255,6 @@ impl FrameConstants<'_> {
         };
         let steps = ((t_end - t) / step).floor();
         (steps >= 1.0).then_some(t + steps * step)
-    }
-
-    /// Where the ray crosses the far face, along axis `a`, of the macro cells in column `k_a` of that
-    /// axis; `+∞` where the ray runs parallel to the axis.
-    #[inline(always)]
-    fn cell_face(&self, line: &BrickLine, a: usize, k_a: usize) -> f32 {
-        let (c0, dc, inv_dc) = (
-            line.c0.as_array_ref()[a],
-            line.dc.as_array_ref()[a],
-            line.inv_dc[a],
-        );
-        let cell_lo = 1.0 + (k_a * CELL_VOXELS) as f32;
-        let bound = if dc > 0.0 {
-            (cell_lo + CELL_VOXELS as f32).min(self.brick_size + 1.0)
-        } else if dc < 0.0 {
-            cell_lo
-        } else {
-            return f32::INFINITY;
-        };
-        (bound - c0) * inv_dc
     }
 
     /// The windowed value range of macro cell `k` of `fine` — joined with its footprint in the parent's
@@ -1411,19 +1418,33 @@ impl FrameConstants<'_> {
 }
 
 /// Where the ray leaves a macro cell whose far faces it crosses at `faces` (per axis, from
-/// [`FrameConstants::cell_face`]) — or the node, at `exit`, if sooner — and through which axis's face
+/// [`cell_face`]) — or the node, at `exit`, if sooner — and through which axis's face
 /// (`None`: the node's exit; the lowest axis on a tie).
+///
+/// Selects, not branches: which face a walk step crosses follows the ray's path from cell to cell, a
+/// pattern a branch predictor guesses badly (callgrind's branch simulation put an eighth of the warm
+/// bunny frame's mispredictions on this comparison).
 #[inline(always)]
 fn earliest_face(faces: [f32; 3], exit: f32) -> (f32, Option<usize>) {
-    let mut t_cell = exit;
-    let mut axis = None;
+    const EXIT: usize = 3;
+    let (mut t_cell, mut axis) = (exit, EXIT);
     for (a, &t_a) in faces.iter().enumerate() {
-        if t_a < t_cell {
-            t_cell = t_a;
-            axis = Some(a);
-        }
+        let sooner = t_a < t_cell;
+        t_cell = if sooner { t_a } else { t_cell };
+        axis = if sooner { a } else { axis };
     }
-    (t_cell, axis)
+    (t_cell, (axis != EXIT).then_some(axis))
+}
+
+/// Where the ray crosses the far face, along axis `a`, of the macro cells in column `k_a` of that axis
+/// (`walk` the line's per-axis constants); `+∞` where the ray runs parallel to the axis.
+#[inline(always)]
+fn cell_face(line: &BrickLine, walk: &CellWalk, a: usize, k_a: usize) -> f32 {
+    let cell_lo = 1.0 + (k_a * CELL_VOXELS) as f32;
+    // Where the coordinate falls, `cell_lo + 0` is `cell_lo` and the infinite cap leaves it.
+    let bound = (cell_lo + walk.far[a]).min(walk.cap[a]);
+    let t = (bound - line.c0.as_array_ref()[a]) * walk.inv_dc[a];
+    if walk.parallel[a] { f32::INFINITY } else { t }
 }
 
 /// [`FrameConstants::next_sample_after`] given the step of the level wanted at `exit`.
@@ -1468,6 +1489,54 @@ mod tests {
             );
             assert_eq!(w, 0.0);
         }
+    }
+
+    /// The skip walk's cell faces: where the ray leaves cell column `k` along an axis it rises along, its
+    /// coordinate is the column's upper face (capped at the node's far face M + 1); along a falling axis
+    /// the lower face; parallel to an axis, never. And the earliest face: the node's exit wins ties, then
+    /// the lowest axis.
+    #[test]
+    fn cell_faces_are_where_the_line_crosses_them() {
+        let brick_size = 10.0; // three cells per axis, the last one short: its face is capped
+        let mut next = crate::test_random::xorshift(0xfa_ce5);
+        let mut float = || next() as f32 / u32::MAX as f32;
+        for _ in 0..10_000 {
+            let c0 = Vec3::new(float(), float(), float()) * brick_size + Vec3::ONE;
+            let mut dc = Vec3::new(float(), float(), float()) - Vec3::splat(0.5);
+            let parallel_axis = (float() * 4.0) as usize;
+            if parallel_axis < 3 {
+                dc[parallel_axis] = 0.0;
+            }
+            let line = BrickLine::new(c0, dc);
+            let walk = CellWalk::new(&line, brick_size);
+            for a in 0..3 {
+                for k in 0..3 {
+                    let t = cell_face(&line, &walk, a, k);
+                    if dc[a] == 0.0 {
+                        assert_eq!(t, f32::INFINITY);
+                        continue;
+                    }
+                    let lo = 1.0 + (k * CELL_VOXELS) as f32;
+                    let face = if dc[a] > 0.0 {
+                        (lo + CELL_VOXELS as f32).min(brick_size + 1.0)
+                    } else {
+                        lo
+                    };
+                    let at = c0[a] + dc[a] * t;
+                    assert!(
+                        (at - face).abs() <= 1e-4 * (1.0 + t.abs() * dc[a].abs()),
+                        "{at} {face}"
+                    );
+                }
+            }
+        }
+        assert_eq!(earliest_face([3.0, 2.0, 2.0], 5.0), (2.0, Some(1)));
+        assert_eq!(earliest_face([2.0, 3.0, 4.0], 2.0), (2.0, None));
+        assert_eq!(
+            earliest_face([f32::INFINITY, 7.0, 6.0], 9.0),
+            (6.0, Some(2))
+        );
+        assert_eq!(earliest_face([f32::INFINITY; 3], 9.0), (9.0, None));
     }
 
     /// What a descent found, comparable: where it ended and what it located there.
