@@ -50,6 +50,7 @@ use super::amplify::AmplifyConstants;
 use super::camera::{RayGenerator, intersect_box};
 use super::cell_entries::{self, BlendCells, CellEntries};
 use super::lod::{Lod, LodLine, MAX_LEVELS, fine_weight, target_of};
+use super::pixel_tiles::{PixelTile, pixel_tiles, split_by_tile, to_row_major};
 use super::recent_descents::{Reach, RecentDescents};
 use super::shading::phong;
 use super::transfer::{EntryRange, Segment, TfTables, Window};
@@ -60,10 +61,6 @@ use crate::node::SlotCoord;
 use crate::pool::{CpuPools, Feedback, Request, RequestKind};
 use crate::tree::child_index;
 use crate::volume::VolumeInfo;
-
-/// Edge of the square pixel tiles rays are cast in, and the height of the bands of rows that are the
-/// parallel work items: small enough to balance load across threads, large enough for cache reuse.
-const TILE: usize = 16;
 
 /// Look-ahead requests use the request-flag bits above the [`RequestKind::flag`] bits.
 const PREFETCH_FLAG_SHIFT: u32 = 2;
@@ -86,8 +83,6 @@ struct FrameConstants<'a> {
     n: u32,
     brick_size: f32,
     edge: usize,
-    /// Image width in pixels.
-    width: usize,
     /// Macro cells per brick axis.
     cells_per_axis: usize,
     /// The cells' transfer-function entries for this render.
@@ -429,11 +424,11 @@ pub fn render(
     render_with(pools, info, view, frame, None)
 }
 
-/// One pass of a still: continues every unfinished ray in `rays` (one per pixel, row-major; all
-/// [`RayState::default`] for the first pass) from where it stopped, until it finishes or reaches data
-/// that is not resident. `look_ahead` lets stopped rays report what they will want further along
-/// ([`Feedback::prefetch`]). The image shows what every ray has accumulated so far; once every ray is
-/// done it is the converged still.
+/// One pass of a still: continues every unfinished ray in `rays` (one per pixel, in the caster's
+/// tile-major order, [`super::pixel_tiles`]; all [`RayState::default`] for the first pass) from where it
+/// stopped, until it finishes or reaches data that is not resident. `look_ahead` lets stopped rays
+/// report what they will want further along ([`Feedback::prefetch`]). The image shows what every ray
+/// has accumulated so far; once every ray is done it is the converged still.
 ///
 /// # Panics
 /// If `rays.len()` is not the view's pixel count.
@@ -464,43 +459,50 @@ fn render_with(
     let cell_entries = take_cell_entries(pools);
     let constants = FrameConstants::new(pools, info, view, frame, &cell_entries);
     let width = view.width as usize;
+    let tiles = pixel_tiles(width, view.height as usize);
     let pixels = width * view.height as usize;
+    // Tile-major while casting (see `pixel_tiles`): each tile, a work item, owns one slice of each.
     let mut rgba = vec![[0.0f32; 4]; pixels];
     let mut depth = vec![f32::INFINITY; pixels];
-    let band_rows = width * TILE;
     let still_pass = still.is_some();
-    let bands = rgba
-        .par_chunks_mut(band_rows)
-        .zip(depth.par_chunks_mut(band_rows))
-        .enumerate();
-    let scratch = match still {
-        None => bands
-            .fold(
-                Scratch::default,
-                |mut scratch, (band, (colour_rows, depth_rows))| {
-                    constants.band(band, colour_rows, depth_rows, None, false, &mut scratch);
-                    scratch
-                },
-            )
-            .reduce(Scratch::default, Scratch::merge),
-        Some((states, look_ahead)) => bands
-            .zip(states.par_chunks_mut(band_rows))
-            .fold(
-                Scratch::default,
-                |mut scratch, ((band, (colour_rows, depth_rows)), states)| {
-                    constants.band(
-                        band,
-                        colour_rows,
-                        depth_rows,
-                        Some(states),
-                        look_ahead,
-                        &mut scratch,
-                    );
-                    scratch
-                },
-            )
-            .reduce(Scratch::default, Scratch::merge),
+    let (states, look_ahead): (Vec<Option<&mut [RayState]>>, bool) = match still {
+        Some((states, look_ahead)) => (
+            split_by_tile(states, &tiles)
+                .into_iter()
+                .map(Some)
+                .collect(),
+            look_ahead,
+        ),
+        None => (tiles.iter().map(|_| None).collect(), false),
     };
+    let work: Vec<_> = tiles
+        .iter()
+        .zip(split_by_tile(&mut rgba, &tiles))
+        .zip(split_by_tile(&mut depth, &tiles))
+        .zip(states)
+        .map(|(((tile, colour), depth), states)| (*tile, colour, depth, states))
+        .collect();
+    // Each accumulator keeps its recent descents from tile to tile: the next tile it takes is most often
+    // the neighbour, whose first rays cross the same nodes.
+    let scratch = work
+        .into_par_iter()
+        .fold(
+            || (Scratch::default(), RecentDescents::default()),
+            |(mut scratch, mut recent), (tile, colour, depth, states)| {
+                constants.tile(
+                    tile,
+                    colour,
+                    depth,
+                    states,
+                    look_ahead,
+                    &mut recent,
+                    &mut scratch,
+                );
+                (scratch, recent)
+            },
+        )
+        .map(|(scratch, _)| scratch)
+        .reduce(Scratch::default, Scratch::merge);
     give_back_cell_entries(pools, cell_entries);
     let Scratch {
         mut used_tiles,
@@ -537,8 +539,8 @@ fn render_with(
         Image {
             width: view.width,
             height: view.height,
-            rgba,
-            depth,
+            rgba: to_row_major(&rgba, width, &tiles),
+            depth: to_row_major(&depth, width, &tiles),
         },
         feedback,
         stats,
@@ -613,7 +615,6 @@ impl<'a> FrameConstants<'a> {
             brick_size: tree.brick_size as f32,
             edge: BrickLayout::new(tree.brick_size).edge(),
             cells_per_axis: crate::brick::cells_per_axis(tree.brick_size),
-            width: view.width as usize,
             cell_entries,
             brick_layout: BrickLayout::new(tree.brick_size),
         }
@@ -621,54 +622,44 @@ impl<'a> FrameConstants<'a> {
 }
 
 impl FrameConstants<'_> {
-    /// One band of `TILE` rows, cast in square tiles: neighbouring rays walk the same nodes and bricks, so
-    /// a tile's rays find them in cache. `states` holds the band's ray states in a still pass.
-    fn band(
-        &self,
-        band: usize,
-        colour_rows: &mut [[f32; 4]],
-        depth_rows: &mut [f32],
+    /// One tile's rays, row by row; `colour`, `depth` and (in a still pass) `states` are the tile's
+    /// pixels in that order.
+    #[allow(clippy::too_many_arguments)]
+    fn tile<'d>(
+        &'d self,
+        tile: PixelTile,
+        colour: &mut [[f32; 4]],
+        depth: &mut [f32],
         mut states: Option<&mut [RayState]>,
         look_ahead: bool,
+        recent: &mut RecentDescents<Descent<'d>>,
         scratch: &mut Scratch,
     ) {
-        let width = self.width;
-        let rows = colour_rows.len() / width;
-        let mut recent = RecentDescents::default();
-        for x0 in (0..width).step_by(TILE) {
-            for y in 0..rows {
-                for x in x0..(x0 + TILE).min(width) {
-                    let i = y * width + x;
-                    let (px, py) = (x as u32, (band * TILE + y) as u32);
-                    recent.begin_ray();
-                    let state = match states.as_deref_mut() {
-                        Some(states) => {
-                            let state = &mut states[i];
-                            if !state.is_done() {
-                                self.march(px, py, state, Mode::Still, &mut recent, scratch);
-                                if look_ahead && state.status == RayStatus::Stopped {
-                                    let mut probe = *state;
-                                    self.march(
-                                        px,
-                                        py,
-                                        &mut probe,
-                                        Mode::LookAhead,
-                                        &mut recent,
-                                        scratch,
-                                    );
-                                }
+        for y in 0..tile.height {
+            for x in 0..tile.width {
+                let i = y * tile.width + x;
+                let (px, py) = ((tile.x0 + x) as u32, (tile.y0 + y) as u32);
+                recent.begin_ray();
+                let state = match states.as_deref_mut() {
+                    Some(states) => {
+                        let state = &mut states[i];
+                        if !state.is_done() {
+                            self.march(px, py, state, Mode::Still, recent, scratch);
+                            if look_ahead && state.status == RayStatus::Stopped {
+                                let mut probe = *state;
+                                self.march(px, py, &mut probe, Mode::LookAhead, recent, scratch);
                             }
-                            *state
                         }
-                        None => {
-                            let mut state = RayState::default();
-                            self.march(px, py, &mut state, Mode::Frame, &mut recent, scratch);
-                            state
-                        }
-                    };
-                    colour_rows[i] = state.rgba(self.settings.background);
-                    depth_rows[i] = state.depth;
-                }
+                        *state
+                    }
+                    None => {
+                        let mut state = RayState::default();
+                        self.march(px, py, &mut state, Mode::Frame, recent, scratch);
+                        state
+                    }
+                };
+                colour[i] = state.rgba(self.settings.background);
+                depth[i] = state.depth;
             }
         }
     }

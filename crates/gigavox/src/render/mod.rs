@@ -8,6 +8,7 @@ pub mod caster;
 pub mod cell_entries;
 pub mod dense;
 pub mod lod;
+pub mod pixel_tiles;
 pub mod recent_descents;
 pub mod shading;
 pub mod subpixel;
