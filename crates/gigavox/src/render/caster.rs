@@ -465,14 +465,12 @@ fn render_with(
     let mut rgba = vec![[0.0f32; 4]; pixels];
     let mut depth = vec![f32::INFINITY; pixels];
     let still_pass = still.is_some();
+    // A still pass's ray states are tile-major too: each tile's work item resumes its own.
     let (states, look_ahead): (Vec<Option<&mut [RayState]>>, bool) = match still {
-        Some((states, look_ahead)) => (
-            split_by_tile(states, &tiles)
-                .into_iter()
-                .map(Some)
-                .collect(),
-            look_ahead,
-        ),
+        Some((states, look_ahead)) => {
+            let by_tile = split_by_tile(states, &tiles);
+            (by_tile.into_iter().map(Some).collect(), look_ahead)
+        }
         None => (tiles.iter().map(|_| None).collect(), false),
     };
     let work: Vec<_> = tiles
@@ -526,6 +524,12 @@ fn render_with(
     prefetch.dedup();
     pools.clear_requests(&requests);
     pools.clear_requests(&prefetch);
+    let image = Image {
+        width: view.width,
+        height: view.height,
+        rgba: to_row_major(&rgba, width, &tiles),
+        depth: to_row_major(&depth, width, &tiles),
+    };
     stats.seconds = start.elapsed().as_secs_f64();
     let feedback = Feedback {
         frame,
@@ -535,16 +539,7 @@ fn render_with(
         prefetch,
         bytes_read_back: 0,
     };
-    (
-        Image {
-            width: view.width,
-            height: view.height,
-            rgba: to_row_major(&rgba, width, &tiles),
-            depth: to_row_major(&depth, width, &tiles),
-        },
-        feedback,
-        stats,
-    )
+    (image, feedback, stats)
 }
 
 /// Node visits per level from the levels descents ended at: each visited one node on every level above.
