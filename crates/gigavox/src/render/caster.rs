@@ -1,6 +1,6 @@
 //! The CPU ray caster: GigaVoxels' rendering on rayon, and the reference the GPU backend must match.
 //!
-//! Per ray (all in one pass over the image, bands of rows in parallel):
+//! Per ray (all in one pass over the image, tiles of pixels in parallel, [`super::pixel_tiles`]):
 //! 1. Clip to the volume's real bounds (world box); outside it there is nothing.
 //! 2. March sample positions `t_k` along the ray. At each new node, *kd-restart*: descend from the root to
 //!    the node containing `p(t)` at the fine level of the level-of-detail rule ([`super::lod`]) for the
@@ -91,7 +91,7 @@ struct FrameConstants<'a> {
     brick_layout: BrickLayout,
 }
 
-/// Per-thread feedback and counters. Rayon folds contiguous bands in order and merges accumulators in
+/// Per-thread feedback and counters. Rayon folds contiguous tiles in order and merges accumulators in
 /// order, so lists built without the shared atomic stamps (a still's) come out in ray order.
 #[derive(Default)]
 struct Scratch {
@@ -480,26 +480,15 @@ fn render_with(
         .zip(states)
         .map(|(((tile, colour), depth), states)| (*tile, colour, depth, states))
         .collect();
-    // Each accumulator keeps its recent descents from tile to tile: the next tile it takes is most often
-    // the neighbour, whose first rays cross the same nodes.
     let scratch = work
         .into_par_iter()
         .fold(
-            || (Scratch::default(), RecentDescents::default()),
-            |(mut scratch, mut recent), (tile, colour, depth, states)| {
-                constants.tile(
-                    tile,
-                    colour,
-                    depth,
-                    states,
-                    look_ahead,
-                    &mut recent,
-                    &mut scratch,
-                );
-                (scratch, recent)
+            Scratch::default,
+            |mut scratch, (tile, colour, depth, states)| {
+                constants.tile(tile, colour, depth, states, look_ahead, &mut scratch);
+                scratch
             },
         )
-        .map(|(scratch, _)| scratch)
         .reduce(Scratch::default, Scratch::merge);
     give_back_cell_entries(pools, cell_entries);
     let Scratch {
@@ -618,18 +607,19 @@ impl<'a> FrameConstants<'a> {
 
 impl FrameConstants<'_> {
     /// One tile's rays, row by row; `colour`, `depth` and (in a still pass) `states` are the tile's
-    /// pixels in that order.
-    #[allow(clippy::too_many_arguments)]
-    fn tile<'d>(
-        &'d self,
+    /// pixels in that order. The tile keeps its own recent descents, so what they hold depends only on
+    /// its earlier rays, whatever thread casts it, and the descents a render counts are the same on any
+    /// number of threads.
+    fn tile(
+        &self,
         tile: PixelTile,
         colour: &mut [[f32; 4]],
         depth: &mut [f32],
         mut states: Option<&mut [RayState]>,
         look_ahead: bool,
-        recent: &mut RecentDescents<Descent<'d>>,
         scratch: &mut Scratch,
     ) {
+        let recent = &mut RecentDescents::default();
         for y in 0..tile.height {
             for x in 0..tile.width {
                 let i = y * tile.width + x;
@@ -964,7 +954,7 @@ impl FrameConstants<'_> {
         next_sample_on_grid(exit, t, t_near, self.lod.step(self.lod.target_level(exit)))
     }
 
-    /// The node containing `p` at the wanted level: a recent descent of this band that answers it
+    /// The node containing `p` at the wanted level: a recent descent of this tile that answers it
     /// ([`RecentDescents`]), or a new descent (kept for the next rays). Files what the descent asks for
     /// either way. Returns whether the descent is new: only a new one has anything to stamp in a frame.
     #[inline]

@@ -1,11 +1,11 @@
-//! The last few kd-restart descents of one band of rays, answered again without walking the tree.
+//! The last few kd-restart descents of one tile of rays, answered again without walking the tree.
 //!
 //! Neighbouring rays of a tile cross the same nodes in the same order, so most descents end where one of
 //! the previous rays' did. A descent from the root to a node depends only on the point, the level it
 //! stops at and the pools (unchanged during a render), so an earlier descent answers a new one exactly
 //! when the new point would take the same child at every level on the way down and stop at the same
-//! node. The caster keeps one [`RecentDescents`] per band and render: its content depends only on the
-//! band's earlier rays, in their fixed order, whatever thread casts the band.
+//! node. The caster keeps one [`RecentDescents`] per tile and render: its content depends only on the
+//! tile's earlier rays, in their fixed order, whatever thread casts the tile.
 //!
 //! # When a point takes the same path
 //!
@@ -20,7 +20,7 @@
 
 use glam::Vec3;
 
-/// Descents kept per band. The next ray follows the previous one's trail, so the ring must hold that
+/// Descents kept per tile. The next ray follows the previous one's trail, so the ring must hold that
 /// ray's whole trail: the CT bunny at 512² averages four descents per ray, and 32 leave room for the
 /// long ones.
 pub const RECENT: usize = 32;
