@@ -324,9 +324,15 @@ impl BrickLine {
 
     #[inline]
     fn at(&self, t: f32) -> Vec3 {
-        let [x, y, z, _] = self.lanes_at(t).to_array();
-        Vec3::new(x, y, z)
+        xyz(self.lanes_at(t))
     }
+}
+
+/// Lanes x, y, z as a `Vec3`.
+#[inline(always)]
+fn xyz(lanes: f32x4) -> Vec3 {
+    let [x, y, z, _] = lanes.to_array();
+    Vec3::new(x, y, z)
 }
 
 /// What the skip walk needs of a brick line's direction, per axis and fixed for the node, so that a step
@@ -827,9 +833,7 @@ impl FrameConstants<'_> {
                         scratch.stats.samples += 1;
                         let mut x = self.window.apply(value);
                         if noisy {
-                            x = self
-                                .amplify
-                                .apply(x, fine_line.at(t), fine.node, line.level(t));
+                            x = self.amplify.apply(x, xyz(c_fine), fine.node, line.level(t));
                         }
                         let i_x = self.tf.integral_at(x);
                         if let Some(q) = prev {

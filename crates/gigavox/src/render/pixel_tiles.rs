@@ -69,26 +69,19 @@ pub fn to_row_major<T: Copy + Default + Send + Sync>(
     tiles: &[PixelTile],
 ) -> Vec<T> {
     let mut rows = vec![T::default(); tile_major.len()];
-    let tiles_per_row = width.div_ceil(TILE);
-    // Each band of TILE rows is one row of tiles: its tiles' pixels are contiguous in `tile_major`.
-    let mut first_pixel = 0;
-    let bands: Vec<(&[PixelTile], usize)> = tiles
-        .chunks(tiles_per_row.max(1))
-        .map(|band| {
-            let start = first_pixel;
-            first_pixel += band.iter().map(PixelTile::pixels).sum::<usize>();
-            (band, start)
-        })
-        .collect();
-    rows.par_chunks_mut(width * TILE)
-        .zip(bands)
-        .for_each(|(out, (band, start))| {
-            let mut from = start;
+    // A band of TILE rows is one row of tiles, and its pixels are the same contiguous run, `width · TILE`
+    // long (shorter for the last band), of the rows and of the tile-major buffer.
+    let band_pixels = width * TILE;
+    rows.par_chunks_mut(band_pixels)
+        .zip(tile_major.par_chunks(band_pixels))
+        .zip(tiles.par_chunks(width.div_ceil(TILE)))
+        .for_each(|((out, from), band)| {
+            let mut next = 0;
             for tile in band {
                 for y in 0..tile.height {
                     let at = y * width + tile.x0;
-                    out[at..at + tile.width].copy_from_slice(&tile_major[from..from + tile.width]);
-                    from += tile.width;
+                    out[at..at + tile.width].copy_from_slice(&from[next..next + tile.width]);
+                    next += tile.width;
                 }
             }
         });
