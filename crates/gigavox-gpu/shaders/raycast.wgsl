@@ -467,8 +467,9 @@ fn field_at(fine: BrickRef, coarse: BrickRef, p: vec3<f32>, level: f32) -> f32 {
     return x;
 }
 
-// The CPU's windowed_range: a packed value range (min | max << 16, unorm16 each; of a node or a macro cell)
-// in transfer-function coordinates.
+// The CPU's Window::range (gigavox render/transfer.rs): a packed value range (min | max << 16, unorm16 each;
+// of a node or a macro cell) in transfer-function coordinates. The CPU caster tests macro cells as table
+// entries converted once per slot and render instead (render/cell_entries.rs), which decides the same.
 fn windowed_range(packed: u32) -> vec2<f32> {
     return vec2<f32>(apply_window(f32(packed & 0xFFFFu) / 65535.0), apply_window(f32(packed >> 16u) / 65535.0));
 }

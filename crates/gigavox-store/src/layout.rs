@@ -17,7 +17,7 @@
 //! **Coordinates.** OME-Zarr maps array index `i` of level k to `i·scale + translation` and places the
 //! voxel's centre there. With `scale = spacing·N^k` and `translation = ½·spacing·N^k`, voxel `j` of level k
 //! has its centre at `(j+½)·spacing·N^k`: the centre of the N^k level-0 voxels it covers, and for level 0
-//! exactly DESIGN.md's world convention `(i+½)·spacing`. Axes are `z, y, x` (OME order); gigavox's dims
+//! exactly docs/ARCHITECTURE.md's world convention `(i+½)·spacing`. Axes are `z, y, x` (OME order); gigavox's dims
 //! and spacing are `x, y, z`, so the two are reversed between them.
 
 use gigavox::mip::DType;

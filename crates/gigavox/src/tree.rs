@@ -1,4 +1,5 @@
-//! Geometry of the N³-tree: branching factor N, brick edge M, depth D, node keys and level-of-detail math.
+//! Geometry of the N³-tree: branching factor N, brick edge M, depth D, node keys and child indices. The
+//! level-of-detail rule (which level a ray samples) is not here: it is [`crate::render::lod`].
 //!
 //! The tree covers the unit cube of *tree space* `[0,1]³`. Level 0 is the root; a node at level `l` covers a
 //! cube of edge `N^-l` and owns a brick of `M³` voxels, so level `l` has `M·N^l` voxels per axis and the

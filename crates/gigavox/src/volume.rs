@@ -1,8 +1,8 @@
 //! What a volume is to the renderer: its tree, its real extent, its voxel spacing and its value range.
 //!
-//! World space (DESIGN.md): a volume of `dims` voxels with `spacing` occupies `[0, dims·spacing]`; voxel
-//! `(i,j,k)` has its centre at `((i+½)·sx, (j+½)·sy, (k+½)·sz)`. The tree's finest level is the volume's
-//! voxel grid, so the tree cube `[0,1]³` spans `virtual_resolution·spacing` in world space and everything
+//! World space (docs/ARCHITECTURE.md, "Spaces and conventions"): a volume of `dims` voxels with
+//! `spacing` occupies `[0, dims·spacing]`; voxel `(i,j,k)` has its centre at
+//! `((i+½)·sx, (j+½)·sy, (k+½)·sz)`. The tree's finest level is the volume's voxel grid, so the tree cube `[0,1]³` spans `virtual_resolution·spacing` in world space and everything
 //! beyond `dims` is outside the volume: rays are clipped to the real bounds and never see it.
 
 use glam::Vec3;

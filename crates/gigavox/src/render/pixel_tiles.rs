@@ -4,7 +4,7 @@
 //! Rays of one tile walk the same nodes and bricks, so a tile's rays find them in cache; tiles balance
 //! load across threads far better than bands of rows. At 512² a band of 16 rows is 1/32 of the image,
 //! and on the CT bunny the costliest band is 2.5× the mean: with one band per work item, a frame on 16
-//! threads waits on its few costly bands (a simulation from measured per-tile times, BENCHMARKS.md).
+//! threads waits on its few costly bands (a simulation from measured per-tile times, docs/benchmark-log.md).
 //!
 //! A tile's pixels are contiguous in a *tile-major* buffer (tiles in row-of-tiles order, each tile's
 //! pixels row by row), so each work item owns one slice; [`to_row_major`] turns such a buffer into an
