@@ -506,11 +506,16 @@ fn still<B: Backend>(
         Some(path) => Some(output::write_depth(path, &result.image, view, info)?),
         None => None,
     };
-    let s = &result.last_pass;
-    // Over all passes: a resumed ray's work is spread over the passes it took.
-    let all = &result.rendered;
-    let rays_per_s = all.rays as f64 / all.seconds.max(1e-9);
-    let samples_per_s = all.samples as f64 / all.seconds.max(1e-9);
+    let stats = {
+        let mut stats = StatsFile::of_still(info, view, &result, &session, bricks_per_pass);
+        stats.output = Some(a.output.display().to_string());
+        stats.depth_range = depth_range;
+        stats.bytes_read = read_before
+            .zip(output::bytes_read_so_far())
+            .map(|(a, b)| b.saturating_sub(a));
+        stats.peak_rss_bytes = gigavox_store::writer::peak_rss_bytes();
+        stats
+    };
     let verdict = match result.convergence {
         Convergence::Converged => "converged".to_string(),
         Convergence::PoolTooSmall => "stopped: the brick or node pool is smaller than this view's working set (coarser data shown)".to_string(),
@@ -524,45 +529,13 @@ fn still<B: Backend>(
         result.seconds,
         result.passes,
         result.spp,
-        all.seconds * 1e3,
-        rays_per_s / 1e6,
-        samples_per_s / 1e6,
+        stats.rendered.seconds * 1e3,
+        stats.rays_per_second / 1e6,
+        stats.samples_per_second / 1e6,
         result.cache.bricks_produced,
         result.cache.bricks_reproduced
     );
     if let Some(path) = &a.stats {
-        let stats = StatsFile {
-            output: Some(a.output.display().to_string()),
-            scene: info.name.clone(),
-            width: view.width,
-            height: view.height,
-            tree: info.tree,
-            passes: result.passes,
-            spp: result.spp,
-            convergence: result.convergence,
-            seconds_total: result.seconds,
-            last_pass: s.clone(),
-            rendered: all.clone(),
-            rays_per_second: rays_per_s,
-            samples_per_second: samples_per_s,
-            bricks_produced: result.cache.bricks_produced,
-            bricks_produced_per_pass: bricks_per_pass,
-            rays_finished_per_pass: result.rays_finished_per_pass.clone(),
-            cache: result.cache,
-            hit_rate: result.cache.hit_rate(),
-            pool: *session.cache().layout(),
-            slots_in_use: session.cache().occupancy().0,
-            tiles_in_use: session.cache().occupancy().1,
-            distinct_bricks: session.cache().brick_sharing().0,
-            brick_references: session.cache().brick_sharing().1,
-            distinct_tiles: session.cache().tile_sharing().0,
-            tile_references: session.cache().tile_sharing().1,
-            depth_range,
-            bytes_read: read_before
-                .zip(output::bytes_read_so_far())
-                .map(|(a, b)| b.saturating_sub(a)),
-            peak_rss_bytes: gigavox_store::writer::peak_rss_bytes(),
-        };
         output::write_json(path, &stats)?;
     }
     Ok(())

@@ -6,8 +6,10 @@ use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 
+use gigavox::mip::DType;
 use gigavox_store::source::{self, Endian, Header, RawOptions, SlabReader, StoredType};
 use gigavox_store::{ConvertOptions, Progress, Samples};
+use numpy::PyUntypedArrayMethods;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
@@ -47,6 +49,47 @@ impl SlabReader for Stoppable {
             return Err(gigavox_store::Error::BadOptions("interrupted".into()));
         }
         self.inner.read_planes(planes)
+    }
+}
+
+/// A store error in the caller's terms: `convert()`'s keyword arguments instead of the CLI's flags,
+/// shapes in array order (z, y, x) instead of the store's (x, y, z).
+fn in_python_terms(e: &gigavox_store::Error) -> Failure {
+    use gigavox_store::Error as E;
+    match e {
+        E::RawLayoutMissing {
+            path,
+            needs_dims,
+            needs_dtype,
+        } => {
+            let missing = match (needs_dims, needs_dtype) {
+                (true, true) => "shape=(z, y, x) and dtype=",
+                (true, false) => "shape=(z, y, x)",
+                _ => "dtype=",
+            };
+            Failure::argument(format!(
+                "{}: a raw file needs {missing} (e.g. shape=(361, 512, 512), dtype=\"i16\")",
+                path.display()
+            ))
+        }
+        E::SizeMismatch {
+            path,
+            have,
+            expected,
+            dims: [x, y, z],
+            dtype,
+            ended,
+        } => Failure::file(format!(
+            "{}: {} {have} bytes of samples but shape (z, y, x) = ({z}, {y}, {x}) of {} needs {expected}",
+            path.display(),
+            if *ended { "ends after" } else { "holds" },
+            dtype.to_lowercase()
+        )),
+        E::OutputExists(path) => Failure::file(format!(
+            "{} already exists (pass force=True to replace it)",
+            path.display()
+        )),
+        e => Failure::store(e),
     }
 }
 
@@ -99,6 +142,147 @@ pub fn convert<'py>(
         force,
         name: None,
     };
+    run_convert(
+        py,
+        move || source::open(&input, &raw).map_err(|e| in_python_terms(&e)),
+        output,
+        options,
+        progress,
+    )
+}
+
+/// `gigavox.convert` of an in-memory or lazy array (numpy, dask, zarr-python): `read(z0, z1)` returns
+/// planes `[z0, z1)` as a C-contiguous `(z1 − z0, Y, X)` numpy array of `dtype`.
+#[pyfunction]
+#[pyo3(signature = (read, shape, dtype, output, spacing, n, brick, compression, shard, threads, force, progress))]
+#[allow(clippy::too_many_arguments)]
+pub fn convert_array<'py>(
+    py: Python<'py>,
+    read: Py<PyAny>,
+    shape: (usize, usize, usize),
+    dtype: &str,
+    output: PathBuf,
+    spacing: Option<(f64, f64, f64)>,
+    n: u32,
+    brick: u32,
+    compression: i32,
+    shard: u32,
+    threads: Option<usize>,
+    force: bool,
+    progress: Option<Bound<'py, PyAny>>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let dtype = match dtype {
+        "u8" => DType::U8,
+        "u16" => DType::U16,
+        "i16" => DType::I16,
+        "f32" => DType::F32,
+        other => return argument(format!("unsupported dtype {other:?} (u8, u16, i16, f32)")),
+    };
+    if threads == Some(0) {
+        return argument("threads must be at least 1");
+    }
+    let (z, y, x) = shape;
+    let header = Header {
+        dims: [x, y, z],
+        dtype,
+        spacing: spacing.map_or([1.0; 3], |(z, y, x)| [x, y, z]),
+        unit: None,
+    };
+    header
+        .validate(std::path::Path::new("array"))
+        .map_err(|e| Failure::argument(e.to_string()))?;
+    let options = ConvertOptions {
+        n,
+        brick_size: brick,
+        shard,
+        zstd_level: compression,
+        threads,
+        force,
+        name: None,
+    };
+    let reader = ArrayReader {
+        read,
+        header,
+        next_z: 0,
+    };
+    run_convert(
+        py,
+        move || Ok(Box::new(reader) as Box<dyn SlabReader>),
+        output,
+        options,
+        progress,
+    )
+}
+
+/// The planes of a Python array-like, read through its `read(z0, z1)` in z order.
+struct ArrayReader {
+    read: Py<PyAny>,
+    header: Header,
+    next_z: usize,
+}
+
+impl ArrayReader {
+    fn planes<T: numpy::Element + Copy>(
+        &self,
+        py: Python<'_>,
+        z0: usize,
+        z1: usize,
+    ) -> PyResult<Vec<T>> {
+        let out = self.read.call1(py, (z0, z1))?;
+        let array = out
+            .extract::<numpy::PyReadonlyArray3<'_, T>>(py)
+            .map_err(|_| {
+                PyErr::from(Failure::argument(format!(
+                    "the array's planes {z0}..{z1} are not a 3-D {} array",
+                    self.header.dtype
+                )))
+            })?;
+        let [x, y, _] = self.header.dims;
+        let want = [z1 - z0, y, x];
+        if array.shape() != want {
+            return Err(Failure::argument(format!(
+                "the array's planes {z0}..{z1} have shape {:?}, expected {want:?}",
+                array.shape()
+            ))
+            .into());
+        }
+        Ok(array
+            .as_slice()
+            .map_err(|_| PyErr::from(Failure::argument("read returned a non-contiguous array")))?
+            .to_vec())
+    }
+}
+
+impl SlabReader for ArrayReader {
+    fn header(&self) -> &Header {
+        &self.header
+    }
+
+    fn read_planes(&mut self, planes: usize) -> gigavox_store::Result<Samples> {
+        let (z0, z1) = (self.next_z, self.next_z + planes);
+        let samples = Python::attach(|py| -> PyResult<Samples> {
+            Ok(match self.header.dtype {
+                DType::U8 => Samples::U8(self.planes(py, z0, z1)?),
+                DType::U16 => Samples::U16(self.planes(py, z0, z1)?),
+                DType::I16 => Samples::I16(self.planes(py, z0, z1)?),
+                DType::F32 => Samples::F32(self.planes(py, z0, z1)?),
+            })
+        })
+        .map_err(|e| gigavox_store::Error::BadOptions(e.to_string()))?;
+        self.next_z = z1;
+        Ok(samples)
+    }
+}
+
+/// Converts what `reader` makes into a store at `output` on a worker thread (progress to the Python
+/// callable on this thread, Ctrl-C between slabs), returning the summary as a dict.
+fn run_convert<'py>(
+    py: Python<'py>,
+    reader: impl FnOnce() -> Result<Box<dyn SlabReader>, Failure> + Send,
+    output: PathBuf,
+    options: ConvertOptions,
+    progress: Option<Bound<'py, PyAny>>,
+) -> PyResult<Bound<'py, PyDict>> {
     let stop = Arc::new(AtomicBool::new(false));
     let counters = Counters::default();
     let reader_stop = stop.clone();
@@ -109,13 +293,12 @@ pub fn convert<'py>(
         py,
         &stop,
         move || -> Result<gigavox_store::ConvertSummary, Failure> {
-            let reader = source::open(&input, &raw).map_err(|e| Failure::store(&e))?;
             let reader = Box::new(Stoppable {
-                inner: reader,
+                inner: reader()?,
                 stop: reader_stop,
             });
             gigavox_store::convert(reader, &out, &options, counters_ref)
-                .map_err(|e| Failure::store(&e))
+                .map_err(|e| in_python_terms(&e))
         },
         |py| {
             let now = (

@@ -19,6 +19,16 @@ class ArgumentError(Error, ValueError):
 
 class FileError(Error, OSError):
     """A file, store or URL that cannot be read or written."""
+
+class ConvergenceError(Error):
+    """A still that stopped before every ray was done (``max_passes`` reached): the image would show
+    coarser data or holes. ``image`` holds that unfinished image and ``stats`` the render's statistics
+    (``stats["convergence"]`` says why it stopped)."""
+
+    def __init__(self, message, image=None, stats=None):
+        super().__init__(message)
+        self.image = image
+        self.stats = stats
 "#;
 
 static MODULE: PyOnceLock<Py<PyModule>> = PyOnceLock::new();
@@ -31,7 +41,7 @@ pub fn register(py: Python<'_>, m: &Bound<'_, PyModule>) -> PyResult<()> {
         c"gigavox_errors.py",
         c"gigavox._errors",
     )?;
-    for name in ["Error", "ArgumentError", "FileError"] {
+    for name in ["Error", "ArgumentError", "FileError", "ConvergenceError"] {
         let class = classes.getattr(name)?;
         class.setattr("__module__", "gigavox")?;
         m.add(name, class)?;

@@ -23,6 +23,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 
 use gigavox::brick::Voxel;
 use gigavox::mip::{self, DType, Normaliser, Sample};
+use gigavox::producer::block_cache::BlockCache;
 use gigavox::producer::grid::{BrickAxes, beyond_dims, fill_rows, level_dims};
 use gigavox::producer::{NodeClass, ProduceError, Producer, check_request};
 use gigavox::tree::{NodeKey, TreeShape};
@@ -30,12 +31,14 @@ use gigavox::volume::VolumeInfo;
 use numpy::{PyReadonlyArray3, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 
-use crate::errors::Failure;
+use crate::errors::{Failure, argument};
 
-/// One given pyramid level: its dims (x, y, z).
+/// One given pyramid level: its dims (x, y, z) and the edge (x, y, z) of the aligned blocks it is read
+/// in (its chunks, grown to hold a few bricks: [`BlockCache`]).
 #[derive(Debug, Clone, Copy)]
 pub struct LevelSpec {
     pub dims: [u64; 3],
+    pub block: [u64; 3],
 }
 
 #[derive(Debug)]
@@ -46,6 +49,8 @@ pub struct ArrayProducer {
     given: Vec<[u64; 3]>,
     dtype: DType,
     norm: Normaliser,
+    /// The given levels' blocks, read whole, once, while they stay cached.
+    blocks: BlockCache,
     /// The first exception a read raised.
     error: Mutex<Option<PyErr>>,
     calls: AtomicU64,
@@ -62,6 +67,7 @@ impl ArrayProducer {
         brick: u32,
         value_range: Option<[f64; 2]>,
         name: String,
+        cache_bytes: u64,
     ) -> PyResult<Self> {
         let bad = |m: String| PyErr::from(Failure::argument(m));
         let Some(first) = levels.first() else {
@@ -121,9 +127,15 @@ impl ArrayProducer {
             spacing,
             value_range,
         };
+        let blocks = BlockCache::new(
+            levels.iter().take(given.len()).map(|l| l.block).collect(),
+            given.clone(),
+            cache_bytes,
+        );
         Ok(Self {
             info,
             read,
+            blocks,
             given,
             dtype,
             norm: Normaliser::new(value_range),
@@ -142,19 +154,31 @@ impl ArrayProducer {
         self.calls.load(Ordering::Relaxed)
     }
 
-    /// Box `[lo, hi)` (x, y, z) of given pyramid level `s`, x fastest.
-    fn read_box<T: Sample + numpy::Element>(
+    /// Box `[lo, hi)` (x, y, z) of given pyramid level `s`, x fastest, from its cached blocks.
+    fn read_box<T: Sample + numpy::Element + Default>(
         &self,
         key: NodeKey,
         s: usize,
         lo: [u64; 3],
         hi: [u64; 3],
     ) -> Result<Vec<T>, ProduceError> {
+        self.blocks
+            .read_box(s, lo, hi, |lo, hi| self.slice::<T>(s, lo, hi))
+            .map_err(|message| ProduceError::Io {
+                key,
+                source: std::io::Error::other(message),
+            })
+    }
+
+    /// One slice `[lo, hi)` (x, y, z) of given pyramid level `s` through the Python `read`, x fastest;
+    /// the first exception is kept for `render` to raise.
+    fn slice<T: Sample + numpy::Element>(
+        &self,
+        s: usize,
+        lo: [u64; 3],
+        hi: [u64; 3],
+    ) -> Result<Vec<T>, String> {
         self.calls.fetch_add(1, Ordering::Relaxed);
-        let fail = |message: String| ProduceError::Io {
-            key,
-            source: std::io::Error::other(message),
-        };
         Python::attach(|py| {
             let result = self
                 .read
@@ -175,24 +199,26 @@ impl ArrayProducer {
                         ))
                         .into());
                     }
-                    array
+                    let voxels = array
                         .as_slice()
                         .map(<[T]>::to_vec)
-                        .map_err(|_| Failure::argument("read returned a non-contiguous array").into())
+                        .map_err(|_| PyErr::from(Failure::argument("read returned a non-contiguous array")))?;
+                    check_finite(&voxels, s, lo, hi)?;
+                    Ok(voxels)
                 });
             result.map_err(|e| {
                 let message = e.to_string();
                 if let Ok(mut slot) = self.error.lock() {
                     slot.get_or_insert(e);
                 }
-                fail(message)
+                message
             })
         })
     }
 
     /// The box `[lo, hi)` of pyramid level `s ≥ given.len()`, box-filtered from the coarsest given level
     /// one z-slab (of N^j planes, one output plane) at a time.
-    fn reduced_box<T: Sample + numpy::Element>(
+    fn reduced_box<T: Sample + numpy::Element + Default>(
         &self,
         key: NodeKey,
         s: usize,
@@ -231,7 +257,7 @@ impl ArrayProducer {
         Ok(out)
     }
 
-    fn fill<T: Sample + numpy::Element>(
+    fn fill<T: Sample + numpy::Element + Default>(
         &self,
         key: NodeKey,
         axes: &BrickAxes,
@@ -257,6 +283,26 @@ impl ArrayProducer {
         });
         Ok(())
     }
+}
+
+/// The rule of `Volume.from_numpy` (and of dense volumes): voxels are finite. A lazy source is checked as
+/// it is read, so the render that reads a NaN raises it, naming the voxel.
+fn check_finite<T: Sample>(voxels: &[T], s: usize, lo: [u64; 3], hi: [u64; 3]) -> PyResult<()> {
+    if T::DTYPE != DType::F32 {
+        return Ok(());
+    }
+    let Some(i) = voxels.iter().position(|v| !v.to_f64().is_finite()) else {
+        return Ok(());
+    };
+    let (bx, by) = ((hi[0] - lo[0]) as usize, (hi[1] - lo[1]) as usize);
+    let (x, y, z) = (i % bx, i / bx % by, i / (bx * by));
+    argument(format!(
+        "voxel (z, y, x) = ({}, {}, {}) of level {s} is {}: volumes hold finite values only (replace NaN and inf first, e.g. with numpy.nan_to_num)",
+        lo[2] + z as u64,
+        lo[1] + y as u64,
+        lo[0] + x as u64,
+        voxels[i].to_f64()
+    ))
 }
 
 impl Producer for ArrayProducer {

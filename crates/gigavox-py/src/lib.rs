@@ -18,6 +18,7 @@ mod errors;
 mod interrupt;
 mod lazy;
 mod render;
+mod session_slot;
 mod volume;
 
 use pyo3::prelude::*;
@@ -33,7 +34,11 @@ fn _gigavox(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(volume::open_store, m)?)?;
     m.add_function(wrap_pyfunction!(volume::scene, m)?)?;
     m.add_function(wrap_pyfunction!(convert::convert, m)?)?;
+    m.add_function(wrap_pyfunction!(convert::convert_array, m)?)?;
     m.add_function(wrap_pyfunction!(render::encode_png, m)?)?;
+    m.add_function(wrap_pyfunction!(render::framing, m)?)?;
+    m.add_function(wrap_pyfunction!(render::preset_points, m)?)?;
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add("PRESETS", gigavox::render::transfer::PRESETS.to_vec())?;
     m.add(
         "SCENES",

@@ -7,13 +7,13 @@ use std::sync::{Arc, Mutex};
 
 use gigavox::backend::{Backend, BackendError, CpuBackend};
 use gigavox::brick::Voxel;
-use gigavox::cache::{CacheConfig, CacheStats, FrameBudget, ProductionMode};
+use gigavox::cache::{CacheConfig, FrameBudget, ProductionMode};
 use gigavox::pool::{PoolBudget, PoolLayout};
 use gigavox::producer::{NodeClass, ProduceError, Producer};
 use gigavox::render::camera::{Camera, Projection};
 use gigavox::render::transfer::{ControlPoint, TfTables, TransferError, TransferFunction, Window};
-use gigavox::render::{Image, RenderSettings, RenderStats, Shading, View};
-use gigavox::session::{Convergence, FrameReport, Session, SessionError};
+use gigavox::render::{Image, RenderSettings, Shading, View};
+use gigavox::session::{Convergence, FrameReport, Session, SessionError, StillResult};
 use gigavox::stats::{StillStats as Stats, bytes_read_so_far, depth_range};
 use gigavox::tree::NodeKey;
 use gigavox::volume::VolumeInfo;
@@ -25,6 +25,7 @@ use pyo3::types::{PyBytes, PyString};
 
 use crate::errors::{Failure, argument};
 use crate::interrupt;
+use crate::session_slot::SessionSlot;
 use crate::volume::Volume;
 
 /// More sub-pixel rays than this add nothing an 8-bit image can show (the CLI's limit).
@@ -89,6 +90,22 @@ impl<B: Backend> Backend for Interruptible<B> {
         }
         self.inner.render(view, frame)
     }
+    fn render_still_pass(
+        &mut self,
+        view: &View,
+        frame: u32,
+        restart: bool,
+        look_ahead: bool,
+    ) -> Result<gigavox::backend::Frame, BackendError> {
+        if self.stop.load(Ordering::SeqCst) {
+            return Err(BackendError("interrupted".into()));
+        }
+        self.inner
+            .render_still_pass(view, frame, restart, look_ahead)
+    }
+    fn resumes_rays(&self) -> bool {
+        self.inner.resumes_rays()
+    }
 }
 
 #[derive(Debug)]
@@ -120,7 +137,7 @@ pub struct Renderer {
     budget: PoolBudget,
     device: Option<Arc<GpuDevice>>,
     description: String,
-    session: Mutex<Option<AnySession>>,
+    session: SessionSlot<AnySession>,
     stop: Arc<AtomicBool>,
     stats: Mutex<Option<String>>,
 }
@@ -132,25 +149,29 @@ struct Request {
 }
 
 impl Renderer {
-    fn new_session(&self) -> Result<AnySession, Failure> {
-        let producer: Arc<dyn Producer> = Arc::new(Stoppable {
-            inner: self.volume.producer.clone(),
-            stop: self.stop.clone(),
-        });
-        let info = producer.info().clone();
+    /// The pools' layout for this renderer's budget and device (checked when the renderer is made).
+    fn layout(&self) -> Result<PoolLayout, Failure> {
         let max_edge = self
             .device
             .as_ref()
             .map_or(gigavox::pool::CPU_MAX_TEXTURE_EDGE, |d| {
                 d.max_texture_edge()
             });
-        let layout = PoolLayout::new(&info.tree, self.budget, max_edge)
-            .map_err(|e| Failure::argument(e.to_string()))?;
+        PoolLayout::new(&self.volume.producer.info().tree, self.budget, max_edge)
+            .map_err(|e| Failure::argument(e.to_string()))
+    }
+
+    fn new_session(&self) -> Result<AnySession, Failure> {
+        let producer: Arc<dyn Producer> = Arc::new(Stoppable {
+            inner: self.volume.producer.clone(),
+            stop: self.stop.clone(),
+        });
+        let info = producer.info().clone();
+        let layout = self.layout()?;
         let config = CacheConfig {
             budget: FrameBudget::UNLIMITED,
             mode: ProductionMode::Deterministic,
         };
-        let session_error = |e: SessionError| Failure::internal(e.to_string());
         Ok(match &self.device {
             Some(device) => {
                 let backend = GpuBackend::new(info, layout, device)
@@ -160,7 +181,7 @@ impl Renderer {
                     stop: self.stop.clone(),
                 };
                 AnySession::Gpu(Box::new(
-                    Session::new(producer, backend, config).map_err(session_error)?,
+                    Session::new(producer, backend, config).map_err(session_failure)?,
                 ))
             }
             None => {
@@ -169,24 +190,22 @@ impl Renderer {
                     stop: self.stop.clone(),
                 };
                 AnySession::Cpu(Box::new(
-                    Session::new(producer, backend, config).map_err(session_error)?,
+                    Session::new(producer, backend, config).map_err(session_failure)?,
                 ))
             }
         })
     }
 
     /// Runs `work` on this renderer's session (created on first use, discarded after an interrupt or
-    /// an error) without the GIL, then re-raises a read error of a lazy volume.
+    /// an error) without the GIL, then re-raises a read error of a lazy volume. Calls from several
+    /// threads take turns ([`SessionSlot`]).
     fn with_session<R: Send>(
         &self,
         py: Python<'_>,
         work: impl FnOnce(&mut AnySession) -> Result<R, Failure> + Send,
     ) -> PyResult<R> {
-        let mut guard = self
-            .session
-            .lock()
-            .map_err(|_| Failure::internal("renderer state is poisoned"))?;
-        let slot = &mut *guard;
+        let mut lease = self.session.take(py)?;
+        let slot = &mut lease.session;
         self.stop.store(false, Ordering::SeqCst);
         let result = interrupt::run(
             py,
@@ -205,13 +224,13 @@ impl Renderer {
         let failed = !matches!(result, Ok(Ok(_)));
         if failed || self.stop.load(Ordering::SeqCst) {
             // Interrupted (classifications were cut short) or failed: start afresh next time.
-            *slot = None;
+            lease.session = None;
             self.stop.store(false, Ordering::SeqCst);
         }
         if let Some(lazy) = &self.volume.lazy
             && let Some(e) = lazy.take_error()
         {
-            *slot = None;
+            lease.session = None;
             return Err(e);
         }
         Ok(result??)
@@ -268,35 +287,49 @@ type CameraArg = Option<([f32; 3], [f32; 3], [f32; 3], f32, Option<f32>)>;
 fn build_request(
     volume: &Volume,
     camera: CameraArg,
-    size: (u32, u32),
+    size: (i64, i64),
     tf: Option<&Bound<'_, PyAny>>,
     window: Option<(f64, f64)>,
     shading: &str,
-    spp: u32,
+    spp: i64,
     lod_bias: f32,
     step: f32,
     termination: f32,
     background: Option<[f32; 4]>,
     depth_opacity: f32,
-    max_passes: u32,
+    max_passes: i64,
 ) -> PyResult<Request> {
     let info = volume.producer.info();
-    let (width, height) = size;
-    if width == 0 || height == 0 || width > 16384 || height > 16384 {
-        return argument(format!(
-            "size must be between (1, 1) and (16384, 16384), got ({width}, {height})"
-        ));
-    }
+    let (width, height) = match size {
+        (w @ 1..=16384, h @ 1..=16384) => (w as u32, h as u32),
+        (w, h) => {
+            return argument(format!(
+                "size must be between (1, 1) and (16384, 16384), got ({w}, {h})"
+            ));
+        }
+    };
     f32_positive("lod_bias", lod_bias)?;
     f32_positive("step", step)?;
     if !(termination > 0.0 && termination <= 1.0) {
         return argument(format!("termination must be in (0, 1] (got {termination})"));
     }
-    if !(1..=MAX_SPP).contains(&spp) {
-        return argument(format!("spp must be between 1 and {MAX_SPP} (got {spp})"));
-    }
-    if max_passes == 0 {
-        return argument("max_passes must be at least 1");
+    let spp = match u32::try_from(spp) {
+        Ok(spp @ 1..=MAX_SPP) => spp,
+        _ => return argument(format!("spp must be between 1 and {MAX_SPP} (got {spp})")),
+    };
+    let max_passes = match u32::try_from(max_passes) {
+        Ok(n @ 1..) => n,
+        _ => {
+            return argument(format!(
+                "max_passes must be between 1 and {} (got {max_passes})",
+                u32::MAX
+            ));
+        }
+    };
+    if !(0.0..=1.0).contains(&depth_opacity) {
+        return argument(format!(
+            "depth_opacity must be in [0, 1] (got {depth_opacity})"
+        ));
     }
     let shading = match shading {
         "none" => Shading::None,
@@ -430,23 +463,12 @@ impl Renderer {
             },
             device: device.map(Arc::new),
             description,
-            session: Mutex::new(None),
+            session: SessionSlot::new(),
             stop: Arc::new(AtomicBool::new(false)),
             stats: Mutex::new(None),
         };
         // Pool sizes are checked now, not at the first render.
-        let max_edge = renderer
-            .device
-            .as_ref()
-            .map_or(gigavox::pool::CPU_MAX_TEXTURE_EDGE, |d| {
-                d.max_texture_edge()
-            });
-        PoolLayout::new(
-            &renderer.volume.producer.info().tree,
-            renderer.budget,
-            max_edge,
-        )
-        .map_err(|e| Failure::argument(e.to_string()))?;
+        renderer.layout()?;
         Ok(renderer)
     }
 
@@ -473,13 +495,10 @@ impl Renderer {
         self.volume.lazy.as_ref().map(|l| l.calls())
     }
 
-    /// Drops the pools: the next render starts from the root again.
-    fn reset(&self) -> PyResult<()> {
-        let mut s = self
-            .session
-            .lock()
-            .map_err(|_| Failure::internal("renderer state is poisoned"))?;
-        *s = None;
+    /// Drops the pools: the next render starts from the root again. Waits for a render in progress on
+    /// another thread.
+    fn reset(&self, py: Python<'_>) -> PyResult<()> {
+        self.session.take(py)?.session = None;
         Ok(())
     }
 
@@ -490,17 +509,17 @@ impl Renderer {
         &self,
         py: Python<'py>,
         camera: CameraArg,
-        size: (u32, u32),
+        size: (i64, i64),
         tf: Option<Bound<'py, PyAny>>,
         window: Option<(f64, f64)>,
         shading: &str,
-        spp: u32,
+        spp: i64,
         lod_bias: f32,
         step: f32,
         termination: f32,
         background: Option<[f32; 4]>,
         depth_opacity: f32,
-        max_passes: u32,
+        max_passes: i64,
         float: bool,
         depth: bool,
         interactive: bool,
@@ -521,10 +540,14 @@ impl Renderer {
             max_passes,
         )?;
         let info = self.volume.producer.info().clone();
-        let stop = self.stop.clone();
-        let rendered = self.with_session(py, move |session| {
-            with_session!(session, s => run(s, &request, &info, interactive, depth, &stop))
-        })?;
+        let reads_before = self.reads();
+        let mut rendered = self.with_session(
+            py,
+            move |session| with_session!(session, s => run(s, &request, &info, interactive, depth)),
+        )?;
+        rendered.stats.reads = reads_before
+            .zip(self.reads())
+            .map(|(a, b)| b.saturating_sub(a));
         if let Ok(mut slot) = self.stats.lock() {
             *slot = serde_json::to_string(&rendered.stats).ok();
         }
@@ -539,104 +562,103 @@ fn rayon_threads() -> usize {
     std::thread::available_parallelism().map_or(1, |n| n.get())
 }
 
+/// A session error as Python sees it: pools too small for a still are the caller's to fix.
+fn session_failure(e: SessionError) -> Failure {
+    match e {
+        SessionError::Pool(e) => Failure::argument(format!(
+            "{e} (pass a larger brick_pool or node_pool to Renderer)"
+        )),
+        e => Failure::internal(e.to_string()),
+    }
+}
+
+/// One interactive frame (`interactive`) or the still `gigavox render` runs: the same
+/// [`Session::render_still`], the same statistics.
 fn run<B: Backend>(
     session: &mut Session<B>,
     request: &Request,
     info: &VolumeInfo,
     interactive: bool,
     depth: bool,
-    stop: &AtomicBool,
 ) -> Result<Rendered, Failure> {
-    let fail = |e: SessionError| Failure::internal(e.to_string());
     let read_before = bytes_read_so_far();
     let view = &request.view;
-    let stats = |passes,
-                 spp,
-                 convergence,
-                 seconds,
-                 (last, rendered): (&RenderStats, &RenderStats),
-                 cache: CacheStats,
-                 (per_pass, finished),
-                 session: &Session<B>| {
-        let secs = rendered.seconds.max(1e-9);
-        Stats {
-            output: None,
-            scene: info.name.clone(),
-            width: view.width,
-            height: view.height,
-            tree: info.tree,
-            passes,
-            spp,
-            convergence,
-            seconds_total: seconds,
-            last_pass: last.clone(),
-            rendered: rendered.clone(),
-            rays_per_second: rendered.rays as f64 / secs,
-            samples_per_second: rendered.samples as f64 / secs,
-            bricks_produced: cache.bricks_produced,
-            bricks_produced_per_pass: per_pass,
-            rays_finished_per_pass: finished,
-            cache,
-            hit_rate: cache.hit_rate(),
-            pool: *session.cache().layout(),
-            slots_in_use: session.cache().occupancy().0,
-            tiles_in_use: session.cache().occupancy().1,
-            distinct_bricks: session.cache().brick_sharing().0,
-            brick_references: session.cache().brick_sharing().1,
-            distinct_tiles: session.cache().tile_sharing().0,
-            tile_references: session.cache().tile_sharing().1,
-            depth_range: depth.then(|| depth_range(view, info)),
-            bytes_read: read_before
-                .zip(bytes_read_so_far())
-                .map(|(a, b)| b.saturating_sub(a)),
-            peak_rss_bytes: gigavox_store::writer::peak_rss_bytes(),
-        }
-    };
-    if interactive {
+    let (result, bricks_per_pass) = if interactive {
         let mut view = view.clone();
         view.settings.spp = 1;
-        let report: FrameReport = session.frame(&view).map_err(fail)?;
+        let report: FrameReport = session.frame(&view).map_err(session_failure)?;
         let convergence = if report.decision.actionable == 0 && session.cache().pending() == 0 {
             Convergence::Converged
         } else {
             Convergence::PassLimit
         };
-        let s = stats(
-            1,
-            1,
+        let result = StillResult {
+            passes: 1,
             convergence,
-            report.wall_seconds,
-            (&report.render, &report.render),
-            report.cache,
-            (vec![report.cache.bricks_produced], vec![report.render.rays]),
-            session,
-        );
-        return Ok(Rendered {
+            spp: 1,
+            last_pass: report.render.clone(),
+            rendered: report.render.clone(),
+            rays_finished_per_pass: vec![report.render.rays],
+            cache: report.cache,
+            seconds: report.wall_seconds,
             image: report.image,
-            stats: s,
-        });
-    }
-    let mut per_pass = Vec::new();
-    let result = session
-        .render_still(view, request.max_passes, |report| {
-            per_pass.push(report.cache.bricks_produced);
-        })
-        .map_err(fail)?;
-    let _ = stop;
-    let s = stats(
-        result.passes,
-        result.spp,
-        result.convergence,
-        result.seconds,
-        (&result.last_pass, &result.rendered),
-        result.cache,
-        (per_pass, result.rays_finished_per_pass.clone()),
-        session,
-    );
+        };
+        (result, vec![report.cache.bricks_produced])
+    } else {
+        let mut per_pass = Vec::new();
+        let result = session
+            .render_still(view, request.max_passes, |report| {
+                per_pass.push(report.cache.bricks_produced);
+            })
+            .map_err(session_failure)?;
+        (result, per_pass)
+    };
+    let mut stats = Stats::of_still(info, view, &result, session, bricks_per_pass);
+    stats.depth_range = depth.then(|| depth_range(view, info));
+    stats.bytes_read = read_before
+        .zip(bytes_read_so_far())
+        .map(|(a, b)| b.saturating_sub(a));
+    stats.peak_rss_bytes = gigavox_store::writer::peak_rss_bytes();
     Ok(Rendered {
         image: result.image,
-        stats: s,
+        stats,
     })
+}
+
+/// `(eye, target)` of the library's framing rule ([`Camera::framing_towards`]), which the CLI and the
+/// viewers use too; ArgumentError when `direction` is zero or parallel to `up`.
+#[pyfunction]
+pub fn framing(
+    extent: [f32; 3],
+    direction: [f32; 3],
+    up: [f32; 3],
+    fov: f32,
+) -> PyResult<([f32; 3], [f32; 3])> {
+    let (direction, up) = (Vec3::from(direction), Vec3::from(up));
+    if !(direction.length_squared() > 0.0 && direction.is_finite()) {
+        return argument("direction must be a finite, non-zero vector");
+    }
+    if !(up.length_squared() > 0.0 && up.is_finite()) {
+        return argument("up must be a finite, non-zero vector");
+    }
+    let camera = Camera::framing_towards(Vec3::from(extent), direction, up, fov);
+    camera
+        .rays(1, 1)
+        .map_err(|e| Failure::argument(format!("bad camera: {e}")))?;
+    Ok((camera.eye.into(), camera.target.into()))
+}
+
+/// The control points `[value, r, g, b, extinction]` of preset `name` for a volume whose largest world
+/// extent is `scene_size` (presets' extinctions scale with it).
+#[pyfunction]
+pub fn preset_points(name: &str, scene_size: f32) -> PyResult<Vec<[f32; 5]>> {
+    let tf =
+        TransferFunction::preset(name, scene_size).map_err(|e| Failure::argument(e.to_string()))?;
+    Ok(tf
+        .points()
+        .iter()
+        .map(|p| [p.value, p.rgb[0], p.rgb[1], p.rgb[2], p.extinction])
+        .collect())
 }
 
 /// PNG bytes of an (h, w, 4) uint8 RGBA array (straight alpha), for `_repr_png_`.

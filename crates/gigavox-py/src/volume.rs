@@ -80,6 +80,12 @@ impl Volume {
         self.default_tf.clone()
     }
 
+    /// The direction (world x, y, z, from the centre towards the eye) the default camera looks from.
+    #[getter]
+    fn view_direction(&self) -> (f32, f32, f32) {
+        self.view_direction.into()
+    }
+
     /// The tree: `{"n": N, "brick": M, "levels": D}`.
     #[getter]
     fn tree<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
@@ -244,13 +250,16 @@ pub fn from_numpy(
 
 /// A lazy volume over Python array-likes: `read(level, z0, z1, y0, y1, x0, x1)` returns a C-contiguous
 /// numpy array of `dtype` for that box of pyramid level `level` (0 = finest), whose shapes (z, y, x) are
-/// `levels`.
+/// `levels`, read in aligned blocks of `blocks` (z, y, x) voxels per level, keeping at most
+/// `cache_bytes` of them.
 #[pyfunction]
-#[pyo3(signature = (read, levels, dtype, spacing, n, brick, value_range, name))]
+#[pyo3(signature = (read, levels, blocks, cache_bytes, dtype, spacing, n, brick, value_range, name))]
 #[allow(clippy::too_many_arguments)]
 pub fn from_array(
     read: Py<PyAny>,
     levels: Vec<(u64, u64, u64)>,
+    blocks: Vec<(u64, u64, u64)>,
+    cache_bytes: u64,
     dtype: &str,
     spacing: (f64, f64, f64),
     n: u32,
@@ -263,9 +272,16 @@ pub fn from_array(
             "unsupported dtype {dtype:?} (use uint8, uint16, int16 or float32)"
         ))
     })?;
+    if blocks.len() != levels.len() || blocks.iter().any(|&(z, y, x)| z == 0 || y == 0 || x == 0) {
+        return argument("from_array needs one positive block shape per level");
+    }
     let levels: Vec<LevelSpec> = levels
         .into_iter()
-        .map(|(z, y, x)| LevelSpec { dims: [x, y, z] })
+        .zip(blocks)
+        .map(|((z, y, x), (bz, by, bx))| LevelSpec {
+            dims: [x, y, z],
+            block: [bx, by, bz],
+        })
         .collect();
     let producer = ArrayProducer::new(
         read,
@@ -276,6 +292,7 @@ pub fn from_array(
         brick,
         value_range.map(|(lo, hi)| [lo, hi]),
         name,
+        cache_bytes,
     )?;
     let default_window = producer.info().value_range;
     let producer = Arc::new(producer);

@@ -32,6 +32,37 @@ pub enum Error {
     /// A URL that does not answer or answers with an error.
     #[error("cannot reach {url}: {reason}")]
     Unreachable { url: String, reason: String },
+    /// A headerless raw file given without its layout. Structured so that each front end can name its
+    /// own flags or arguments (the CLI's `--dims`, Python's `shape=` in z, y, x order).
+    #[error(
+        "{}: a raw file needs {} (e.g. --dims 512,512,361 --dtype i16)",
+        path.display(),
+        match (needs_dims, needs_dtype) {
+            (true, true) => "--dims and --dtype",
+            (true, false) => "--dims",
+            _ => "--dtype",
+        }
+    )]
+    RawLayoutMissing {
+        path: PathBuf,
+        needs_dims: bool,
+        needs_dtype: bool,
+    },
+    /// A file whose samples are fewer or more than its dims (x, y, z) and sample type need: `have`
+    /// bytes against `expected`; `ended` when a compressed stream ran out early.
+    #[error(
+        "{}: {} {have} bytes of samples but dims {dims:?} of {dtype} need {expected}",
+        path.display(),
+        if *ended { "ends after" } else { "holds" }
+    )]
+    SizeMismatch {
+        path: PathBuf,
+        have: u64,
+        expected: u64,
+        dims: [usize; 3],
+        dtype: String,
+        ended: bool,
+    },
     /// The output already exists and `force` was not given.
     #[error("{0} already exists (use --force to replace it)")]
     OutputExists(PathBuf),

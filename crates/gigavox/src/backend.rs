@@ -31,24 +31,21 @@ pub trait Backend {
     /// they stopped, and `RenderStats::rays_stopped` says how many stopped again. `look_ahead` lets
     /// stopped rays report what they will want further along as prefetch requests.
     ///
-    /// The default, for backends whose rays cannot resume yet, renders an interactive frame: its still
-    /// converges when a frame requests nothing, showing coarser data where the pools are too small.
+    /// Required, with no default: a wrapper (an interruptible or instrumented backend) that forgot to
+    /// forward it would silently turn exact stills into interactive frames that show coarser data
+    /// wherever the pools are small. A backend whose rays cannot resume renders [`Backend::render`]
+    /// here and answers `false` in [`Backend::resumes_rays`].
     fn render_still_pass(
         &mut self,
         view: &View,
         frame: u32,
         restart: bool,
         look_ahead: bool,
-    ) -> Result<Frame, BackendError> {
-        let _ = (restart, look_ahead);
-        self.render(view, frame)
-    }
+    ) -> Result<Frame, BackendError>;
 
     /// Whether [`Backend::render_still_pass`] resumes rays (stills exact under any pool that passes
     /// [`crate::pool::PoolLayout::check_still_minimum`]).
-    fn resumes_rays(&self) -> bool {
-        false
-    }
+    fn resumes_rays(&self) -> bool;
 }
 
 /// An error a backend reports (the CPU backend has none; GPU backends lose devices and run out of memory).

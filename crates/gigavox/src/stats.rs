@@ -52,6 +52,9 @@ pub struct StillStats {
     pub bytes_read: Option<u64>,
     /// Peak resident memory of the process (VmHWM), when the platform says.
     pub peak_rss_bytes: Option<u64>,
+    /// Reads a lazy source answered for this render (the Python package's array-likes: calls of their
+    /// slicing); `None` for sources that are not read that way.
+    pub reads: Option<u64>,
 }
 
 /// The world distances that 16-bit depth 0 and 65534 stand for: the span of the volume's bounding sphere
@@ -69,4 +72,52 @@ pub fn bytes_read_so_far() -> Option<u64> {
     io.lines()
         .find_map(|l| l.strip_prefix("rchar:"))
         .and_then(|v| v.trim().parse().ok())
+}
+
+impl StillStats {
+    /// The statistics of `still`, rendered by `session` with `view`; `bricks_produced_per_pass` as the
+    /// still's `on_pass` collected them. The fields only a front end knows — `output`, `depth_range`,
+    /// `bytes_read`, `peak_rss_bytes` — are `None` for it to fill.
+    pub fn of_still<B: crate::backend::Backend>(
+        info: &crate::volume::VolumeInfo,
+        view: &crate::render::View,
+        still: &crate::session::StillResult,
+        session: &crate::session::Session<B>,
+        bricks_produced_per_pass: Vec<u64>,
+    ) -> Self {
+        let cache = session.cache();
+        let all = &still.rendered;
+        let seconds = all.seconds.max(1e-9);
+        Self {
+            output: None,
+            scene: info.name.clone(),
+            width: view.width,
+            height: view.height,
+            tree: info.tree,
+            passes: still.passes,
+            spp: still.spp,
+            convergence: still.convergence,
+            seconds_total: still.seconds,
+            last_pass: still.last_pass.clone(),
+            rendered: all.clone(),
+            rays_per_second: all.rays as f64 / seconds,
+            samples_per_second: all.samples as f64 / seconds,
+            bricks_produced: still.cache.bricks_produced,
+            bricks_produced_per_pass,
+            rays_finished_per_pass: still.rays_finished_per_pass.clone(),
+            cache: still.cache,
+            hit_rate: still.cache.hit_rate(),
+            pool: *cache.layout(),
+            slots_in_use: cache.occupancy().0,
+            tiles_in_use: cache.occupancy().1,
+            distinct_bricks: cache.brick_sharing().0,
+            brick_references: cache.brick_sharing().1,
+            distinct_tiles: cache.tile_sharing().0,
+            tile_references: cache.tile_sharing().1,
+            depth_range: None,
+            bytes_read: None,
+            peak_rss_bytes: None,
+            reads: None,
+        }
+    }
 }

@@ -30,6 +30,16 @@ pub struct Outcome {
     pub error: Option<anyhow::Error>,
 }
 
+/// The view the user ended with, as `--camera-out` writes it.
+#[derive(Debug, serde::Serialize)]
+struct FinalView {
+    camera: Camera,
+    window: [f64; 2],
+    /// The transfer function's preset or file; `None` when it was edited and not saved.
+    tf: Option<String>,
+    render_command: String,
+}
+
 /// Everything the viewer was started with besides the session.
 #[derive(Debug)]
 pub struct Setup {
@@ -39,6 +49,8 @@ pub struct Setup {
     pub exit_when_converged: bool,
     pub screenshot: Option<PathBuf>,
     pub record: Option<PathBuf>,
+    /// Where the final view is written as JSON on exit ([`FinalView`]).
+    pub camera_out: Option<PathBuf>,
     /// Where the S key writes.
     pub snapshot: PathBuf,
     pub target_fps: f32,
@@ -414,6 +426,17 @@ impl ViewerApp {
             && let Err(e) = output::write_frames_csv(path, &self.rows)
         {
             self.fail(e);
+        }
+        if let Some(path) = self.setup.camera_out.clone() {
+            let view = FinalView {
+                camera: self.camera,
+                window: self.setup.tf.window(),
+                tf: self.setup.tf.spec().map(str::to_string),
+                render_command: self.render_command(),
+            };
+            if let Err(e) = output::write_json(&path, &view) {
+                self.fail(e);
+            }
         }
         if self.setup.print_camera_on_exit {
             // Unattended runs report the final camera (the tests compare it with the analytic one).

@@ -14,6 +14,7 @@ const DROPPED: &[(&str, bool)] = &[
     ("--exit-when-converged", false),
     ("--screenshot", true),
     ("--record", true),
+    ("--camera-out", true),
     ("--target-fps", true),
     ("--max-frames", true),
     ("--eye", true),

@@ -50,6 +50,11 @@ pub struct ViewArgs {
     /// Write per-frame statistics (the columns of `render --path`'s frames.csv) to this file on exit.
     #[arg(long, value_name = "FILE.csv")]
     pub record: Option<PathBuf>,
+    /// On exit, write the final view as JSON: camera (eye, target, up, fov or ortho), window, transfer
+    /// function and the `gigavox render` command that renders it (how `gigavox.view()` in Python gets
+    /// the camera back).
+    #[arg(long, value_name = "FILE.json")]
+    pub camera_out: Option<PathBuf>,
     /// Frame rate to hold while the camera moves, by lowering the resolution (down to 1/8 per axis).
     #[arg(long, default_value_t = 20.0, allow_negative_numbers = true)]
     pub target_fps: f32,
@@ -105,6 +110,7 @@ pub fn run(a: ViewArgs) -> anyhow::Result<()> {
         exit_when_converged: a.exit_when_converged,
         screenshot: a.screenshot.clone(),
         record: a.record.clone(),
+        camera_out: a.camera_out.clone(),
         snapshot: r.output.clone(),
         target_fps: a.target_fps,
         max_frames: a.max_frames,

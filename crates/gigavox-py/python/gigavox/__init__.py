@@ -17,20 +17,30 @@ order. World space is (x, y, z) as everywhere in gigavox: a volume of shape (Z, 
 
 from __future__ import annotations
 
+import builtins
 import math
 import os
+import shutil
+import subprocess
 import sys
-from typing import Any, Callable, Optional, Sequence, Tuple, Union
+import tempfile
+import weakref
+from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple, Union
 
 import numpy as np
 
 from . import _gigavox
-from ._gigavox import ArgumentError, Error, FileError
+from ._gigavox import ArgumentError, ConvergenceError, Error, FileError
+
+#: The package's version (the Rust crates' version).
+__version__: str = _gigavox.__version__
 
 __all__ = [
+    "__version__",
     "Error",
     "ArgumentError",
     "FileError",
+    "ConvergenceError",
     "Volume",
     "Renderer",
     "Camera",
@@ -39,6 +49,7 @@ __all__ = [
     "open",
     "scene",
     "convert",
+    "view",
     "PRESETS",
     "SCENES",
 ]
@@ -67,6 +78,10 @@ def _spacing(spacing: Any) -> Tuple[float, float, float]:
     if any(v <= 0 for v in t):
         raise ArgumentError(f"spacing must be positive, got {spacing!r}")
     return t
+
+
+def _origin(origin: Any) -> Tuple[float, float, float]:
+    return _triple(origin, "origin (z, y, x)")
 
 
 def _check_dtype(dtype: Any) -> np.dtype:
@@ -101,19 +116,61 @@ def _bytes(value: Union[int, str], what: str) -> int:
     raise ArgumentError(f"{what} must be a byte count or a size such as '256MiB', got {value!r}")
 
 
+def _declared_chunks(array: Any) -> Optional[Tuple[int, int, int]]:
+    """The chunk shape an array-like reads in, when it says: zarr's shards (one read decodes a whole
+    shard's index) or chunks, dask's ``chunksize``, h5py's ``chunks``."""
+    for attribute in ("shards", "chunksize", "chunks"):
+        value = getattr(array, attribute, None)
+        try:
+            chunks = tuple(int(v) for v in value)  # type: ignore[union-attr]
+        except (TypeError, ValueError):
+            continue  # absent, None, or dask's tuple of tuples
+        if len(chunks) == 3 and all(v > 0 for v in chunks):
+            return chunks  # type: ignore[return-value]
+    return None
+
+
+def _block_shape(array: Any, shape: Tuple[int, int, int], brick: int, itemsize: int) -> Tuple[int, int, int]:
+    """The aligned blocks a level is read in: its chunks, each axis grown by whole chunks to at least a
+    brick (fewer, larger reads), while a block stays under 64 MiB; a brick where it declares none."""
+    chunks = _declared_chunks(array)
+    if chunks is None:
+        return (brick, brick, brick)
+    block = list(chunks)
+    for axis in range(3):
+        while block[axis] < brick and block[axis] < shape[axis]:
+            grown = block[axis] + chunks[axis]
+            if math.prod(block) // block[axis] * grown * itemsize > 64 << 20:
+                break
+            block[axis] = grown
+    return (block[0], block[1], block[2])
+
+
 class Volume:
     """A volume ready to render. Build one with :meth:`from_numpy`, :meth:`from_array`,
-    :func:`gigavox.open` or :func:`gigavox.scene`."""
+    :func:`gigavox.open` or :func:`gigavox.scene`.
 
-    __slots__ = ("_inner", "_source")
+    The volume occupies the world box ``bounds``: from ``origin`` (the outer corner of voxel 0, given
+    in array order (z, y, x) like ``spacing``) over ``extent``. Cameras are in world (x, y, z).
+    """
 
-    def __init__(self, inner: "_gigavox.Volume", source: Any = None) -> None:
+    __slots__ = ("_inner", "_source", "_origin")
+
+    def __init__(self, inner: "_gigavox.Volume", source: Any = None,
+                 origin: Sequence[float] = (0.0, 0.0, 0.0)) -> None:
         self._inner = inner
         self._source = source  # keeps a lazy array-like alive
+        self._origin = _origin(origin)
+
+    def with_origin(self, origin: Sequence[float]) -> "Volume":
+        """The same volume (the same data, nothing copied) placed with its voxel 0's outer corner at
+        ``origin`` (z, y, x)."""
+        return Volume(self._inner, self._source, origin)
 
     @classmethod
     def from_numpy(cls, array: np.ndarray, spacing: Sequence[float] = (1.0, 1.0, 1.0), *, n: int = 2,
-                   brick: int = _DEFAULT_BRICK, name: str = "numpy array") -> "Volume":
+                   brick: int = _DEFAULT_BRICK, name: str = "numpy array",
+                   origin: Sequence[float] = (0.0, 0.0, 0.0)) -> "Volume":
         """A dense in-memory volume from a 3-D array (z, y, x) of uint8, uint16, int16 or float32.
 
         A read-only C-contiguous array (``np.load(path, mmap_mode="r")``, or after
@@ -121,8 +178,9 @@ class Volume:
         pyramid (1/7 of its size for ``n=2``) are made. A writable array is copied once (a renderer must
         not see voxels change under it); a non-contiguous one is made contiguous first. The image equals
         ``gigavox render`` of the same bytes as a raw file, bit for bit.
-        ``spacing`` is the voxel size per array axis (z, y, x) in world units; ``n`` the tree's branching
-        factor, ``brick`` the brick edge M.
+        ``spacing`` is the voxel size per array axis (z, y, x) in world units; ``origin`` the world
+        position of voxel 0's outer corner, also (z, y, x); ``n`` the tree's branching factor,
+        ``brick`` the brick edge M. Values must be finite (NaN and inf raise :class:`ArgumentError`).
         """
         if not isinstance(array, np.ndarray):
             raise ArgumentError(
@@ -134,15 +192,21 @@ class Volume:
         array = np.ascontiguousarray(array, dtype=dt)
         if 0 in array.shape:
             raise ArgumentError(f"array shape {array.shape} has an empty axis")
-        return cls(_gigavox.from_numpy(array, _spacing(spacing), int(n), int(brick), str(name)))
+        inner = _gigavox.from_numpy(array, _spacing(spacing), int(n), int(brick), str(name))
+        # A weak reference only (the renderer holds the voxels): `gigavox.view` re-reads the array.
+        return cls(inner, ("numpy", weakref.ref(array)), _origin(origin))
 
     @classmethod
     def from_array(cls, array: Any, spacing: Sequence[float] = (1.0, 1.0, 1.0), *, n: int = 2,
                    brick: int = _DEFAULT_BRICK, value_range: Optional[Tuple[float, float]] = None,
-                   name: Optional[str] = None) -> "Volume":
+                   name: Optional[str] = None, origin: Sequence[float] = (0.0, 0.0, 0.0),
+                   read_cache: Union[int, str] = "256MiB") -> "Volume":
         """A lazy volume over any array-like with ``shape``, ``dtype`` and slicing (zarr-python arrays,
         dask arrays, h5py datasets, numpy memmaps): bricks are read on demand, each through one slice
-        ``array[z0:z1, y0:y1, x0:x1]`` of the brick's box (with its 1-voxel border), as the rays ask.
+        ``array[z0:z1, y0:y1, x0:x1]``, as the rays ask. Slices are whole chunks (zarr's shards or
+        chunks, dask's and h5py's chunks; brick-sized blocks for arrays that declare none), grown to at
+        least a brick per axis: each is read once and kept, up to ``read_cache`` bytes, for every brick
+        that overlaps it, so a chunk is decompressed or computed once rather than once per brick.
 
         ``array`` may also be a sequence of levels, finest first, each reduced by ``n`` per axis (an
         OME-Zarr multiscale's arrays): coarse bricks then read the coarse levels. Levels coarser than the
@@ -150,7 +214,9 @@ class Volume:
         reads the whole array once, slab by slab (never all in memory).
 
         Integer data is normalised over its type's range; float32 needs ``value_range=(lo, hi)`` or it
-        is computed by scanning the coarsest given level slab by slab.
+        is computed by scanning the coarsest given level slab by slab. As with :meth:`from_numpy`,
+        voxels must be finite: a brick holding NaN or inf makes the render that reads it raise
+        :class:`ArgumentError`. ``spacing`` and ``origin`` as in :meth:`from_numpy`.
         """
         levels = list(array) if isinstance(array, (list, tuple)) else [array]
         if not levels:
@@ -192,11 +258,12 @@ class Volume:
             value_range = (lo, hi) if lo <= hi else (0.0, 1.0)
         if name is None:
             name = type(levels[0]).__name__
-        inner = _gigavox.from_array(read, shapes, _DTYPES[dtype],
+        blocks = [_block_shape(level, shape, int(brick), dtype.itemsize) for level, shape in zip(levels, shapes)]
+        inner = _gigavox.from_array(read, shapes, blocks, _bytes(read_cache, "read_cache"), _DTYPES[dtype],
                                     _spacing(spacing), int(n), int(brick),
                                     None if value_range is None else (float(value_range[0]), float(value_range[1])),
                                     str(name))
-        return cls(inner, levels)
+        return cls(inner, levels, _origin(origin))
 
     @property
     def shape(self) -> Tuple[int, int, int]:
@@ -214,6 +281,28 @@ class Volume:
         return self._inner.extent
 
     @property
+    def origin(self) -> Tuple[float, float, float]:
+        """World position of voxel 0's outer corner, in array order (z, y, x) like ``spacing``."""
+        return self._origin
+
+    @property
+    def bounds(self) -> Tuple[Tuple[float, float, float], Tuple[float, float, float]]:
+        """The world box the volume occupies, ``((x0, y0, z0), (x1, y1, z1))``."""
+        lo = self._offset()
+        return lo, tuple(lo[i] + self.extent[i] for i in range(3))  # type: ignore[return-value]
+
+    @property
+    def centre(self) -> Tuple[float, float, float]:
+        """The centre of ``bounds``, world (x, y, z)."""
+        lo, hi = self.bounds
+        return tuple((lo[i] + hi[i]) * 0.5 for i in range(3))  # type: ignore[return-value]
+
+    def _offset(self) -> Tuple[float, float, float]:
+        """``origin`` in world order (x, y, z): where the renderer's own box [0, extent] is moved to."""
+        z, y, x = self._origin
+        return (x, y, z)
+
+    @property
     def name(self) -> str:
         return self._inner.name
 
@@ -224,11 +313,21 @@ class Volume:
 
     @property
     def default_window(self) -> Tuple[float, float]:
+        """The window (data units, mapped onto the transfer function's [0, 1]) that :meth:`Renderer.render`
+        uses when given none: the data's range (a store's measured range, a type's full range for
+        integer arrays, the finite min and max of float data)."""
         return self._inner.default_window
 
     @property
     def default_tf(self) -> str:
+        """The transfer function preset :meth:`Renderer.render` uses when given none (``"grayscale"``
+        for data; each built-in scene has its own). See :meth:`TransferFunction.presets`."""
         return self._inner.default_tf
+
+    @property
+    def view_direction(self) -> Tuple[float, float, float]:
+        """The direction (world x, y, z, from the centre towards the eye) the default camera looks from."""
+        return self._inner.view_direction
 
     @property
     def tree(self) -> dict:
@@ -236,25 +335,60 @@ class Volume:
         return self._inner.tree
 
     def __repr__(self) -> str:
-        return self._inner.__repr__()
+        text = self._inner.__repr__()
+        if any(self._origin):
+            text = text[:-1] + f", origin (z, y, x) = {self._origin}>"
+        return text
 
 
-def open(location: Union[str, "os.PathLike[str]"]) -> Volume:  # noqa: A001 - the package's verb
+def open(location: Union[str, "os.PathLike[str]"], *,  # noqa: A001 - the package's verb
+         origin: Sequence[float] = (0.0, 0.0, 0.0)) -> Volume:
     """An OME-Zarr store made by ``gigavox convert`` (or another writer): a folder or an http(s):// URL.
-    Bricks stream from it as the rays ask."""
-    return Volume(_gigavox.open_store(os.fspath(location)))
+    Bricks stream from it as the rays ask. ``origin`` as in :meth:`Volume.from_numpy`."""
+    return Volume(_gigavox.open_store(os.fspath(location)), os.fspath(location), _origin(origin))
 
 
 def scene(name: str, *, levels: Optional[int] = None, n: Optional[int] = None, brick: Optional[int] = None,
           seed: int = 1) -> Volume:
     """A built-in procedural scene (``sponge``, ``noise``, ``sphere``, ``torus``) with ``gigavox render``'s
     defaults; ``levels`` is the tree depth (virtual resolution M·N^(levels−1))."""
-    return Volume(_gigavox.scene(str(name), levels, n, brick, int(seed)))
+    return Volume(_gigavox.scene(str(name), levels, n, brick, int(seed)), ("scene", str(name), levels, n, brick,
+                                                                          int(seed)))
+
+
+def _unit(v: Sequence[float], what: str) -> Tuple[float, float, float]:
+    t = _triple(v, what)
+    norm = math.sqrt(sum(c * c for c in t))
+    if norm == 0:
+        raise ArgumentError(f"{what} must not be zero")
+    return (t[0] / norm, t[1] / norm, t[2] / norm)
+
+
+def _rotation_from_y(up: Sequence[float]) -> Callable[[Sequence[float]], Tuple[float, float, float]]:
+    """The shortest rotation taking +y to ``up`` (a unit vector), as a function on vectors: orbits and
+    framings are defined for y-up and turned by it, so every ``up`` gets the same camera moves (for
+    z-up, azimuth 0 looks from −y, the front of a scanner's patient, and +x stays +x)."""
+    ux, uy, uz = up
+    if uy < -1.0 + 1e-9:  # up = −y: half a turn about x
+        return lambda v: (v[0], -v[1], -v[2])
+    # Rodrigues' formula with axis y × up = (uz, 0, −ux), cos θ = uy, sin θ = |axis|.
+    k = 1.0 / (1.0 + uy)
+
+    def rotate(v: Sequence[float]) -> Tuple[float, float, float]:
+        x, y, z = v
+        # R = I + [a]× + [a]×² / (1 + cos θ) with a = (uz, 0, −ux).
+        ax, az = uz, -ux
+        cx, cy, cz = -az * y, az * x - ax * z, ax * y  # a × v
+        dx, dy, dz = -az * cy, az * cx - ax * cz, ax * cy  # a × (a × v)
+        return (x + cx + k * dx, y + cy + k * dy, z + cz + k * dz)
+
+    return rotate
 
 
 class Camera:
     """A pinhole (or orthographic, with ``ortho`` = frame width in world units) camera; right-handed,
-    ``fov`` vertical in degrees; positions in world (x, y, z)."""
+    ``fov`` vertical in degrees; positions in world (x, y, z). ``up`` is the world direction that is up
+    in the image: (0, 1, 0) by default, (0, 0, 1) for most CT and microscopy data."""
 
     __slots__ = ("eye", "target", "up", "fov", "ortho")
 
@@ -269,41 +403,90 @@ class Camera:
     @classmethod
     def orbit(cls, target: Sequence[float], distance: float, azimuth: float = 0.0, elevation: float = 0.0,
               *, up: Sequence[float] = (0.0, 1.0, 0.0), fov: float = 30.0) -> "Camera":
-        """A camera ``distance`` from ``target``, turned ``azimuth`` degrees about the y axis (0 looks
-        along −z) and raised ``elevation`` degrees."""
+        """A camera ``distance`` from ``target``, turned ``azimuth`` degrees about ``up`` and raised
+        ``elevation`` degrees towards it (in (−90, 90)).
+
+        For y-up, azimuth 0 looks along −z and azimuth 90 from +x. Any other ``up`` turns that orbit by
+        the shortest rotation taking +y to ``up``: with z-up, azimuth 0 looks along +y (from the front),
+        90 from +x, and elevation 90 would look straight down.
+        """
         t = _triple(target, "target")
         d = float(distance)
         if not (d > 0 and math.isfinite(d)):
             raise ArgumentError(f"distance must be positive and finite, got {distance!r}")
-        az, el = math.radians(float(azimuth)), math.radians(float(elevation))
-        offset = (d * math.cos(el) * math.sin(az), d * math.sin(el), d * math.cos(el) * math.cos(az))
-        return cls(tuple(t[i] + offset[i] for i in range(3)), t, up, fov)
+        el_deg = float(elevation)
+        if not -90.0 < el_deg < 90.0:
+            raise ArgumentError(f"elevation must be in (-90, 90) degrees (the view would be parallel to up), "
+                                f"got {elevation!r}")
+        u = _unit(up, "up")
+        az, el = math.radians(float(azimuth)), math.radians(el_deg)
+        offset = _rotation_from_y(u)((d * math.cos(el) * math.sin(az), d * math.sin(el),
+                                      d * math.cos(el) * math.cos(az)))
+        return cls(tuple(t[i] + offset[i] for i in range(3)), t, u, fov)
 
     @classmethod
-    def framing(cls, volume: Volume, direction: Sequence[float] = (0.55, 0.45, 0.7), fov: float = 30.0) -> "Camera":
-        """A camera looking at the volume's centre from ``direction`` that frames all of it."""
-        ext = volume.extent
-        centre = tuple(e * 0.5 for e in ext)
-        radius = math.sqrt(sum(e * e for e in ext)) * 0.5
-        dx = _triple(direction, "direction")
-        norm = math.sqrt(sum(v * v for v in dx))
-        if norm == 0:
-            raise ArgumentError("direction must not be zero")
-        dist = radius / math.sin(math.radians(fov) * 0.5) * 1.02
-        return cls(tuple(centre[i] + dx[i] / norm * dist for i in range(3)), centre, (0.0, 1.0, 0.0), fov)
+    def turntable(cls, target: Union["Volume", Sequence[float]], frames: int, *, distance: Optional[float] = None,
+                  elevation: float = 20.0, start: float = 0.0, up: Sequence[float] = (0.0, 1.0, 0.0),
+                  fov: float = 30.0) -> List["Camera"]:
+        """``frames`` cameras evenly spaced on one full turn about ``up`` (an :meth:`orbit` each, azimuth
+        ``start + 360·k/frames``), for a movie. ``target`` is a point or a :class:`Volume` (its centre,
+        and by default the distance that frames all of it)."""
+        count = int(frames)
+        if count < 1:
+            raise ArgumentError(f"frames must be at least 1, got {frames!r}")
+        if isinstance(target, Volume):
+            centre = target.centre
+            if distance is None:
+                lo, hi = target.bounds
+                radius = math.sqrt(sum((hi[i] - lo[i]) ** 2 for i in range(3))) * 0.5
+                distance = _framing_distance(radius, float(fov))
+            target = centre
+        if distance is None:
+            raise ArgumentError("turntable needs a distance when the target is a point")
+        return [cls.orbit(target, distance, float(start) + 360.0 * k / count, elevation, up=up, fov=fov)
+                for k in range(count)]
+
+    @classmethod
+    def framing(cls, volume: "Volume", direction: Optional[Sequence[float]] = None, fov: float = 30.0, *,
+                up: Sequence[float] = (0.0, 1.0, 0.0)) -> "Camera":
+        """A camera looking at the volume's centre from ``direction`` (world, from the centre towards the
+        eye) that frames all of it: the rule ``gigavox render`` and the viewers use. ``direction``
+        defaults to the volume's own three-quarter view, turned with ``up`` as :meth:`orbit` turns."""
+        if not isinstance(volume, Volume):
+            raise ArgumentError(f"framing needs a gigavox.Volume, got {type(volume).__name__}")
+        u = _unit(up, "up")
+        if direction is None:
+            direction = _rotation_from_y(u)(volume.view_direction)
+        d = _unit(direction, "direction")
+        eye, target = _gigavox.framing(volume.extent, d, u, float(fov))
+        offset = volume._offset()
+        return cls(tuple(eye[i] + offset[i] for i in range(3)), tuple(target[i] + offset[i] for i in range(3)),
+                   u, fov)
 
     def _tuple(self):
         return (self.eye, self.target, self.up, self.fov, self.ortho)
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, Camera) and self._tuple() == other._tuple()
 
     def __repr__(self) -> str:
         extra = f", ortho={self.ortho}" if self.ortho is not None else ""
         return f"Camera(eye={self.eye}, target={self.target}, up={self.up}, fov={self.fov}{extra})"
 
 
+def _framing_distance(radius: float, fov: float) -> float:
+    """The framing rule's distance for a bounding sphere of ``radius`` (as :meth:`Camera.framing`)."""
+    eye, target = _gigavox.framing((radius * 2.0, 0.0, 0.0), (1.0, 0.0, 0.0), (0.0, 1.0, 0.0), fov)
+    return eye[0] - target[0]
+
+
 class TransferFunction:
-    """Control points ``[value, r, g, b, extinction]`` (value in [0, 1] over the window; extinction per
-    world unit), linearly interpolated; or a named preset (see :data:`PRESETS`) whose extinctions scale
-    with the volume's size."""
+    """What a voxel looks like: control points ``[value, r, g, b, extinction]``, linearly
+    interpolated. ``value`` in [0, 1] runs over the render's ``window`` (data units: ``window[0]`` maps
+    to 0, ``window[1]`` to 1); ``r, g, b`` in [0, 1] are the colour; ``extinction`` (≥ 0, per world unit)
+    is how opaque a unit length of that value is (a slab of length L transmits exp(−extinction·L)).
+    Or a named preset (see :meth:`presets`), whose extinctions are per the volume's largest world extent
+    so that a preset looks alike at any scale."""
 
     __slots__ = ("_spec",)
 
@@ -312,6 +495,8 @@ class TransferFunction:
 
     @classmethod
     def from_points(cls, points: Sequence[Sequence[float]]) -> "TransferFunction":
+        """Control points ``[[value, r, g, b, extinction], ...]`` (values increasing; checked when
+        rendering, with :class:`ArgumentError` naming the bad point)."""
         pts = []
         for p in points:
             try:
@@ -325,14 +510,39 @@ class TransferFunction:
 
     @classmethod
     def preset(cls, name: str) -> "TransferFunction":
+        """A named preset (one of :data:`PRESETS`: ``grayscale``, ``bone``, ``cloud``, ``fire``, ...),
+        scaled to the volume it renders; :meth:`presets` lists their points."""
         if name not in PRESETS:
             raise ArgumentError(f"unknown transfer function preset {name!r} (presets: {', '.join(PRESETS)})")
         return cls(name)
 
     @classmethod
     def from_file(cls, path: Union[str, "os.PathLike[str]"]) -> "TransferFunction":
-        """A JSON file ``{"points": [[value, r, g, b, extinction], ...]}`` (read at render time)."""
+        """A JSON file ``{"points": [[value, r, g, b, extinction], ...]}`` (read at render time), as
+        ``gigavox render --tf FILE`` reads it."""
         return cls(os.fspath(path))
+
+    @staticmethod
+    def presets(volume: Optional["Volume"] = None) -> Dict[str, List[List[float]]]:
+        """Every preset's control points, by name: scaled for ``volume`` (extinctions per its largest
+        world extent), or for a volume one world unit across."""
+        size = 1.0 if volume is None else max(volume.extent)
+        return {name: [list(p) for p in _gigavox.preset_points(name, size)] for name in PRESETS}
+
+    def points(self, volume: Optional["Volume"] = None) -> List[List[float]]:
+        """The control points this transfer function renders with (a preset's scaled for ``volume`` as
+        in :meth:`presets`)."""
+        if isinstance(self._spec, str):
+            if self._spec in PRESETS:
+                return self.presets(volume)[self._spec]
+            import json
+
+            try:
+                with builtins.open(self._spec) as f:
+                    return [list(map(float, p)) for p in json.load(f)["points"]]
+            except (OSError, ValueError, KeyError, TypeError) as e:
+                raise FileError(f"{self._spec}: not a transfer function file ({e})") from None
+        return [list(p) for p in self._spec]
 
     def __repr__(self) -> str:
         return f"TransferFunction({self._spec!r})"
@@ -340,28 +550,90 @@ class TransferFunction:
 
 class Image(np.ndarray):
     """A rendered image: a numpy array (h, w, 4) — uint8 straight alpha, or float32 premultiplied —
-    that notebooks display (``_repr_png_``)."""
+    that notebooks display (``_repr_png_``) and :meth:`save` writes as PNG. Slices of it stay images
+    where they still are one ((h, w) grey, (h, w, 3) RGB)."""
 
-    def _repr_png_(self) -> bytes:
+    def _rgba8(self) -> Optional[np.ndarray]:
+        """The image as (h, w, 4) uint8 straight alpha, or None when this array is no image."""
         a = np.asarray(self)
+        if a.ndim == 2:
+            a = a[..., None]
+        if a.ndim != 3 or a.shape[0] == 0 or a.shape[1] == 0 or a.shape[2] not in (1, 3, 4):
+            return None
         if a.dtype != np.uint8:
-            alpha = np.clip(a[..., 3:4], 0.0, 1.0)
-            with np.errstate(invalid="ignore", divide="ignore"):
-                rgb = np.where(alpha > 0, np.clip(a[..., :3] / alpha, 0.0, 1.0), 0.0)
-            a = (np.concatenate([rgb, alpha], axis=-1) * 255.0 + 0.5).astype(np.uint8)
-        return _gigavox.encode_png(np.ascontiguousarray(a))
+            if not np.issubdtype(a.dtype, np.floating):
+                return None
+            a = a.astype(np.float32)
+            if a.shape[2] == 4:
+                alpha = np.clip(a[..., 3:4], 0.0, 1.0)
+                with np.errstate(invalid="ignore", divide="ignore"):
+                    rgb = np.where(alpha > 0, np.clip(a[..., :3] / alpha, 0.0, 1.0), 0.0)
+                a = np.concatenate([rgb, alpha], axis=-1)
+            a = (np.clip(a, 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
+        if a.shape[2] == 1:
+            a = np.repeat(a, 3, axis=2)
+        if a.shape[2] == 3:
+            a = np.concatenate([a, np.full(a.shape[:2] + (1,), 255, np.uint8)], axis=2)
+        return np.ascontiguousarray(a)
+
+    def _repr_png_(self) -> Optional[bytes]:
+        rgba = self._rgba8()
+        return None if rgba is None else _gigavox.encode_png(rgba)
+
+    def save(self, path: Union[str, "os.PathLike[str]"]) -> None:
+        """Writes the image as an RGBA PNG (a float image is un-premultiplied and quantised as for
+        display). The file appears whole or not at all (written beside it, then renamed)."""
+        target = os.fspath(path)
+        if not target.lower().endswith(".png"):
+            raise ArgumentError(f"Image.save writes PNG files; {target!r} does not end in .png")
+        rgba = self._rgba8()
+        if rgba is None:
+            raise ArgumentError(f"an array of shape {self.shape} and dtype {self.dtype} is not an image")
+        png = _gigavox.encode_png(rgba)
+        folder = os.path.dirname(os.path.abspath(target))
+        import tempfile
+
+        try:
+            fd, tmp = tempfile.mkstemp(prefix=".gigavox-", suffix=".png", dir=folder)
+        except OSError as e:
+            raise FileError(f"cannot write {target}: {e}") from None
+        try:
+            with os.fdopen(fd, "wb") as f:
+                f.write(png)
+            os.replace(tmp, target)
+        except OSError as e:
+            try:
+                os.unlink(tmp)
+            except OSError:
+                pass
+            raise FileError(f"cannot write {target}: {e}") from None
 
 
 def _as_image(a: np.ndarray) -> Image:
     return a.view(Image)
 
 
+def _convergence_message(stats: dict, max_passes: int) -> str:
+    why = stats.get("convergence")
+    passes = stats.get("passes")
+    if why == "pass_limit":
+        return (f"the still stopped at max_passes={max_passes} after {passes} passes with rays unfinished; "
+                "pass a larger max_passes (small pools need more, cheaper passes)")
+    return (f"the still stopped after {passes} passes: the brick or node pool is smaller than this view's "
+            "working set; pass a larger brick_pool or node_pool to Renderer")
+
+
 class Renderer:
     """Renders one volume. Its pools (``node_pool``, ``brick_pool``: bytes or sizes such as '256MiB')
-    persist between calls, so repeated :meth:`frame` calls stream like an interactive viewer.
+    are fixed-size caches that persist between calls, so repeated :meth:`frame` calls stream like an
+    interactive viewer; a still converges to the exact full-detail image with any brick pool that
+    holds a few bricks (smaller pools take more passes).
 
     ``backend``: ``"auto"`` (a hardware GPU if there is one, else the CPU), ``"gpu"`` (any adapter,
     software ones included) or ``"cpu"``.
+
+    A renderer may be shared by threads: calls take turns (one renders while the others wait, without
+    holding the GIL), and :meth:`reset` waits for a render in progress.
     """
 
     def __init__(self, volume: Volume, backend: str = "auto", *, node_pool: Union[int, str] = "16MiB",
@@ -383,7 +655,9 @@ class Renderer:
 
     @property
     def stats(self) -> Optional[dict]:
-        """Statistics of the last render or frame: the keys of ``gigavox render --stats``."""
+        """Statistics of the last render or frame: the keys of ``gigavox render --stats`` (passes,
+        convergence, rays and samples, bricks produced, pool use, ``bytes_read`` from disk, and
+        ``reads``: calls of a lazy volume's slicing, None for other volumes)."""
         import json
 
         text = self._inner.stats_json
@@ -413,34 +687,70 @@ class Renderer:
                 raise ArgumentError(f"window must be (lo, hi), got {window!r}") from None
             window = (lo, hi)
         if background is not None:
-            background = list(_triple(background[:3], "background")) + [float(background[3])] \
-                if len(background) == 4 else None
-            if background is None:
-                raise ArgumentError("background must be (r, g, b, a)")
+            try:
+                background = [float(v) for v in background]
+            except (TypeError, ValueError):
+                raise ArgumentError(f"background must be (r, g, b, a) in [0, 1], got {background!r}") from None
+            if len(background) != 4:
+                raise ArgumentError(f"background must be (r, g, b, a) in [0, 1], got {background!r}")
         dt = np.dtype(dtype)
         if dt not in (np.dtype(np.uint8), np.dtype(np.float32)):
             raise ArgumentError(f"dtype must be uint8 or float32, got {dt}")
-        out = self._inner.render(None if camera is None else camera._tuple(), (w, h), tf, window, str(shading),
-                                 int(spp), float(lod_bias), float(step), float(termination), background,
-                                 float(depth_opacity), int(max_passes), dt == np.float32, bool(depth),
-                                 interactive)
-        if depth:
-            return _as_image(out[0]), out[1]
-        return _as_image(out)
+        view = None
+        if camera is not None:
+            # The renderer's box is [0, extent]; the volume's is moved by its origin.
+            o = self._volume._offset()
+            eye = tuple(camera.eye[i] - o[i] for i in range(3))
+            target = tuple(camera.target[i] - o[i] for i in range(3))
+            view = (eye, target, camera.up, camera.fov, camera.ortho)
+        out = self._inner.render(view, (w, h), tf, window, str(shading), int(spp), float(lod_bias), float(step),
+                                 float(termination), background, float(depth_opacity), int(max_passes),
+                                 dt == np.float32, bool(depth), interactive)
+        result = (_as_image(out[0]), out[1]) if depth else _as_image(out)
+        if not interactive:
+            stats = self.stats or {}
+            if stats.get("convergence") != "converged":
+                raise ConvergenceError(_convergence_message(stats, int(max_passes)), result, stats)
+        return result
 
     def render(self, camera: Optional[Camera] = None, size: Tuple[int, int] = (512, 512), *, tf: Any = None,
                window: Optional[Tuple[float, float]] = None, shading: str = "phong", spp: int = 4,
                lod_bias: float = 1.0, step: float = 0.5, termination: float = 0.99,
                background: Optional[Sequence[float]] = None, depth_opacity: float = 0.5, max_passes: int = 100_000,
                dtype: Any = np.uint8, depth: bool = False):
-        """A still image converged to full detail: repeated passes until no ray asks for more, then
-        ``spp`` jittered sub-pixel rays per pixel averaged (as ``gigavox render``).
+        """A still image converged to full detail: the very still ``gigavox render`` makes (the same
+        bytes on the CPU backend). Each pass continues only the rays that stopped where data was not
+        yet in the pools, until every ray is done; then ``spp`` jittered sub-pixel positions are
+        converged the same way and averaged.
 
-        Returns an :class:`Image` (h, w, 4): uint8 straight alpha, or float32 premultiplied with
-        ``dtype=numpy.float32``; with ``depth=True`` a tuple ``(image, depth)`` where depth (h, w)
-        float32 is the world distance at which each ray reached ``depth_opacity`` (inf: never).
-        ``camera`` defaults to one framing the whole volume; ``tf`` to the volume's preset; ``window``
-        (data units, mapped onto the transfer function's [0, 1]) to the data's range.
+        Parameters:
+            camera: a :class:`Camera` in world coordinates; default: :meth:`Camera.framing` of the volume.
+            size: ``(width, height)`` in pixels, each 1–16384.
+            tf: a :class:`TransferFunction`, a preset name, a JSON file or a list of points; default:
+                the volume's ``default_tf``.
+            window: ``(lo, hi)`` in data units, mapped onto the transfer function's [0, 1]; default: the
+                volume's ``default_window``.
+            shading: ``"phong"`` (lit by a headlight from the gradient) or ``"none"`` (emission and
+                absorption only).
+            spp: sub-pixel rays per pixel, 1–1024 (anti-aliasing).
+            lod_bias: level of detail: 1 samples voxels about a pixel wide; 2 coarser and faster, 0.5
+                finer. Positive.
+            step: the sampling step in voxels of the level sampled (0.5: two samples per voxel). Positive.
+            termination: accumulated opacity in (0, 1] at which a ray stops (early ray termination).
+            background: ``(r, g, b, a)`` in [0, 1], straight alpha, composited behind the volume;
+                default transparent.
+            depth_opacity: the opacity in [0, 1] at which a ray's depth is taken (with ``depth=True``).
+            max_passes: the most passes the still may take; a still that needs more raises.
+            dtype: ``numpy.uint8`` (straight alpha) or ``numpy.float32`` (premultiplied, unquantised).
+            depth: also return the (h, w) float32 world distance at which each ray reached
+                ``depth_opacity`` (inf: never).
+
+        Returns an :class:`Image` (h, w, 4), or ``(image, depth)`` with ``depth=True``. ``stats`` then
+        holds the render's statistics.
+
+        Raises :class:`ArgumentError` for bad arguments (and pools too small for a still: fewer than
+        three bricks), :class:`ConvergenceError` when the still stops unfinished (its ``image`` and
+        ``stats`` attached), ``KeyboardInterrupt`` after the current pass on Ctrl-C.
         """
         return self._call(False, camera, size, tf, window, shading, spp, lod_bias, step, termination, background,
                           depth_opacity, max_passes, dtype, depth)
@@ -449,9 +759,10 @@ class Renderer:
               window: Optional[Tuple[float, float]] = None, shading: str = "phong", lod_bias: float = 1.0,
               step: float = 0.5, termination: float = 0.99, background: Optional[Sequence[float]] = None,
               depth_opacity: float = 0.5, dtype: Any = np.uint8, depth: bool = False):
-        """One interactive pass with what is resident, then the bricks its rays asked for are produced:
-        call it again (e.g. per displayed frame) and the image sharpens. ``stats["convergence"]`` is
-        ``"converged"`` once nothing is missing."""
+        """One interactive pass with what is resident (the finest resident ancestor where data is
+        missing), then the bricks its rays asked for are produced: call it again (e.g. per displayed
+        frame) and the image sharpens. ``stats["convergence"]`` is ``"converged"`` once nothing is
+        missing. Parameters as for :meth:`render`."""
         return self._call(True, camera, size, tf, window, shading, 1, lod_bias, step, termination, background,
                           depth_opacity, 1, dtype, depth)
 
@@ -488,20 +799,54 @@ def _progress_callback(progress: Union[bool, Callable[[int, int], None]]):
     return update, bar
 
 
-def convert(input: Union[str, "os.PathLike[str]"], output: Union[str, "os.PathLike[str]"], *,
+def _is_array_like(value: Any) -> bool:
+    return isinstance(value, np.ndarray) or (
+        hasattr(value, "shape") and hasattr(value, "dtype") and hasattr(value, "__getitem__")
+        and not isinstance(value, (str, bytes, os.PathLike)))
+
+
+def convert(input: Any, output: Union[str, "os.PathLike[str]"], *,
             shape: Optional[Tuple[int, int, int]] = None, dtype: Optional[str] = None, endian: str = "little",
             spacing: Optional[Sequence[float]] = None, n: int = 2, brick: int = _DEFAULT_BRICK,
             compression: int = 3, shard: int = 4, threads: Optional[int] = None, force: bool = False,
             progress: Union[bool, Callable[[int, int], None]] = True) -> dict:
-    """Converts a volume file or folder (raw with ``shape``/``dtype``, .nrrd, .nii, .npy, .tif, DICOM or
-    TIFF folders, OME-Zarr) into a gigavox OME-Zarr store, as ``gigavox convert`` does.
+    """Converts a volume into a gigavox OME-Zarr store (sharded, zstd-compressed, with per-brick
+    statistics), as ``gigavox convert`` does.
 
-    ``shape`` and ``spacing`` are in array order (z, y, x). ``progress``: True for a progress bar (tqdm
-    when installed, else a text bar on stderr), False for none, or a callable ``(done, total)`` in
-    slices. Returns a summary dict (shape, dtype, levels, data_range, bytes_on_disk, seconds, ...).
+    ``input`` is a file or folder (raw with ``shape``/``dtype``, .nrrd, .nii, .npy, .tif, DICOM or TIFF
+    folders, OME-Zarr), or an array: a numpy array or any array-like with ``shape``, ``dtype`` and
+    slicing (dask, zarr-python, h5py, memmaps), read a slab of z-planes at a time (a dask array is
+    computed slab by slab, never whole). The store is the same as from the array saved as ``.npy``.
+
+    ``shape`` (raw files only) and ``spacing`` are in array order (z, y, x); ``dtype`` of a raw file is
+    ``"u8"``, ``"u16"``, ``"i16"``, ``"f32"``, ...; ``n`` the tree's branching factor, ``brick`` the
+    brick edge; ``compression`` the zstd level; ``shard`` bricks per shard edge; ``force`` replaces an
+    existing output. ``progress``: True for a progress bar (tqdm when installed, else a text bar on
+    stderr), False for none, or a callable ``(done, total)`` in slices. Returns a summary dict (shape,
+    dtype, levels, data_range, bytes_on_disk, seconds, ...).
     """
     callback, bar = _progress_callback(progress)
     try:
+        if _is_array_like(input):
+            if shape is not None or dtype is not None:
+                raise ArgumentError("shape= and dtype= describe raw files; an array brings its own")
+            array_shape = tuple(int(v) for v in input.shape)
+            if len(array_shape) != 3:
+                raise ArgumentError(f"expected a 3-D array (z, y, x), got shape {array_shape}")
+            if 0 in array_shape:
+                raise ArgumentError(f"array shape {array_shape} has an empty axis")
+            dt = _check_dtype(input.dtype)
+
+            def read(z0: int, z1: int) -> np.ndarray:
+                block = input[z0:z1]
+                if hasattr(block, "compute"):  # dask
+                    block = block.compute()
+                return np.ascontiguousarray(np.asarray(block), dtype=dt)
+
+            return _gigavox.convert_array(
+                read, array_shape, _DTYPES[dt], os.fspath(output),
+                None if spacing is None else _spacing(spacing), int(n), int(brick), int(compression), int(shard),
+                None if threads is None else int(threads), bool(force), callback)
         return _gigavox.convert(
             os.fspath(input), os.fspath(output),
             None if shape is None else tuple(int(v) for v in shape), dtype, str(endian),
@@ -510,3 +855,123 @@ def convert(input: Union[str, "os.PathLike[str]"], output: Union[str, "os.PathLi
     finally:
         if bar is not None:
             bar.close()
+
+
+def _cli(command: Optional[str]) -> str:
+    """The ``gigavox`` command line program: ``command``, else $GIGAVOX_BIN, else ``gigavox`` on PATH."""
+    found = command or os.environ.get("GIGAVOX_BIN") or shutil.which("gigavox")
+    if not found or not os.path.isfile(found):
+        raise FileError("gigavox.view needs the gigavox command line program: install it with "
+                        "`cargo install --path crates/gigavox-cli`, put it on PATH or set GIGAVOX_BIN"
+                        + (f" (not found: {found})" if found else ""))
+    return found
+
+
+def _source_args(source: Any, folder: str) -> Tuple[List[str], Tuple[float, float, float]]:
+    """The ``gigavox view`` arguments that open ``source``, and the world offset of its box (origin)."""
+    if isinstance(source, (str, os.PathLike)):
+        return [os.fspath(source)], (0.0, 0.0, 0.0)
+    if isinstance(source, np.ndarray):
+        source = Volume.from_numpy(source)
+    if not isinstance(source, Volume):
+        if _is_array_like(source):
+            source = Volume.from_array(source)
+        else:
+            raise ArgumentError(f"view needs a Volume, an array, a store path or URL, or a scene name; "
+                                f"got {type(source).__name__}")
+    offset = source._offset()
+    z, y, x = source.spacing
+    spacing = ["--spacing", f"{x!r},{y!r},{z!r}"]
+    kept = source._source
+    if isinstance(kept, str):  # a store
+        return [kept], offset
+    if isinstance(kept, tuple) and kept and kept[0] == "scene":
+        _, name, levels, n, brick, seed = kept
+        args = [name, "--seed", str(seed)]
+        for flag, value in (("--levels", levels), ("--n", n), ("--brick", brick)):
+            if value is not None:
+                args += [flag, str(value)]
+        return args, offset
+    if isinstance(kept, tuple) and kept and kept[0] == "numpy":
+        array = kept[1]()
+        if array is None:
+            raise ArgumentError("this volume's numpy array no longer exists; pass the array to gigavox.view")
+        array = np.ascontiguousarray(array, dtype=_check_dtype(array.dtype))
+        path = os.path.join(folder, "volume.raw")
+        array.tofile(path)
+        zs, ys, xs = array.shape
+        return [path, "--dims", f"{xs},{ys},{zs}", "--dtype", _DTYPES[array.dtype], *spacing,
+                "--n", str(source.tree["n"]), "--brick", str(source.tree["brick"])], offset
+    # A lazy array-like: its finest level as a store (slab by slab, never whole in memory).
+    levels = kept if isinstance(kept, list) else [kept]
+    store = os.path.join(folder, "volume.zarr")
+    convert(levels[0], store, spacing=source.spacing, brick=source.tree["brick"], progress=False)
+    return [store], offset
+
+
+def view(source: Any, *, camera: Optional[Camera] = None, tf: Any = None,
+         window: Optional[Tuple[float, float]] = None, backend: str = "auto",
+         brick_pool: Union[int, str, None] = None, node_pool: Union[int, str, None] = None,
+         args: Sequence[str] = (), command: Optional[str] = None) -> Camera:
+    """Opens the interactive viewer (``gigavox view``, in a process of its own) on ``source`` and waits
+    until its window closes; returns the camera the user ended with, ready for :meth:`Renderer.render`.
+
+    ``source``: a :class:`Volume`, a numpy or lazy array (z, y, x), a store path or URL, or a scene name.
+    ``camera``, ``tf`` (preset, file, points or :class:`TransferFunction`), ``window``, ``backend`` and
+    the pool sizes start the viewer as they would start :meth:`Renderer.render`; ``args`` are further
+    ``gigavox view`` options (``gigavox view --help``). ``command`` is the ``gigavox`` program (default:
+    $GIGAVOX_BIN, then ``gigavox`` on PATH). The viewer's ``C`` key prints the current view as a
+    ``gigavox render`` command line.
+    """
+    program = _cli(command)
+    with tempfile.TemporaryDirectory(prefix="gigavox-view-") as folder:
+        argv, offset = _source_args(source, folder)
+        argv = [program, "view", *argv, "--backend", str(backend)]
+        if camera is not None:
+            if not isinstance(camera, Camera):
+                raise ArgumentError(f"camera must be a gigavox.Camera, got {type(camera).__name__}")
+            eye = [camera.eye[i] - offset[i] for i in range(3)]
+            target = [camera.target[i] - offset[i] for i in range(3)]
+            argv += ["--eye", ",".join(map(repr, eye)), "--target", ",".join(map(repr, target)),
+                     "--up", ",".join(map(repr, camera.up)), "--fov", repr(camera.fov)]
+            if camera.ortho is not None:
+                argv += ["--ortho", repr(camera.ortho)]
+        if isinstance(tf, TransferFunction):
+            tf = tf._spec
+        if isinstance(tf, (list, tuple)):
+            import json
+
+            path = os.path.join(folder, "tf.json")
+            with builtins.open(path, "w") as f:
+                json.dump({"points": TransferFunction.from_points(tf)._spec}, f)
+            tf = path
+        if tf is not None:
+            argv += ["--tf", os.fspath(tf)]
+        if window is not None:
+            lo, hi = (float(v) for v in window)
+            argv += ["--window", f"{lo!r},{hi!r}"]
+        if brick_pool is not None:
+            argv += ["--brick-pool", str(_bytes(brick_pool, "brick_pool"))]
+        if node_pool is not None:
+            argv += ["--node-pool", str(_bytes(node_pool, "node_pool"))]
+        out = os.path.join(folder, "view.json")
+        argv += [*map(str, args), "--camera-out", out]
+        done = subprocess.run(argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+        if done.returncode != 0:
+            lines = [line for line in done.stderr.splitlines() if line.strip()]
+            message = lines[-1] if lines else f"exit code {done.returncode}"
+            kind = ArgumentError if done.returncode == 2 else Error
+            raise kind(f"gigavox view: {message}")
+        import json
+
+        try:
+            with builtins.open(out) as f:
+                final = json.load(f)
+        except (OSError, ValueError) as e:
+            raise Error(f"gigavox view closed without reporting its camera ({e})") from None
+    cam = final["camera"]
+    projection = cam["projection"]
+    fov = projection.get("Perspective", {}).get("fov_y_degrees", 30.0)
+    ortho = projection.get("Orthographic", {}).get("width")
+    return Camera([cam["eye"][i] + offset[i] for i in range(3)], [cam["target"][i] + offset[i] for i in range(3)],
+                  cam["up"], fov, ortho=ortho)

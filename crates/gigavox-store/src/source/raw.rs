@@ -10,15 +10,11 @@ use crate::error::{Error, Result};
 
 pub fn open(path: &Path, options: &RawOptions) -> Result<Box<dyn SlabReader>> {
     let (Some(dims), Some(stored)) = (options.dims, options.dtype) else {
-        let missing = match (options.dims, options.dtype) {
-            (None, None) => "--dims and --dtype",
-            (None, _) => "--dims",
-            _ => "--dtype",
-        };
-        return Err(Error::BadOptions(format!(
-            "{}: a raw file needs {missing} (e.g. --dims 512,512,361 --dtype i16)",
-            path.display()
-        )));
+        return Err(Error::RawLayoutMissing {
+            path: path.to_path_buf(),
+            needs_dims: options.dims.is_none(),
+            needs_dtype: options.dtype.is_none(),
+        });
     };
     let decoder = Decoder::new(path, stored, options.endian, None, None)?;
     let header = Header {

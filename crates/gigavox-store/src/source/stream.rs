@@ -70,13 +70,14 @@ pub fn open(
             let len = file.metadata().map_err(|e| Error::open(path, e))?.len();
             let have = len.saturating_sub(file_offset + offset);
             if have != expected {
-                return Err(Error::bad(
-                    path,
-                    format!(
-                        "holds {have} bytes of samples but dims {:?} of {:?} need {expected}",
-                        header.dims, decoder.stored
-                    ),
-                ));
+                return Err(Error::SizeMismatch {
+                    path: path.to_path_buf(),
+                    have,
+                    expected,
+                    dims: header.dims,
+                    dtype: format!("{:?}", decoder.stored),
+                    ended: false,
+                });
             }
             file.seek(SeekFrom::Current(offset as i64))
                 .map_err(|e| Error::io(path, e))?;
@@ -181,13 +182,14 @@ impl<R: Read + Send> SlabReader for StreamReader<R> {
             let total =
                 self.header.dims.iter().product::<usize>() * self.decoder.stored.size_bytes();
             let got = self.planes_read * plane_bytes + filled;
-            return Err(Error::bad(
-                &self.path,
-                format!(
-                    "ends after {got} bytes of samples but dims {:?} of {:?} need {total}",
-                    self.header.dims, self.decoder.stored
-                ),
-            ));
+            return Err(Error::SizeMismatch {
+                path: self.path.clone(),
+                have: got as u64,
+                expected: total as u64,
+                dims: self.header.dims,
+                dtype: format!("{:?}", self.decoder.stored),
+                ended: true,
+            });
         }
         self.planes_read += planes;
         if self.planes_read == self.header.dims[2] {

@@ -47,6 +47,7 @@
 //!   is separate from `brick_content`'s (equal numbers name unrelated things), and the manager shares
 //!   tiles between nodes of the same level only.
 
+pub mod block_cache;
 pub mod conformance;
 pub mod dense;
 pub mod fractal;

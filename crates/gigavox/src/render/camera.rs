@@ -1,4 +1,4 @@
-//! Cameras (DESIGN.md conventions): right-handed, `eye`/`target`/`up`, vertical field of view in degrees or
+//! Cameras (docs/ARCHITECTURE.md conventions): right-handed, `eye`/`target`/`up`, vertical field of view in degrees or
 //! orthographic with a frame width in world units. Pixel `(px, py)` shoots through its centre
 //! `(px+½, py+½)`; row 0 is the top of the image.
 
@@ -23,9 +23,9 @@ pub struct Camera {
 
 #[derive(Debug, Error, PartialEq)]
 pub enum CameraError {
-    #[error("eye and target coincide at {0:?}: the view direction is undefined")]
+    #[error("eye and target coincide at {}: the view direction is undefined", point(*.0))]
     EyeAtTarget(Vec3),
-    #[error("up vector {up:?} is parallel to the view direction {forward:?}")]
+    #[error("up vector {} is parallel to the view direction {}", point(*up), point(*forward))]
     UpParallel { up: Vec3, forward: Vec3 },
     #[error("field of view must be in (0, 180) degrees (got {0})")]
     BadFov(f32),
@@ -33,6 +33,11 @@ pub enum CameraError {
     BadOrthoWidth(f32),
     #[error("image size must be at least 1×1 (got {0}×{1})")]
     BadSize(u32, u32),
+}
+
+/// A vector as people write one, `(1, 0.5, -2)`, for messages (Rust's `Vec3(1.0, 0.5, -2.0)` is not).
+pub fn point(v: Vec3) -> String {
+    format!("({}, {}, {})", v.x, v.y, v.z)
 }
 
 pub const DEFAULT_FOV_DEGREES: f32 = 30.0;
@@ -46,16 +51,23 @@ impl Camera {
 
     /// Like [`Camera::framing`], looking at the box from `direction` (from the centre towards the eye).
     pub fn framing_from(extent: Vec3, direction: Vec3) -> Self {
+        Self::framing_towards(extent, direction, Vec3::Y, DEFAULT_FOV_DEGREES)
+    }
+
+    /// The framing rule every front end uses: a camera looking at the centre of a box of `extent`
+    /// (origin at 0) from `direction`, with `up` and a vertical field of view of `fov_y_degrees`, far
+    /// enough (2 % margin) that the box's bounding sphere fits the frame's height. Callers check the
+    /// result with [`Camera::rays`] (a `direction` parallel to `up` has no image plane).
+    pub fn framing_towards(extent: Vec3, direction: Vec3, up: Vec3, fov_y_degrees: f32) -> Self {
         let centre = extent * 0.5;
         let radius = extent.length() * 0.5;
-        let fov = DEFAULT_FOV_DEGREES;
-        let distance = radius / (fov.to_radians() * 0.5).sin() * 1.02;
+        let distance = radius / (fov_y_degrees.to_radians() * 0.5).sin() * 1.02;
         let direction = direction.normalize();
         Self {
             eye: centre + direction * distance,
             target: centre,
-            up: Vec3::Y,
-            projection: Projection::Perspective { fov_y_degrees: fov },
+            up,
+            projection: Projection::Perspective { fov_y_degrees },
         }
     }
 
