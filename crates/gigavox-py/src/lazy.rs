@@ -12,8 +12,9 @@
 //! same voxels as `Volume.from_numpy` of its contents (but the root brick then reads the whole array,
 //! one slab at a time: give coarser levels to avoid that).
 //!
-//! Classification reads nothing: every node inside the volume is `Data` over the whole range (no
-//! empty-space skipping, which needs statistics), nodes beyond the real dims are `Empty`.
+//! Classification reads nothing: a node whose footprint's blocks are all cached gets their range
+//! (constant nodes and empty-space skipping, as with statistics); any other node inside the volume is
+//! `Data` over the whole range, and nodes beyond the real dims are `Empty`.
 //!
 //! Reads run on the cache manager's threads, which take the GIL for the call; the renderer releases it
 //! while rendering. The first Python exception a read raises is kept and re-raised by `render`.
@@ -21,7 +22,7 @@
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicU64, Ordering};
 
-use gigavox::brick::Voxel;
+use gigavox::brick::{Voxel, dequantize};
 use gigavox::mip::{self, DType, Normaliser, Sample};
 use gigavox::producer::block_cache::BlockCache;
 use gigavox::producer::grid::{BrickAxes, beyond_dims, fill_rows, level_dims};
@@ -152,6 +153,36 @@ impl ArrayProducer {
     /// Calls of the Python `read` so far.
     pub fn calls(&self) -> u64 {
         self.calls.load(Ordering::Relaxed)
+    }
+
+    /// A range holding every voxel of `key`'s subtree (its brick with border, and every finer level
+    /// under it), from the cached blocks' ranges alone, or `None` when a block it needs is not cached
+    /// (nothing is read to classify: a node is then `Data` over the whole range, as without statistics).
+    ///
+    /// The subtree's voxels come from the given levels at or finer than the node's (read as they are),
+    /// and levels coarser than the coarsest given one are box filters of it, whose values lie within the
+    /// range of what they filter: so the union of the node's footprints in given levels `0..=min(s, k)`
+    /// covers them all. Once a single-level source has been read for the root brick (every block, slab
+    /// by slab), every node is classified this way, and empty space is skipped as for a numpy volume.
+    fn subtree_range(&self, key: NodeKey) -> Option<[f64; 2]> {
+        let tree = self.info.tree;
+        let m = tree.brick_size as i64;
+        let s_node = (tree.depth - 1 - key.level) as usize;
+        let first = key.first_voxel(tree.brick_size);
+        let lo_node = first.map(|v| (v - 1).max(0) as u64);
+        let hi_node = first.map(|v| (v + m + 1).max(0) as u64);
+        let n = tree.n as u64;
+        let mut range = [f64::INFINITY, f64::NEG_INFINITY];
+        for s in 0..=s_node.min(self.given.len() - 1) {
+            let f = n.pow((s_node - s) as u32);
+            let r = self.blocks.cached_range(
+                s,
+                lo_node.map(|v| v * f),
+                hi_node.map(|v| v.saturating_mul(f)),
+            )?;
+            range = [range[0].min(r[0]), range[1].max(r[1])];
+        }
+        Some(range)
     }
 
     /// Box `[lo, hi)` (x, y, z) of given pyramid level `s`, x fastest, from its cached blocks.
@@ -317,7 +348,17 @@ impl Producer for ArrayProducer {
             return Ok(NodeClass::EMPTY);
         }
         let terminal = key.level == self.info.tree.finest_level();
-        Ok(NodeClass::data(0.0, 1.0, terminal))
+        Ok(match self.subtree_range(key) {
+            Some([lo, hi]) => {
+                let (lo, hi) = (self.norm.voxel(lo), self.norm.voxel(hi));
+                if lo == hi {
+                    NodeClass::constant(dequantize(lo))
+                } else {
+                    NodeClass::data(dequantize(lo), dequantize(hi), terminal)
+                }
+            }
+            None => NodeClass::data(0.0, 1.0, terminal),
+        })
     }
 
     fn produce_brick(&self, key: NodeKey, brick: &mut [Voxel]) -> Result<(), ProduceError> {

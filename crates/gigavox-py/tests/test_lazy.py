@@ -94,3 +94,22 @@ def test_read_errors_are_raised():
     r = gigavox.Renderer(gigavox.Volume.from_array(Broken(), brick=16), backend="cpu")
     with pytest.raises(RuntimeError, match="disk on fire"):
         r.render(size=(16, 16), spp=1)
+
+
+def test_cached_blocks_classify_nodes_so_empty_space_is_skipped():
+    # 128³ of air with one 20³ cube of material in a corner (585 nodes in the tree). The lazy volume reads
+    # every block once for its root brick, and the blocks' ranges then classify the nodes below: rays
+    # skip the air instead of asking for the bricks of every node they cross.
+    data = np.zeros((128, 128, 128), np.uint8)
+    data[10:30, 12:32, 14:34] = 200
+    args = dict(size=(128, 128), spp=1, tf="bone", lod_bias=0.25)
+    dense = gigavox.Renderer(gigavox.Volume.from_numpy(data, brick=16), backend="cpu")
+    a = np.asarray(dense.render(**args)).astype(int)
+    lazy = gigavox.Renderer(gigavox.Volume.from_array(data, brick=16), backend="cpu")
+    b = np.asarray(lazy.render(**args)).astype(int)
+    assert a[..., 3].any()
+    produced = lazy.stats["bricks_produced"]
+    assert produced < 585 // 4, produced
+    # Block ranges are coarser than a numpy volume's exact statistics: a few more nodes are data there,
+    # which changes the level-of-detail blend at the cube's edges only.
+    assert (np.abs(a - b) > 2).mean() < 0.02

@@ -7,6 +7,7 @@ from typing import Any, Callable, List, Optional, Sequence, Tuple, Union
 import numpy as np
 import numpy.typing as npt
 
+__version__: str
 PRESETS: List[str]
 SCENES: List[str]
 
@@ -18,6 +19,12 @@ class ArgumentError(Error, ValueError):
 
 class FileError(Error, OSError):
     """A file, store or URL that cannot be read or written."""
+
+class ConvergenceError(Error):
+    """A still that stopped unfinished; ``image`` and ``stats`` hold what it made."""
+
+    image: Any
+    stats: Optional[dict]
 
 class Volume:
     """A producer with its default look (transfer function, window, view direction)."""
@@ -41,6 +48,9 @@ class Volume:
     @property
     def default_tf(self) -> str: ...
     @property
+    def view_direction(self) -> Tuple[float, float, float]:
+        """World direction from the centre towards the default camera."""
+    @property
     def tree(self) -> dict:
         """``{"n": N, "brick": M, "levels": D}``."""
 
@@ -62,7 +72,7 @@ class Renderer:
     def reads(self) -> Optional[int]:
         """Calls of a lazy volume's read callback so far; None for other volumes."""
     def reset(self) -> None:
-        """Drops the pools."""
+        """Drops the pools (waits for a render in progress on another thread)."""
     def render(
         self,
         camera: Optional[_CameraTuple],
@@ -83,7 +93,8 @@ class Renderer:
     ) -> Union[npt.NDArray[Any], Tuple[npt.NDArray[Any], npt.NDArray[np.float32]]]:
         """A converged still (or one pass with ``interactive``): (h, w, 4) uint8 straight alpha, or
         float32 premultiplied with ``float``; with ``depth`` also (h, w) float32 distances. The GIL is
-        released; Ctrl-C raises KeyboardInterrupt after the current pass."""
+        released; calls from several threads take turns; Ctrl-C raises KeyboardInterrupt after the
+        current pass. A still's convergence is in ``stats_json`` (the wrapper raises on it)."""
 
 def from_numpy(
     array: npt.NDArray[Any], spacing: Tuple[float, float, float], n: int, brick: int, name: str
@@ -93,6 +104,8 @@ def from_numpy(
 def from_array(
     read: Callable[[int, int, int, int, int, int, int], npt.NDArray[Any]],
     levels: Sequence[Tuple[int, int, int]],
+    blocks: Sequence[Tuple[int, int, int]],
+    cache_bytes: int,
     dtype: str,
     spacing: Tuple[float, float, float],
     n: int,
@@ -101,7 +114,8 @@ def from_array(
     name: str,
 ) -> Volume:
     """Lazy volume: ``read(level, z0, z1, y0, y1, x0, x1)`` returns that box of pyramid level ``level``
-    (0 finest) as a C-contiguous array of ``dtype``; ``levels`` are the levels' shapes (z, y, x)."""
+    (0 finest) as a C-contiguous array of ``dtype``; ``levels`` are the levels' shapes (z, y, x), read in
+    aligned ``blocks`` (z, y, x) of which at most ``cache_bytes`` are kept."""
 
 def open_store(location: str) -> Volume:
     """An OME-Zarr store (folder or http(s):// URL)."""
@@ -128,5 +142,29 @@ def convert(
     """``gigavox convert`` of a file or folder into a store; ``progress(done, total)`` is called on the
     calling thread as slices complete. Returns the summary."""
 
+def convert_array(
+    read: Callable[[int, int], npt.NDArray[Any]],
+    shape: Tuple[int, int, int],
+    dtype: str,
+    output: str,
+    spacing: Optional[Tuple[float, float, float]],
+    n: int,
+    brick: int,
+    compression: int,
+    shard: int,
+    threads: Optional[int],
+    force: bool,
+    progress: Optional[Callable[[int, int], None]],
+) -> dict:
+    """``convert`` of an array: ``read(z0, z1)`` returns planes ``[z0, z1)`` as a C-contiguous
+    (z1 − z0, Y, X) array of ``dtype`` ("u8", "u16", "i16", "f32"); ``shape`` is (z, y, x)."""
+
 def encode_png(rgba: npt.NDArray[np.uint8]) -> bytes:
     """PNG bytes of an (h, w, 4) uint8 RGBA image."""
+
+def framing(extent: Sequence[float], direction: Sequence[float], up: Sequence[float],
+            fov: float) -> Tuple[Tuple[float, float, float], Tuple[float, float, float]]:
+    """``(eye, target)`` of the library's framing rule for a box of ``extent`` at the origin."""
+
+def preset_points(name: str, scene_size: float) -> List[List[float]]:
+    """A preset's control points for a volume whose largest world extent is ``scene_size``."""

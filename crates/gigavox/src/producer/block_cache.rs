@@ -16,11 +16,21 @@ use std::any::Any;
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex, OnceLock};
 
+use crate::mip::Sample;
+
 /// A block of one level: its index per axis (x, y, z).
 type BlockKey = (usize, [u64; 3]);
 
-/// A block's voxels (a `Vec<T>` of the level's sample type) or the read's error message.
-type BlockData = Result<Arc<dyn Any + Send + Sync>, String>;
+/// A block as read: its voxels (a `Vec<T>` of the level's sample type) and their range.
+#[derive(Debug, Clone)]
+struct Block {
+    voxels: Arc<dyn Any + Send + Sync>,
+    /// The smallest and largest voxel, in source units.
+    range: [f64; 2],
+}
+
+/// A block, or the read's error message.
+type BlockData = Result<Block, String>;
 
 #[derive(Debug)]
 struct Entry {
@@ -62,7 +72,7 @@ impl BlockCache {
 
     /// The box `[lo, hi)` of level `s` (x fastest), assembled from its blocks; `read(lo, hi)` slices the
     /// source (one block at a time) and returns its voxels, x fastest.
-    pub fn read_box<T: Copy + Default + Send + Sync + 'static>(
+    pub fn read_box<T: Sample + Default>(
         &self,
         s: usize,
         lo: [u64; 3],
@@ -89,7 +99,7 @@ impl BlockCache {
         Ok(out)
     }
 
-    fn block<T: Copy + Send + Sync + 'static>(
+    fn block<T: Sample>(
         &self,
         key: BlockKey,
         lo: [u64; 3],
@@ -114,10 +124,23 @@ impl BlockCache {
             entry.last_used = now;
             entry.cell.clone()
         };
-        let data =
-            cell.get_or_init(|| read(lo, hi).map(|v| Arc::new(v) as Arc<dyn Any + Send + Sync>));
+        let data = cell.get_or_init(|| {
+            read(lo, hi).map(|v| {
+                let range = v
+                    .iter()
+                    .fold([f64::INFINITY, f64::NEG_INFINITY], |[lo, hi], x| {
+                        let x = x.to_f64();
+                        [lo.min(x), hi.max(x)]
+                    });
+                Block {
+                    voxels: Arc::new(v),
+                    range,
+                }
+            })
+        });
         match data {
-            Ok(any) => any
+            Ok(block) => block
+                .voxels
                 .clone()
                 .downcast::<Vec<T>>()
                 .map_err(|_| "a cached block has another sample type".to_string()),
@@ -130,6 +153,33 @@ impl BlockCache {
                 Err(message.clone())
             }
         }
+    }
+
+    /// The range of the voxels of box `[lo, hi)` of level `s` — a superset: the range of every block
+    /// it overlaps — when all those blocks are cached; `None` otherwise (nothing is read).
+    pub fn cached_range(&self, s: usize, lo: [u64; 3], hi: [u64; 3]) -> Option<[f64; 2]> {
+        let edge = self.edges[s];
+        let dims = self.dims[s];
+        let hi = [0, 1, 2].map(|a| hi[a].min(dims[a]));
+        if (0..3).any(|a| lo[a] >= hi[a]) {
+            return None;
+        }
+        let first = [0, 1, 2].map(|a| lo[a] / edge[a]);
+        let last = [0, 1, 2].map(|a| (hi[a] - 1) / edge[a]);
+        let blocks = self.blocks.lock().unwrap_or_else(|p| p.into_inner());
+        let mut range = [f64::INFINITY, f64::NEG_INFINITY];
+        for bz in first[2]..=last[2] {
+            for by in first[1]..=last[1] {
+                for bx in first[0]..=last[0] {
+                    let entry = blocks.entries.get(&(s, [bx, by, bz]))?;
+                    let Some(Ok(block)) = entry.cell.get() else {
+                        return None;
+                    };
+                    range = [range[0].min(block.range[0]), range[1].max(block.range[1])];
+                }
+            }
+        }
+        Some(range)
     }
 
     /// Blocks cached now and their bytes (for tests).
@@ -187,13 +237,13 @@ mod tests {
     use super::*;
     use std::sync::atomic::{AtomicUsize, Ordering};
 
-    /// A level whose voxel at (x, y, z) is x + 100·y + 10000·z.
-    fn source(lo: [u64; 3], hi: [u64; 3]) -> Vec<u32> {
+    /// A level whose voxel at (x, y, z) is x + 100·y + 10000·z (exact in f32 here).
+    fn source(lo: [u64; 3], hi: [u64; 3]) -> Vec<f32> {
         let mut v = Vec::new();
         for z in lo[2]..hi[2] {
             for y in lo[1]..hi[1] {
                 for x in lo[0]..hi[0] {
-                    v.push((x + 100 * y + 10000 * z) as u32);
+                    v.push((x + 100 * y + 10000 * z) as f32);
                 }
             }
         }
@@ -223,9 +273,30 @@ mod tests {
     }
 
     #[test]
+    fn cached_ranges_cover_the_box_and_need_every_block() {
+        let dims = [32, 16, 16];
+        let cache = BlockCache::new(vec![[16, 16, 16]], vec![dims], u64::MAX);
+        let read = |lo: [u64; 3], hi: [u64; 3]| Ok(source(lo, hi));
+        assert_eq!(cache.cached_range(0, [0, 0, 0], [8, 8, 8]), None);
+        cache.read_box(0, [0, 0, 0], [4, 4, 4], read).unwrap();
+        // The first block is cached: its range covers the box (x + 100·y + 10000·z over 16³).
+        let r = cache.cached_range(0, [2, 2, 2], [8, 8, 8]).unwrap();
+        assert_eq!(r, [0.0, 15.0 + 1500.0 + 150000.0]);
+        let exact = source([2, 2, 2], [8, 8, 8]);
+        assert!(exact.iter().all(|&v| r[0] <= v as f64 && v as f64 <= r[1]));
+        // A box reaching into the second block needs it too.
+        assert_eq!(cache.cached_range(0, [10, 0, 0], [20, 4, 4]), None);
+        cache.read_box(0, [16, 0, 0], [17, 1, 1], read).unwrap();
+        assert_eq!(
+            cache.cached_range(0, [10, 0, 0], [40, 4, 4]),
+            Some([0.0, 31.0 + 1500.0 + 150000.0])
+        );
+    }
+
+    #[test]
     fn the_budget_bounds_what_is_kept_and_errors_are_not_cached() {
         let dims = [64, 8, 8];
-        // Blocks of 8³ u32 voxels = 2 KiB; room for two.
+        // Blocks of 8³ f32 voxels = 2 KiB; room for two.
         let cache = BlockCache::new(vec![[8, 8, 8]], vec![dims], 4096);
         let read = |lo: [u64; 3], hi: [u64; 3]| Ok(source(lo, hi));
         assert_eq!(
@@ -233,7 +304,7 @@ mod tests {
             source([0, 0, 0], [64, 8, 8])
         );
         assert!(cache.usage().1 <= 4096 && cache.usage().0 <= 2);
-        let failing = |_: [u64; 3], _: [u64; 3]| -> Result<Vec<u32>, String> { Err("no".into()) };
+        let failing = |_: [u64; 3], _: [u64; 3]| -> Result<Vec<f32>, String> { Err("no".into()) };
         let fresh = BlockCache::new(vec![[8, 8, 8]], vec![dims], 1 << 20);
         assert_eq!(
             fresh.read_box(0, [0, 0, 0], [4, 4, 4], failing),
