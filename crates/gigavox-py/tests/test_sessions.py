@@ -97,7 +97,7 @@ def brick_bytes(volume):
     return int(re.search(r"bricks of (\d+) bytes", str(e.value)).group(1))
 
 
-@pytest.mark.parametrize("bricks", [4, 12, 40])
+@pytest.mark.parametrize("bricks", [3, 5, 12, 40])
 def test_small_pools_give_the_full_pool_image(bricks):
     vol = gigavox.Volume.from_numpy(ct_like(), spacing=(1.2, 1.0, 1.0), brick=BRICK)
     cam = gigavox.Camera(EYE, TARGET, fov=FOV)
@@ -116,7 +116,7 @@ def test_small_pools_equal_the_cli(tmp_path, cli):
     data.tofile(raw)
     z, y, x = data.shape
     vol = gigavox.Volume.from_numpy(data, brick=BRICK)
-    for bricks in (4, 8):
+    for bricks in (3, 8):
         pool = bricks * brick_bytes(vol)
         png = tmp_path / f"cli-{bricks}.png"
         cli("render", raw, "--dims", f"{x},{y},{z}", "--dtype", "u16", "--brick", BRICK, "--backend", "cpu",

@@ -147,11 +147,16 @@ impl PoolLayout {
                 edge,
             });
         }
-        // Nearly cubic grid with gx·gy·gz ≤ slots (the budget is never exceeded; the floors lose a few
-        // percent at most).
-        let gx = ((slots as f64).cbrt().ceil() as u64).clamp(1, per_axis);
-        let gy = (((slots / gx) as f64).sqrt().floor() as u64).clamp(1, per_axis);
-        let gz = (slots / (gx * gy)).clamp(1, per_axis);
+        // A budget of a few bricks gets every one of them as a row (a nearly cubic grid's floors would
+        // turn 3 bricks into 2 slots, below a still's minimum); larger ones a nearly cubic grid with
+        // gx·gy·gz ≤ slots (the budget is never exceeded; the floors lose a few percent at most).
+        let (gx, gy, gz) = if slots <= per_axis {
+            (slots, 1, 1)
+        } else {
+            let gx = ((slots as f64).cbrt().ceil() as u64).clamp(1, per_axis);
+            let gy = (((slots / gx) as f64).sqrt().floor() as u64).clamp(1, per_axis);
+            (gx, gy, (slots / (gx * gy)).clamp(1, per_axis))
+        };
         Ok(Self {
             tile_nodes,
             tiles: tiles as u32,
@@ -519,6 +524,26 @@ mod tests {
             )
             .is_err()
         );
+    }
+
+    /// A budget of k bricks, for every k up to a row of the texture, holds all k: a budget of
+    /// [`STILL_MIN_SLOTS`] bricks is enough for a still.
+    #[test]
+    fn small_budgets_lose_no_brick() {
+        let tree = TreeShape::new(2, 16, 5).unwrap();
+        let brick_bytes = BrickLayout::new(16).bytes() as u64;
+        let per_axis = 2048 / BrickLayout::new(16).edge() as u64;
+        for k in 2..=per_axis {
+            let budget = PoolBudget {
+                node_pool_bytes: 1 << 20,
+                brick_pool_bytes: k * brick_bytes,
+            };
+            let l = PoolLayout::new(&tree, budget, 2048).unwrap();
+            assert_eq!(l.slots() as u64, k, "{l:?}");
+            if k >= STILL_MIN_SLOTS as u64 {
+                assert!(l.check_still_minimum(&tree).is_ok());
+            }
+        }
     }
 
     /// Bricks written in parallel land in their own slots, with their own normals and cell ranges, and
