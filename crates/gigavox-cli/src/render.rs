@@ -9,6 +9,7 @@ use anyhow::Context;
 use clap::{Args, ValueEnum};
 use gigavox::backend::{Backend, CpuBackend};
 use gigavox::cache::{CacheConfig, FrameBudget, ProductionMode};
+use gigavox::options::{self, ViewOptions};
 use gigavox::pool::{PoolBudget, PoolLayout};
 use gigavox::producer::Producer;
 use gigavox::producer::latency::Delayed;
@@ -18,7 +19,6 @@ use gigavox::render::{Shading, View};
 use gigavox::session::{Convergence, FrameReport, Session};
 use gigavox::volume::VolumeInfo;
 use gigavox_gpu::{BackendChoice, GpuBackend, GpuDevice};
-use gigavox_viewer::view_spec::{self, ViewOptions};
 use glam::Vec3;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
@@ -354,7 +354,9 @@ pub(crate) fn load_scene(a: &RenderArgs) -> anyhow::Result<scene::Scene> {
 
 pub(crate) fn validate_numbers(a: &RenderArgs) -> anyhow::Result<()> {
     let user = |msg: String| anyhow::Error::new(UserError(msg));
-    view_options(a).validate().map_err(user)?;
+    view_options(a)
+        .validate()
+        .map_err(|e| user(e.to_string()))?;
     if a.path.is_some() && a.out_dir.is_none() {
         return Err(user("--path needs --out-dir DIR for its frames".into()));
     }
@@ -390,7 +392,7 @@ fn check_outputs(a: &RenderArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// The view options the flags give (the shared definition: [`gigavox_viewer::view_spec`]).
+/// The view options the flags give (the shared definition: [`gigavox::options`]).
 pub(crate) fn view_options(a: &RenderArgs) -> ViewOptions {
     ViewOptions {
         size: a.size,
@@ -420,8 +422,8 @@ pub(crate) fn build_view(
     info: &VolumeInfo,
     scene: &scene::Scene,
 ) -> anyhow::Result<View> {
-    view_spec::build_view(&view_options(a), info, &scene.look())
-        .map_err(|msg| anyhow::Error::new(UserError(msg)))
+    options::build_view(&view_options(a), info, &scene.look())
+        .map_err(|e| anyhow::Error::new(UserError(e.to_string())))
 }
 
 /// `--tf`: a preset (scaled to the volume's size) or a JSON file; `None` is the scene's own.
@@ -430,8 +432,8 @@ pub(crate) fn resolve_tf(
     info: &VolumeInfo,
     scene: &scene::Scene,
 ) -> anyhow::Result<TransferFunction> {
-    view_spec::resolve_tf(spec, info, &scene.look())
-        .map_err(|msg| anyhow::Error::new(UserError(msg)))
+    options::resolve_tf(spec, info, &scene.look())
+        .map_err(|e| anyhow::Error::new(UserError(e.to_string())))
 }
 
 fn progress_bar(len: u64, what: &str) -> ProgressBar {

@@ -47,8 +47,8 @@ pub struct Scene {
 
 impl Scene {
     /// How the scene is shown unless the flags say otherwise.
-    pub fn look(&self) -> gigavox_viewer::view_spec::Look {
-        gigavox_viewer::view_spec::Look {
+    pub fn look(&self) -> gigavox::options::Look {
+        gigavox::options::Look {
             default_tf: self.default_tf,
             default_window: self.default_window,
             view_direction: self.view_direction,
@@ -153,8 +153,7 @@ fn is_store(source: &str) -> bool {
 
 fn load_store(location: &str) -> anyhow::Result<Scene> {
     let store = gigavox_store::StoreProducer::open(location)?;
-    let look =
-        gigavox_viewer::view_spec::Look::of_store(store.data_range(), store.info().value_range);
+    let look = gigavox::options::Look::of_store(store.data_range(), store.info().value_range);
     Ok(Scene {
         producer: Arc::new(store),
         default_tf: look.default_tf,

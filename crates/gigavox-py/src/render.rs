@@ -8,11 +8,12 @@ use std::sync::{Arc, Mutex};
 use gigavox::backend::{Backend, BackendError, CpuBackend};
 use gigavox::brick::Voxel;
 use gigavox::cache::{CacheConfig, FrameBudget, ProductionMode};
+use gigavox::options::{self, MAX_IMAGE_EDGE, MAX_SPP, Naming, ViewOptions};
 use gigavox::pool::{PoolBudget, PoolLayout};
 use gigavox::producer::{NodeClass, ProduceError, Producer};
-use gigavox::render::camera::{Camera, Projection};
-use gigavox::render::transfer::{ControlPoint, TfTables, TransferError, TransferFunction, Window};
-use gigavox::render::{Image, RenderSettings, Shading, View};
+use gigavox::render::camera::Camera;
+use gigavox::render::transfer::{ControlPoint, TfTables, TransferFunction};
+use gigavox::render::{Image, Shading, View};
 use gigavox::session::{Convergence, FrameReport, Session, SessionError, StillResult};
 use gigavox::stats::{StillStats as Stats, bytes_read_so_far, depth_range};
 use gigavox::tree::NodeKey;
@@ -27,9 +28,6 @@ use crate::errors::{Failure, argument};
 use crate::interrupt;
 use crate::session_slot::SessionSlot;
 use crate::volume::Volume;
-
-/// More sub-pixel rays than this add nothing an 8-bit image can show (the CLI's limit).
-const MAX_SPP: u32 = 1024;
 
 /// A producer that stops producing once `stop` is set: classification answers `Empty` and bricks are
 /// zeros, so an interrupted still ends within a pass. The session is discarded afterwards.
@@ -237,23 +235,15 @@ impl Renderer {
     }
 }
 
-fn f32_positive(what: &str, v: f32) -> PyResult<()> {
-    if v > 0.0 && v.is_finite() {
-        Ok(())
-    } else {
-        argument(format!("{what} must be positive and finite (got {v})"))
-    }
-}
-
-/// The transfer function `spec` names: a preset (scaled to the volume) or a JSON file, or control
-/// points `[[value, r, g, b, extinction], ...]`.
-fn resolve_tf(spec: Option<&Bound<'_, PyAny>>, volume: &Volume) -> PyResult<TransferFunction> {
-    let info = volume.producer.info();
-    let scene_size = info.world_extent().max_element();
+/// A transfer function given as Python control points `[[value, r, g, b, extinction], ...]`; `None`
+/// for a preset or file name (which [`options::build_view`] resolves, as for the CLI).
+fn tf_points(
+    spec: Option<&Bound<'_, PyAny>>,
+) -> PyResult<(Option<String>, Option<TransferFunction>)> {
     let bad = |e: String| PyErr::from(Failure::argument(e));
-    let name = match spec {
-        None => volume.default_tf.clone(),
-        Some(s) if s.is_instance_of::<PyString>() => s.extract::<String>()?,
+    match spec {
+        None => Ok((None, None)),
+        Some(s) if s.is_instance_of::<PyString>() => Ok((Some(s.extract::<String>()?), None)),
         Some(points) => {
             let points: Vec<Vec<f32>> = points.extract().map_err(|_| {
                 bad("tf must be a preset name, a JSON file or a list of [value, r, g, b, extinction] points".into())
@@ -271,18 +261,21 @@ fn resolve_tf(spec: Option<&Bound<'_, PyAny>>, volume: &Volume) -> PyResult<Tran
                     extinction,
                 });
             }
-            return TransferFunction::new(cps).map_err(|e| bad(e.to_string()));
+            Ok((
+                None,
+                Some(TransferFunction::new(cps).map_err(|e| bad(e.to_string()))?),
+            ))
         }
-    };
-    TransferFunction::named(&name, scene_size).map_err(|e| match e {
-        TransferError::NeitherPresetNorFile(_) => bad(format!("tf {e}")),
-        e => bad(e.to_string()),
-    })
+    }
 }
 
 /// A `(eye, target, up, fov, ortho)` tuple, or `None` for the volume's default camera.
 type CameraArg = Option<([f32; 3], [f32; 3], [f32; 3], f32, Option<f32>)>;
 
+/// The view and pass budget Python's arguments give: [`options::build_view`] of the same
+/// [`ViewOptions`] the CLI's flags make (its defaults, checks and framing), with messages in Python's
+/// keyword names. Only what the CLI spells differently is read here: integers that may be negative,
+/// shading and background as Python passes them, control-point lists, and `max_passes`.
 #[allow(clippy::too_many_arguments)]
 fn build_request(
     volume: &Volume,
@@ -299,23 +292,17 @@ fn build_request(
     depth_opacity: f32,
     max_passes: i64,
 ) -> PyResult<Request> {
-    let info = volume.producer.info();
-    let (width, height) = match size {
-        (w @ 1..=16384, h @ 1..=16384) => (w as u32, h as u32),
+    let edge = i64::from(MAX_IMAGE_EDGE);
+    let size = match size {
+        (w @ 1.., h @ 1..) if w <= edge && h <= edge => (w as u32, h as u32),
         (w, h) => {
             return argument(format!(
-                "size must be between (1, 1) and (16384, 16384), got ({w}, {h})"
+                "size must be between 1x1 and {edge}x{edge} (got {w}x{h})"
             ));
         }
     };
-    f32_positive("lod_bias", lod_bias)?;
-    f32_positive("step", step)?;
-    if !(termination > 0.0 && termination <= 1.0) {
-        return argument(format!("termination must be in (0, 1] (got {termination})"));
-    }
-    let spp = match u32::try_from(spp) {
-        Ok(spp @ 1..=MAX_SPP) => spp,
-        _ => return argument(format!("spp must be between 1 and {MAX_SPP} (got {spp})")),
+    let Ok(spp) = u32::try_from(spp) else {
+        return argument(format!("spp must be between 1 and {MAX_SPP} (got {spp})"));
     };
     let max_passes = match u32::try_from(max_passes) {
         Ok(n @ 1..) => n,
@@ -340,59 +327,42 @@ fn build_request(
             ));
         }
     };
+    // Straight alpha in, premultiplied for the view (as the CLI's --background parser does).
     let background = match background {
-        None => [0.0; 4],
+        None => None,
         Some(c) if c.iter().all(|v| (0.0..=1.0).contains(v)) => {
-            [c[0] * c[3], c[1] * c[3], c[2] * c[3], c[3]]
+            Some([c[0] * c[3], c[1] * c[3], c[2] * c[3], c[3]])
         }
         Some(c) => return argument(format!("background channels must be in [0, 1], got {c:?}")),
     };
-    let tf = resolve_tf(tf, volume)?;
-    let [lo, hi] = window.map_or(volume.default_window, |(lo, hi)| [lo, hi]);
-    let window =
-        Window::new(info.value_range, lo, hi).map_err(|e| Failure::argument(e.to_string()))?;
-    let camera = match camera {
-        None => Camera::framing_from(info.world_extent(), volume.view_direction),
-        Some((eye, target, up, fov, ortho)) => Camera {
-            eye: Vec3::from(eye),
-            target: Vec3::from(target),
-            up: Vec3::from(up),
-            projection: match ortho {
-                Some(width) => Projection::Orthographic { width },
-                None => Projection::Perspective { fov_y_degrees: fov },
-            },
-        },
+    let (tf_name, tf_custom) = tf_points(tf)?;
+    let mut o = ViewOptions {
+        size,
+        tf: tf_name,
+        window: window.map(|(lo, hi)| [lo, hi]),
+        shading,
+        lod_bias,
+        step,
+        termination,
+        background,
+        depth_opacity,
+        spp,
+        ..ViewOptions::default()
     };
-    if [camera.eye, camera.target, camera.up]
-        .iter()
-        .any(|v| !v.is_finite())
-    {
-        return argument("bad camera: eye, target and up must be finite");
+    if let Some((eye, target, up, fov, ortho)) = camera {
+        o.eye = Some(Vec3::from(eye));
+        o.target = Some(Vec3::from(target));
+        o.up = Vec3::from(up);
+        o.fov = fov;
+        o.ortho = ortho;
     }
-    camera
-        .rays(width, height)
-        .map_err(|e| Failure::argument(format!("bad camera: {e}")))?;
-    Ok(Request {
-        view: View {
-            camera,
-            width,
-            height,
-            tf: Arc::new(TfTables::new(&tf)),
-            window,
-            settings: RenderSettings {
-                lod_bias,
-                step_voxels: step,
-                shading,
-                termination_opacity: termination,
-                background,
-                depth_opacity,
-                subpixel: [0.5, 0.5],
-                spp,
-                amplify: gigavox::render::amplify::Amplify::OFF,
-            },
-        },
-        max_passes,
-    })
+    let info = volume.producer.info();
+    let mut view = options::build_view(&o, info, &volume.look)
+        .map_err(|e| Failure::argument(e.message(Naming::Keywords)))?;
+    if let Some(tf) = tf_custom {
+        view.tf = Arc::new(TfTables::new(&tf));
+    }
+    Ok(Request { view, max_passes })
 }
 
 /// What one render hands back to Python: the image (RGBA8 straight or f32 premultiplied), depth, stats.

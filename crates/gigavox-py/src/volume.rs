@@ -10,7 +10,6 @@ use std::sync::atomic::AtomicBool;
 use gigavox::mip::{DType, Sample};
 use gigavox::producer::Producer;
 use gigavox::producer::dense::{DenseData, DenseProducer, DenseVolume, SharedData, SharedSlice};
-use glam::Vec3;
 use numpy::{PyReadonlyArray3, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -19,6 +18,7 @@ use crate::errors::{Failure, argument};
 use crate::interrupt;
 use crate::lazy::{ArrayProducer, LevelSpec};
 
+use gigavox::options::Look;
 pub use gigavox::producer::scenes::SCENES;
 use gigavox::producer::scenes::{self as scenes, SceneOptions, THREE_QUARTER};
 
@@ -27,9 +27,8 @@ use gigavox::producer::scenes::{self as scenes, SceneOptions, THREE_QUARTER};
 #[derive(Debug, Clone)]
 pub struct Volume {
     pub producer: Arc<dyn Producer>,
-    pub default_tf: String,
-    pub default_window: [f64; 2],
-    pub view_direction: Vec3,
+    /// How the volume is shown unless a render says otherwise (`gigavox::options`, as the CLI's).
+    pub look: Look,
     /// The lazy producer, when this volume reads a Python array-like (its read errors are re-raised).
     pub lazy: Option<Arc<ArrayProducer>>,
 }
@@ -71,19 +70,19 @@ impl Volume {
     /// The window used when `render` is given none (data units).
     #[getter]
     fn default_window(&self) -> (f64, f64) {
-        (self.default_window[0], self.default_window[1])
+        (self.look.default_window[0], self.look.default_window[1])
     }
 
     /// The transfer function preset used when `render` is given none.
     #[getter]
     fn default_tf(&self) -> String {
-        self.default_tf.clone()
+        self.look.default_tf.to_string()
     }
 
     /// The direction (world x, y, z, from the centre towards the eye) the default camera looks from.
     #[getter]
     fn view_direction(&self) -> (f32, f32, f32) {
-        self.view_direction.into()
+        self.look.view_direction.into()
     }
 
     /// The tree: `{"n": N, "brick": M, "levels": D}`.
@@ -238,12 +237,15 @@ pub fn from_numpy(
         },
         |_| Ok(()),
     )??;
+    // The CLI's default window of a raw file: the data's finite range.
     let default_window = if hi > lo { [lo, hi] } else { [lo, lo + 1.0] };
     Ok(Volume {
         producer: Arc::new(producer),
-        default_tf: "grayscale".into(),
-        default_window,
-        view_direction: THREE_QUARTER,
+        look: Look {
+            default_tf: "grayscale",
+            default_window,
+            view_direction: THREE_QUARTER,
+        },
         lazy: None,
     })
 }
@@ -298,9 +300,11 @@ pub fn from_array(
     let producer = Arc::new(producer);
     Ok(Volume {
         producer: producer.clone(),
-        default_tf: "grayscale".into(),
-        default_window,
-        view_direction: THREE_QUARTER,
+        look: Look {
+            default_tf: "grayscale",
+            default_window,
+            view_direction: THREE_QUARTER,
+        },
         lazy: Some(producer),
     })
 }
@@ -324,15 +328,10 @@ pub fn open_store(py: Python<'_>, location: String) -> PyResult<Volume> {
         },
         |_| Ok(()),
     )??;
-    let default_window = store
-        .data_range()
-        .filter(|[lo, hi]| hi > lo)
-        .unwrap_or(store.info().value_range);
+    let look = Look::of_store(store.data_range(), store.info().value_range);
     Ok(Volume {
         producer: Arc::new(store),
-        default_tf: "grayscale".into(),
-        default_window,
-        view_direction: THREE_QUARTER,
+        look,
         lazy: None,
     })
 }
@@ -356,9 +355,7 @@ pub fn scene(
     match scenes::procedural(name, options).map_err(Failure::argument)? {
         Some(scenes::Scene { producer, look }) => Ok(Volume {
             producer,
-            default_tf: look.default_tf.into(),
-            default_window: look.default_window,
-            view_direction: look.view_direction,
+            look,
             lazy: None,
         }),
         None => {

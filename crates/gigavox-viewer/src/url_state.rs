@@ -11,7 +11,7 @@ use glam::Vec3;
 use percent_encoding::{AsciiSet, CONTROLS, percent_decode_str, utf8_percent_encode};
 
 use crate::args;
-use crate::view_spec::ViewOptions;
+use gigavox::options::ViewOptions;
 
 /// What a page's URL says.
 #[derive(Debug, Clone, PartialEq)]

@@ -7,6 +7,7 @@
 use eframe::egui;
 use gigavox::backend::Backend;
 use gigavox::cache::{CacheConfig, CacheStats, FrameBudget, ProductionMode};
+use gigavox::options::{self, Look};
 use gigavox::pool::PoolLayout;
 use gigavox::producer::Producer;
 use gigavox::producer::scenes::{self, SceneOptions};
@@ -21,7 +22,6 @@ use gigavox_viewer::pointer;
 use gigavox_viewer::refine::{Phase, Refiner};
 use gigavox_viewer::tf_editor::TfEditor;
 use gigavox_viewer::url_state::UrlState;
-use gigavox_viewer::view_spec::{self, Look};
 use gigavox_viewer::volume_image::VolumeImage;
 
 use crate::driver::{Driver, Reply};
@@ -51,7 +51,7 @@ impl Source {
         })?;
         Ok(Self {
             producer: scene.producer,
-            look: Look::from(scene.look),
+            look: scene.look,
             store: None,
         })
     }
@@ -118,8 +118,8 @@ impl WebApp {
     pub fn new(gpu: &GpuDevice, state: UrlState, source: Source) -> Result<Self, String> {
         let info = source.producer.info().clone();
         let look = source.look;
-        let view = view_spec::build_view(&state.view, &info, &look)?;
-        let tf = view_spec::resolve_tf(state.view.tf.as_deref(), &info, &look)?;
+        let view = options::build_view(&state.view, &info, &look)?;
+        let tf = options::resolve_tf(state.view.tf.as_deref(), &info, &look)?;
         let editor = TfEditor::new(
             tf,
             Some(

@@ -16,6 +16,7 @@ pub mod cache;
 pub mod float_index;
 pub mod mip;
 pub mod node;
+pub mod options;
 pub mod pool;
 pub mod producer;
 pub mod render;
