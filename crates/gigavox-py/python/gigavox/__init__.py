@@ -24,6 +24,7 @@ import shutil
 import subprocess
 import sys
 import tempfile
+import threading
 import weakref
 from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple, Union
 
@@ -50,6 +51,7 @@ __all__ = [
     "scene",
     "convert",
     "view",
+    "WebViewer",
     "PRESETS",
     "SCENES",
 ]
@@ -975,3 +977,154 @@ def view(source: Any, *, camera: Optional[Camera] = None, tf: Any = None,
     ortho = projection.get("Orthographic", {}).get("width")
     return Camera([cam["eye"][i] + offset[i] for i in range(3)], [cam["target"][i] + offset[i] for i in range(3)],
                   cam["up"], fov, ortho=ortho)
+
+
+class WebViewer:
+    """The web viewer (the browser build of ``gigavox view``) on a volume, for a notebook cell: displays
+    itself as an interactive frame (``_repr_html_``) whose page streams the volume from a ``gigavox serve``
+    process this object runs on 127.0.0.1 (a free port) until :meth:`close` (or the end of the
+    interpreter). Fly with the mouse as in the native viewer.
+
+    ``source``: a :class:`Volume`, a numpy or lazy array (converted once to a store in a temporary
+    folder), a store folder, a store's http(s):// URL (its server must allow cross-origin reads, as
+    ``gigavox serve`` does), or a built-in scene name. ``camera``, ``tf`` (a preset name), ``window`` and
+    ``size`` (the frame in pixels) and ``spp`` (sub-pixel rays of the converged view) start the view, as
+    the page's URL parameters. The page needs a browser
+    with WebGPU and the viewer built by ``web/build.sh`` (found beside the ``gigavox`` program, or given as
+    ``web``). ``command`` is the ``gigavox`` program, as for :func:`view`.
+    """
+
+    def __init__(self, source: Any, *, camera: Optional[Camera] = None, tf: Any = None,
+                 window: Optional[Tuple[float, float]] = None, size: Tuple[int, int] = (640, 480),
+                 spp: Optional[int] = None, web: Union[str, "os.PathLike[str]", None] = None,
+                 command: Optional[str] = None) -> None:
+        from urllib.parse import quote, urlencode
+
+        self._server: Optional[subprocess.Popen] = None
+        self._folder: Optional[tempfile.TemporaryDirectory] = None
+        program = _cli(command)
+        try:
+            w, h = (int(v) for v in size)
+        except (TypeError, ValueError):
+            raise ArgumentError(f"size must be (width, height), got {size!r}") from None
+        if not (1 <= w <= 4096 and 1 <= h <= 4096):
+            raise ArgumentError(f"size must be between (1, 1) and (4096, 4096), got ({w}, {h})")
+        self.size = (w, h)
+        stores: List[str] = []
+        page_source, offset = self._source(source, stores)
+        params = {"source": page_source, "size": f"{w}x{h}"}
+        if camera is not None:
+            if not isinstance(camera, Camera):
+                raise ArgumentError(f"camera must be a gigavox.Camera, got {type(camera).__name__}")
+            params["eye"] = ",".join(repr(camera.eye[i] - offset[i]) for i in range(3))
+            params["target"] = ",".join(repr(camera.target[i] - offset[i]) for i in range(3))
+            params["up"] = ",".join(map(repr, camera.up))
+            if camera.ortho is not None:
+                params["ortho"] = repr(camera.ortho)
+            else:
+                params["fov"] = repr(camera.fov)
+        if isinstance(tf, TransferFunction):
+            tf = tf._spec
+        if tf is not None:
+            if not (isinstance(tf, str) and tf in PRESETS):
+                raise ArgumentError(f"the web viewer takes a transfer function preset ({', '.join(PRESETS)}), "
+                                    f"got {tf!r}")
+            params["tf"] = tf
+        if window is not None:
+            lo, hi = (float(v) for v in window)
+            params["window"] = f"{lo!r},{hi!r}"
+        if spp is not None:
+            params["spp"] = str(int(spp))
+        argv = [program, "serve", *stores, "--port", "0"]
+        if web is not None:
+            argv += ["--web", os.fspath(web)]
+        self._server = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        lines = []
+        assert self._server.stdout is not None
+        for _ in range(len(stores) + 1):
+            line = self._server.stdout.readline()
+            if not line:
+                break
+            lines.append(line.strip())
+        root = next((line for line in lines if line.endswith("/") and line.count("/") == 3), None)
+        if root is None:
+            error = self._server.stderr.read() if self._server.poll() is not None and self._server.stderr else ""
+            self.close()
+            message = [line for line in error.splitlines() if line.strip()]
+            raise FileError("gigavox serve did not start the web viewer"
+                            + (f": {message[-1]}" if message else
+                               " (build it with web/build.sh, or pass web=FOLDER)"))
+        # stderr is not read from here on: let the server write it nowhere rather than fill a pipe.
+        threading.Thread(target=self._drain, daemon=True).start()
+        self.url = root + "?" + urlencode(params, quote_via=quote, safe="/,:")
+        weakref.finalize(self, WebViewer._stop, self._server, self._folder)
+
+    def _source(self, source: Any, stores: List[str]) -> Tuple[str, Tuple[float, float, float]]:
+        if isinstance(source, (str, os.PathLike)):
+            text = os.fspath(source)
+            if text.startswith(("http://", "https://")) or text in SCENES:
+                return text, (0.0, 0.0, 0.0)
+            stores.append(text)
+            return "/" + os.path.basename(os.path.abspath(text)), (0.0, 0.0, 0.0)
+        if isinstance(source, np.ndarray) or (_is_array_like(source) and not isinstance(source, Volume)):
+            source = Volume.from_numpy(source) if isinstance(source, np.ndarray) else Volume.from_array(source)
+        if not isinstance(source, Volume):
+            raise ArgumentError(f"WebViewer needs a Volume, an array, a store path or URL, or a scene name; "
+                                f"got {type(source).__name__}")
+        offset = source._offset()
+        kept = source._source
+        if isinstance(kept, str):
+            page, _ = self._source(kept, stores)
+            return page, offset
+        if isinstance(kept, tuple) and kept and kept[0] == "scene":
+            return kept[1], offset
+        if isinstance(kept, tuple) and kept and kept[0] == "numpy":
+            array = kept[1]()
+            if array is None:
+                raise ArgumentError("this volume's numpy array no longer exists; pass the array itself")
+        else:
+            array = (kept if isinstance(kept, list) else [kept])[0]
+        self._folder = tempfile.TemporaryDirectory(prefix="gigavox-web-")
+        store = os.path.join(self._folder.name, "volume.zarr")
+        convert(array, store, spacing=source.spacing, n=source.tree["n"], brick=source.tree["brick"],
+                progress=False)
+        stores.append(store)
+        return "/volume.zarr", offset
+
+    def _drain(self) -> None:
+        server = self._server
+        if server is not None and server.stderr is not None:
+            for _ in server.stderr:
+                pass
+
+    @staticmethod
+    def _stop(server: Optional[subprocess.Popen], folder: Optional[tempfile.TemporaryDirectory]) -> None:
+        if server is not None and server.poll() is None:
+            server.terminate()
+            try:
+                server.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                server.kill()
+        if folder is not None:
+            folder.cleanup()
+
+    def close(self) -> None:
+        """Stops the server (the frame in the notebook goes blank) and removes any temporary store."""
+        WebViewer._stop(self._server, self._folder)
+        self._server, self._folder = None, None
+
+    def __enter__(self) -> "WebViewer":
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()
+
+    def _repr_html_(self) -> str:
+        import html
+
+        w, h = self.size
+        return (f'<iframe src="{html.escape(self.url, quote=True)}" width="{w + 20}" height="{h + 60}" '
+                f'style="border:0" allow="fullscreen" title="gigavox"></iframe>')
+
+    def __repr__(self) -> str:
+        return f"<gigavox.WebViewer {self.url}>"
