@@ -3,7 +3,7 @@
 //! Errors: anything wrong with what the user gave (arguments, files, values) is a [`UserError`] and exits
 //! with code 2 after one line on stderr; other failures exit with 1. Usage errors from clap exit with 2.
 
-use gigavox_viewer::args;
+use gigavox::options::parse as args;
 mod bench;
 mod convert;
 mod info;

@@ -37,6 +37,7 @@ fn _gigavox(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(convert::convert_array, m)?)?;
     m.add_function(wrap_pyfunction!(render::encode_png, m)?)?;
     m.add_function(wrap_pyfunction!(render::framing, m)?)?;
+    m.add_function(wrap_pyfunction!(render::parse_bytes, m)?)?;
     m.add_function(wrap_pyfunction!(render::preset_points, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add("PRESETS", gigavox::render::transfer::PRESETS.to_vec())?;

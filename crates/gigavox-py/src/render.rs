@@ -618,6 +618,12 @@ pub fn framing(
     Ok((camera.eye.into(), camera.target.into()))
 }
 
+/// A byte size such as `256MiB` in the CLI's syntax ([`options::parse::bytes`]).
+#[pyfunction]
+pub fn parse_bytes(text: &str) -> PyResult<u64> {
+    options::parse::bytes(text).map_err(|e| Failure::argument(e).into())
+}
+
 /// The control points `[value, r, g, b, extinction]` of preset `name` for a volume whose largest world
 /// extent is `scene_size` (presets' extinctions scale with it).
 #[pyfunction]

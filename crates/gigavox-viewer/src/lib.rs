@@ -2,14 +2,13 @@
 //!
 //! What `gigavox view` (native, eframe on winit) and the web viewer (eframe's web runner on WebGPU)
 //! share: the transfer-function editor over the data's histogram, the HUD, camera navigation, the
-//! refinement rule (moving frames at a scale that holds the frame rate, then the converged still), and
-//! the parsers of the view options' values (the CLI's flags and the page's URL read the same syntax; the
-//! options themselves, with `gigavox render`'s names and defaults, are `gigavox::options`).
+//! refinement rule (moving frames at a scale that holds the frame rate, then the converged still) and
+//! the page's URL state. The view options, with `gigavox render`'s names and defaults, and the parsers
+//! of their values are `gigavox::options`.
 //!
 //! Nothing here owns a session or a thread: the native viewer renders on a worker thread, the web viewer
 //! on its UI loop, and both feed these parts the frames they get back.
 
-pub mod args;
 pub mod cache_state;
 pub mod files;
 pub mod histogram;

@@ -1,17 +1,17 @@
 //! The web viewer's state in its URL: `?source=sponge&size=320x240&eye=1.6,-1.2,1.1&target=0.5,0.5,0.5&
 //! tf=bone&window=0,4095`, with `gigavox render`'s flag names (without the dashes) and value syntax
-//! ([`crate::args`], the CLI's own parsers), so a view is shared as a link and the same link's
+//! ([`gigavox::options::parse`], the CLI's own parsers), so a view is shared as a link and the same link's
 //! parameters, as flags, render the same image.
 
 use std::fmt::Write;
 
 use gigavox::render::Shading;
 use gigavox::render::camera::{Camera, Projection};
-use glam::Vec3;
 use percent_encoding::{AsciiSet, CONTROLS, percent_decode_str, utf8_percent_encode};
 
-use crate::args;
 use gigavox::options::ViewOptions;
+use gigavox::options::command_line::{shell_quote, vec3};
+use gigavox::options::parse as args;
 
 /// What a page's URL says.
 #[derive(Debug, Clone, PartialEq)]
@@ -128,14 +128,13 @@ impl UrlState {
         tf: Option<&str>,
         window: [f64; 2],
     ) -> Vec<(&'static str, String)> {
-        let v3 = |v: Vec3| format!("{},{},{}", v.x, v.y, v.z);
         let (w, h) = self.view.size;
         let mut out = vec![
             ("source", self.source.clone()),
             ("size", format!("{w}x{h}")),
-            ("eye", v3(camera.eye)),
-            ("target", v3(camera.target)),
-            ("up", v3(camera.up)),
+            ("eye", vec3(camera.eye)),
+            ("target", vec3(camera.target)),
+            ("up", vec3(camera.up)),
         ];
         match camera.projection {
             Projection::Perspective { fov_y_degrees } => {
@@ -180,14 +179,7 @@ impl UrlState {
     pub fn render_command(&self, camera: &Camera, tf: Option<&str>, window: [f64; 2]) -> String {
         let mut line = String::from("gigavox render");
         for (k, v) in self.pairs(camera, tf, window) {
-            let quoted = if v
-                .chars()
-                .all(|c| c.is_ascii_alphanumeric() || ",.-_/:x".contains(c))
-            {
-                v
-            } else {
-                format!("'{}'", v.replace('\'', r"'\''"))
-            };
+            let quoted = shell_quote(&v);
             if k == "source" {
                 let _ = write!(line, " {quoted}");
             } else {
@@ -201,6 +193,7 @@ impl UrlState {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use glam::Vec3;
 
     #[test]
     fn the_issue_example_parses_with_the_cli_syntax() {

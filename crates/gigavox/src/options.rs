@@ -7,6 +7,9 @@
 //! Errors name the option the way the front end does ([`Naming`]): `--lod-bias` on the command line,
 //! `lod_bias` in Python; their `Display` is the command line's.
 
+pub mod command_line;
+pub mod parse;
+
 use std::sync::Arc;
 
 use crate::producer::scenes::THREE_QUARTER;

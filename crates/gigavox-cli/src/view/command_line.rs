@@ -4,8 +4,8 @@
 //! the current camera, window and (when known) transfer function appended. Every float is printed in
 //! Rust's shortest round-trip form, so the command reproduces the camera bit for bit.
 
-use gigavox::render::camera::{Camera, Projection};
-use glam::Vec3;
+use gigavox::options::command_line::{camera_flags, shell_quote as quote};
+use gigavox::render::camera::Camera;
 
 /// Options of `view` (not `render`) and options the current state replaces, each with whether it takes a
 /// value.
@@ -25,23 +25,6 @@ const DROPPED: &[(&str, bool)] = &[
     ("--window", true),
     ("--tf", true),
 ];
-
-fn vec3(v: Vec3) -> String {
-    format!("{},{},{}", v.x, v.y, v.z)
-}
-
-/// Quotes `arg` for a POSIX shell when it needs it.
-fn quote(arg: &str) -> String {
-    let plain = !arg.is_empty()
-        && arg
-            .chars()
-            .all(|c| c.is_ascii_alphanumeric() || "-_./,:=+@%".contains(c));
-    if plain {
-        arg.to_string()
-    } else {
-        format!("'{}'", arg.replace('\'', r"'\''"))
-    }
-}
 
 /// `args` are the arguments after `view`; `tf` the transfer function's preset name or file, `None` when
 /// it was edited and not saved (the command then uses the scene's own and says so).
@@ -70,12 +53,8 @@ pub fn render_command(
             }
         }
     }
-    out.push(format!("--eye {}", vec3(camera.eye)));
-    out.push(format!("--target {}", vec3(camera.target)));
-    out.push(format!("--up {}", vec3(camera.up)));
-    match camera.projection {
-        Projection::Perspective { fov_y_degrees } => out.push(format!("--fov {fov_y_degrees}")),
-        Projection::Orthographic { width } => out.push(format!("--ortho {width}")),
+    for (flag, value) in camera_flags(camera) {
+        out.push(format!("{flag} {value}"));
     }
     out.push(format!("--window {},{}", window[0], window[1]));
     if let Some(tf) = tf {
@@ -96,6 +75,8 @@ pub fn own_view_args() -> Vec<String> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use gigavox::render::camera::Projection;
+    use glam::Vec3;
 
     #[test]
     fn drops_viewer_options_and_appends_the_camera() {

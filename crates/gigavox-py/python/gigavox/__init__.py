@@ -103,18 +103,13 @@ def _bytes(value: Union[int, str], what: str) -> int:
             raise ArgumentError(f"{what} must be positive, got {value}")
         return value
     if isinstance(value, str):
-        t = value.strip()
-        units = {"": 1, "b": 1, "k": 1 << 10, "kb": 1 << 10, "kib": 1 << 10, "m": 1 << 20, "mb": 1 << 20,
-                 "mib": 1 << 20, "g": 1 << 30, "gb": 1 << 30, "gib": 1 << 30}
-        i = len(t)
-        while i > 0 and not (t[i - 1].isdigit() or t[i - 1] == "."):
-            i -= 1
         try:
-            number = float(t[:i])
-            scale = units[t[i:].strip().lower()]
-        except (ValueError, KeyError):
-            raise ArgumentError(f"{what}: expected a size such as '256MiB', got {value!r}") from None
-        return int(number * scale)
+            count = _gigavox.parse_bytes(value)  # the CLI's syntax: 4096, 64KiB, 16MiB, 2GiB
+        except ArgumentError as e:
+            raise ArgumentError(f"{what}: {e}") from None
+        if count <= 0:
+            raise ArgumentError(f"{what} must be positive, got {value!r}")
+        return count
     raise ArgumentError(f"{what} must be a byte count or a size such as '256MiB', got {value!r}")
 
 

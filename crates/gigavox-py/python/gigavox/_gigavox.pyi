@@ -166,5 +166,8 @@ def framing(extent: Sequence[float], direction: Sequence[float], up: Sequence[fl
             fov: float) -> Tuple[Tuple[float, float, float], Tuple[float, float, float]]:
     """``(eye, target)`` of the library's framing rule for a box of ``extent`` at the origin."""
 
+def parse_bytes(text: str) -> int:
+    """A byte size in the CLI's syntax (``4096``, ``64KiB``, ``16MiB``, ``2GiB``)."""
+
 def preset_points(name: str, scene_size: float) -> List[List[float]]:
     """A preset's control points for a volume whose largest world extent is ``scene_size``."""

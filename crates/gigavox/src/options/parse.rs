@@ -1,5 +1,6 @@
-//! Parsers for the command line's value syntax: `x,y,z` triples, `WxH` sizes, `16MiB` byte sizes.
-//! Each returns a message that names what was expected, for clap to print as a one-line usage error.
+//! Parsers for the value syntax of the view options: `x,y,z` triples, `WxH` sizes, `16MiB` byte sizes.
+//! The command line's flags, the web viewer's URL and the Python package's size strings read them. Each
+//! returns a message that names what was expected, for clap to print as a one-line usage error.
 
 use glam::Vec3;
 
@@ -59,9 +60,10 @@ pub fn size(s: &str) -> Result<(u32, u32), String> {
     let (w, h) = s.split_once(['x', 'X']).ok_or_else(err)?;
     let w: u32 = w.trim().parse().map_err(|_| err())?;
     let h: u32 = h.trim().parse().map_err(|_| err())?;
-    if w == 0 || h == 0 || w > 16384 || h > 16384 {
+    let max = super::MAX_IMAGE_EDGE;
+    if w == 0 || h == 0 || w > max || h > max {
         return Err(format!(
-            "image size must be between 1x1 and 16384x16384, got {s:?}"
+            "image size must be between 1x1 and {max}x{max}, got {s:?}"
         ));
     }
     Ok((w, h))
@@ -131,8 +133,8 @@ fn numbers<T: std::str::FromStr + Copy + Into<f64>>(
 }
 
 /// `--amplify AMPLITUDE[,SCALE[,OCTAVES]]`.
-pub fn amplify(s: &str) -> Result<gigavox::render::amplify::Amplify, String> {
-    gigavox::render::amplify::Amplify::parse(s).map_err(|e| e.to_string())
+pub fn amplify(s: &str) -> Result<crate::render::amplify::Amplify, String> {
+    crate::render::amplify::Amplify::parse(s).map_err(|e| e.to_string())
 }
 
 #[cfg(test)]
