@@ -9,7 +9,7 @@ use gigavox_store::source::{self, Endian, RawOptions, StoredType};
 use gigavox_store::{ConvertOptions, Progress};
 use indicatif::{ProgressBar, ProgressStyle};
 
-use crate::UserError;
+use crate::error::user;
 use crate::scene::{self, TreeOptions};
 
 /// Parses `A,B,C` (or `AxBxC`) into three values.
@@ -109,7 +109,6 @@ impl Progress for Bar {
 
 /// The reader of a built-in scene: its finest level, streamed out of the producer.
 fn procedural(name: &str, args: &ConvertArgs) -> anyhow::Result<Box<dyn source::SlabReader>> {
-    let user = |m: String| anyhow::Error::new(UserError(m));
     let dims = args.dims.ok_or_else(|| {
         user(format!(
             "convert {name}: a procedural scene needs --dims X,Y,Z (e.g. 256,256,256)"

@@ -1,11 +1,12 @@
 //! The `gigavox` command: render, view, convert, info, bench, serve.
 //!
 //! Errors: anything wrong with what the user gave (arguments, files, values) is a [`UserError`] and exits
-//! with code 2 after one line on stderr; other failures exit with 1. Usage errors from clap exit with 2.
+//! with code 2 after one line on stderr; other failures exit with 1 ([`error`]).
 
 use gigavox::options::parse as args;
 mod bench;
 mod convert;
+mod error;
 mod info;
 mod output;
 mod render;
@@ -17,10 +18,8 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
-/// A problem with the user's input: one line, exit code 2.
-#[derive(Debug, thiserror::Error)]
-#[error("{0}")]
-pub struct UserError(pub String);
+pub use error::UserError;
+use error::exit_code;
 
 #[derive(Debug, Parser)]
 #[command(
@@ -61,16 +60,6 @@ enum Command {
     /// machine only unless --bind says otherwise), so that a browser, or `gigavox render|view
     /// http://HOST:PORT/NAME` on another machine, streams them.
     Serve(serve::ServeArgs),
-}
-
-/// 2 when the user can fix the problem by changing the input or the arguments, else 1.
-fn exit_code(e: &anyhow::Error) -> u8 {
-    let user = e.chain().any(|c| {
-        c.is::<UserError>()
-            || c.downcast_ref::<gigavox_store::Error>()
-                .is_some_and(gigavox_store::Error::is_user_error)
-    });
-    if user { 2 } else { 1 }
 }
 
 /// Keeps the GPU probe's stderr to gigavox's own lines. Mesa's Vulkan device-select layer (an implicit

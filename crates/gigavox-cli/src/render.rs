@@ -22,6 +22,7 @@ use gigavox_gpu::{BackendChoice, GpuBackend, GpuDevice};
 use glam::Vec3;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
+use crate::error::user;
 use crate::output::{self, StatsFile};
 use crate::scene::{self, RawOptions, TreeOptions};
 use crate::{UserError, args};
@@ -229,7 +230,6 @@ pub struct RenderArgs {
 }
 
 pub fn run(a: RenderArgs) -> anyhow::Result<()> {
-    let user = |msg: String| anyhow::Error::new(UserError(msg));
     start_render_threads(a.threads)?;
     validate_numbers(&a)?;
     check_outputs(&a)?;
@@ -278,7 +278,6 @@ pub(crate) fn open_backend(
     a: &RenderArgs,
     info: &VolumeInfo,
 ) -> anyhow::Result<(Option<GpuDevice>, PoolLayout)> {
-    let user = |msg: String| anyhow::Error::new(UserError(msg));
     let choice = match a.backend {
         BackendArg::Auto => BackendChoice::Auto,
         BackendArg::Gpu => BackendChoice::Gpu,
@@ -353,7 +352,6 @@ pub(crate) fn load_scene(a: &RenderArgs) -> anyhow::Result<scene::Scene> {
 }
 
 pub(crate) fn validate_numbers(a: &RenderArgs) -> anyhow::Result<()> {
-    let user = |msg: String| anyhow::Error::new(UserError(msg));
     view_options(a)
         .validate()
         .map_err(|e| user(e.to_string()))?;
@@ -375,7 +373,6 @@ pub(crate) fn validate_numbers(a: &RenderArgs) -> anyhow::Result<()> {
 /// Every output the command will write can be written: checked before any work, so a typo in a path is a
 /// one-line user error instead of a failure after the whole render.
 fn check_outputs(a: &RenderArgs) -> anyhow::Result<()> {
-    let user = |msg: String| anyhow::Error::new(UserError(msg));
     if a.path.is_none() {
         output::check_file_writable("-o", &a.output).map_err(user)?;
     }
@@ -422,8 +419,7 @@ pub(crate) fn build_view(
     info: &VolumeInfo,
     scene: &scene::Scene,
 ) -> anyhow::Result<View> {
-    options::build_view(&view_options(a), info, &scene.look())
-        .map_err(|e| anyhow::Error::new(UserError(e.to_string())))
+    options::build_view(&view_options(a), info, &scene.look()).map_err(|e| user(e.to_string()))
 }
 
 /// `--tf`: a preset (scaled to the volume's size) or a JSON file; `None` is the scene's own.
@@ -432,8 +428,7 @@ pub(crate) fn resolve_tf(
     info: &VolumeInfo,
     scene: &scene::Scene,
 ) -> anyhow::Result<TransferFunction> {
-    options::resolve_tf(spec, info, &scene.look())
-        .map_err(|e| anyhow::Error::new(UserError(e.to_string())))
+    options::resolve_tf(spec, info, &scene.look()).map_err(|e| user(e.to_string()))
 }
 
 fn progress_bar(len: u64, what: &str) -> ProgressBar {

@@ -9,7 +9,7 @@ use gigavox::producer::Producer;
 use gigavox::producer::dense::{DEFAULT_BRICK_SIZE, DenseData, DenseProducer, DenseVolume};
 use gigavox::producer::instance::InstanceProducer;
 
-use crate::UserError;
+use crate::error::user;
 
 /// Built-in scenes, each in the unit cube (the library's table, shared with the Python package).
 pub use gigavox::producer::scenes::SCENES;
@@ -57,7 +57,6 @@ impl Scene {
 }
 
 pub fn load(source: &str, raw: &RawOptions, tree: TreeOptions) -> anyhow::Result<Scene> {
-    let user = |e: String| anyhow::Error::new(UserError(e));
     let options = SceneOptions {
         n: tree.n,
         brick: tree.brick,
@@ -94,7 +93,7 @@ pub fn load(source: &str, raw: &RawOptions, tree: TreeOptions) -> anyhow::Result
 /// `scene` repeated on a `grid` (`--instance`): bricks equal in every copy are produced once.
 pub fn instanced(scene: Scene, grid: [u32; 3]) -> anyhow::Result<Scene> {
     let producer = InstanceProducer::new(scene.producer, grid)
-        .map_err(|e| anyhow::Error::new(UserError(format!("--instance: {e}"))))?;
+        .map_err(|e| user(format!("--instance: {e}")))?;
     Ok(Scene {
         producer: Arc::new(producer),
         ..scene
@@ -138,9 +137,9 @@ pub fn load_covering(name: &str, tree: TreeOptions, resolution: u64) -> anyhow::
         }
     }
     Err(last.unwrap_or_else(|| {
-        anyhow::Error::new(UserError(format!(
+        user(format!(
             "no tree of the {name} scene reaches {resolution} voxels per axis"
-        )))
+        ))
     }))
 }
 
@@ -163,7 +162,6 @@ fn load_store(location: &str) -> anyhow::Result<Scene> {
 }
 
 fn load_raw(path: &Path, raw: &RawOptions, tree: TreeOptions) -> anyhow::Result<Scene> {
-    let user = |e: String| anyhow::Error::new(UserError(e));
     if !path.exists() {
         let names: Vec<&str> = SCENES.iter().map(|(n, _)| *n).collect();
         return Err(user(format!(

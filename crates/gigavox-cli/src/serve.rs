@@ -32,7 +32,7 @@ use tower::ServiceExt;
 use tower_http::cors::{Any, CorsLayer};
 use tower_http::services::ServeFile;
 
-use crate::UserError;
+use crate::error::user;
 
 #[derive(Debug, Args)]
 pub struct ServeArgs {
@@ -99,10 +99,10 @@ fn find_web(explicit: Option<&Path>, serving_stores: bool) -> anyhow::Result<Opt
     let complete = |dir: &Path| WEB_FILES.iter().all(|f| dir.join(f).is_file());
     if let Some(dir) = explicit {
         if let Some(missing) = WEB_FILES.iter().find(|f| !dir.join(f).is_file()) {
-            return Err(anyhow::Error::new(UserError(format!(
+            return Err(user(format!(
                 "--web {}: no {missing} in it; web/build.sh writes the viewer's folder",
                 dir.display()
-            ))));
+            )));
         }
         return Ok(Some(dir.to_path_buf()));
     }
@@ -113,12 +113,12 @@ fn find_web(explicit: Option<&Path>, serving_stores: bool) -> anyhow::Result<Opt
         Some(dir) => Ok(Some(dir.canonicalize().unwrap_or_else(|_| dir.clone()))),
         None => {
             if !serving_stores {
-                return Err(anyhow::Error::new(UserError(format!(
+                return Err(user(format!(
                     "nothing to serve: no stores given and no web viewer in {} or {} (build it \
                      with web/build.sh, or pass --web DIR)",
                     candidates[0].display(),
                     candidates[1].display()
-                ))));
+                )));
             }
             eprintln!(
                 "gigavox: no web viewer in {} or {}: serving the stores only (build it with \
@@ -133,7 +133,6 @@ fn find_web(explicit: Option<&Path>, serving_stores: bool) -> anyhow::Result<Opt
 
 /// Every source must be a gigavox store folder, with a name no other source has.
 fn check_stores(paths: &[PathBuf]) -> anyhow::Result<Vec<Served>> {
-    let user = |msg: String| anyhow::Error::new(UserError(msg));
     let mut served: Vec<Served> = Vec::new();
     for path in paths {
         if !path.join("zarr.json").is_file() {
@@ -173,7 +172,7 @@ fn check_stores(paths: &[PathBuf]) -> anyhow::Result<Vec<Served>> {
 async fn serve(stores: Arc<Stores>, address: SocketAddr) -> anyhow::Result<()> {
     let listener = tokio::net::TcpListener::bind(address)
         .await
-        .map_err(|e| anyhow::Error::new(UserError(format!("cannot listen on {address}: {e}"))))?;
+        .map_err(|e| user(format!("cannot listen on {address}: {e}")))?;
     let local = listener.local_addr()?;
     // Store URLs first (scripts read the first line), then the viewer's, in one write; a reader that
     // stops after the first line (closing the pipe) must not stop the server, so errors are ignored.

@@ -25,7 +25,7 @@ use gigavox::session::Session;
 use gigavox_gpu::GpuBackend;
 use gigavox_viewer::{histogram, tf_editor};
 
-use crate::UserError;
+use crate::error::user;
 use crate::render::{self, RenderArgs};
 
 #[derive(Debug, Args)]
@@ -64,7 +64,6 @@ pub struct ViewArgs {
 }
 
 pub fn run(a: ViewArgs) -> anyhow::Result<()> {
-    let user = |msg: String| anyhow::Error::new(UserError(msg));
     let r = &a.render;
     if r.path.is_some() || r.progressive.is_some() || r.depth.is_some() || r.stats.is_some() {
         return Err(user(
@@ -149,11 +148,11 @@ fn check_display() -> anyhow::Result<()> {
     if set("DISPLAY") || set("WAYLAND_DISPLAY") {
         Ok(())
     } else {
-        Err(anyhow::Error::new(UserError(
+        Err(user(
             "no display: neither DISPLAY nor WAYLAND_DISPLAY is set, so `gigavox view` cannot open a \
              window; use `gigavox render` for images without one"
                 .into(),
-        )))
+        ))
     }
 }
 

@@ -28,6 +28,7 @@ use std::path::Path;
 use anyhow::Context;
 
 use crate::UserError;
+use crate::error::user;
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Action {
@@ -80,7 +81,6 @@ pub fn load(path: &Path) -> anyhow::Result<Script> {
 }
 
 pub fn parse(text: &str) -> anyhow::Result<Script> {
-    let user = |m: String| anyhow::Error::new(UserError(m));
     let raw: Vec<RawStep> = serde_json::from_str(text).map_err(|e| user(e.to_string()))?;
     let mut steps = Vec::with_capacity(raw.len());
     for (i, r) in raw.into_iter().enumerate() {
