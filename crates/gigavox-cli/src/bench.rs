@@ -75,7 +75,8 @@ pub struct BenchArgs {
     /// Only these scenes (comma-separated: sponge, noise, bunny).
     #[arg(long, value_delimiter = ',')]
     pub scenes: Option<Vec<String>>,
-    /// Also write BENCHMARKS.md (and its chart PNG beside it) from the results.
+    /// Also write the suite's report as Markdown (and its chart PNG beside it) from the results, for
+    /// BENCHMARKS.md's suite section; a file that `gigavox bench` did not write is refused.
     #[arg(long, value_name = "PATH")]
     pub write_benchmarks: Option<PathBuf>,
     /// Do not run anything: regenerate --write-benchmarks from this existing bench.json.

@@ -158,6 +158,36 @@ fn tiny_suite_writes_every_field_and_agrees_with_dense() {
         again.as_os_str(),
     ]));
     check_benchmarks(&again);
+    // Regenerating over the report it wrote is fine; over a curated file (the repository's
+    // BENCHMARKS.md) it is a one-line error that leaves the file as it was.
+    run_ok(gigavox().args(["bench", "--from"]).args([
+        out.join("bench.json").as_os_str(),
+        "--write-benchmarks".as_ref(),
+        again.as_os_str(),
+    ]));
+    let curated = dir.path().join("CURATED.md");
+    std::fs::write(&curated, "# benchmarks\n\nHand-written.\n").unwrap();
+    let refused = gigavox()
+        .args(["bench", "--from"])
+        .args([
+            out.join("bench.json").as_os_str(),
+            "--write-benchmarks".as_ref(),
+            curated.as_os_str(),
+        ])
+        .output()
+        .expect("gigavox starts");
+    assert_eq!(refused.status.code(), Some(2));
+    assert_eq!(
+        String::from_utf8_lossy(&refused.stderr)
+            .trim()
+            .lines()
+            .count(),
+        1
+    );
+    assert_eq!(
+        std::fs::read_to_string(&curated).unwrap(),
+        "# benchmarks\n\nHand-written.\n"
+    );
 }
 
 fn check_benchmarks(md: &Path) {

@@ -248,8 +248,25 @@ fn fmt_decade(d: f64) -> String {
     }
 }
 
-/// BENCHMARKS.md and its chart (`<stem>.png` beside it, e.g. `BENCHMARKS.png`).
+/// The title of every report [`write_benchmarks`] writes.
+const TITLE: &str = "# gigavox benchmarks\n\n";
+/// The words that follow [`TITLE`]: a file that starts with both is one it may replace.
+const GENERATED: &str = "Generated from `bench.json` by `gigavox bench --write-benchmarks`";
+
+/// The suite's report and its chart (`<stem>.png` beside it). The repository's BENCHMARKS.md is
+/// curated (current results first, the suite's report pasted into its section), so a file that this
+/// function did not write is refused rather than replaced whole.
 pub fn write_benchmarks(file: &BenchFile, path: &Path) -> anyhow::Result<()> {
+    if let Ok(existing) = std::fs::read_to_string(path)
+        && !existing.starts_with(&format!("{TITLE}{GENERATED}"))
+    {
+        return Err(crate::error::user(format!(
+            "--write-benchmarks {}: the file exists and was not written by `gigavox bench`, which \
+             would replace it whole; write the report to a new file (e.g. bench-results/suite.md) and \
+             paste its tables",
+            path.display()
+        )));
+    }
     let chart_path = path.with_extension("png");
     let chart_name = chart_path
         .file_name()
@@ -262,12 +279,12 @@ pub fn write_benchmarks(file: &BenchFile, path: &Path) -> anyhow::Result<()> {
     })?;
     let m = &file.machine;
     let mut s = String::new();
-    s.push_str("# gigavox benchmarks\n\n");
+    s.push_str(TITLE);
+    s.push_str(GENERATED);
     s.push_str(
-        "Generated from `bench.json` by `gigavox bench --write-benchmarks` (regenerate without running: \
-         `gigavox bench --from bench-results/bench.json --write-benchmarks BENCHMARKS.md`). Every number \
-         below was measured in one run of the suite, gigavox, the dense baseline and the peers side by \
-         side.\n\n",
+        " (regenerate without running: `gigavox bench --from bench-results/bench.json \
+         --write-benchmarks bench-results/suite.md`). Every number below was measured in one run of the \
+         suite, gigavox, the dense baseline and the peers side by side.\n\n",
     );
     s.push_str(&format!("- **Command:** `{}`\n", file.command));
     s.push_str(&format!("- **Date:** {}\n", file.date));

@@ -267,8 +267,8 @@ impl Window {
 }
 
 /// The tables rays sample: point values and cumulative integrals over `TABLE_SIZE` evenly spaced `x`.
-/// Both are `[r, g, b, σ]`-shaped `Vec4`s so one lerp fetches a whole entry (and the GPU uploads them as
-/// two RGBA32F 1D textures).
+/// Both are `[r, g, b, σ]`-shaped `Vec4`s so one lerp fetches a whole entry (the GPU uploads both into
+/// its one `tf` storage buffer).
 #[derive(Debug, Clone)]
 pub struct TfTables {
     /// `(c, σ)`: colour and extinction at `x_i`. Fixed-size, so look-ups at indices clamped below
