@@ -20,8 +20,10 @@
 //! pointer (it is the root tile); a slot coordinate is `< 1024` per axis.
 //!
 //! Beside the node pool lies the *node range* array (one `u32` per node, same index): the minimum and
-//! maximum normalised value of the node's brick (border included) as two `u16` unorm values, `min | max<<16`.
-//! Rays use it to skip data nodes the transfer function makes transparent, without touching their bricks.
+//! maximum normalised value of the node's `Data` bounds as two `u16` unorm values, `min | max<<16`. The
+//! producers' bounds cover the node's whole subtree (its brick, border included, and every finer brick
+//! under it), so rays that skip a data node the transfer function makes transparent, without touching
+//! its brick, skip every level below it too.
 
 use bytemuck::{Pod, Zeroable};
 

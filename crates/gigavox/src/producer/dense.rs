@@ -10,8 +10,8 @@
 //! to [`DEFAULT_BRICK_SIZE`] everywhere.
 //!
 //! Classification is O(1): at build time every node that overlaps its level's real dims gets two range
-//! words ([`crate::node::pack_range`]): the range of its own brick (border included), which is its node
-//! range word and its `Data` bounds, and the range of its whole subtree. A node is `Constant` only when
+//! words ([`crate::node::pack_range`]): the range of its own brick (border included), and the range of its
+//! whole subtree, which is its `Data` bounds and so its node range word. A node is `Constant` only when
 //! its subtree is, so a coarse brick that happens to average to one value (a checkerboard one level
 //! down) is still refined. Only nodes beyond the real dims are `Empty`; a uniform region inside the volume
 //! is `Constant(v)` even when `v == 0`. Memory for ranges is 8 bytes per node.
