@@ -382,8 +382,9 @@ impl DenseProducer {
         self.pyramid.voxel(level as usize, p)
     }
 
-    /// The node range word of `key` (its brick's min and max, border included, see
-    /// [`crate::node::pack_range`]); `None` for nodes beyond the real volume or outside the tree.
+    /// The range of `key`'s own brick (its min and max, border included, packed as
+    /// [`crate::node::pack_range`]); `None` for nodes beyond the real volume or outside the tree. The node
+    /// range word rays read is the subtree's, which contains it.
     pub fn node_range(&self, key: NodeKey) -> Option<u32> {
         let ranges = self.ranges.get(key.level as usize)?;
         ranges.index(key).map(|i| ranges.own[i])
