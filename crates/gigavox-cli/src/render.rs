@@ -286,15 +286,12 @@ pub(crate) fn open_backend(
     let gpu = choice
         .open()
         .map_err(|e| user(format!("--backend gpu: {e}")))?;
-    let max_edge = gpu.as_ref().map_or(
-        gigavox::pool::CPU_MAX_TEXTURE_EDGE,
-        GpuDevice::max_texture_edge,
-    );
     let budget = PoolBudget {
         node_pool_bytes: a.node_pool,
         brick_pool_bytes: a.brick_pool,
     };
-    let layout = PoolLayout::new(&info.tree, budget, max_edge).map_err(|e| user(e.to_string()))?;
+    let layout = gigavox_gpu::pools::layout_for(gpu.as_ref(), &info.tree, budget)
+        .map_err(|e| user(e.to_string()))?;
     Ok((gpu, layout))
 }
 

@@ -17,6 +17,21 @@ use gigavox::tree::TreeShape;
 
 use crate::backend::check_limits;
 
+/// The layout of `budget` for `tree` on the backend `device` chooses (`None`: the CPU, whose 3D-texture
+/// limit equals a typical GPU's so that layouts agree): what the CLI and the Python package run with
+/// pools the user sized.
+pub fn layout_for(
+    device: Option<&crate::GpuDevice>,
+    tree: &TreeShape,
+    budget: PoolBudget,
+) -> Result<PoolLayout, gigavox::pool::PoolError> {
+    let max_edge = device.map_or(
+        gigavox::pool::CPU_MAX_TEXTURE_EDGE,
+        crate::GpuDevice::max_texture_edge,
+    );
+    PoolLayout::new(tree, budget, max_edge)
+}
+
 /// Node tiles per brick slot of a default node pool.
 pub const TILES_PER_SLOT: u64 = 4;
 

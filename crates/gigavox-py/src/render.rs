@@ -149,14 +149,12 @@ struct Request {
 impl Renderer {
     /// The pools' layout for this renderer's budget and device (checked when the renderer is made).
     fn layout(&self) -> Result<PoolLayout, Failure> {
-        let max_edge = self
-            .device
-            .as_ref()
-            .map_or(gigavox::pool::CPU_MAX_TEXTURE_EDGE, |d| {
-                d.max_texture_edge()
-            });
-        PoolLayout::new(&self.volume.producer.info().tree, self.budget, max_edge)
-            .map_err(|e| Failure::argument(e.to_string()))
+        gigavox_gpu::pools::layout_for(
+            self.device.as_deref(),
+            &self.volume.producer.info().tree,
+            self.budget,
+        )
+        .map_err(|e| Failure::argument(e.to_string()))
     }
 
     fn new_session(&self) -> Result<AnySession, Failure> {
