@@ -27,6 +27,9 @@ use wide::{CmpGe, CmpLt, f32x4, i32x4, u32x4};
 /// One stored voxel: a unorm16 normalised value.
 pub type Voxel = u16;
 
+/// One stored quantum of a voxel, as a normalised value: the resolution of [`quantize`].
+pub const QUANTUM: f32 = 1.0 / 65535.0;
+
 /// Converts a normalised value to its stored voxel, clamping to `[0,1]`.
 #[inline]
 pub fn quantize(value: f32) -> Voxel {

@@ -39,8 +39,7 @@ use crate::producer::{Content, ContentKey, NodeClass, ProduceError, Producer};
 use crate::tree::{NodeKey, TreeShape};
 use crate::volume::VolumeInfo;
 
-/// One stored quantum of a unorm16 voxel, as a normalised value.
-pub const QUANTUM: f32 = 1.0 / 65535.0;
+pub use crate::brick::QUANTUM;
 
 /// What [`check`] tolerates and how much of the tree it samples.
 #[derive(Debug, Clone, PartialEq)]

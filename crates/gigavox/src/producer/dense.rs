@@ -22,10 +22,9 @@ use std::sync::Arc;
 use rayon::prelude::*;
 use thiserror::Error;
 
-use crate::brick::{Voxel, dequantize};
+use crate::brick::{QUANTUM, Voxel, dequantize};
 use crate::mip::{self, DType, Normaliser, Sample};
 use crate::node::{pack_range, unpack_range};
-use crate::producer::conformance::QUANTUM;
 use crate::producer::grid::{BrickAxes, beyond_dims, clamp_to_edge, fill_rows};
 use crate::producer::{NodeClass, ProduceError, Producer, check_request};
 use crate::tree::{NodeKey, TreeError, TreeShape};
