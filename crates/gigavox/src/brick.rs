@@ -27,6 +27,11 @@ use wide::{CmpGe, CmpLt, f32x4, i32x4, u32x4};
 /// One stored voxel: a unorm16 normalised value.
 pub type Voxel = u16;
 
+/// Below this squared length a gradient (normalised value per voxel, where normals are made) or an
+/// interpolated normal (where shading uses it) is undefined: its normal is stored as zero and the
+/// sample is left unshaded.
+pub const MIN_GRADIENT_SQUARED: f32 = 1e-10;
+
 /// One stored quantum of a voxel, as a normalised value: the resolution of [`quantize`].
 pub const QUANTUM: f32 = 1.0 / 65535.0;
 
@@ -188,7 +193,7 @@ pub fn normals(brick: &[Voxel], layout: BrickLayout, out: &mut Vec<Normal>) {
 #[inline]
 pub fn encode_normal(g: [f32; 3]) -> Normal {
     let len2 = g[0] * g[0] + g[1] * g[1] + g[2] * g[2];
-    if len2 < crate::render::shading::MIN_GRADIENT_SQUARED {
+    if len2 < MIN_GRADIENT_SQUARED {
         return [0; 4];
     }
     let inv = 127.0 / len2.sqrt();
@@ -201,7 +206,7 @@ pub fn encode_normal(g: [f32; 3]) -> Normal {
 #[inline]
 fn encode_normals4([x, y, z]: [f32x4; 3]) -> [Normal; 4] {
     let len2 = x * x + y * y + z * z;
-    let vanishes = len2.cmp_lt(f32x4::splat(crate::render::shading::MIN_GRADIENT_SQUARED));
+    let vanishes = len2.cmp_lt(f32x4::splat(MIN_GRADIENT_SQUARED));
     let inv = f32x4::splat(127.0) / len2.sqrt();
     let quantise = |v: f32x4| {
         let v = v * inv;

@@ -11,9 +11,8 @@ pub const DIFFUSE: f32 = 0.75;
 pub const SPECULAR: f32 = 0.25;
 /// The specular exponent: an integer, so `cos^SHININESS` is a few multiplications, not a `powf`.
 pub const SHININESS: i32 = 24;
-/// Below this squared length a gradient (normalised value per voxel, where normals are made) or an
-/// interpolated normal (where shading uses it) is undefined and the sample is left unshaded.
-pub const MIN_GRADIENT_SQUARED: f32 = 1e-10;
+/// Defined beside the normals it decides (the data model), used here too.
+pub use crate::brick::MIN_GRADIENT_SQUARED;
 
 /// Shades colour `rgb` for a sample with (unnormalised) normal `gradient` seen along `view_dir`.
 #[inline]
