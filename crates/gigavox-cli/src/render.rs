@@ -416,7 +416,7 @@ pub(crate) fn build_view(
     info: &VolumeInfo,
     scene: &scene::Scene,
 ) -> anyhow::Result<View> {
-    options::build_view(&view_options(a), info, &scene.look()).map_err(|e| user(e.to_string()))
+    options::build_view(&view_options(a), info, &scene.look).map_err(|e| user(e.to_string()))
 }
 
 /// `--tf`: a preset (scaled to the volume's size) or a JSON file; `None` is the scene's own.
@@ -425,7 +425,7 @@ pub(crate) fn resolve_tf(
     info: &VolumeInfo,
     scene: &scene::Scene,
 ) -> anyhow::Result<TransferFunction> {
-    options::resolve_tf(spec, info, &scene.look()).map_err(|e| user(e.to_string()))
+    options::resolve_tf(spec, info, &scene.look).map_err(|e| user(e.to_string()))
 }
 
 fn progress_bar(len: u64, what: &str) -> ProgressBar {

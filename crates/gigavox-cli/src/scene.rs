@@ -1,5 +1,6 @@
 //! What to render: a built-in procedural scene by name, or a raw volume file.
 
+use gigavox::options::Look;
 use std::path::Path;
 use std::sync::Arc;
 
@@ -35,26 +36,8 @@ pub struct RawOptions {
     pub brick_file: Option<std::path::PathBuf>,
 }
 
-/// A producer with the look that suits it.
-pub struct Scene {
-    pub producer: Arc<dyn Producer>,
-    pub default_tf: &'static str,
-    /// Default window in data units.
-    pub default_window: [f64; 2],
-    /// Direction from the volume's centre towards the default eye.
-    pub view_direction: glam::Vec3,
-}
-
-impl Scene {
-    /// How the scene is shown unless the flags say otherwise.
-    pub fn look(&self) -> gigavox::options::Look {
-        gigavox::options::Look {
-            default_tf: self.default_tf,
-            default_window: self.default_window,
-            view_direction: self.view_direction,
-        }
-    }
-}
+/// A producer with the look that suits it: the library's, which the Python package opens too.
+pub use gigavox::producer::scenes::Scene;
 
 pub fn load(source: &str, raw: &RawOptions, tree: TreeOptions) -> anyhow::Result<Scene> {
     let options = SceneOptions {
@@ -75,13 +58,8 @@ pub fn load(source: &str, raw: &RawOptions, tree: TreeOptions) -> anyhow::Result
         (Some(_), _) => return Err(user("--brick-file is for the fractal scene".into())),
         (None, _) => scenes::procedural(source, options).map_err(user)?,
     };
-    if let Some(scenes::Scene { producer, look }) = procedural {
-        return Ok(Scene {
-            producer,
-            default_tf: look.default_tf,
-            default_window: look.default_window,
-            view_direction: look.view_direction,
-        });
+    if let Some(scene) = procedural {
+        return Ok(scene);
     }
     let scene = match source {
         store if is_store(store) => load_store(store)?,
@@ -152,12 +130,10 @@ fn is_store(source: &str) -> bool {
 
 fn load_store(location: &str) -> anyhow::Result<Scene> {
     let store = gigavox_store::StoreProducer::open(location)?;
-    let look = gigavox::options::Look::of_store(store.data_range(), store.info().value_range);
+    let look = Look::of_store(store.data_range(), store.info().value_range);
     Ok(Scene {
         producer: Arc::new(store),
-        default_tf: look.default_tf,
-        default_window: look.default_window,
-        view_direction: look.view_direction,
+        look,
     })
 }
 
@@ -215,9 +191,11 @@ fn load_raw(path: &Path, raw: &RawOptions, tree: TreeOptions) -> anyhow::Result<
     let default_window = if hi > lo { [lo, hi] } else { [lo, lo + 1.0] };
     Ok(Scene {
         producer: Arc::new(producer),
-        default_tf: "grayscale",
-        default_window,
-        view_direction: THREE_QUARTER,
+        look: Look {
+            default_tf: "grayscale",
+            default_window,
+            view_direction: THREE_QUARTER,
+        },
     })
 }
 

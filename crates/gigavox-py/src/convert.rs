@@ -123,24 +123,13 @@ pub fn convert<'py>(
             "endian must be \"little\" or \"big\", got {endian:?}"
         ))
     })?;
-    if threads == Some(0) {
-        return argument("threads must be at least 1");
-    }
+    let options = convert_options(n, brick, compression, shard, threads, force)?;
     let raw = RawOptions {
         // The store's axes are (x, y, z); Python gives shapes as (z, y, x).
         dims: dims.map(|(z, y, x)| [x, y, z]),
         dtype,
         endian,
         spacing: spacing.map(|(z, y, x)| [x, y, z]),
-    };
-    let options = ConvertOptions {
-        n,
-        brick_size: brick,
-        shard,
-        zstd_level: compression,
-        threads,
-        force,
-        name: None,
     };
     run_convert(
         py,
@@ -171,16 +160,10 @@ pub fn convert_array<'py>(
     force: bool,
     progress: Option<Bound<'py, PyAny>>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let dtype = match dtype {
-        "u8" => DType::U8,
-        "u16" => DType::U16,
-        "i16" => DType::I16,
-        "f32" => DType::F32,
-        other => return argument(format!("unsupported dtype {other:?} (u8, u16, i16, f32)")),
+    let Some(dtype) = DType::parse(dtype) else {
+        return argument(format!("unsupported dtype {dtype:?} (u8, u16, i16, f32)"));
     };
-    if threads == Some(0) {
-        return argument("threads must be at least 1");
-    }
+    let options = convert_options(n, brick, compression, shard, threads, force)?;
     let (z, y, x) = shape;
     let header = Header {
         dims: [x, y, z],
@@ -191,15 +174,6 @@ pub fn convert_array<'py>(
     header
         .validate(std::path::Path::new("array"))
         .map_err(|e| Failure::argument(e.to_string()))?;
-    let options = ConvertOptions {
-        n,
-        brick_size: brick,
-        shard,
-        zstd_level: compression,
-        threads,
-        force,
-        name: None,
-    };
     let reader = ArrayReader {
         read,
         header,
@@ -212,6 +186,29 @@ pub fn convert_array<'py>(
         options,
         progress,
     )
+}
+
+/// The store's options from `convert()`'s keywords, shared by both sources.
+fn convert_options(
+    n: u32,
+    brick: u32,
+    compression: i32,
+    shard: u32,
+    threads: Option<usize>,
+    force: bool,
+) -> PyResult<ConvertOptions> {
+    if threads == Some(0) {
+        return argument("threads must be at least 1");
+    }
+    Ok(ConvertOptions {
+        n,
+        brick_size: brick,
+        shard,
+        zstd_level: compression,
+        threads,
+        force,
+        name: None,
+    })
 }
 
 /// The planes of a Python array-like, read through its `read(z0, z1)` in z order.

@@ -72,6 +72,15 @@ struct Interruptible<B> {
     stop: Arc<AtomicBool>,
 }
 
+impl<B> Interruptible<B> {
+    fn not_stopped(&self) -> Result<(), BackendError> {
+        if self.stop.load(Ordering::SeqCst) {
+            return Err(BackendError("interrupted".into()));
+        }
+        Ok(())
+    }
+}
+
 impl<B: Backend> Backend for Interruptible<B> {
     fn description(&self) -> String {
         self.inner.description()
@@ -83,9 +92,7 @@ impl<B: Backend> Backend for Interruptible<B> {
         self.inner.apply(updates)
     }
     fn render(&mut self, view: &View, frame: u32) -> Result<gigavox::backend::Frame, BackendError> {
-        if self.stop.load(Ordering::SeqCst) {
-            return Err(BackendError("interrupted".into()));
-        }
+        self.not_stopped()?;
         self.inner.render(view, frame)
     }
     fn render_still_pass(
@@ -95,9 +102,7 @@ impl<B: Backend> Backend for Interruptible<B> {
         restart: bool,
         look_ahead: bool,
     ) -> Result<gigavox::backend::Frame, BackendError> {
-        if self.stop.load(Ordering::SeqCst) {
-            return Err(BackendError("interrupted".into()));
-        }
+        self.not_stopped()?;
         self.inner
             .render_still_pass(view, frame, restart, look_ahead)
     }

@@ -91,11 +91,14 @@ pub fn run(a: ViewArgs) -> anyhow::Result<()> {
     let info = scene.producer.info().clone();
     let view = render::build_view(r, &info, &scene)?;
     let tf = render::resolve_tf(r.tf.as_deref(), &info, &scene)?;
-    let tf_spec = Some(r.tf.clone().unwrap_or_else(|| scene.default_tf.to_string()));
+    let tf_spec = Some(
+        r.tf.clone()
+            .unwrap_or_else(|| scene.look.default_tf.to_string()),
+    );
     let editor = tf_editor::TfEditor::new(
         tf,
         tf_spec,
-        r.window.unwrap_or(scene.default_window),
+        r.window.unwrap_or(scene.look.default_window),
         info.value_range,
         info.world_extent().max_element(),
         histogram::ValueSample::of(&*scene.producer),

@@ -65,6 +65,25 @@ _DTYPES = {np.dtype(np.uint8): "u8", np.dtype(np.uint16): "u16", np.dtype(np.int
 _DEFAULT_BRICK = 32
 
 
+def _floats(value: Any, count: int, message: str) -> List[float]:
+    """``value`` as ``count`` floats, or :class:`ArgumentError` with ``message`` and the value."""
+    try:
+        out = [float(v) for v in value]
+    except (TypeError, ValueError):
+        raise ArgumentError(f"{message}, got {value!r}") from None
+    if len(out) != count:
+        raise ArgumentError(f"{message}, got {value!r}")
+    return out
+
+
+def _window(window: Any) -> Optional[Tuple[float, float]]:
+    """A render's ``window`` as ``(lo, hi)`` floats (None stays None)."""
+    if window is None:
+        return None
+    lo, hi = _floats(window, 2, "window must be (lo, hi)")
+    return (lo, hi)
+
+
 def _triple(value: Any, what: str) -> Tuple[float, float, float]:
     try:
         t = tuple(float(v) for v in value)
@@ -432,12 +451,11 @@ class Camera:
         if count < 1:
             raise ArgumentError(f"frames must be at least 1, got {frames!r}")
         if isinstance(target, Volume):
-            centre = target.centre
             if distance is None:
-                lo, hi = target.bounds
-                radius = math.sqrt(sum((hi[i] - lo[i]) ** 2 for i in range(3))) * 0.5
-                distance = _framing_distance(radius, float(fov))
-            target = centre
+                # The framing rule's distance for this volume and field of view.
+                framed = cls.framing(target, fov=fov, up=up)
+                distance = math.dist(framed.eye, framed.target)
+            target = target.centre
         if distance is None:
             raise ArgumentError("turntable needs a distance when the target is a point")
         return [cls.orbit(target, distance, float(start) + 360.0 * k / count, elevation, up=up, fov=fov)
@@ -471,12 +489,6 @@ class Camera:
         return f"Camera(eye={self.eye}, target={self.target}, up={self.up}, fov={self.fov}{extra})"
 
 
-def _framing_distance(radius: float, fov: float) -> float:
-    """The framing rule's distance for a bounding sphere of ``radius`` (as :meth:`Camera.framing`)."""
-    eye, target = _gigavox.framing((radius * 2.0, 0.0, 0.0), (1.0, 0.0, 0.0), (0.0, 1.0, 0.0), fov)
-    return eye[0] - target[0]
-
-
 class TransferFunction:
     """What a voxel looks like: control points ``[value, r, g, b, extinction]``, linearly
     interpolated. ``value`` in [0, 1] runs over the render's ``window`` (data units: ``window[0]`` maps
@@ -494,16 +506,7 @@ class TransferFunction:
     def from_points(cls, points: Sequence[Sequence[float]]) -> "TransferFunction":
         """Control points ``[[value, r, g, b, extinction], ...]`` (values increasing; checked when
         rendering, with :class:`ArgumentError` naming the bad point)."""
-        pts = []
-        for p in points:
-            try:
-                q = [float(v) for v in p]
-            except (TypeError, ValueError):
-                raise ArgumentError(f"a transfer function point is [value, r, g, b, extinction], got {p!r}") from None
-            if len(q) != 5:
-                raise ArgumentError(f"a transfer function point is [value, r, g, b, extinction], got {p!r}")
-            pts.append(q)
-        return cls(pts)
+        return cls([_floats(p, 5, "a transfer function point is [value, r, g, b, extinction]") for p in points])
 
     @classmethod
     def preset(cls, name: str) -> "TransferFunction":
@@ -677,19 +680,9 @@ class Renderer:
             tf = tf._spec
         elif tf is not None and not isinstance(tf, (str, list, tuple)):
             raise ArgumentError(f"tf must be a TransferFunction, a preset name or a list of points, got {tf!r}")
-        if window is not None:
-            try:
-                lo, hi = (float(v) for v in window)
-            except (TypeError, ValueError):
-                raise ArgumentError(f"window must be (lo, hi), got {window!r}") from None
-            window = (lo, hi)
+        window = _window(window)
         if background is not None:
-            try:
-                background = [float(v) for v in background]
-            except (TypeError, ValueError):
-                raise ArgumentError(f"background must be (r, g, b, a) in [0, 1], got {background!r}") from None
-            if len(background) != 4:
-                raise ArgumentError(f"background must be (r, g, b, a) in [0, 1], got {background!r}")
+            background = _floats(background, 4, "background must be (r, g, b, a) in [0, 1]")
         dt = np.dtype(dtype)
         if dt not in (np.dtype(np.uint8), np.dtype(np.float32)):
             raise ArgumentError(f"dtype must be uint8 or float32, got {dt}")
@@ -864,46 +857,67 @@ def _cli(command: Optional[str]) -> str:
     return found
 
 
+def _as_volume(source: Any, who: str) -> "Volume":
+    """``source`` (a Volume, a numpy or lazy array) as a Volume; ``who`` names the caller in errors."""
+    if isinstance(source, Volume):
+        return source
+    if isinstance(source, np.ndarray):
+        return Volume.from_numpy(source)
+    if _is_array_like(source):
+        return Volume.from_array(source)
+    raise ArgumentError(f"{who} needs a Volume, an array, a store path or URL, or a scene name; "
+                        f"got {type(source).__name__}")
+
+
+def _kept_source(volume: "Volume") -> Tuple[str, Any]:
+    """Where a volume's voxels come from, for a process of its own to open: ``("store", path)``,
+    ``("scene", (name, levels, n, brick, seed))``, ``("numpy", array)`` or ``("lazy", finest_level)``."""
+    kept = volume._source
+    if isinstance(kept, str):
+        return "store", kept
+    if isinstance(kept, tuple) and kept and kept[0] == "scene":
+        return "scene", kept[1:]
+    if isinstance(kept, tuple) and kept and kept[0] == "numpy":
+        array = kept[1]()
+        if array is None:
+            raise ArgumentError("this volume's numpy array no longer exists; pass the array itself")
+        return "numpy", array
+    return "lazy", (kept if isinstance(kept, list) else [kept])[0]
+
+
+def _temporary_store(array: Any, volume: "Volume", folder: str) -> str:
+    """``array`` as a store in ``folder`` with ``volume``'s spacing and tree (slab by slab)."""
+    store = os.path.join(folder, "volume.zarr")
+    convert(array, store, spacing=volume.spacing, n=volume.tree["n"], brick=volume.tree["brick"], progress=False)
+    return store
+
+
 def _source_args(source: Any, folder: str) -> Tuple[List[str], Tuple[float, float, float]]:
     """The ``gigavox view`` arguments that open ``source``, and the world offset of its box (origin)."""
     if isinstance(source, (str, os.PathLike)):
         return [os.fspath(source)], (0.0, 0.0, 0.0)
-    if isinstance(source, np.ndarray):
-        source = Volume.from_numpy(source)
-    if not isinstance(source, Volume):
-        if _is_array_like(source):
-            source = Volume.from_array(source)
-        else:
-            raise ArgumentError(f"view needs a Volume, an array, a store path or URL, or a scene name; "
-                                f"got {type(source).__name__}")
-    offset = source._offset()
-    z, y, x = source.spacing
-    spacing = ["--spacing", f"{x!r},{y!r},{z!r}"]
-    kept = source._source
-    if isinstance(kept, str):  # a store
+    volume = _as_volume(source, "view")
+    offset = volume._offset()
+    kind, kept = _kept_source(volume)
+    if kind == "store":
         return [kept], offset
-    if isinstance(kept, tuple) and kept and kept[0] == "scene":
-        _, name, levels, n, brick, seed = kept
+    if kind == "scene":
+        name, levels, n, brick, seed = kept
         args = [name, "--seed", str(seed)]
         for flag, value in (("--levels", levels), ("--n", n), ("--brick", brick)):
             if value is not None:
                 args += [flag, str(value)]
         return args, offset
-    if isinstance(kept, tuple) and kept and kept[0] == "numpy":
-        array = kept[1]()
-        if array is None:
-            raise ArgumentError("this volume's numpy array no longer exists; pass the array to gigavox.view")
-        array = np.ascontiguousarray(array, dtype=_check_dtype(array.dtype))
+    if kind == "numpy":
+        # A raw file: written at disk speed, where a store would build its pyramid first.
+        array = np.ascontiguousarray(kept, dtype=_check_dtype(kept.dtype))
         path = os.path.join(folder, "volume.raw")
         array.tofile(path)
         zs, ys, xs = array.shape
-        return [path, "--dims", f"{xs},{ys},{zs}", "--dtype", _DTYPES[array.dtype], *spacing,
-                "--n", str(source.tree["n"]), "--brick", str(source.tree["brick"])], offset
-    # A lazy array-like: its finest level as a store (slab by slab, never whole in memory).
-    levels = kept if isinstance(kept, list) else [kept]
-    store = os.path.join(folder, "volume.zarr")
-    convert(levels[0], store, spacing=source.spacing, brick=source.tree["brick"], progress=False)
-    return [store], offset
+        z, y, x = volume.spacing
+        return [path, "--dims", f"{xs},{ys},{zs}", "--dtype", _DTYPES[array.dtype], "--spacing", f"{x!r},{y!r},{z!r}",
+                "--n", str(volume.tree["n"]), "--brick", str(volume.tree["brick"])], offset
+    return [_temporary_store(kept, volume, folder)], offset
 
 
 def view(source: Any, *, camera: Optional[Camera] = None, tf: Any = None,
@@ -944,9 +958,9 @@ def view(source: Any, *, camera: Optional[Camera] = None, tf: Any = None,
             tf = path
         if tf is not None:
             argv += ["--tf", os.fspath(tf)]
+        window = _window(window)
         if window is not None:
-            lo, hi = (float(v) for v in window)
-            argv += ["--window", f"{lo!r},{hi!r}"]
+            argv += ["--window", f"{window[0]!r},{window[1]!r}"]
         if brick_pool is not None:
             argv += ["--brick-pool", str(_bytes(brick_pool, "brick_pool"))]
         if node_pool is not None:
@@ -1025,9 +1039,9 @@ class WebViewer:
                 raise ArgumentError(f"the web viewer takes a transfer function preset ({', '.join(PRESETS)}), "
                                     f"got {tf!r}")
             params["tf"] = tf
+        window = _window(window)
         if window is not None:
-            lo, hi = (float(v) for v in window)
-            params["window"] = f"{lo!r},{hi!r}"
+            params["window"] = f"{window[0]!r},{window[1]!r}"
         if spp is not None:
             params["spp"] = str(int(spp))
         argv = [program, "serve", *stores, "--port", "0"]
@@ -1061,29 +1075,15 @@ class WebViewer:
                 return text, (0.0, 0.0, 0.0)
             stores.append(text)
             return "/" + os.path.basename(os.path.abspath(text)), (0.0, 0.0, 0.0)
-        if isinstance(source, np.ndarray) or (_is_array_like(source) and not isinstance(source, Volume)):
-            source = Volume.from_numpy(source) if isinstance(source, np.ndarray) else Volume.from_array(source)
-        if not isinstance(source, Volume):
-            raise ArgumentError(f"WebViewer needs a Volume, an array, a store path or URL, or a scene name; "
-                                f"got {type(source).__name__}")
-        offset = source._offset()
-        kept = source._source
-        if isinstance(kept, str):
-            page, _ = self._source(kept, stores)
-            return page, offset
-        if isinstance(kept, tuple) and kept and kept[0] == "scene":
-            return kept[1], offset
-        if isinstance(kept, tuple) and kept and kept[0] == "numpy":
-            array = kept[1]()
-            if array is None:
-                raise ArgumentError("this volume's numpy array no longer exists; pass the array itself")
-        else:
-            array = (kept if isinstance(kept, list) else [kept])[0]
+        volume = _as_volume(source, "WebViewer")
+        offset = volume._offset()
+        kind, kept = _kept_source(volume)
+        if kind == "store":
+            return self._source(kept, stores)[0], offset
+        if kind == "scene":
+            return kept[0], offset
         self._folder = tempfile.TemporaryDirectory(prefix="gigavox-web-")
-        store = os.path.join(self._folder.name, "volume.zarr")
-        convert(array, store, spacing=source.spacing, n=source.tree["n"], brick=source.tree["brick"],
-                progress=False)
-        stores.append(store)
+        stores.append(_temporary_store(kept, volume, self._folder.name))
         return "/volume.zarr", offset
 
     def _drain(self) -> None:
