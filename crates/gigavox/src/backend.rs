@@ -3,6 +3,7 @@
 
 use crate::pool::{CpuPools, Feedback, PoolLayout, PoolUpdates};
 use crate::render::caster::RayState;
+use crate::render::cell_entries::CellEntries;
 use crate::render::{Image, RenderStats, View, caster};
 use crate::volume::VolumeInfo;
 
@@ -60,14 +61,19 @@ pub struct CpuBackend {
     info: VolumeInfo,
     /// The current still's rays, one per pixel, between passes.
     still_rays: Vec<RayState>,
+    /// The caster's table of the bricks' cells as transfer-function entries, kept between renders so
+    /// that it is allocated once ([`crate::render::cell_entries`]).
+    cell_entries: CellEntries,
 }
 
 impl CpuBackend {
     pub fn new(info: VolumeInfo, layout: PoolLayout) -> Self {
+        let cell_entries = CellEntries::new(layout.slots() as usize, layout.cells_per_brick());
         Self {
             pools: CpuPools::new(layout),
             info,
             still_rays: Vec::new(),
+            cell_entries,
         }
     }
 
@@ -91,7 +97,8 @@ impl Backend for CpuBackend {
     }
 
     fn render(&mut self, view: &View, frame: u32) -> Result<Frame, BackendError> {
-        let (image, feedback, stats) = caster::render(&self.pools, &self.info, view, frame);
+        let (image, feedback, stats) =
+            caster::render(&self.pools, &mut self.cell_entries, &self.info, view, frame);
         Ok(Frame {
             image,
             feedback,
@@ -117,6 +124,7 @@ impl Backend for CpuBackend {
         }
         let (image, feedback, stats) = caster::render_pass(
             &self.pools,
+            &mut self.cell_entries,
             &self.info,
             view,
             frame,

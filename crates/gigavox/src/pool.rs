@@ -325,7 +325,7 @@ pub struct CpuPools {
     pub cell_ranges: Vec<u32>,
     /// Each slot's write number: the count of bricks written to the pools when its brick was (0: never
     /// written). Unique per write, so a table derived from bricks can tell whether they are still the
-    /// ones it was derived from ([`crate::render::cell_entries`]).
+    /// ones it was derived from (the CPU caster's cell-entry tables).
     pub slot_writes: Vec<u64>,
     /// Bricks written so far.
     writes: u64,
@@ -334,9 +334,6 @@ pub struct CpuPools {
     pub slot_used: Vec<AtomicU32>,
     /// Per-node request bits ([`RequestKind::flag`]), set by rays, cleared after each frame.
     pub request_flags: Vec<AtomicU8>,
-    /// The CPU caster's per-render table of the cells' transfer-function entries, kept between renders
-    /// so that it is allocated once ([`crate::render::cell_entries`]).
-    pub cell_entries: std::sync::Mutex<Option<crate::render::cell_entries::CellEntries>>,
 }
 
 impl CpuPools {
@@ -357,7 +354,6 @@ impl CpuPools {
                 .collect(),
             slot_used: (0..slots).map(|_| AtomicU32::new(u32::MAX)).collect(),
             request_flags: (0..nodes).map(|_| AtomicU8::new(0)).collect(),
-            cell_entries: std::sync::Mutex::new(None),
         }
     }
 

@@ -1,16 +1,16 @@
 //! The bricks' macro-cell value ranges as transfer-function table entries, converted once per slot and
 //! render, for the CPU caster's empty-space skipping inside bricks.
 //!
-//! Skipping a run of macro cells (`caster::FrameConstants::skip_transparent_cells`) tests the union of
+//! Skipping a run of macro cells (`caster::skip`'s `skip_transparent_cells`) tests the union of
 //! the value ranges of the cells a ray crosses. From the stored unorm16 ranges each test costs two window
 //! applications and a float-to-entry conversion per cell, and a ray makes such tests at most of its
 //! samples in air (a third of the CT bunny's frame time went there). As [`EntryRange`]s the same test is a
 //! load, an integer min/max per cell and one table look-up, and it decides exactly the same: the entry
 //! range of a union is the union of the entry ranges ([`TfTables::entry_range`] is monotone in both ends).
 //!
-//! The entries depend on the render's window and transfer function, so a table belongs to one render:
-//! the caster takes it from the pools for the render and gives it back after (a render running beside
-//! it builds its own). A slot is converted the first time a ray of the render takes its brick — its
+//! The entries depend on the render's window and transfer function, so a table's entries belong to one
+//! render: the owner of the pools (the CPU backend) keeps one table and lends it to each render, which
+//! begins it anew. A slot is converted the first time a ray of the render takes its brick — its
 //! `cells_per_brick` conversions against the many tests rays make inside it — by whichever thread gets
 //! there first; two threads converting one slot at once store the same words. Memory: one word per
 //! macro cell beside the brick's own packed ranges, 1/64 of its voxels' values.
