@@ -1402,7 +1402,7 @@ impl Backend for GpuBackend {
         })?)
     }
 
-    /// A pass of a still with resumable rays (see raycast.wgsl and the CPU's `caster::render_pass`).
+    /// A pass of a still with resumable rays (see shaders/raycast/march.wgsl and the CPU's `caster::render_pass`).
     /// `look_ahead` is ignored: the GPU files no prefetch requests, so its stills take more passes
     /// where the pools have room to spare, and converge all the same.
     fn render_still_pass(

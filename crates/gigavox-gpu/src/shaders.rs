@@ -1,9 +1,12 @@
 //! The WGSL sources and the constants they share with Rust.
 //!
-//! Each stage is compiled from three plain WGSL texts concatenated: [`prelude`], generated here from the
-//! Rust constants (the node bits from `gigavox::node`, the macro-cell edge from `gigavox::brick`, the table
-//! size, the shading constants, the request bits, workgroup sizes) so that there is one source of truth for every number; `shaders/common.wgsl`,
-//! the structs the host fills (layout checked by `tests/layout.rs`); and the stage's own file.
+//! Each stage is compiled from plain WGSL texts concatenated: [`prelude`], generated here from the Rust
+//! constants (the node bits from `gigavox::node`, the macro-cell edge from `gigavox::brick`, the table
+//! size, the shading constants, the request bits, workgroup sizes) so that there is one source of truth
+//! for every number; `shaders/common.wgsl`, the structs the host fills (layout checked by
+//! `tests/layout.rs`); and the stage's own text. The ray caster's is `shaders/raycast/`, one file per
+//! step named as the CPU caster's modules ([`RAYCAST_FILES`]); WGSL resolves names across a module in
+//! any order, so the files only have to be concatenated.
 
 use gigavox::brick::{CELL_VOXELS, FOOTPRINT_MARGIN};
 use gigavox::node::{
@@ -37,7 +40,7 @@ pub const STATS_LEN: u32 = STAT_LEVELS + MAX_LEVELS;
 pub const NO_DEPTH: f32 = -1.0;
 /// Loop iterations (descents plus samples) one ray may take before it gives up.
 pub const MAX_RAY_ITERATIONS: u32 = 1 << 22;
-/// Stand-in for 1/0 in ray–box tests (see `safe_recip` in raycast.wgsl).
+/// Stand-in for 1/0 in ray–box tests (see `safe_recip` in raycast/camera.wgsl).
 pub const HUGE_RECIPROCAL: f32 = 1e30;
 /// Storage buffers bound by the ray caster: a device must allow this many per stage. Kept at 10, the
 /// most WebGPU adapters offer (Chromium on SwiftShader among them; the default limit is 8).
@@ -61,7 +64,7 @@ pub const RAY_PREV_TRANSPARENT: u32 = 16;
 /// "No macro cell" for the ray caster's last visible cell (the CPU's `usize::MAX`).
 pub const NO_CELL: u32 = u32::MAX;
 
-/// "No pixel" in the first-pixel records of a still's feedback (raycast.wgsl, gather.wgsl).
+/// "No pixel" in the first-pixel records of a still's feedback (raycast/feedback.wgsl, gather.wgsl).
 pub const NO_PIXEL: u32 = u32::MAX;
 
 /// `predicate` of compaction: `value == key` (timestamps), or `value != 0` taking and clearing it (flags).
@@ -99,7 +102,7 @@ impl Stage {
 
     fn body(self) -> &'static str {
         match self {
-            Stage::Raycast => include_str!("../shaders/raycast.wgsl"),
+            Stage::Raycast => RAYCAST,
             Stage::Scan => include_str!("../shaders/scan.wgsl"),
             Stage::ScanAdd => include_str!("../shaders/scan_add.wgsl"),
             Stage::Scatter => include_str!("../shaders/scatter.wgsl"),
@@ -119,6 +122,54 @@ impl Stage {
         })
     }
 }
+
+/// The ray caster's files in `shaders/raycast/`: the bindings and entry point, the caster's steps (as
+/// the CPU's `render/caster/` modules), and the rules shared with the core, function for function (as
+/// `gigavox::render::{camera, lod, amplify, transfer, shading}`).
+pub const RAYCAST_FILES: [&str; 13] = [
+    "main",
+    "march",
+    "descend",
+    "segment",
+    "sample",
+    "skip",
+    "composite",
+    "feedback",
+    "camera",
+    "lod",
+    "amplify",
+    "transfer",
+    "shading",
+];
+
+/// The ray caster's stage text: [`RAYCAST_FILES`] in order.
+const RAYCAST: &str = concat!(
+    include_str!("../shaders/raycast/main.wgsl"),
+    "\n",
+    include_str!("../shaders/raycast/march.wgsl"),
+    "\n",
+    include_str!("../shaders/raycast/descend.wgsl"),
+    "\n",
+    include_str!("../shaders/raycast/segment.wgsl"),
+    "\n",
+    include_str!("../shaders/raycast/sample.wgsl"),
+    "\n",
+    include_str!("../shaders/raycast/skip.wgsl"),
+    "\n",
+    include_str!("../shaders/raycast/composite.wgsl"),
+    "\n",
+    include_str!("../shaders/raycast/feedback.wgsl"),
+    "\n",
+    include_str!("../shaders/raycast/camera.wgsl"),
+    "\n",
+    include_str!("../shaders/raycast/lod.wgsl"),
+    "\n",
+    include_str!("../shaders/raycast/amplify.wgsl"),
+    "\n",
+    include_str!("../shaders/raycast/transfer.wgsl"),
+    "\n",
+    include_str!("../shaders/raycast/shading.wgsl"),
+);
 
 /// `shaders/common.wgsl`: the host-filled structs and helpers every stage shares.
 pub const COMMON: &str = include_str!("../shaders/common.wgsl");
@@ -186,4 +237,31 @@ const AMPLIFY_OCTAVE_SEED: u32 = {OCTAVE_SEED:#x}u;
         wy = RAYCAST_WORKGROUP[1],
         invocations = RAYCAST_WORKGROUP[0] * RAYCAST_WORKGROUP[1],
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The ray caster's stage is every file of `shaders/raycast/`, each once, in [`RAYCAST_FILES`]'
+    /// order: a file added to the folder but not to the stage (or the other way round) fails here.
+    #[test]
+    fn the_raycast_stage_is_every_file_of_its_folder_in_order() {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("shaders/raycast");
+        let mut on_disk: Vec<String> = std::fs::read_dir(&dir)
+            .expect("shaders/raycast")
+            .map(|e| e.expect("entry").path())
+            .filter(|p| p.extension().is_some_and(|x| x == "wgsl"))
+            .map(|p| p.file_stem().expect("stem").to_string_lossy().into_owned())
+            .collect();
+        on_disk.sort();
+        let mut listed: Vec<String> = RAYCAST_FILES.iter().map(|f| f.to_string()).collect();
+        listed.sort();
+        assert_eq!(on_disk, listed);
+        let joined: Vec<String> = RAYCAST_FILES
+            .iter()
+            .map(|f| std::fs::read_to_string(dir.join(format!("{f}.wgsl"))).expect("file"))
+            .collect();
+        assert_eq!(RAYCAST, joined.join("\n"));
+    }
 }

@@ -1,4 +1,4 @@
-//! Empty-space skipping inside bricks on the GPU (raycast.wgsl's `skip_transparent_cells`, the CPU
+//! Empty-space skipping inside bricks on the GPU (raycast/skip.wgsl's `skip_transparent_cells`, the CPU
 //! caster's port): runs of transparent macro cells are jumped over only where every segment they hold
 //! absorbs nothing, and the GPU skips the same space as the CPU.
 //!

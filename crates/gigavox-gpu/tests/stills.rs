@@ -88,7 +88,7 @@ fn unlimited_gpu_still(
         "{what}: resumed rays take the samples uninterrupted rays take"
     );
     // An interactive frame now wants nothing and shows the same image, up to the hardware filter's
-    // rounding (still passes filter in software, slot-independently: see raycast.wgsl).
+    // rounding (still passes filter in software, slot-independently: see raycast/sample.wgsl).
     let frame = session.frame(view).expect("interactive frame");
     assert_eq!(
         frame.decision.actionable, 0,
