@@ -10,6 +10,7 @@
 //! on its UI loop, and both feed these parts the frames they get back.
 
 pub mod cache_state;
+pub mod controller;
 pub mod files;
 pub mod histogram;
 pub mod hud;

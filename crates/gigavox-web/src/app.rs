@@ -11,15 +11,13 @@ use gigavox::options::{self, Look};
 use gigavox::pool::PoolLayout;
 use gigavox::producer::Producer;
 use gigavox::producer::scenes::{self, SceneOptions};
-use gigavox::render::View;
-use gigavox::render::camera::Camera;
 use gigavox::session::Session;
 use gigavox_gpu::pools::{self, RequestedPools};
 use gigavox_gpu::{GpuBackend, GpuDevice};
+use gigavox_viewer::controller::{Arrival, Controller};
 use gigavox_viewer::histogram::ValueSample;
 use gigavox_viewer::hud::{Hud, HudState};
 use gigavox_viewer::pointer;
-use gigavox_viewer::refine::{Phase, Refiner};
 use gigavox_viewer::tf_editor::TfEditor;
 use gigavox_viewer::url_state::UrlState;
 use gigavox_viewer::volume_image::VolumeImage;
@@ -89,11 +87,8 @@ pub struct WebApp {
     state: UrlState,
     layout: PoolLayout,
     backend: String,
-    view: View,
+    controller: Controller,
     tf: TfEditor,
-    initial: Camera,
-    camera: Camera,
-    refiner: Refiner,
     hud: Hud,
     image: VolumeImage,
     last_size: (u32, u32),
@@ -159,17 +154,13 @@ impl WebApp {
         };
         let session = Session::new(source.producer, backend, config).map_err(|e| e.to_string())?;
         let backend = session.backend().description();
-        let camera = view.camera;
         Ok(Self {
             driver: Driver::new(session),
-            refiner: Refiner::new((view.width, view.height), TARGET_FPS),
             last_size: (view.width, view.height),
+            controller: Controller::new(view, TARGET_FPS),
             layout,
             backend,
-            view,
             tf: editor,
-            initial: camera,
-            camera,
             hud: Hud::default(),
             image: VolumeImage::default(),
             fresh_image: false,
@@ -180,35 +171,14 @@ impl WebApp {
         })
     }
 
-    fn move_camera(&mut self, camera: Camera) {
-        if camera != self.camera {
-            self.camera = camera;
-            self.invalidate();
-        }
-    }
-
-    fn invalidate(&mut self) {
-        self.refiner.invalidate();
-    }
-
     fn fail(&mut self, message: String) {
         page::fail(message.clone());
         self.failed.get_or_insert(message);
     }
 
-    /// The view now, at full resolution, one ray per pixel (a still sets its `spp`).
-    fn full_view(&self) -> View {
-        let mut v = self.view.clone();
-        v.camera = self.camera;
-        v.tf = self.tf.tables();
-        v.window = self.tf.render_window();
-        v.settings.spp = 1;
-        v
-    }
-
     /// Takes what the driver has brought back; true when something arrived.
     fn collect(&mut self) -> bool {
-        match self.driver.poll(self.refiner.generation()) {
+        match self.driver.poll(self.controller.generation()) {
             Ok(None) => false,
             Ok(Some(reply)) => {
                 self.take(reply);
@@ -230,7 +200,7 @@ impl WebApp {
 
     fn take(&mut self, reply: Reply) {
         self.hud_frames += 1;
-        match reply {
+        let arrival = match reply {
             Reply::Frame {
                 pass,
                 generation,
@@ -239,12 +209,12 @@ impl WebApp {
                 frame_cache,
             } => {
                 self.record(&image, seconds, &frame_cache);
-                if generation == self.refiner.generation() {
-                    self.refiner.absorb(pass, image, seconds);
-                } else {
-                    self.refiner.absorb_stale(pass, image, seconds);
+                Arrival::Frame {
+                    pass,
+                    generation,
+                    image,
+                    seconds,
                 }
-                self.fresh_image = true;
             }
             Reply::StillPass {
                 generation,
@@ -253,47 +223,22 @@ impl WebApp {
                 frame_cache,
             } => {
                 self.record(&image, seconds, &frame_cache);
-                if generation == self.refiner.generation() {
-                    self.refiner.absorb_still_pass(image);
-                    self.fresh_image = true;
-                }
+                Arrival::StillPass { generation, image }
             }
-            Reply::Still(image) => {
-                if let Some(image) = image {
-                    self.refiner.absorb_still(image);
-                    self.fresh_image = true;
-                }
-            }
-        }
+            Reply::Still(image) => Arrival::Still(image),
+        };
+        self.fresh_image |= self.controller.absorb(arrival);
     }
 
     fn order(&mut self) {
         if self.driver.busy() || self.failed.is_some() {
             return;
         }
-        let Some(pass) = self.refiner.order() else {
+        let Some((view, pass)) = self.controller.order(&self.tf) else {
             return;
         };
-        let mut view = self.full_view();
-        view.width = pass.width;
-        view.height = pass.height;
-        if pass.still {
-            view.settings.spp = self.view.settings.spp;
-        }
-        if let Err(e) = self.driver.submit(view, pass, self.refiner.generation()) {
+        if let Err(e) = self.driver.submit(view, pass, self.controller.generation()) {
             self.fail(format!("{e:#}"));
-        }
-    }
-
-    fn status(&self) -> String {
-        let spp = self.view.settings.spp.max(1);
-        match self.refiner.phase() {
-            Phase::Converged => format!("converged ({spp} spp)"),
-            Phase::Moving => "moving".into(),
-            Phase::Refining => format!(
-                "refining: still pass {} ({spp} spp)",
-                self.refiner.still_passes()
-            ),
         }
     }
 
@@ -302,20 +247,24 @@ impl WebApp {
         ui.separator();
         let (tf, window) = (self.tf.spec().map(str::to_owned), self.tf.window());
         if ui.button("Copy link to this view").clicked() {
-            ctx.copy_text(self.state.query(&self.camera, tf.as_deref(), window));
-        }
-        if ui.button("Copy as `gigavox render`").clicked() {
             ctx.copy_text(
                 self.state
-                    .render_command(&self.camera, tf.as_deref(), window),
+                    .query(self.controller.camera(), tf.as_deref(), window),
             );
         }
+        if ui.button("Copy as `gigavox render`").clicked() {
+            ctx.copy_text(self.state.render_command(
+                self.controller.camera(),
+                tf.as_deref(),
+                window,
+            ));
+        }
         ui.separator();
-        let status = self.status();
+        let status = self.controller.status();
         let state = HudState {
             backend: &self.backend,
-            scale: self.last_size.0 as f32 / self.view.width as f32,
-            moving_scale: self.refiner.scale(),
+            scale: self.last_size.0 as f32 / self.controller.base().width as f32,
+            moving_scale: self.controller.refiner().scale(),
             width: self.last_size.0,
             height: self.last_size.1,
             layout: &self.layout,
@@ -341,26 +290,28 @@ impl WebApp {
     }
 
     fn image_rect(&self, area: egui::Rect) -> egui::Rect {
-        pointer::fit_image(area, self.view.width, self.view.height)
+        let full = self.controller.base();
+        pointer::fit_image(area, full.width, full.height)
     }
 
     fn navigate(&mut self, ctx: &egui::Context, response: &egui::Response, area: egui::Rect) {
         let image = self.image_rect(area);
-        self.move_camera(pointer::moved_camera(
+        let camera = pointer::moved_camera(
             ctx,
             response,
-            &self.camera,
+            self.controller.camera(),
             (area, image),
             false,
-        ));
+        );
+        self.controller.move_camera(camera);
         if !ctx.egui_wants_keyboard_input() && ctx.input(|i| i.key_pressed(egui::Key::R)) {
-            self.move_camera(self.initial);
+            self.controller.reset_camera();
         }
     }
 
     fn show_image(&mut self, ctx: &egui::Context, ui: &egui::Ui, area: egui::Rect) {
         if self.fresh_image
-            && let Some(image) = self.refiner.shown()
+            && let Some(image) = self.controller.refiner().shown()
         {
             self.fresh_image = false;
             self.image.set(ctx, image);
@@ -378,7 +329,7 @@ impl eframe::App for WebApp {
             egui::ScrollArea::vertical().show(ui, |ui| tf_changed = self.side_panel(ui, &ctx));
         });
         if tf_changed {
-            self.invalidate();
+            self.controller.invalidate();
         }
         egui::CentralPanel::default().show(ui, |ui| {
             if let Some(message) = &self.failed {
@@ -392,8 +343,8 @@ impl eframe::App for WebApp {
         });
         // The page API's image changes only when a frame arrives (a copy of the view's pixels).
         page::publish(
-            self.refiner.converged(),
-            self.refiner.shown().filter(|_| arrived),
+            self.controller.refiner().converged(),
+            self.controller.refiner().shown().filter(|_| arrived),
         );
         if let Some(store) = &self.store {
             let f = store.fetch_stats();
@@ -405,9 +356,9 @@ impl eframe::App for WebApp {
         if self.driver.busy() {
             // The GPU's mappings complete between turns: look again on the next animation frame.
             ctx.request_repaint();
-        } else if let Some(wait) = self.refiner.settle_wait() {
+        } else if let Some(wait) = self.controller.refiner().settle_wait() {
             ctx.request_repaint_after(wait);
-        } else if !self.refiner.converged() {
+        } else if !self.controller.refiner().converged() {
             ctx.request_repaint();
         }
     }

@@ -17,10 +17,10 @@ use super::command_line;
 use super::script::{Action, Key, Script};
 use super::worker::{CacheState, RenderWorker, Rendered, Reply};
 use crate::output::{self, FrameRow};
+use gigavox_viewer::controller::{Arrival, Controller};
 use gigavox_viewer::hud::{Hud, HudState};
 use gigavox_viewer::navigation;
 use gigavox_viewer::pointer;
-use gigavox_viewer::refine::{Phase, Refiner};
 use gigavox_viewer::tf_editor::TfEditor;
 use gigavox_viewer::volume_image::VolumeImage;
 
@@ -69,9 +69,9 @@ pub struct ViewerApp {
     /// arrives stale.
     setup: Setup,
     backend: String,
-    initial: Camera,
-    camera: Camera,
-    refiner: Refiner,
+    /// The view from here on: its camera, what to render next, what arrived (`setup.view` is where it
+    /// started).
+    controller: Controller,
     hud: Hud,
     image: VolumeImage,
     rows: Vec<FrameRow>,
@@ -107,16 +107,13 @@ impl ViewerApp {
         let backend = session.backend().description();
         let session_diagonal = session.cache().volume().world_extent().length();
         let layout = *session.cache().layout();
-        let camera = setup.view.camera;
-        let refiner = Refiner::new((setup.view.width, setup.view.height), setup.target_fps);
+        let controller = Controller::new(setup.view.clone(), setup.target_fps);
         Ok(Self {
             worker: RenderWorker::spawn(session, ctx)?,
             layout,
             cache: CacheState::default(),
             backend,
-            initial: camera,
-            camera,
-            refiner,
+            controller,
             hud: Hud::default(),
             image: VolumeImage::default(),
             rows: Vec::new(),
@@ -141,28 +138,27 @@ impl ViewerApp {
     fn render_command(&self) -> String {
         command_line::render_command(
             &self.setup.args,
-            &self.camera,
+            self.controller.camera(),
             self.setup.tf.window(),
             self.setup.tf.spec(),
         )
     }
 
     fn move_camera(&mut self, camera: Camera) {
-        if camera != self.camera {
-            self.camera = camera;
-            self.invalidate();
+        if self.controller.move_camera(camera) {
+            self.worker.set_generation(self.controller.generation());
         }
     }
 
-    /// The view changed: the refiner starts over, and frames ordered before arrive stale.
+    /// The view changed otherwise: the refiner starts over, and frames ordered before arrive stale.
     fn invalidate(&mut self) {
-        self.refiner.invalidate();
-        self.worker.set_generation(self.refiner.generation());
+        self.controller.invalidate();
+        self.worker.set_generation(self.controller.generation());
     }
 
     fn press(&mut self, key: Key) {
         match key {
-            Key::Reset => self.move_camera(self.initial),
+            Key::Reset => self.move_camera(self.controller.base().camera),
             Key::CopyCamera => println!("{}", self.render_command()),
             Key::Help => self.show_help = !self.show_help,
             Key::Fly => self.flying = !self.flying,
@@ -179,26 +175,18 @@ impl ViewerApp {
     fn apply(&mut self, action: Action) {
         match action {
             Action::Orbit([yaw, pitch]) => {
-                self.move_camera(navigation::orbit(&self.camera, yaw, pitch))
+                self.move_camera(navigation::orbit(self.controller.camera(), yaw, pitch))
             }
-            Action::Pan([dx, dy]) => self.move_camera(navigation::pan(&self.camera, dx, dy)),
-            Action::Zoom(f) => self.move_camera(navigation::zoom(&self.camera, f)),
-            Action::Fly(by) => self.move_camera(navigation::fly(&self.camera, by)),
+            Action::Pan([dx, dy]) => {
+                self.move_camera(navigation::pan(self.controller.camera(), dx, dy))
+            }
+            Action::Zoom(f) => self.move_camera(navigation::zoom(self.controller.camera(), f)),
+            Action::Fly(by) => self.move_camera(navigation::fly(self.controller.camera(), by)),
             Action::Look([yaw, pitch]) => {
-                self.move_camera(navigation::look(&self.camera, yaw, pitch))
+                self.move_camera(navigation::look(self.controller.camera(), yaw, pitch))
             }
             Action::Key(k) => self.press(k),
         }
-    }
-
-    /// The view at full resolution with the current camera and transfer function.
-    fn full_view(&self) -> View {
-        let mut v = self.setup.view.clone();
-        v.camera = self.camera;
-        v.tf = self.setup.tf.tables();
-        v.window = self.setup.tf.render_window();
-        v.settings.spp = 1;
-        v
     }
 
     /// The right panel: the transfer-function editor, the camera and screenshot buttons, the HUD.
@@ -217,7 +205,7 @@ impl ViewerApp {
         let state = HudState {
             backend: &self.backend,
             scale: self.last_size.0 as f32 / self.setup.view.width as f32,
-            moving_scale: self.refiner.scale(),
+            moving_scale: self.controller.refiner().scale(),
             width: self.last_size.0,
             height: self.last_size.1,
             layout: &self.layout,
@@ -238,10 +226,12 @@ impl ViewerApp {
         while let Some(done) = self.worker.wait() {
             self.take(done);
         }
-        if let Some(image) = self.refiner.converged_image() {
+        if let Some(image) = self.controller.refiner().converged_image() {
             return output::write_png(path, image);
         }
-        let image = self.worker.render_now(self.full_view())?;
+        let image = self
+            .worker
+            .render_now(self.controller.full_view(&self.setup.tf))?;
         output::write_png(path, &image)
     }
 
@@ -255,28 +245,25 @@ impl ViewerApp {
     fn take(&mut self, done: anyhow::Result<Reply>) {
         match done {
             Ok(Reply::Frame(r)) => {
-                let current = r.generation == self.refiner.generation();
-                let (pass, seconds) = (r.pass, r.render_seconds);
+                let (pass, generation, seconds) = (r.pass, r.generation, r.render_seconds);
                 let image = self.record(*r);
-                if current {
-                    self.refiner.absorb(pass, image, seconds);
-                } else {
-                    self.refiner.absorb_stale(pass, image, seconds);
-                }
+                self.fresh_image |= self.controller.absorb(Arrival::Frame {
+                    pass,
+                    generation,
+                    image,
+                    seconds,
+                });
             }
             Ok(Reply::StillPass(r)) => {
-                let current = r.generation == self.refiner.generation();
+                let generation = r.generation;
                 let image = self.record(*r);
-                if current {
-                    self.refiner.absorb_still_pass(image);
-                }
+                self.fresh_image |= self
+                    .controller
+                    .absorb(Arrival::StillPass { generation, image });
             }
             Ok(Reply::Still(image, cache)) => {
                 self.cache = cache;
-                if let Some(image) = image {
-                    self.refiner.absorb_still(*image);
-                    self.fresh_image = true;
-                }
+                self.fresh_image |= self.controller.absorb(Arrival::Still(image.map(|i| *i)));
             }
             Err(e) => {
                 self.fail(e);
@@ -298,7 +285,6 @@ impl ViewerApp {
         self.rows.push(r.row);
         self.frame += 1;
         self.last_size = (r.pass.width, r.pass.height);
-        self.fresh_image = true;
         r.image
     }
 
@@ -307,18 +293,12 @@ impl ViewerApp {
         if self.worker.busy() {
             return;
         }
-        let Some(pass) = self.refiner.order() else {
+        let Some((view, pass)) = self.controller.order(&self.setup.tf) else {
             return;
         };
-        let mut view = self.full_view();
-        view.width = pass.width;
-        view.height = pass.height;
-        if pass.still {
-            view.settings.spp = self.setup.view.settings.spp;
-        }
         if let Err(e) = self
             .worker
-            .submit(view, pass, self.refiner.generation(), self.frame)
+            .submit(view, pass, self.controller.generation(), self.frame)
         {
             self.fail(e);
             self.exiting = true;
@@ -383,7 +363,7 @@ impl ViewerApp {
         if axes == [0.0; 3] {
             return;
         }
-        let nearest = self.refiner.shown().and_then(|image| {
+        let nearest = self.controller.refiner().shown().and_then(|image| {
             image
                 .depth
                 .iter()
@@ -392,23 +372,15 @@ impl ViewerApp {
                 .reduce(f32::min)
         });
         let step = navigation::fly_speed(nearest, self.diagonal) * dt;
-        self.move_camera(navigation::fly(&self.camera, axes.map(|a| a * step)));
+        let camera = navigation::fly(self.controller.camera(), axes.map(|a| a * step));
+        self.move_camera(camera);
         // Held keys send no events: keep the frames coming while flying.
         ctx.request_repaint();
     }
 
     fn status(&self) -> String {
-        let spp = self.setup.view.settings.spp.max(1);
         let mode = if self.flying { "fly mode · " } else { "" };
-        mode.to_string()
-            + &match self.refiner.phase() {
-                Phase::Converged => format!("converged ({spp} spp)"),
-                Phase::Moving => "moving".into(),
-                Phase::Refining => format!(
-                    "refining: still pass {} ({spp} spp)",
-                    self.refiner.still_passes()
-                ),
-            }
+        format!("{mode}{}", self.controller.status())
     }
 
     /// Writes what the options ask for on exit; called once.
@@ -429,7 +401,7 @@ impl ViewerApp {
         }
         if let Some(path) = self.setup.camera_out.clone() {
             let view = FinalView {
-                camera: self.camera,
+                camera: *self.controller.camera(),
                 window: self.setup.tf.window(),
                 tf: self.setup.tf.spec().map(str::to_string),
                 render_command: self.render_command(),
@@ -472,7 +444,7 @@ impl eframe::App for ViewerApp {
                 let camera = pointer::moved_camera(
                     &ctx,
                     &response,
-                    &self.camera,
+                    self.controller.camera(),
                     (area, image),
                     self.flying,
                 );
@@ -486,7 +458,7 @@ impl eframe::App for ViewerApp {
                 }
                 self.order();
                 if self.fresh_image
-                    && let Some(image) = self.refiner.shown()
+                    && let Some(image) = self.controller.refiner().shown()
                 {
                     self.fresh_image = false;
                     self.image.set(&ctx, image);
@@ -500,7 +472,7 @@ impl eframe::App for ViewerApp {
         }
 
         let script_done = self.setup.script.finished();
-        if self.setup.exit_when_converged && script_done && self.refiner.converged() {
+        if self.setup.exit_when_converged && script_done && self.controller.refiner().converged() {
             self.exiting = true;
         }
         if self.setup.max_frames.is_some_and(|m| self.frame >= m) {
@@ -511,9 +483,9 @@ impl eframe::App for ViewerApp {
             ctx.send_viewport_cmd(egui::ViewportCommand::Close);
         } else if self.worker.busy() {
             // The worker wakes the window when its frame is done.
-        } else if let Some(wait) = self.refiner.settle_wait() {
+        } else if let Some(wait) = self.controller.refiner().settle_wait() {
             ctx.request_repaint_after(wait);
-        } else if !self.refiner.converged() || !script_done {
+        } else if !self.controller.refiner().converged() || !script_done {
             ctx.request_repaint();
         } else if self.cache.pending > 0 {
             // Converged while productions (prefetch) finish: look again soon, without spinning.
