@@ -16,6 +16,7 @@ pub fn user(message: String) -> anyhow::Error {
 pub fn exit_code(e: &anyhow::Error) -> u8 {
     let user = e.chain().any(|c| {
         c.is::<UserError>()
+            || c.is::<gigavox_bench::BenchError>()
             || c.downcast_ref::<gigavox_store::Error>()
                 .is_some_and(gigavox_store::Error::is_user_error)
     });

@@ -4,7 +4,6 @@
 //! with code 2 after one line on stderr; other failures exit with 1 ([`error`]).
 
 use gigavox::options::parse as args;
-mod bench;
 mod convert;
 mod error;
 mod info;
@@ -55,7 +54,7 @@ enum Command {
     Info(info::InfoArgs),
     /// Run the fixed benchmark suite (gigavox cold/warm, the dense baseline, VTK and vdb_render when
     /// installed) and write bench.json, a Markdown table and side-by-side images.
-    Bench(bench::BenchArgs),
+    Bench(gigavox_bench::BenchArgs),
     /// Serve the web viewer (at /, built by web/build.sh) and stores over HTTP (byte ranges, CORS; this
     /// machine only unless --bind says otherwise), so that a browser, or `gigavox render|view
     /// http://HOST:PORT/NAME` on another machine, streams them.
@@ -108,7 +107,7 @@ fn main() -> ExitCode {
         Some(Command::View(args)) => view::run(*args),
         Some(Command::Convert(args)) => convert::run(args),
         Some(Command::Info(args)) => info::run(args),
-        Some(Command::Bench(args)) => bench::run(args),
+        Some(Command::Bench(args)) => gigavox_bench::run(args),
         Some(Command::Serve(args)) => serve::run(args),
         None => render::run(*cli.render),
     };

@@ -10,22 +10,7 @@ use gigavox::render::{Image, View};
 use gigavox::session::FrameReport;
 use gigavox::volume::VolumeInfo;
 
-pub use gigavox_viewer::files::write_atomically;
-
-pub fn write_png(path: &Path, image: &Image) -> anyhow::Result<()> {
-    let rgba = image.to_rgba8();
-    write_atomically(path, |tmp| {
-        image::save_buffer_with_format(
-            tmp,
-            &rgba,
-            image.width,
-            image.height,
-            image::ColorType::Rgba8,
-            image::ImageFormat::Png,
-        )
-        .with_context(|| format!("cannot write {}", path.display()))
-    })
-}
+pub use gigavox_viewer::files::{write_atomically, write_json, write_png};
 
 /// Writes the depth image scaled between the nearest and farthest points of the volume's bounding box
 /// seen from the eye; returns that range (world units) so the values can be mapped back.
@@ -56,13 +41,6 @@ pub fn write_depth(
             .with_context(|| format!("cannot write {}", path.display()))
     })?;
     Ok([near, far])
-}
-
-pub fn write_json<T: serde::Serialize>(path: &Path, value: &T) -> anyhow::Result<()> {
-    let text = serde_json::to_string_pretty(value).context("statistics serialise")?;
-    write_atomically(path, |tmp| {
-        std::fs::write(tmp, text + "\n").with_context(|| format!("cannot write {}", path.display()))
-    })
 }
 
 /// `--stats` of a still render (defined in the library, so the Python package has the same keys).

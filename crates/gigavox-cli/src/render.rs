@@ -570,7 +570,9 @@ fn camera_path<B: Backend>(
     for i in 0..a.frames {
         let mut v = view.clone();
         v.camera = match path {
-            PathArg::Orbit => orbit_camera(&view.camera, i as f32 / a.frames as f32),
+            PathArg::Orbit => {
+                gigavox::render::camera::orbit(&view.camera, i as f32 / a.frames as f32)
+            }
             PathArg::Zoom => zoom_camera(
                 &view.camera,
                 a.zoom,
@@ -613,16 +615,6 @@ pub fn zoom_camera(camera: &Camera, zoom: f32, fraction: f32) -> Camera {
     Camera {
         eye: camera.target + (camera.eye - camera.target) * scale,
         projection,
-        ..*camera
-    }
-}
-
-/// The camera turned by `fraction` of a full circle about the vertical axis (`up`) through its target.
-pub fn orbit_camera(camera: &Camera, fraction: f32) -> Camera {
-    let angle = fraction * std::f32::consts::TAU;
-    let rotation = glam::Quat::from_axis_angle(camera.up.normalize(), angle);
-    Camera {
-        eye: camera.target + rotation * (camera.eye - camera.target),
         ..*camera
     }
 }

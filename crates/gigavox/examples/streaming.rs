@@ -39,14 +39,6 @@ fn view(p: &dyn Producer, preset: &str) -> View {
     }
 }
 
-fn orbit_camera(c: &Camera, fraction: f32) -> Camera {
-    let q = glam::Quat::from_axis_angle(c.up.normalize(), fraction * std::f32::consts::TAU);
-    Camera {
-        eye: c.target + q * (c.eye - c.target),
-        ..*c
-    }
-}
-
 fn median(v: &mut [f64]) -> f64 {
     v.sort_by(f64::total_cmp);
     v[v.len() / 2]
@@ -80,7 +72,7 @@ fn orbit(name: &str, p: Arc<dyn Producer>, preset: &str, frames: u32) {
     let mut bricks = 0u64;
     for i in 0..frames {
         let mut v = base.clone();
-        v.camera = orbit_camera(&base.camera, i as f32 / frames as f32);
+        v.camera = gigavox::render::camera::orbit(&base.camera, i as f32 / frames as f32);
         let r = s.frame(&v).expect("frame");
         times.push(r.wall_seconds * 1e3);
         bricks += r.cache.bricks_produced;
@@ -89,7 +81,7 @@ fn orbit(name: &str, p: Arc<dyn Producer>, preset: &str, frames: u32) {
     // A jump: zoom to a quarter of the distance, then count frames until nothing is requested or pending.
     let mut jumped = base.clone();
     jumped.camera.eye = jumped.camera.target + (jumped.camera.eye - jumped.camera.target) * 0.25;
-    jumped.camera = orbit_camera(&jumped.camera, 0.37);
+    jumped.camera = gigavox::render::camera::orbit(&jumped.camera, 0.37);
     let mut after_jump = 0;
     loop {
         after_jump += 1;

@@ -42,6 +42,17 @@ pub fn point(v: Vec3) -> String {
 
 pub const DEFAULT_FOV_DEGREES: f32 = 30.0;
 
+/// `camera` turned by `fraction` of a full circle about its `up` axis through its target: the orbit of
+/// `gigavox render --path orbit`, the benchmark's warm frames and the examples.
+pub fn orbit(camera: &Camera, fraction: f32) -> Camera {
+    let angle = fraction * std::f32::consts::TAU;
+    let rotation = glam::Quat::from_axis_angle(camera.up.normalize(), angle);
+    Camera {
+        eye: camera.target + rotation * (camera.eye - camera.target),
+        ..*camera
+    }
+}
+
 impl Camera {
     /// The default camera: looks at the centre of a box of `extent` (origin at 0) from a three-quarter
     /// view above it, far enough that the box's bounding sphere fills the frame.

@@ -14,7 +14,7 @@ use gigavox_store::source::{self, RawOptions, StoredType};
 use gigavox_store::{ConvertOptions, NoProgress, StoreProducer};
 use glam::Vec3;
 
-use crate::UserError;
+use crate::BenchError;
 
 /// Version of the suite's definition (scenes, sizes, runs, settings). Results of different versions are
 /// not comparable.
@@ -234,7 +234,7 @@ pub fn bunny(data_dir: &Path, cache_dir: &Path) -> anyhow::Result<SceneSpec> {
 pub fn bunny_dir(explicit: Option<&Path>) -> anyhow::Result<Option<PathBuf>> {
     if let Some(dir) = explicit {
         if !dir.join("bunny_512x512x361_int16le.raw.zst").is_file() {
-            return Err(UserError(format!(
+            return Err(BenchError::Input(format!(
                 "--data {}: no bunny_512x512x361_int16le.raw.zst there",
                 dir.display()
             ))

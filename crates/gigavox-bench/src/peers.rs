@@ -1,5 +1,5 @@
-//! Peer renderers, run as scripts under `bench/peers/` on the same volume, camera, size and transfer
-//! function as gigavox (see `bench/peers/README.md` for the protocol).
+//! Peer renderers, run as scripts under `crates/gigavox-bench/peers/` on the same volume, camera, size and transfer
+//! function as gigavox (see `peers/README.md` for the protocol).
 //!
 //! The suite writes the dense grid (`volume.raw`, u16 little-endian, x fastest) and `spec.json` into a
 //! folder; each script renders `runs` first frames (from the file on disk to the first image, in a fresh
@@ -32,9 +32,9 @@ pub struct Peer {
     pub gigavox_shading: &'static str,
 }
 
-/// The workspace's `bench/peers`.
+/// This crate's `peers` folder.
 pub fn default_dir() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../bench/peers")
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("peers")
 }
 
 fn python_has(python: &str, module: &str) -> bool {
@@ -171,7 +171,7 @@ impl Spec {
             runs,
             orbit_degrees: 360.0 * suite::ORBIT_FRACTION,
         };
-        crate::output::write_json(&dir.join("spec.json"), &spec)?;
+        gigavox_viewer::files::write_json(&dir.join("spec.json"), &spec)?;
         Ok(spec)
     }
 }

@@ -11,7 +11,7 @@ use image::{Rgba, RgbaImage};
 use super::peers::PeerResult;
 use super::suite::SceneSpec;
 use super::{BenchFile, Case};
-use crate::output;
+use gigavox_viewer::files as output;
 
 fn ms(v: f64) -> String {
     if v >= 100.0 {
@@ -260,12 +260,12 @@ pub fn write_benchmarks(file: &BenchFile, path: &Path) -> anyhow::Result<()> {
     if let Ok(existing) = std::fs::read_to_string(path)
         && !existing.starts_with(&format!("{TITLE}{GENERATED}"))
     {
-        return Err(crate::error::user(format!(
+        return Err(anyhow::Error::new(crate::BenchError::Input(format!(
             "--write-benchmarks {}: the file exists and was not written by `gigavox bench`, which \
              would replace it whole; write the report to a new file (e.g. bench-results/suite.md) and \
              paste its tables",
             path.display()
-        )));
+        ))));
     }
     let chart_path = path.with_extension("png");
     let chart_name = chart_path

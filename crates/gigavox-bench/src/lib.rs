@@ -1,4 +1,8 @@
-//! `gigavox bench`: a fixed, versioned benchmark suite (see [`suite`]).
+//! # gigavox-bench
+//!
+//! `gigavox bench`: a fixed, versioned benchmark suite (see `suite`). The CLI's `bench` command is
+//! [`BenchArgs`] and [`run`]; the web viewer's benchmark stays with the CLI (`cargo bench -p gigavox-cli
+//! --bench web_page`) because it drives the `gigavox` binary it builds.
 //!
 //! For every scene and image size it times, in the same process and run:
 //! - gigavox *cold*: a converged still from a fresh session (and a fresh producer: a store is reopened, so
@@ -35,11 +39,18 @@ use gigavox::volume::VolumeInfo;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use serde::{Deserialize, Serialize};
 
-use crate::UserError;
-use crate::output;
+use gigavox_viewer::files as output;
 use grid::DenseGrid;
 use measure::{Machine, Timing};
 use suite::{Mode, SceneSpec};
+
+/// What the suite refuses: one line on what the user gave (a flag, a file), for the CLI to print and
+/// exit 2 with.
+#[derive(Debug, thiserror::Error)]
+pub enum BenchError {
+    #[error("{0}")]
+    Input(String),
+}
 
 /// Most passes a still may take; every case of the suite converges well within it.
 const MAX_PASSES: u32 = 100_000;
@@ -62,7 +73,7 @@ pub struct BenchArgs {
     /// Where the bunny's store is converted to once and reused (default: OUT/cache).
     #[arg(long, value_name = "DIR")]
     pub cache_dir: Option<PathBuf>,
-    /// Folder of the peer scripts (default: the workspace's bench/peers).
+    /// Folder of the peer scripts (default: the peers folder of the gigavox-bench crate, crates/gigavox-bench/peers).
     #[arg(long, value_name = "DIR")]
     pub peers_dir: Option<PathBuf>,
     /// Do not run the peers (VTK, vdb_render) even where installed.
@@ -154,9 +165,10 @@ pub struct Agreement {
 pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     if let Some(from) = &args.from {
         let text = std::fs::read_to_string(from)
-            .map_err(|e| UserError(format!("cannot read {}: {e}", from.display())))?;
-        let file: BenchFile = serde_json::from_str(&text)
-            .map_err(|e| UserError(format!("{} is not a bench.json: {e}", from.display())))?;
+            .map_err(|e| BenchError::Input(format!("cannot read {}: {e}", from.display())))?;
+        let file: BenchFile = serde_json::from_str(&text).map_err(|e| {
+            BenchError::Input(format!("{} is not a bench.json: {e}", from.display()))
+        })?;
         let path = args
             .write_benchmarks
             .as_deref()
@@ -180,13 +192,13 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
             .iter()
             .find(|s| !["sponge", "noise", "bunny"].contains(&s.as_str()))
     {
-        return Err(UserError(format!(
+        return Err(BenchError::Input(format!(
             "--scenes: unknown scene {bad:?} (use sponge, noise, bunny)"
         ))
         .into());
     }
     std::fs::create_dir_all(args.out.join("images"))
-        .map_err(|e| UserError(format!("cannot create {}: {e}", args.out.display())))?;
+        .map_err(|e| BenchError::Input(format!("cannot create {}: {e}", args.out.display())))?;
     let started = Instant::now();
     let mut notes = Vec::new();
 
@@ -578,7 +590,7 @@ fn gigavox_cases<B: Backend>(
     let mut warm = RunCounters::default();
     for k in 1..=runs {
         let mut v = view.clone();
-        v.camera = crate::render::orbit_camera(&view.camera, k as f32 * suite::ORBIT_FRACTION);
+        v.camera = gigavox::render::camera::orbit(&view.camera, k as f32 * suite::ORBIT_FRACTION);
         let read0 = measure::bytes_read();
         let start = Instant::now();
         // One frame per orbit step, as an interactive session renders it: the pools are warm, and what

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# A/B timing of gigavox binaries or options: `bench/ab.sh LABEL "GIGAVOX_BIN render ARGS" [LABEL "…"]…`
+# A/B timing of gigavox binaries or options: `crates/gigavox-bench/scripts/ab.sh LABEL "GIGAVOX_BIN render ARGS" [LABEL "…"]…`
 # runs every command 3 times, alternating them (so the machine's load drifts over all alike), and prints
 # the median of "rendering … ms" (the time spent casting rays over all passes of the still; producing
 # bricks and writing the PNG are not in it) for each.

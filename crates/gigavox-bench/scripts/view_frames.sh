@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Frame times of the interactive viewer during a scripted fly-through, and the time from the camera
 # stopping to the converged full-resolution view:
-#   bench/view_frames.sh GIGAVOX_BIN SOURCE WxH [more `gigavox view` options]
+#   crates/gigavox-bench/scripts/view_frames.sh GIGAVOX_BIN SOURCE WxH [more `gigavox view` options]
 # runs `xvfb-run gigavox view SOURCE --size WxH --script <orbit> --exit-when-converged --record …` three
 # times (RUNS, default 3) and prints, over the moving frames of all runs, the median, p95 and p99 frame time (the frame's
 # wall time on the render worker: producing what is ready, casting the rays, reading the feedback), the
