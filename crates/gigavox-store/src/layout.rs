@@ -17,7 +17,10 @@
 //! **Coordinates.** OME-Zarr maps array index `i` of level k to `i·scale + translation` and places the
 //! voxel's centre there. With `scale = spacing·N^k` and `translation = ½·spacing·N^k`, voxel `j` of level k
 //! has its centre at `(j+½)·spacing·N^k`: the centre of the N^k level-0 voxels it covers, and for level 0
-//! exactly docs/ARCHITECTURE.md's world convention `(i+½)·spacing`. Axes are `z, y, x` (OME order); gigavox's dims
+//! exactly docs/ARCHITECTURE.md's world convention `(i+½)·spacing`. A volume placed elsewhere (an
+//! OpenVDB grid's transform) adds its `origin` (the world position of its low corner) to every
+//! translation and records it in [`GigavoxAttrs::origin`]; the renderer draws every volume from 0, so
+//! the origin is metadata that a converted store keeps and `info` shows. Axes are `z, y, x` (OME order); gigavox's dims
 //! and spacing are `x, y, z`, so the two are reversed between them.
 
 use gigavox::mip::DType;
@@ -51,6 +54,10 @@ pub struct GigavoxAttrs {
     pub dims: [u64; 3],
     /// Level-0 spacing, (x, y, z).
     pub spacing: [f64; 3],
+    /// World position of the volume's low corner, (x, y, z); absent (zero) in stores of unplaced
+    /// volumes and in stores written before it was recorded.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub origin: [f64; 3],
     pub levels: u32,
     /// The values normalised 0 and 1 stand for: the dtype's natural range for integers, the data's
     /// min/max for f32 (gigavox::volume::VolumeInfo::value_range).
@@ -62,15 +69,21 @@ pub struct GigavoxAttrs {
     pub all_chunks_written: bool,
 }
 
+fn is_zero(v: &[f64; 3]) -> bool {
+    v.iter().all(|&x| x == 0.0)
+}
+
 /// The value range normalisation uses for `dtype` given the data's own range: the dense producer's rule.
 pub fn value_range(dtype: DType, data_range: [f64; 2]) -> [f64; 2] {
     dtype.value_range(data_range)
 }
 
-/// The OME-Zarr 0.5 `ome` attribute for `levels` levels of a volume with `spacing` (x, y, z).
+/// The OME-Zarr 0.5 `ome` attribute for `levels` levels of a volume with `spacing` (x, y, z) whose low
+/// corner is at `origin`.
 pub fn ome_attrs(
     name: &str,
     spacing: [f64; 3],
+    origin: [f64; 3],
     n: u32,
     levels: usize,
     unit: Option<&str>,
@@ -86,7 +99,8 @@ pub fn ome_attrs(
         .map(|k| {
             let f = (n as f64).powi(k as i32);
             let scale = [spacing[2] * f, spacing[1] * f, spacing[0] * f];
-            let translation = scale.map(|s| 0.5 * s);
+            let corner = [origin[2], origin[1], origin[0]];
+            let translation = [0, 1, 2].map(|a| corner[a] + 0.5 * scale[a]);
             serde_json::json!({
                 "path": k.to_string(),
                 "coordinateTransformations": [

@@ -10,6 +10,8 @@ pub struct DatasetMeta {
     pub path: String,
     /// The level's voxel size, (x, y, z); `None` when the metadata gives no scale.
     pub scale: Option<[f64; 3]>,
+    /// The level's translation (the centre of its first voxel), (x, y, z); `None` when none is given.
+    pub translation: Option<[f64; 3]>,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -54,15 +56,21 @@ pub fn parse(location: &str, root: &serde_json::Value) -> Result<StoreMeta> {
                 .as_str()
                 .ok_or_else(|| bad("a dataset has no path".into()))?
                 .to_owned();
-            let scale = d["coordinateTransformations"]
-                .as_array()
-                .and_then(|ts| ts.iter().find(|t| t["type"] == "scale"))
-                .and_then(|t| t["scale"].as_array())
-                .and_then(|s| {
-                    let v: Option<Vec<f64>> = s.iter().map(|x| x.as_f64()).collect();
-                    v.filter(|v| v.len() == 3).map(|v| [v[2], v[1], v[0]])
-                });
-            Ok(DatasetMeta { path, scale })
+            let transform = |kind: &str| {
+                d["coordinateTransformations"]
+                    .as_array()
+                    .and_then(|ts| ts.iter().find(|t| t["type"] == kind))
+                    .and_then(|t| t[kind].as_array())
+                    .and_then(|s| {
+                        let v: Option<Vec<f64>> = s.iter().map(|x| x.as_f64()).collect();
+                        v.filter(|v| v.len() == 3).map(|v| [v[2], v[1], v[0]])
+                    })
+            };
+            Ok(DatasetMeta {
+                path,
+                scale: transform("scale"),
+                translation: transform("translation"),
+            })
         })
         .collect::<Result<Vec<_>>>()?;
     if datasets.is_empty() {

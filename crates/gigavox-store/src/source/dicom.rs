@@ -270,6 +270,7 @@ impl DicomReader {
             dtype: decoder.output,
             spacing: [first.pixel_spacing[1], first.pixel_spacing[0], dz],
             unit: Some("millimeter".to_owned()),
+            origin: [0.0; 3],
         };
         header.validate(dir)?;
         Ok(Self {

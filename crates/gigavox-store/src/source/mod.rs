@@ -2,8 +2,8 @@
 //! hands out the volume in z order, a slab of whole xy planes at a time, so that no reader ever holds the
 //! whole volume.
 //!
-//! Formats: raw (plain, `.gz`, `.zst`), NRRD, NIfTI-1, DICOM series folders, TIFF stacks, `.npy` and
-//! OME-Zarr. [`open`] picks the reader from the input's name and contents. [`procedural::ProducerReader`]
+//! Formats: raw (plain, `.gz`, `.zst`), NRRD, NIfTI-1, DICOM series folders, TIFF stacks, `.npy`,
+//! OpenVDB (`.vdb`, one scalar grid: [`vdb`]) and OME-Zarr. [`open`] picks the reader from the input's name and contents. [`procedural::ProducerReader`]
 //! reads any producer's finest level instead (procedural scenes).
 
 pub mod decode;
@@ -15,6 +15,7 @@ pub mod procedural;
 pub mod raw;
 pub mod stream;
 pub mod tiff;
+pub mod vdb;
 pub mod zarr;
 
 use std::path::Path;
@@ -36,6 +37,10 @@ pub struct Header {
     pub spacing: [f64; 3],
     /// The unit of `spacing` as an OME-Zarr axis unit name ("millimeter"…), when the format says.
     pub unit: Option<String>,
+    /// World position of the volume's low corner, (x, y, z): voxel i's centre is at
+    /// `origin + (i + ½)·spacing`. Zero for formats that do not place their volume (every one but
+    /// OpenVDB and OME-Zarr); finite.
+    pub origin: [f64; 3],
 }
 
 impl Header {
@@ -49,6 +54,12 @@ impl Header {
             return Err(Error::bad(
                 path,
                 format!("dims {:?} contain a zero", self.dims),
+            ));
+        }
+        if self.origin.iter().any(|o| !o.is_finite()) {
+            return Err(Error::bad(
+                path,
+                format!("origin {:?} must be finite", self.origin),
             ));
         }
         if self.spacing.iter().any(|s| !s.is_finite() || *s <= 0.0) {
@@ -83,10 +94,27 @@ pub struct RawOptions {
 
 /// Opens `input` with the reader its name and contents call for: a folder holding `zarr.json` is
 /// OME-Zarr, a folder of `.tif` files a TIFF stack, any other folder a DICOM series; files go by extension
-/// (`.nrrd`/`.nhdr`, `.nii`/`.nii.gz`, `.npy`, `.tif`/`.tiff`); anything else is raw and needs
-/// `raw.dims` and `raw.dtype`.
+/// (`.nrrd`/`.nhdr`, `.nii`/`.nii.gz`, `.npy`, `.tif`/`.tiff`, `.vdb`); anything else is raw and needs
+/// `raw.dims` and `raw.dtype`. An OpenVDB file yields its default grid ([`open_grid`] picks another).
 pub fn open(input: &Path, raw: &RawOptions) -> Result<Box<dyn SlabReader>> {
+    open_grid(input, raw, None)
+}
+
+/// [`open`], with `grid` naming the grid of an OpenVDB file (default: `density`, else the first
+/// scalar grid). Giving a grid for any other format is an error, so a mistaken `--grid` is not
+/// silently ignored.
+pub fn open_grid(
+    input: &Path,
+    raw: &RawOptions,
+    grid: Option<&str>,
+) -> Result<Box<dyn SlabReader>> {
     let meta = std::fs::metadata(input).map_err(|e| Error::open(input, e))?;
+    if grid.is_some() && (meta.is_dir() || !is_vdb(input)) {
+        return Err(Error::BadOptions(format!(
+            "{}: a grid is chosen only in an OpenVDB (.vdb) file",
+            input.display()
+        )));
+    }
     let mut reader: Box<dyn SlabReader> = if meta.is_dir() {
         if input.join("zarr.json").is_file() {
             Box::new(zarr::ZarrReader::open(input)?)
@@ -108,6 +136,8 @@ pub fn open(input: &Path, raw: &RawOptions) -> Result<Box<dyn SlabReader>> {
             npy::open(input)?
         } else if name.ends_with(".tif") || name.ends_with(".tiff") {
             Box::new(tiff::TiffReader::open_multipage(input)?)
+        } else if is_vdb(input) {
+            Box::new(vdb::open(input, grid, vdb::Values::ForRendering)?)
         } else {
             raw::open(input, raw)?
         }
@@ -117,6 +147,12 @@ pub fn open(input: &Path, raw: &RawOptions) -> Result<Box<dyn SlabReader>> {
     }
     reader.header().validate(input)?;
     Ok(reader)
+}
+
+/// Whether `path` names an OpenVDB file (by its `.vdb` extension).
+pub fn is_vdb(path: &Path) -> bool {
+    path.extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("vdb"))
 }
 
 /// A reader whose spacing the user overrode.

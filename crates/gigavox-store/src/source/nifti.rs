@@ -117,6 +117,7 @@ pub fn open(path: &Path) -> Result<Box<dyn SlabReader>> {
         dtype: decoder.output,
         spacing,
         unit,
+        origin: [0.0; 3],
     };
     header.validate(path)?;
     stream::open(path, header, decoder, compression, 0, vox_offset as u64)

@@ -105,6 +105,7 @@ pub fn open(path: &Path) -> Result<Box<dyn SlabReader>> {
         dtype: decoder.output,
         spacing: [1.0; 3],
         unit: None,
+        origin: [0.0; 3],
     };
     header.validate(path)?;
     stream::open(

@@ -118,6 +118,7 @@ pub fn open(path: &Path) -> Result<Box<dyn SlabReader>> {
         dtype: decoder.output,
         spacing,
         unit,
+        origin: [0.0; 3],
     };
     header.validate(path)?;
     match get("data file").or_else(|| get("datafile")) {

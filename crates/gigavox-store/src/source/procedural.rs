@@ -63,6 +63,7 @@ impl ProducerReader {
             dtype,
             spacing: spacing.unwrap_or(info.spacing),
             unit: None,
+            origin: [0.0; 3],
         };
         Ok(Self {
             producer,

@@ -22,6 +22,7 @@ pub fn open(path: &Path, options: &RawOptions) -> Result<Box<dyn SlabReader>> {
         dtype: decoder.output,
         spacing: options.spacing.unwrap_or([1.0; 3]),
         unit: None,
+        origin: [0.0; 3],
     };
     header.validate(path)?;
     stream::open(path, header, decoder, Compression::from_name(path), 0, 0)

@@ -221,6 +221,7 @@ fn header(size: [usize; 2], slices: usize, dtype: DType) -> Header {
         dtype,
         spacing: [1.0; 3],
         unit: None,
+        origin: [0.0; 3],
     }
 }
 

@@ -51,11 +51,18 @@ impl ZarrReader {
                 format!("zarr data type {name:?} (uint8, uint16, int16, float32 are read)"),
             )
         })?;
+        let spacing = meta.datasets[0].scale.unwrap_or([1.0; 3]);
+        // The translation places the first voxel's centre; the origin is half a voxel before it.
+        let origin = match meta.datasets[0].translation {
+            Some(t) => [0, 1, 2].map(|a| t[a] - 0.5 * spacing[a]),
+            None => [0.0; 3],
+        };
         let header = Header {
             dims: [x as usize, y as usize, z as usize],
             dtype,
-            spacing: meta.datasets[0].scale.unwrap_or([1.0; 3]),
+            spacing,
             unit: None,
+            origin,
         };
         Ok(Self {
             location: loc,

@@ -143,6 +143,7 @@ pub fn convert(
         dtype: header.dtype,
         dims: header.dims.map(|d| d as u64),
         spacing: header.spacing,
+        origin: header.origin,
         levels: tree.depth,
         value_range: layout::value_range(header.dtype, data_range),
         data_range,
@@ -234,7 +235,14 @@ fn write_groups(
     let mut root = serde_json::Map::new();
     root.insert(
         "ome".into(),
-        layout::ome_attrs(name, attrs.spacing, attrs.n, attrs.levels as usize, unit),
+        layout::ome_attrs(
+            name,
+            attrs.spacing,
+            attrs.origin,
+            attrs.n,
+            attrs.levels as usize,
+            unit,
+        ),
     );
     root.insert(
         "gigavox".into(),
