@@ -43,7 +43,7 @@ fn parse_endian(s: &str) -> Result<Endian, String> {
 #[derive(Debug, clap::Args)]
 pub struct ConvertArgs {
     /// Input volume: raw (.raw, .raw.gz, .raw.zst), .nrrd/.nhdr, .nii/.nii.gz, .npy, .tif (multipage),
-    /// or a folder (DICOM series, TIFF slices, OME-Zarr). Or a built-in procedural scene — sponge,
+    /// .vdb (OpenVDB: one float or double grid, see --grid), or a folder (DICOM series, TIFF slices, OME-Zarr). Or a built-in procedural scene — sponge,
     /// noise, sphere, torus (as `render` shows them) — streamed out of its producer: give --dims (and
     /// optionally --dtype, default u16, and --seed). The store's voxels are the scene's finest-level
     /// voxels, the scene's tree (its own N and M) being the shallowest whose finest level has at least
@@ -87,6 +87,11 @@ pub struct ConvertArgs {
     /// Replace the output if it exists.
     #[arg(long)]
     pub force: bool,
+    /// OpenVDB input: the grid to convert (default: `density`, else the first scalar grid; `gigavox
+    /// info FILE.vdb` lists them). Its active bounding box is the volume, inactive voxels and tiles
+    /// keep their stored values (the background), level sets become the depth inside the surface.
+    #[arg(long, value_name = "NAME")]
+    pub grid: Option<String>,
     /// Seed of the noise scene (as `render --seed`).
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
@@ -146,7 +151,7 @@ pub fn run(args: ConvertArgs) -> anyhow::Result<()> {
     };
     let reader = match args.input.to_str() {
         Some(name) if scene::is_scene(name) => procedural(name, &args)?,
-        _ => source::open(&args.input, &raw)?,
+        _ => source::open_grid(&args.input, &raw, args.grid.as_deref())?,
     };
     let options = ConvertOptions {
         n: args.n,

@@ -1,4 +1,5 @@
-//! `gigavox info`: what a store holds, from its metadata and brick statistics only.
+//! `gigavox info`: what a store holds, from its metadata and brick statistics only; or the grids of an
+//! OpenVDB file, from its headers and tree topology (no leaf values are decoded).
 
 use gigavox::producer::Producer;
 use gigavox_store::producer::location;
@@ -6,11 +7,15 @@ use gigavox_store::{StoreOptions, StoreProducer};
 
 #[derive(Debug, clap::Args)]
 pub struct InfoArgs {
-    /// Store folder or http(s):// URL.
+    /// Store folder or http(s):// URL, or an OpenVDB file (.vdb) whose grids to list.
     pub store: String,
 }
 
 pub fn run(args: InfoArgs) -> anyhow::Result<()> {
+    let path = std::path::Path::new(&args.store);
+    if gigavox_store::source::is_vdb(path) && !location::is_url(&args.store) {
+        return vdb(path);
+    }
     let p = StoreProducer::open_with(&args.store, &StoreOptions::default())?;
     let info = p.info();
     println!("store      {}", p.location());
@@ -50,6 +55,60 @@ pub fn run(args: InfoArgs) -> anyhow::Result<()> {
                 "  (synthesised in memory)"
             }
         );
+    }
+    Ok(())
+}
+
+/// The grids of an OpenVDB file, one line each, and which one `render`/`convert` read by default.
+fn vdb(path: &std::path::Path) -> anyhow::Result<()> {
+    use gigavox_store::source::vdb::{self, Kind};
+    let grids = vdb::list(path)?;
+    println!("file       {}", path.display());
+    println!("grids      {}", grids.len());
+    println!(
+        "{:<16} {:<28} {:<11} {:>12}  {:<34} voxel size",
+        "name", "type", "class", "active", "bbox (index space)"
+    );
+    for g in &grids {
+        let ty = format!(
+            "{}{}{}",
+            g.grid_type,
+            if g.half { " (half)" } else { "" },
+            if g.kind == Kind::Vector {
+                " vector"
+            } else {
+                ""
+            }
+        );
+        let bbox = match g.bbox {
+            Some([lo, hi]) => format!("{lo:?}..{hi:?}"),
+            None => "-".into(),
+        };
+        let active = g
+            .active_voxels
+            .map_or_else(|| "?".to_owned(), |n| n.to_string());
+        let voxel = match &g.placement {
+            Ok(p) => format!("{:?} origin {:?}", p.spacing, p.translation),
+            Err(reason) => format!("unreadable: {reason}"),
+        };
+        println!(
+            "{:<16} {:<28} {:<11} {:>12}  {:<34} {}",
+            g.name,
+            ty,
+            g.class.to_string(),
+            active,
+            bbox,
+            voxel
+        );
+    }
+    let default = grids
+        .iter()
+        .filter(|g| matches!(g.kind, Kind::Scalar(_)))
+        .find(|g| g.name == "density")
+        .or_else(|| grids.iter().find(|g| matches!(g.kind, Kind::Scalar(_))));
+    match default {
+        Some(g) => println!("default    {} (choose another with --grid NAME)", g.name),
+        None => println!("default    none: no float or double grid to render"),
     }
     Ok(())
 }

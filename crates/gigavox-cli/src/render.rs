@@ -61,8 +61,8 @@ pub enum EndianArg {
 #[derive(Debug, Args)]
 pub struct RenderArgs {
     /// What to render: a built-in scene (sponge, noise, sphere, torus), an OME-Zarr store made by
-    /// `gigavox convert` (a folder, or an http:// URL: bricks stream as rays ask for them), or a raw
-    /// volume file (with --dims and --dtype).
+    /// `gigavox convert` (a folder, or an http:// URL: bricks stream as rays ask for them), an OpenVDB
+    /// file (.vdb, read whole into memory; see --grid), or a raw volume file (with --dims and --dtype).
     #[arg(default_value = "sponge")]
     pub source: String,
 
@@ -154,6 +154,11 @@ pub struct RenderArgs {
     /// Raw volume byte order.
     #[arg(long, value_enum, default_value = "little")]
     pub endian: EndianArg,
+    /// OpenVDB files: the grid to render (default: `density`, else the first scalar grid; `gigavox
+    /// info FILE.vdb` lists them). Fog volumes render as density; level sets as a solid (the depth
+    /// inside the surface, zero outside).
+    #[arg(long, value_name = "NAME")]
+    pub grid: Option<String>,
 
     /// Tree branching factor N (2: octree, 3: 27-tree). Default: 3 for the sponge, else 2.
     #[arg(long)]
@@ -327,6 +332,7 @@ pub(crate) fn load_scene(a: &RenderArgs) -> anyhow::Result<scene::Scene> {
         spacing: a.spacing,
         big_endian: a.endian == EndianArg::Big,
         brick_file: a.brick_file.clone(),
+        grid: a.grid.clone(),
     };
     let tree = TreeOptions {
         n: a.n,

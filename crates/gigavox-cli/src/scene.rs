@@ -1,4 +1,4 @@
-//! What to render: a built-in procedural scene by name, or a raw volume file.
+//! What to render: a built-in procedural scene by name, a store, an OpenVDB file, or a raw volume file.
 
 use gigavox::options::Look;
 use std::path::Path;
@@ -34,6 +34,8 @@ pub struct RawOptions {
     pub big_endian: bool,
     /// The `fractal` scene's brick (raw 81³ u8 or u16 little-endian; see `gigavox::producer::fractal`).
     pub brick_file: Option<std::path::PathBuf>,
+    /// The grid of an OpenVDB file (default: `density`, else the first scalar grid).
+    pub grid: Option<String>,
 }
 
 /// A producer with the look that suits it: the library's, which the Python package opens too.
@@ -46,6 +48,11 @@ pub fn load(source: &str, raw: &RawOptions, tree: TreeOptions) -> anyhow::Result
         levels: tree.levels,
         seed: tree.seed,
     };
+    if raw.grid.is_some() && !gigavox_store::source::is_vdb(Path::new(source)) {
+        return Err(user(format!(
+            "--grid chooses a grid of an OpenVDB (.vdb) file; {source:?} is not one"
+        )));
+    }
     let procedural = match (&raw.brick_file, source) {
         (Some(path), "fractal") => {
             let bytes = std::fs::read(path)
@@ -63,6 +70,9 @@ pub fn load(source: &str, raw: &RawOptions, tree: TreeOptions) -> anyhow::Result
     }
     let scene = match source {
         store if is_store(store) => load_store(store)?,
+        path if gigavox_store::source::is_vdb(Path::new(path)) => {
+            load_vdb(Path::new(path), raw, tree)?
+        }
         path => load_raw(Path::new(path), raw, tree)?,
     };
     Ok(scene)
@@ -92,6 +102,7 @@ pub fn load_covering(name: &str, tree: TreeOptions, resolution: u64) -> anyhow::
         spacing: [1.0; 3],
         big_endian: false,
         brick_file: None,
+        grid: None,
     };
     if tree.levels.is_some() {
         return load(name, &raw, tree);
@@ -135,6 +146,23 @@ fn load_store(location: &str) -> anyhow::Result<Scene> {
         producer: Arc::new(store),
         look,
     })
+}
+
+/// An OpenVDB grid, read whole into a dense producer with `convert`'s tree defaults, so the file and its
+/// store render the same image (level sets as the depth inside their surface).
+fn load_vdb(path: &Path, raw: &RawOptions, tree: TreeOptions) -> anyhow::Result<Scene> {
+    let options = gigavox_store::source::RawOptions {
+        spacing: (raw.spacing != [1.0; 3]).then_some(raw.spacing),
+        ..Default::default()
+    };
+    let reader = gigavox_store::source::open_grid(path, &options, raw.grid.as_deref())?;
+    let scene = gigavox_store::source::dense::scene(
+        reader,
+        tree.n.unwrap_or(2),
+        tree.brick.unwrap_or(DEFAULT_BRICK_SIZE),
+        path.display().to_string(),
+    )?;
+    Ok(scene)
 }
 
 fn load_raw(path: &Path, raw: &RawOptions, tree: TreeOptions) -> anyhow::Result<Scene> {

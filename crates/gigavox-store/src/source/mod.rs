@@ -7,6 +7,7 @@
 //! reads any producer's finest level instead (procedural scenes).
 
 pub mod decode;
+pub mod dense;
 pub mod dicom;
 pub mod nifti;
 pub mod npy;
