@@ -94,7 +94,7 @@ fn in_python_terms(e: &gigavox_store::Error) -> Failure {
 }
 
 #[pyfunction]
-#[pyo3(signature = (input, output, dims, dtype, endian, spacing, n, brick, compression, shard, threads, force, progress))]
+#[pyo3(signature = (input, output, dims, dtype, endian, spacing, n, brick, compression, shard, threads, force, progress, grid=None))]
 #[allow(clippy::too_many_arguments)]
 pub fn convert<'py>(
     py: Python<'py>,
@@ -111,6 +111,7 @@ pub fn convert<'py>(
     threads: Option<usize>,
     force: bool,
     progress: Option<Bound<'py, PyAny>>,
+    grid: Option<String>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let dtype = match dtype.as_deref() {
         None => None,
@@ -133,7 +134,7 @@ pub fn convert<'py>(
     };
     run_convert(
         py,
-        move || source::open(&input, &raw).map_err(|e| in_python_terms(&e)),
+        move || source::open_grid(&input, &raw, grid.as_deref()).map_err(|e| in_python_terms(&e)),
         output,
         options,
         progress,
@@ -170,6 +171,7 @@ pub fn convert_array<'py>(
         dtype,
         spacing: spacing.map_or([1.0; 3], |(z, y, x)| [x, y, z]),
         unit: None,
+        origin: [0.0; 3],
     };
     header
         .validate(std::path::Path::new("array"))

@@ -32,6 +32,7 @@ fn _gigavox(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(volume::from_numpy, m)?)?;
     m.add_function(wrap_pyfunction!(volume::from_array, m)?)?;
     m.add_function(wrap_pyfunction!(volume::open_store, m)?)?;
+    m.add_function(wrap_pyfunction!(volume::open_vdb, m)?)?;
     m.add_function(wrap_pyfunction!(volume::scene, m)?)?;
     m.add_function(wrap_pyfunction!(convert::convert, m)?)?;
     m.add_function(wrap_pyfunction!(convert::convert_array, m)?)?;

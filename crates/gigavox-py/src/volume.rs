@@ -336,6 +336,37 @@ pub fn open_store(py: Python<'_>, location: String) -> PyResult<Volume> {
     })
 }
 
+/// A grid of an OpenVDB file (`grid`: its name; default `density`, else the first scalar grid), read
+/// whole into a dense producer with `convert`'s tree, as `gigavox render FILE.vdb` shows it (the
+/// library's one definition, `gigavox_store::source::dense::scene`).
+#[pyfunction]
+#[pyo3(signature = (path, grid, n, brick))]
+pub fn open_vdb(
+    py: Python<'_>,
+    path: std::path::PathBuf,
+    grid: Option<String>,
+    n: u32,
+    brick: u32,
+) -> PyResult<Volume> {
+    let scene = interrupt::run(
+        py,
+        &AtomicBool::new(false),
+        move || {
+            let options = gigavox_store::source::RawOptions::default();
+            let reader = gigavox_store::source::open_grid(&path, &options, grid.as_deref())
+                .map_err(|e| Failure::store(&e))?;
+            gigavox_store::source::dense::scene(reader, n, brick, path.display().to_string())
+                .map_err(|e| Failure::store(&e))
+        },
+        |_| Ok(()),
+    )??;
+    Ok(Volume {
+        producer: scene.producer,
+        look: scene.look,
+        lazy: None,
+    })
+}
+
 /// A built-in procedural scene with `gigavox render`'s defaults (one definition in the library).
 #[pyfunction]
 #[pyo3(signature = (name, levels=None, n=None, brick=None, seed=1))]

@@ -358,10 +358,18 @@ class Volume:
 
 
 def open(location: Union[str, "os.PathLike[str]"], *,  # noqa: A001 - the package's verb
-         origin: Sequence[float] = (0.0, 0.0, 0.0)) -> Volume:
-    """An OME-Zarr store made by ``gigavox convert`` (or another writer): a folder or an http(s):// URL.
-    Bricks stream from it as the rays ask. ``origin`` as in :meth:`Volume.from_numpy`."""
-    return Volume(_gigavox.open_store(os.fspath(location)), os.fspath(location), _origin(origin))
+         origin: Sequence[float] = (0.0, 0.0, 0.0), grid: Optional[str] = None) -> Volume:
+    """An OME-Zarr store made by ``gigavox convert`` (or another writer): a folder or an http(s):// URL;
+    bricks stream from it as the rays ask. Or an OpenVDB file (``.vdb``): the grid ``grid`` names
+    (default ``density``, else the first float or double grid) read whole into memory, as
+    ``gigavox render FILE.vdb`` shows it (level sets as the depth inside their surface). ``origin`` as
+    in :meth:`Volume.from_numpy`."""
+    path = os.fspath(location)
+    if path.lower().endswith(".vdb"):
+        return Volume(_gigavox.open_vdb(path, grid, 2, _DEFAULT_BRICK), path, _origin(origin))
+    if grid is not None:
+        raise ArgumentError(f"grid= chooses a grid of an OpenVDB (.vdb) file; {path!r} is not one")
+    return Volume(_gigavox.open_store(path), path, _origin(origin))
 
 
 def scene(name: str, *, levels: Optional[int] = None, n: Optional[int] = None, brick: Optional[int] = None,
@@ -799,12 +807,12 @@ def convert(input: Any, output: Union[str, "os.PathLike[str]"], *,
             shape: Optional[Tuple[int, int, int]] = None, dtype: Optional[str] = None, endian: str = "little",
             spacing: Optional[Sequence[float]] = None, n: int = 2, brick: int = _DEFAULT_BRICK,
             compression: int = 3, shard: int = 4, threads: Optional[int] = None, force: bool = False,
-            progress: Union[bool, Callable[[int, int], None]] = True) -> dict:
+            progress: Union[bool, Callable[[int, int], None]] = True, grid: Optional[str] = None) -> dict:
     """Converts a volume into a gigavox OME-Zarr store (sharded, zstd-compressed, with per-brick
     statistics), as ``gigavox convert`` does.
 
-    ``input`` is a file or folder (raw with ``shape``/``dtype``, .nrrd, .nii, .npy, .tif, DICOM or TIFF
-    folders, OME-Zarr), or an array: a numpy array or any array-like with ``shape``, ``dtype`` and
+    ``input`` is a file or folder (raw with ``shape``/``dtype``, .nrrd, .nii, .npy, .tif, .vdb with
+    ``grid`` naming its grid, DICOM or TIFF folders, OME-Zarr), or an array: a numpy array or any array-like with ``shape``, ``dtype`` and
     slicing (dask, zarr-python, h5py, memmaps), read a slab of z-planes at a time (a dask array is
     computed slab by slab, never whole). The store is the same as from the array saved as ``.npy``.
 
@@ -820,6 +828,8 @@ def convert(input: Any, output: Union[str, "os.PathLike[str]"], *,
         if _is_array_like(input):
             if shape is not None or dtype is not None:
                 raise ArgumentError("shape= and dtype= describe raw files; an array brings its own")
+            if grid is not None:
+                raise ArgumentError("grid= chooses a grid of an OpenVDB (.vdb) file, not of an array")
             array_shape = tuple(int(v) for v in input.shape)
             if len(array_shape) != 3:
                 raise ArgumentError(f"expected a 3-D array (z, y, x), got shape {array_shape}")
@@ -841,7 +851,8 @@ def convert(input: Any, output: Union[str, "os.PathLike[str]"], *,
             os.fspath(input), os.fspath(output),
             None if shape is None else tuple(int(v) for v in shape), dtype, str(endian),
             None if spacing is None else _spacing(spacing), int(n), int(brick), int(compression), int(shard),
-            None if threads is None else int(threads), bool(force), callback)
+            None if threads is None else int(threads), bool(force), callback,
+            None if grid is None else str(grid))
     finally:
         if bar is not None:
             bar.close()

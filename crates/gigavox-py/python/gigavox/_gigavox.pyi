@@ -120,6 +120,9 @@ def from_array(
 def open_store(location: str) -> Volume:
     """An OME-Zarr store (folder or http(s):// URL)."""
 
+def open_vdb(path: str, grid: Optional[str], n: int, brick: int) -> Volume:
+    """A grid of an OpenVDB file, read whole into a dense volume with tree (n, brick)."""
+
 def scene(name: str, levels: Optional[int] = None, n: Optional[int] = None, brick: Optional[int] = None,
           seed: int = 1) -> Volume:
     """A built-in procedural scene with ``gigavox render``'s defaults."""
@@ -138,6 +141,7 @@ def convert(
     threads: Optional[int],
     force: bool,
     progress: Optional[Callable[[int, int], None]],
+    grid: Optional[str] = None,
 ) -> dict:
     """``gigavox convert`` of a file or folder into a store; ``progress(done, total)`` is called on the
     calling thread as slices complete. Returns the summary."""
