@@ -11,6 +11,7 @@ mod output;
 mod render;
 mod scene;
 mod serve;
+mod setup;
 mod view;
 
 use std::process::ExitCode;

@@ -26,7 +26,8 @@ use gigavox_gpu::GpuBackend;
 use gigavox_viewer::{histogram, tf_editor};
 
 use crate::error::user;
-use crate::render::{self, RenderArgs};
+use crate::render::RenderArgs;
+use crate::setup;
 
 #[derive(Debug, Args)]
 pub struct ViewArgs {
@@ -81,16 +82,16 @@ pub fn run(a: ViewArgs) -> anyhow::Result<()> {
     if a.max_frames == Some(0) {
         return Err(user("--max-frames must be at least 1".into()));
     }
-    render::start_render_threads(r.threads)?;
-    render::validate_numbers(r)?;
+    setup::start_render_threads(r.threads)?;
+    setup::validate_numbers(r)?;
     let script = match &a.script {
         Some(path) => script::load(path)?,
         None => script::Script::default(),
     };
-    let scene = render::load_scene(r)?;
+    let scene = setup::load_scene(r)?;
     let info = scene.producer.info().clone();
-    let view = render::build_view(r, &info, &scene)?;
-    let tf = render::resolve_tf(r.tf.as_deref(), &info, &scene)?;
+    let view = setup::build_view(r, &info, &scene)?;
+    let tf = setup::resolve_tf(r.tf.as_deref(), &info, &scene)?;
     let tf_spec = Some(
         r.tf.clone()
             .unwrap_or_else(|| scene.look.default_tf.to_string()),
@@ -103,7 +104,7 @@ pub fn run(a: ViewArgs) -> anyhow::Result<()> {
         info.world_extent().max_element(),
         histogram::ValueSample::of(&*scene.producer),
     );
-    let (gpu, layout) = render::open_backend(r, &info)?;
+    let (gpu, layout) = setup::open_backend(r, &info)?;
     check_display()?;
     let setup = app::Setup {
         view,
