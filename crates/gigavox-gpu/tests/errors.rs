@@ -204,5 +204,10 @@ fn a_lost_device_fails_frames_without_panicking() {
     gpu.device().destroy();
     let error = backend.render(&view, 2).expect_err("the device is gone");
     assert!(!error.to_string().is_empty());
+    // The GPU's own error travels through the backend trait, not just its text.
+    let gigavox::backend::BackendError::Device(source) = &error else {
+        panic!("a lost device is a device error: {error:?}");
+    };
+    assert!(source.downcast_ref::<GpuError>().is_some(), "{source:?}");
     println!("{error}");
 }

@@ -75,7 +75,7 @@ struct Interruptible<B> {
 impl<B> Interruptible<B> {
     fn not_stopped(&self) -> Result<(), BackendError> {
         if self.stop.load(Ordering::SeqCst) {
-            return Err(BackendError("interrupted".into()));
+            return Err(BackendError::Interrupted);
         }
         Ok(())
     }

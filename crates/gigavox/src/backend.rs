@@ -50,9 +50,24 @@ pub trait Backend {
 }
 
 /// An error a backend reports (the CPU backend has none; GPU backends lose devices and run out of memory).
+/// The backend's own error travels as the source, so a caller can still tell what failed
+/// (`downcast_ref` on [`BackendError::Device`]'s error).
 #[derive(Debug, thiserror::Error)]
-#[error("{0}")]
-pub struct BackendError(pub String);
+pub enum BackendError {
+    /// The device failed: lost, out of memory, a validation error, a mapping that never came back.
+    #[error(transparent)]
+    Device(Box<dyn std::error::Error + Send + Sync>),
+    /// The caller asked the render to stop (a front end's interrupt): not a failure of the device.
+    #[error("interrupted")]
+    Interrupted,
+}
+
+impl BackendError {
+    /// A device error from any error type.
+    pub fn device(e: impl std::error::Error + Send + Sync + 'static) -> Self {
+        Self::Device(Box::new(e))
+    }
+}
 
 /// The multithreaded CPU backend: pools in host memory, rays on rayon.
 #[derive(Debug)]

@@ -35,7 +35,7 @@ pub use upload::UploadCounters;
 
 impl From<GpuError> for BackendError {
     fn from(e: GpuError) -> Self {
-        BackendError(e.to_string())
+        BackendError::device(e)
     }
 }
 
