@@ -136,11 +136,7 @@ impl<'d> FrameConstants<'d> {
         }: DataNode<'d>,
         scratch: &mut Scratch,
     ) -> ControlFlow<()> {
-        let shaded = self.settings.shading == Shading::Phong;
-        let (done_opacity, depth_opacity) = (
-            self.settings.termination_opacity,
-            self.settings.depth_opacity,
-        );
+        let done_opacity = self.settings.termination_opacity;
         let step = self.lod.march_step(fine.level, line.level(m.t));
         // Noise may apply somewhere inside (the level only coarsens along the ray).
         let noisy = self.amplify.active(fine.level, line.level(m.t));
@@ -156,14 +152,7 @@ impl<'d> FrameConstants<'d> {
         // Where the ray leaves the macro cell last found to hold visible values: no need to check it
         // again before.
         let mut visible_until = f32::NEG_INFINITY;
-        if let Some(q) = m.prev.as_mut().filter(|q| q.estimated) {
-            // The end of a skipped transparent node: its value is this node's border value there.
-            let at = ray.at(q.t);
-            q.x = self.field_at(&fine, coarse.as_ref(), at, self.lod.level(q.t));
-            q.integral = self.tf.integral_at(q.x);
-            q.estimated = false;
-            m.prev_transparent = self.tf.point_at(q.x).w <= 0.0;
-        }
+        self.settle_estimated_prev(m, ray, &fine, coarse.as_ref());
         loop {
             if m.prev_transparent
                 && let Some(t_skip) = self.skip_transparent_cells(
@@ -182,28 +171,10 @@ impl<'d> FrameConstants<'d> {
             {
                 m.t = t_skip;
             }
-            let t = m.t;
             let coarse_pair = coarse.as_ref().zip(coarse_line.as_ref());
-            let sample = self.sample(&fine, &fine_line, coarse_pair, &line, t, noisy);
+            let sample = self.sample(&fine, &fine_line, coarse_pair, &line, m.t, noisy);
             scratch.stats.samples += 1;
-            let i_x = self.tf.integral_at(sample.x);
-            if let Some(q) = m.prev {
-                let mut seg = self.tf.segment(q.x, q.integral, sample.x, i_x, t - q.t);
-                if shaded && seg.alpha > 1e-4 {
-                    let n = self.normal(&fine, &sample);
-                    seg.rgb = phong(seg.rgb, n * self.lod.gradient_scale, ray.view_dir);
-                }
-                // A segment that absorbs nothing has σ = 0 at its back end (σ ≥ 0): the cheap test that
-                // lets the next sample try to skip a transparent cell.
-                m.prev_transparent = seg.alpha <= 0.0;
-                m.accum.add(seg, t, depth_opacity);
-            }
-            m.prev = Some(Prev {
-                t,
-                x: sample.x,
-                integral: i_x,
-                estimated: false,
-            });
+            self.composite_sample(m, ray, &fine, &sample);
             m.t += step;
             if m.accum.opacity() >= done_opacity {
                 return ControlFlow::Break(());
@@ -214,6 +185,56 @@ impl<'d> FrameConstants<'d> {
         }
         m.last_data = Some(LastData::Bricks(fine, coarse));
         ControlFlow::Continue(())
+    }
+
+    /// Composites the segment from the previous sample to `sample` (at `m.t`), shaded where it absorbs
+    /// enough to be seen, and makes `sample` the previous one.
+    #[inline(always)]
+    fn composite_sample(
+        &self,
+        m: &mut Marching<'d>,
+        ray: &TreeRay,
+        fine: &BrickRef,
+        sample: &Sample,
+    ) {
+        let t = m.t;
+        let i_x = self.tf.integral_at(sample.x);
+        if let Some(q) = m.prev {
+            let mut seg = self.tf.segment(q.x, q.integral, sample.x, i_x, t - q.t);
+            if self.settings.shading == Shading::Phong && seg.alpha > 1e-4 {
+                let n = self.normal(fine, sample);
+                seg.rgb = phong(seg.rgb, n * self.lod.gradient_scale, ray.view_dir);
+            }
+            // A segment that absorbs nothing has σ = 0 at its back end (σ ≥ 0): the cheap test that lets
+            // the next sample try to skip a transparent cell.
+            m.prev_transparent = seg.alpha <= 0.0;
+            m.accum.add(seg, t, self.settings.depth_opacity);
+        }
+        m.prev = Some(Prev {
+            t,
+            x: sample.x,
+            integral: i_x,
+            estimated: false,
+        });
+    }
+
+    /// Where the previous sample ended a skipped transparent node, its value was estimated: it is this
+    /// node's border value there, read from this node's bricks.
+    #[inline]
+    fn settle_estimated_prev(
+        &self,
+        m: &mut Marching<'d>,
+        ray: &TreeRay,
+        fine: &BrickRef,
+        coarse: Option<&BrickRef>,
+    ) {
+        if let Some(q) = m.prev.as_mut().filter(|q| q.estimated) {
+            let at = ray.at(q.t);
+            q.x = self.field_at(fine, coarse, at, self.lod.level(q.t));
+            q.integral = self.tf.integral_at(q.x);
+            q.estimated = false;
+            m.prev_transparent = self.tf.point_at(q.x).w <= 0.0;
+        }
     }
 
     /// The sample at `t` of a data node: the fine brick's trilinear value, blended with the parent's
