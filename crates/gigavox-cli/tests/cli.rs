@@ -1,28 +1,12 @@
 //! The `gigavox` binary as a user meets it: bad input is one line on stderr and exit code 2, no output
 //! file left behind; good input writes what it says it wrote.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::path::PathBuf;
+use std::process::Command;
 
-fn gigavox(args: &[&str], dir: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_gigavox"))
-        .args(args)
-        .current_dir(dir)
-        .env("XDG_RUNTIME_DIR", std::env::temp_dir())
-        .output()
-        .expect("the binary runs")
-}
+mod common;
 
-/// Runs the binary and asserts it succeeded (its stderr on failure).
-fn gigavox_ok(args: &[&str], dir: &Path) -> Output {
-    let out = gigavox(args, dir);
-    assert!(
-        out.status.success(),
-        "{args:?}: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    out
-}
+use common::{gigavox, gigavox_ok};
 
 /// A fresh folder per call (tests run in parallel threads of one process).
 fn scratch(name: &str) -> PathBuf {

@@ -7,7 +7,7 @@
 use std::io::{Read, Write};
 use std::net::TcpStream;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output, Stdio};
+use std::process::{Output, Stdio};
 
 // `gigavox serve` as a child process, as the web viewer's test starts it.
 #[allow(dead_code)] // the page's parts of the harness
@@ -15,14 +15,9 @@ mod web_page;
 
 use web_page::{Killed, serve_in};
 
-fn gigavox(args: &[&str], dir: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_gigavox"))
-        .args(args)
-        .current_dir(dir)
-        .env("XDG_RUNTIME_DIR", std::env::temp_dir())
-        .output()
-        .unwrap()
-}
+mod common;
+
+use common::gigavox;
 
 fn ok(out: Output) -> Output {
     assert!(

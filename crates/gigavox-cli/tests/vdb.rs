@@ -5,29 +5,17 @@
 
 use std::io::Read;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
 
 fn fixtures() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../gigavox-store/tests/fixtures/vdb")
 }
 
-fn gigavox(args: &[&str], dir: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_gigavox"))
-        .args(args)
-        .current_dir(dir)
-        .env("XDG_RUNTIME_DIR", std::env::temp_dir())
-        .output()
-        .expect("the binary runs")
-}
+mod common;
+
+use common::{gigavox, gigavox_ok};
 
 fn ok(args: &[&str], dir: &Path) -> String {
-    let out = gigavox(args, dir);
-    assert!(
-        out.status.success(),
-        "{args:?}: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8_lossy(&out.stdout).into_owned()
+    String::from_utf8_lossy(&gigavox_ok(args, dir).stdout).into_owned()
 }
 
 /// OpenVDB's values of `grid` in `file` (float64 .npy, gzipped, z, y, x) as f32, and the expected

@@ -123,10 +123,21 @@ impl Stage {
     }
 }
 
-/// The ray caster's files in `shaders/raycast/`: the bindings and entry point, the caster's steps (as
-/// the CPU's `render/caster/` modules), and the rules shared with the core, function for function (as
-/// `gigavox::render::{camera, lod, amplify, transfer, shading}`).
-pub const RAYCAST_FILES: [&str; 13] = [
+/// The ray caster's stage from one list of its files in `shaders/raycast/`: [`RAYCAST_FILES`] and their
+/// texts concatenated in that order, each followed by a newline ([`RAYCAST`]).
+macro_rules! raycast_files {
+    ($($file:literal),+ $(,)?) => {
+        /// The ray caster's files in `shaders/raycast/`: the bindings and entry point, the caster's steps
+        /// (as the CPU's `render/caster/` modules), and the rules shared with the core, function for
+        /// function (as `gigavox::render::{camera, lod, amplify, transfer, shading}`).
+        pub const RAYCAST_FILES: &[&str] = &[$($file),+];
+        /// The ray caster's stage text.
+        const RAYCAST: &str =
+            concat!($(include_str!(concat!("../shaders/raycast/", $file, ".wgsl")), "\n"),+);
+    };
+}
+
+raycast_files!(
     "main",
     "march",
     "descend",
@@ -140,35 +151,6 @@ pub const RAYCAST_FILES: [&str; 13] = [
     "amplify",
     "transfer",
     "shading",
-];
-
-/// The ray caster's stage text: [`RAYCAST_FILES`] in order.
-const RAYCAST: &str = concat!(
-    include_str!("../shaders/raycast/main.wgsl"),
-    "\n",
-    include_str!("../shaders/raycast/march.wgsl"),
-    "\n",
-    include_str!("../shaders/raycast/descend.wgsl"),
-    "\n",
-    include_str!("../shaders/raycast/segment.wgsl"),
-    "\n",
-    include_str!("../shaders/raycast/sample.wgsl"),
-    "\n",
-    include_str!("../shaders/raycast/skip.wgsl"),
-    "\n",
-    include_str!("../shaders/raycast/composite.wgsl"),
-    "\n",
-    include_str!("../shaders/raycast/feedback.wgsl"),
-    "\n",
-    include_str!("../shaders/raycast/camera.wgsl"),
-    "\n",
-    include_str!("../shaders/raycast/lod.wgsl"),
-    "\n",
-    include_str!("../shaders/raycast/amplify.wgsl"),
-    "\n",
-    include_str!("../shaders/raycast/transfer.wgsl"),
-    "\n",
-    include_str!("../shaders/raycast/shading.wgsl"),
 );
 
 /// `shaders/common.wgsl`: the host-filled structs and helpers every stage shares.
@@ -260,8 +242,8 @@ mod tests {
         assert_eq!(on_disk, listed);
         let joined: Vec<String> = RAYCAST_FILES
             .iter()
-            .map(|f| std::fs::read_to_string(dir.join(format!("{f}.wgsl"))).expect("file"))
+            .map(|f| std::fs::read_to_string(dir.join(format!("{f}.wgsl"))).expect("file") + "\n")
             .collect();
-        assert_eq!(RAYCAST, joined.join("\n"));
+        assert_eq!(RAYCAST, joined.concat());
     }
 }

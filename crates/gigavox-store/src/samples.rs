@@ -34,6 +34,18 @@ impl Samples {
         self.len() == 0
     }
 
+    /// Appends `other`, which must hold the same type; `Err` with both types where it does not.
+    pub fn append(&mut self, other: Samples) -> Result<(), (DType, DType)> {
+        match (self, other) {
+            (Samples::U8(a), Samples::U8(b)) => a.extend(b),
+            (Samples::U16(a), Samples::U16(b)) => a.extend(b),
+            (Samples::I16(a), Samples::I16(b)) => a.extend(b),
+            (Samples::F32(a), Samples::F32(b)) => a.extend(b),
+            (a, b) => return Err((a.dtype(), b.dtype())),
+        }
+        Ok(())
+    }
+
     /// Every sample as `f64` (exact for all four types): for tests and small checks.
     pub fn to_f64(&self) -> Vec<f64> {
         match self {

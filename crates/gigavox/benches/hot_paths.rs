@@ -73,10 +73,7 @@ fn traversal(c: &mut Criterion) {
         let info = producer.info().clone();
         let (session, view) = converged(producer, preset, size);
         let pools = session.backend().pools();
-        let mut cell_entries = CellEntries::new(
-            pools.layout.slots() as usize,
-            pools.layout.cells_per_brick(),
-        );
+        let mut cell_entries = CellEntries::default();
         // Frame numbers of the converged session's past: stamps are already set, feedback stays small.
         g.bench_function(format!("ray_cast_{name}_{size}x{size}"), |b| {
             b.iter(|| black_box(caster::render(pools, &mut cell_entries, &info, &view, 1)))

@@ -77,18 +77,17 @@ pub struct CpuBackend {
     /// The current still's rays, one per pixel, between passes.
     still_rays: Vec<RayState>,
     /// The caster's table of the bricks' cells as transfer-function entries, kept between renders so
-    /// that it is allocated once ([`crate::render::cell_entries`]).
+    /// that it is allocated once, by the first render ([`crate::render::cell_entries`]).
     cell_entries: CellEntries,
 }
 
 impl CpuBackend {
     pub fn new(info: VolumeInfo, layout: PoolLayout) -> Self {
-        let cell_entries = CellEntries::new(layout.slots() as usize, layout.cells_per_brick());
         Self {
             pools: CpuPools::new(layout),
             info,
             still_rays: Vec::new(),
-            cell_entries,
+            cell_entries: CellEntries::default(),
         }
     }
 

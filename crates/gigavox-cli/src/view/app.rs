@@ -69,8 +69,8 @@ pub struct ViewerApp {
     /// arrives stale.
     setup: Setup,
     backend: String,
-    /// The view from here on: its camera, what to render next, what arrived (`setup.view` is where it
-    /// started).
+    /// The view from here on: its camera, what to render next, what arrived; `base()` is `setup.view`,
+    /// where it started.
     controller: Controller,
     hud: Hud,
     image: VolumeImage,
@@ -204,7 +204,7 @@ impl ViewerApp {
         ui.separator();
         let state = HudState {
             backend: &self.backend,
-            scale: self.last_size.0 as f32 / self.setup.view.width as f32,
+            scale: self.last_size.0 as f32 / self.controller.base().width as f32,
             moving_scale: self.controller.refiner().scale(),
             width: self.last_size.0,
             height: self.last_size.1,
@@ -217,7 +217,8 @@ impl ViewerApp {
 
     /// Where the volume image is drawn in `area`: the full resolution's aspect, fitted and centred.
     fn image_rect(&self, area: egui::Rect) -> egui::Rect {
-        pointer::fit_image(area, self.setup.view.width, self.setup.view.height)
+        let full = self.controller.base();
+        pointer::fit_image(area, full.width, full.height)
     }
 
     /// Writes the converged view (after the order at work, which may converge it); if it has not

@@ -30,32 +30,12 @@ pub fn scene(mut reader: Box<dyn SlabReader>, n: u32, brick: u32, name: String) 
         for v in slab.to_f64().into_iter().filter(|v| v.is_finite()) {
             range = [range[0].min(v), range[1].max(v)];
         }
-        all = Some(match (all, slab) {
-            (None, s) => s,
-            (Some(Samples::U8(mut a)), Samples::U8(b)) => {
-                a.extend(b);
-                Samples::U8(a)
-            }
-            (Some(Samples::U16(mut a)), Samples::U16(b)) => {
-                a.extend(b);
-                Samples::U16(a)
-            }
-            (Some(Samples::I16(mut a)), Samples::I16(b)) => {
-                a.extend(b);
-                Samples::I16(a)
-            }
-            (Some(Samples::F32(mut a)), Samples::F32(b)) => {
-                a.extend(b);
-                Samples::F32(a)
-            }
-            (Some(a), b) => {
-                return Err(Error::BadOptions(format!(
-                    "reader yielded {:?} after {:?}",
-                    b.dtype(),
-                    a.dtype()
-                )));
-            }
-        });
+        match &mut all {
+            None => all = Some(slab),
+            Some(acc) => acc.append(slab).map_err(|(had, got)| {
+                Error::BadOptions(format!("reader yielded {got:?} after {had:?}"))
+            })?,
+        }
         z += planes;
     }
     let samples = all.ok_or_else(|| Error::BadOptions("empty volume".into()))?;

@@ -137,12 +137,8 @@ fn append(out: &mut Option<Samples>, s: Samples) {
         *out = Some(s);
         return;
     };
-    match (acc, s) {
-        (Samples::U8(a), Samples::U8(b)) => a.extend(b),
-        (Samples::U16(a), Samples::U16(b)) => a.extend(b),
-        (Samples::I16(a), Samples::I16(b)) => a.extend(b),
-        (Samples::F32(a), Samples::F32(b)) => a.extend(b),
-        _ => unreachable!("page types are checked against the first page"),
+    if acc.append(s).is_err() {
+        unreachable!("page types are checked against the first page");
     }
 }
 

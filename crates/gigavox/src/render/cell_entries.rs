@@ -72,6 +72,13 @@ fn zeroed(words: usize) -> Vec<AtomicU32> {
     (0..words).map(|_| AtomicU32::new(0)).collect()
 }
 
+/// An empty table, sized by the first render that takes it (`caster::render` fits it to its pools).
+impl Default for CellEntries {
+    fn default() -> Self {
+        Self::new(0, 0)
+    }
+}
+
 impl CellEntries {
     pub fn new(slots: usize, cells_per_brick: usize) -> Self {
         Self {

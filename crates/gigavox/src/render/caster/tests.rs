@@ -154,7 +154,7 @@ fn a_reused_descent_is_the_descent_a_new_one_makes() {
         .expect("session");
         session.render_still(&view, 64, |_| {}).expect("still");
         let pools = session.backend().pools();
-        let mut cell_entries = CellEntries::new(0, 0);
+        let mut cell_entries = CellEntries::default();
         begin_cell_entries(pools, &mut cell_entries);
         let frame = FrameConstants::new(pools, &info, &view, 1, &cell_entries);
         let depth = info.tree.depth;
