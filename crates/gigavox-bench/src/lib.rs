@@ -429,6 +429,7 @@ pub fn shading_name(s: Shading) -> &'static str {
     match s {
         Shading::None => "none",
         Shading::Phong => "phong",
+        Shading::Scatter => "scatter",
     }
 }
 

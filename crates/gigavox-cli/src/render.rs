@@ -24,8 +24,13 @@ use crate::setup::{build_view, load_scene, open_backend, start_render_threads, v
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum ShadingArg {
+    /// Pure emission–absorption: the transfer function's colour glows, nothing is lit.
     None,
+    /// A headlight on the bricks' precomputed normals: surfaces (CT bone, isosurfaces).
     Phong,
+    /// Single scattering of a directional light with a phase function and cone-traced soft shadows:
+    /// clouds, smoke, fog (the transfer function's colour is the albedo).
+    Scatter,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -94,10 +99,33 @@ pub struct RenderArgs {
     /// min/max, or [0,1] for procedural scenes).
     #[arg(long, value_parser = args::pair, value_name = "LO,HI", allow_hyphen_values = true)]
     pub window: Option<[f64; 2]>,
-    /// Shading: none (pure emission-absorption) or phong (headlight; normals precomputed per brick and
-    /// filtered across levels like the values).
+    /// Shading: none (pure emission-absorption), phong (headlight; normals precomputed per brick and
+    /// filtered across levels like the values) or scatter (participating media: the transfer function's
+    /// colour is the albedo, lit by --light through --phase with shadows cone-traced through the tree).
     #[arg(long, value_enum, default_value = "phong")]
     pub shading: ShadingArg,
+    /// The light of --shading scatter: a direction towards it in world space, X,Y,Z, optionally followed
+    /// by its colour R,G,B (radiance; 1,1,1 lights an isotropic medium with its albedo). Default: from
+    /// over the viewer's right shoulder, white.
+    #[arg(long, value_parser = args::light, value_name = "X,Y,Z[,R,G,B]", allow_hyphen_values = true)]
+    pub light: Option<gigavox::options::LightSpec>,
+    /// The Henyey–Greenstein phase function's asymmetry g in (-1, 1) for --shading scatter: 0 scatters
+    /// evenly, > 0 forward (clouds glow against the light), < 0 backward.
+    #[arg(long, default_value_t = gigavox::render::light::DEFAULT_PHASE_G, allow_negative_numbers = true)]
+    pub phase: f32,
+    /// The unshadowed sky light of --shading scatter, as a fraction of the albedo.
+    #[arg(long, default_value_t = gigavox::render::light::DEFAULT_AMBIENT, allow_negative_numbers = true)]
+    pub ambient: f32,
+    /// How strongly the transfer function's colour also emits light of its own under --shading scatter
+    /// (fire, glowing gas); 0: it only scatters.
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    pub emission: f32,
+    /// The light's angular size in degrees for --shading scatter's shadows, traced as cones through the
+    /// tree that read coarser levels as they widen: 0 gives hard shadows (the costliest), wider is
+    /// softer and cheaper; "off" turns shadows off.
+    #[arg(long, value_parser = args::shadow_cone, value_name = "DEGREES|off",
+          default_value = "4")]
+    pub shadow_cone: args::ShadowCone,
     /// Level-of-detail bias: scales the pixel's cone, whose width sets the level sampled (voxels of
     /// about √N × bias × cone, blended continuously between levels); smaller is sharper and slower (0.001
     /// forces the finest level).

@@ -119,6 +119,7 @@ pub fn view_options(a: &RenderArgs) -> ViewOptions {
         shading: match a.shading {
             ShadingArg::None => Shading::None,
             ShadingArg::Phong => Shading::Phong,
+            ShadingArg::Scatter => Shading::Scatter,
         },
         lod_bias: a.lod_bias,
         step: a.step,
@@ -127,6 +128,11 @@ pub fn view_options(a: &RenderArgs) -> ViewOptions {
         depth_opacity: a.depth_opacity,
         spp: a.spp,
         amplify: a.amplify,
+        light: a.light,
+        ambient: a.ambient,
+        phase: a.phase,
+        emission: a.emission,
+        shadow_cone: a.shadow_cone.0,
     }
 }
 

@@ -19,6 +19,13 @@ struct FrameUniforms {
     background: vec4<f32>,
     // 1 / brick-pool texture extent in texels, per axis.
     inv_texture_extent: vec4<f32>,
+    // The scattering model's light (light::LightConstants): xyz the unit direction towards it, w the
+    // shadow cone's spread (its diameter grows by w per unit of distance).
+    light_direction: vec4<f32>,
+    // rgb the light's radiance; w unused.
+    light_radiance: vec4<f32>,
+    // ambient, phase g, emission, and 1 if shadows are traced (0 if not).
+    light_params: vec4<f32>,
     half_width: f32,
     half_height: f32,
     cone_slope: f32,
@@ -44,7 +51,8 @@ struct FrameUniforms {
     tile_nodes: u32,
     slot_grid_x: u32,
     slot_grid_y: u32,
-    shaded: u32,
+    // SHADING_NONE, SHADING_PHONG or SHADING_SCATTER.
+    shading: u32,
     // 1 in a still pass (resumable rays), 0 in an interactive frame.
     still: u32,
     // Where the slots' and nodes' records start in a still's first-pixel buffer (tiles' at 0).

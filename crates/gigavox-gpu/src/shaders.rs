@@ -13,9 +13,13 @@ use gigavox::node::{
     CHILD_MASK, CONSTANT_BIT, MAX_SLOT_COORD, NO_BRICK, NODE_LAYOUT_VERSION, TERMINAL_BIT,
 };
 use gigavox::pool::RequestKind;
+use gigavox::render::Shading;
 use gigavox::render::amplify::{GAIN, OCTAVE_SEED};
+use gigavox::render::light::SHADOW_CUTOFF;
 use gigavox::render::shading::{AMBIENT, DIFFUSE, MIN_GRADIENT_SQUARED, SHININESS, SPECULAR};
 use gigavox::render::transfer::TABLE_SIZE;
+
+use crate::backend::shading_code;
 
 /// Ray-caster workgroup: 8×8 pixels.
 pub const RAYCAST_WORKGROUP: [u32; 2] = [8, 8];
@@ -143,6 +147,7 @@ raycast_files!(
     "descend",
     "segment",
     "sample",
+    "shadow",
     "skip",
     "composite",
     "feedback",
@@ -210,7 +215,14 @@ const PREDICATE_EQUALS_KEY: u32 = {PREDICATE_EQUALS_KEY}u;
 const PREDICATE_TAKE_NONZERO: u32 = {PREDICATE_TAKE_NONZERO}u;
 const AMPLIFY_GAIN: f32 = {GAIN:?};
 const AMPLIFY_OCTAVE_SEED: u32 = {OCTAVE_SEED:#x}u;
+const SHADING_NONE: u32 = {shading_none}u;
+const SHADING_PHONG: u32 = {shading_phong}u;
+const SHADING_SCATTER: u32 = {shading_scatter}u;
+const SHADOW_CUTOFF: f32 = {SHADOW_CUTOFF:?};
 ",
+        shading_none = shading_code(Shading::None),
+        shading_phong = shading_code(Shading::Phong),
+        shading_scatter = shading_code(Shading::Scatter),
         slot_bits = MAX_SLOT_COORD.count_ones(),
         subdivide = RequestKind::Subdivide.flag(),
         brick = RequestKind::Brick.flag(),

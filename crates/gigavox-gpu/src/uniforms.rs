@@ -37,6 +37,9 @@ gpu_struct! {
         pub gradient_scale: [f32; 4],
         pub background: [f32; 4],
         pub inv_texture_extent: [f32; 4],
+        pub light_direction: [f32; 4],
+        pub light_radiance: [f32; 4],
+        pub light_params: [f32; 4],
         pub half_width: f32,
         pub half_height: f32,
         pub cone_slope: f32,
@@ -60,7 +63,7 @@ gpu_struct! {
         pub tile_nodes: u32,
         pub slot_grid_x: u32,
         pub slot_grid_y: u32,
-        pub shaded: u32,
+        pub shading: u32,
         /// 1 in a still pass: rays resume from and save to their `RayState` and stop at data not resident.
         pub still: u32,
         /// Where the slots' and the nodes' first-pixel records start in the still's first-pixel buffer

@@ -15,6 +15,7 @@ use std::sync::Arc;
 use crate::producer::scenes::THREE_QUARTER;
 use crate::render::amplify::Amplify;
 use crate::render::camera::{Camera, DEFAULT_FOV_DEGREES, Projection};
+use crate::render::light::{self, Lighting};
 use crate::render::transfer::{TfTables, TransferError, TransferFunction, Window};
 use crate::render::{RenderSettings, Shading, View};
 use crate::volume::VolumeInfo;
@@ -59,6 +60,11 @@ pub enum Opt {
     Termination,
     Spp,
     Tf,
+    Light,
+    Ambient,
+    Phase,
+    Emission,
+    ShadowCone,
 }
 
 impl Opt {
@@ -70,6 +76,11 @@ impl Opt {
             Opt::Termination => ("--termination", "termination"),
             Opt::Spp => ("--spp", "spp"),
             Opt::Tf => ("--tf", "tf"),
+            Opt::Light => ("--light", "light"),
+            Opt::Ambient => ("--ambient", "ambient"),
+            Opt::Phase => ("--phase", "phase"),
+            Opt::Emission => ("--emission", "emission"),
+            Opt::ShadowCone => ("--shadow-cone", "shadow_cone"),
         };
         match naming {
             Naming::Flags => flag,
@@ -91,6 +102,13 @@ pub enum OptionError {
     Size(u32, u32),
     #[error("{}", self.message(Naming::Flags))]
     Tf(TransferError),
+    /// A number outside the range an option takes (`range` says it as people write ranges).
+    #[error("{}", self.message(Naming::Flags))]
+    OutOfRange {
+        option: Opt,
+        value: f32,
+        range: &'static str,
+    },
     /// A window, camera or amplification the volume cannot take (the message names no option).
     #[error("{0}")]
     View(String),
@@ -120,6 +138,11 @@ impl OptionError {
                 format!("{} {e}", Opt::Tf.name(naming))
             }
             OptionError::Tf(e) => e.to_string(),
+            OptionError::OutOfRange {
+                option,
+                value,
+                range,
+            } => format!("{} must be in {range} (got {value})", option.name(naming)),
             OptionError::View(message) => message.clone(),
         }
     }
@@ -154,6 +177,21 @@ pub struct ViewOptions {
     pub depth_opacity: f32,
     pub spp: u32,
     pub amplify: Option<Amplify>,
+    /// The scattering model's light: direction towards it (world space) and radiance; `None`: from
+    /// over the viewer's shoulder ([`light::default_direction`]), white.
+    pub light: Option<LightSpec>,
+    pub ambient: f32,
+    pub phase: f32,
+    pub emission: f32,
+    /// The light's angular size in degrees; `None`: no shadows.
+    pub shadow_cone: Option<f32>,
+}
+
+/// `--light DIR[,R,G,B]`: a directional light.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LightSpec {
+    pub direction: Vec3,
+    pub radiance: [f32; 3],
 }
 
 impl Default for ViewOptions {
@@ -176,6 +214,11 @@ impl Default for ViewOptions {
             depth_opacity: 0.5,
             spp: crate::render::subpixel::DEFAULT_STILL_SPP,
             amplify: None,
+            light: None,
+            ambient: light::DEFAULT_AMBIENT,
+            phase: light::DEFAULT_PHASE_G,
+            emission: 0.0,
+            shadow_cone: Some(light::DEFAULT_SHADOW_CONE_DEGREES),
         }
     }
 }
@@ -197,6 +240,38 @@ impl ViewOptions {
         }
         if !(1..=MAX_SPP).contains(&self.spp) {
             return Err(OptionError::Spp(self.spp));
+        }
+        let out_of = |option, value, range| {
+            Err(OptionError::OutOfRange {
+                option,
+                value,
+                range,
+            })
+        };
+        if let Some(l) = &self.light {
+            if !(l.direction.is_finite() && l.direction.length_squared() > 0.0) {
+                return out_of(
+                    Opt::Light,
+                    l.direction.length(),
+                    "a nonzero finite direction",
+                );
+            }
+            if let Some(&c) = l.radiance.iter().find(|c| !(c.is_finite() && **c >= 0.0)) {
+                return out_of(Opt::Light, c, "[0, ∞) per colour channel");
+            }
+        }
+        for (option, value) in [(Opt::Ambient, self.ambient), (Opt::Emission, self.emission)] {
+            if !(value >= 0.0 && value.is_finite()) {
+                return out_of(option, value, "[0, ∞)");
+            }
+        }
+        if !(self.phase > -1.0 && self.phase < 1.0) {
+            return out_of(Opt::Phase, self.phase, "(-1, 1)");
+        }
+        if let Some(angle) = self.shadow_cone
+            && !((0.0..90.0).contains(&angle))
+        {
+            return out_of(Opt::ShadowCone, angle, "[0, 90) degrees");
         }
         Ok(())
     }
@@ -257,9 +332,23 @@ pub fn build_view(o: &ViewOptions, info: &VolumeInfo, look: &Look) -> Result<Vie
             .map_err(|e| OptionError::View(e.to_string()))?;
     }
     let (width, height) = o.size;
-    camera
+    let rays = camera
         .rays(width, height)
         .map_err(|e| OptionError::View(format!("bad camera: {e}")))?;
+    let lighting = Lighting {
+        direction: o
+            .light
+            .map_or_else(
+                || light::default_direction(rays.forward, rays.up, rays.right),
+                |l| l.direction.normalize(),
+            )
+            .to_array(),
+        radiance: o.light.map_or([1.0; 3], |l| l.radiance),
+        ambient: o.ambient,
+        phase_g: o.phase,
+        emission: o.emission,
+        shadow_cone_degrees: o.shadow_cone,
+    };
     let background = o.background.unwrap_or([0.0; 4]);
     Ok(View {
         camera,
@@ -277,6 +366,7 @@ pub fn build_view(o: &ViewOptions, info: &VolumeInfo, look: &Look) -> Result<Vie
             subpixel: [0.5, 0.5],
             spp: o.spp,
             amplify: o.amplify.unwrap_or_default(),
+            lighting,
         },
     })
 }

@@ -6,7 +6,11 @@ fn level_step(level: u32) -> f32 {
 
 // lod::Lod::level: the continuous level at distance t.
 fn lod_level(t: f32) -> f32 {
-    let c = cone(t);
+    return lod_level_of_footprint(cone(t));
+}
+
+// lod::Lod::level_of_footprint: the continuous level for a cone of diameter c (a pixel's or a shadow's).
+fn lod_level_of_footprint(c: f32) -> f32 {
     if c <= 0.0 {
         return f32(frame.level_cap);
     }

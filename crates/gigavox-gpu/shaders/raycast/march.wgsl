@@ -89,12 +89,31 @@ fn march(m: ptr<function, March>, ray: TreeRay) -> bool {
             stopped = true;
             break;
         }
+        // Where a shadow cone of a still pass meets missing data, the ray stops where it entered this
+        // node, as if the node's own data had been missing: resumed there, it repeats the same operations.
+        let entry = *m;
+        shadow_missed = false;
         if descent.kind == LOCATED_NOTHING {
             cross_nothing(m, next_sample_after(exit, t, ray.t_near));
         } else if descent.kind == LOCATED_UNIFORM {
             integrate_uniform(m, ray, descent, exit);
         } else {
             march_data(m, ray, descent, exit);
+        }
+        if shadow_missed {
+            let samples = (*m).samples;
+            let budget = (*m).budget;
+            *m = entry;
+            (*m).samples = samples;
+            (*m).budget = budget;
+            let p = ray.origin + ray.dir * t;
+            stamp_stop(p, descent);
+            if (*m).last_fine.valid || (*m).has_border {
+                (*m).border_x = last_data_value((*m).last_fine, (*m).last_coarse, (*m).border_x, p, t);
+                (*m).has_border = true;
+            }
+            stopped = true;
+            break;
         }
     }
     return stopped;

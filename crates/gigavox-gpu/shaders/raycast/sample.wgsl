@@ -172,7 +172,7 @@ fn sample_normal_blended(fine: BrickRef, coarse: BrickRef, s: DataSample) -> vec
 }
 
 // Marches the data node of `descent` from m.t until the ray leaves it at exit or becomes opaque
-// (m.finished).
+// (m.finished), or a still pass cannot trace a sample's shadow (shadow_missed).
 fn march_data(m: ptr<function, March>, ray: TreeRay, descent: Descent, exit: f32) {
     let fine = descent.fine;
     // The level along the ray inside this node: its chord, exact at entry and exit.
@@ -206,9 +206,15 @@ fn march_data(m: ptr<function, March>, ray: TreeRay, descent: Descent, exit: f32
         let i_x = integral_at(s.x);
         if (*m).has_prev {
             var seg = segment((*m).x_prev, (*m).i_prev, s.x, i_x, t - (*m).t_prev);
-            if frame.shaded != 0u && seg.alpha > 1e-4 {
+            if frame.shading == SHADING_PHONG && seg.alpha > 1e-4 {
                 let nrm = sample_normal_blended(fine, coarse, s);
                 seg.rgb = phong(seg.rgb, nrm * frame.gradient_scale.xyz, ray.view_dir);
+            } else if frame.shading == SHADING_SCATTER {
+                seg = scatter(seg, ray, t);
+                if shadow_missed {
+                    // march() rewinds the ray to the node's entry.
+                    return;
+                }
             }
             // A segment that absorbs nothing has σ = 0 at its back end (σ ≥ 0): the cheap test that lets
             // the next sample try to skip a transparent cell.

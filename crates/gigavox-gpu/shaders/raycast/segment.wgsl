@@ -19,7 +19,8 @@ fn exit_distance(origin: vec3<f32>, inv_dir: vec3<f32>, lo: vec3<f32>, size: f32
 }
 
 // Integrates the uniform region (descent.x, exact or standing in) the ray entered at m.t and leaves at
-// exit: the segment from the previous sample to its entry, then one to its last grid point inside.
+// exit: the segment from the previous sample to its entry, then one to its last grid point inside (in
+// lit pieces under a light). Returns early with shadow_missed set where a still cannot trace a shadow.
 fn integrate_uniform(m: ptr<function, March>, ray: TreeRay, descent: Descent, exit: f32) {
     let t = (*m).t;
     let x = descent.x;
@@ -30,15 +31,41 @@ fn integrate_uniform(m: ptr<function, March>, ray: TreeRay, descent: Descent, ex
         x_here = last_data_value((*m).last_fine, (*m).last_coarse, (*m).border_x, ray.origin + ray.dir * t, t);
     }
     let i_here = integral_at(x_here);
+    let scattering = frame.shading == SHADING_SCATTER;
     if (*m).has_prev {
-        (*m).acc = composite((*m).acc, segment((*m).x_prev, (*m).i_prev, x_here, i_here, t - (*m).t_prev), t);
+        var seg = segment((*m).x_prev, (*m).i_prev, x_here, i_here, t - (*m).t_prev);
+        if scattering {
+            seg = scatter(seg, ray, t);
+            if shadow_missed {
+                return;
+            }
+        }
+        (*m).acc = composite((*m).acc, seg, t);
     }
     let i_x = integral_at(x);
     // The field is x up to the region's exit: one segment to the last grid point inside it, then resume on
     // the grid of the level wanted at the exit.
     let t_next = next_sample_after(exit, t, ray.t_near);
     let t_last = max(t_next - level_step(lod_target_level(exit)), t);
-    if t_last > t {
+    if t_last > t && scattering && point_at(x).w > 0.0 {
+        // Lit by a light, a region that absorbs is integrated in equal pieces no longer than the exit's
+        // step, each lit where it ends (the CPU's integrate_uniform).
+        let pieces = max(ceil((t_last - t) / level_step(lod_target_level(exit))), 1.0);
+        let length = (t_last - t) / pieces;
+        let piece = segment(x, i_x, x, i_x, length);
+        let count = u32(pieces);
+        for (var k = 1u; k <= count; k = k + 1u) {
+            var t_k = t + length * f32(k);
+            if k == count {
+                t_k = t_last;
+            }
+            let seg = scatter(piece, ray, t_k);
+            if shadow_missed {
+                return;
+            }
+            (*m).acc = composite((*m).acc, seg, t_k);
+        }
+    } else if t_last > t {
         (*m).acc = composite((*m).acc, segment(x, i_x, x, i_x, t_last - t), t_last);
     }
     (*m).has_prev = true;

@@ -1,4 +1,5 @@
-// Phong from the bricks' precomputed normals (gigavox::render::shading), a headlight.
+// Phong from the bricks' precomputed normals (gigavox::render::shading), a headlight; and the scattering
+// model's phase function and light (gigavox::render::light).
 
 fn phong(rgb: vec3<f32>, gradient: vec3<f32>, view_dir: vec3<f32>) -> vec3<f32> {
     let len2 = dot(gradient, gradient);
@@ -9,4 +10,19 @@ fn phong(rgb: vec3<f32>, gradient: vec3<f32>, view_dir: vec3<f32>) -> vec3<f32> 
     let diffuse = AMBIENT + DIFFUSE * cos_angle;
     let specular = SPECULAR * pow(cos_angle, f32(SHININESS));
     return min(rgb * diffuse + vec3<f32>(specular), vec3<f32>(1.0));
+}
+
+// light::relative_phase: the Henyey–Greenstein phase function relative to an isotropic one, 4π·p(cos θ).
+fn relative_phase(g: f32, cos_theta: f32) -> f32 {
+    let g2 = g * g;
+    let d = 1.0 + g2 - 2.0 * g * cos_theta;
+    return (1.0 - g2) / (d * sqrt(d));
+}
+
+// light::LightConstants::scatter: the light scattered towards the eye by albedo rgb where the light's
+// transmittance is `transmittance`, plus the ambient and emitted light.
+fn scatter_light(rgb: vec3<f32>, view_dir: vec3<f32>, transmittance: f32) -> vec3<f32> {
+    let phase = relative_phase(frame.light_params.y, dot(frame.light_direction.xyz, view_dir));
+    let light = frame.light_radiance.xyz * (phase * transmittance) + vec3<f32>(frame.light_params.x + frame.light_params.z);
+    return rgb * light;
 }

@@ -30,6 +30,7 @@ use frame::InFlight;
 pub use pool_buffers::check_limits;
 use pool_buffers::{BindingLimit, DevicePools, PoolSizes};
 use raycast::Raycast;
+pub(crate) use raycast::shading_code;
 use targets::ImageTargets;
 pub use upload::UploadCounters;
 

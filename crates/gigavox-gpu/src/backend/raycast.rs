@@ -3,6 +3,7 @@
 
 use gigavox::pool::PoolLayout;
 use gigavox::render::amplify::AmplifyConstants;
+use gigavox::render::light::LightConstants;
 use gigavox::render::lod::Lod;
 use gigavox::render::{Shading, View};
 use gigavox::volume::VolumeInfo;
@@ -113,6 +114,15 @@ fn storage(read_only: bool) -> wgpu::BindingType {
 
 /// The ray caster's uniforms for `view` as frame `frame` (an interactive frame's: the caller sets `still`),
 /// with the level-of-detail rule and the noise constants exactly as the CPU caster derives them.
+/// `FrameUniforms::shading`: the shading model's code in the WGSL (`SHADING_*` in the prelude).
+pub(crate) fn shading_code(shading: Shading) -> u32 {
+    match shading {
+        Shading::None => 0,
+        Shading::Phong => 1,
+        Shading::Scatter => 2,
+    }
+}
+
 pub(super) fn frame_uniforms(
     view: &View,
     info: &VolumeInfo,
@@ -124,6 +134,7 @@ pub(super) fn frame_uniforms(
     // The one level-of-detail rule, as the CPU caster uses it.
     let lod = Lod::new(info, &view.settings, &rays);
     let amplify = AmplifyConstants::new(&view.settings.amplify, &tree);
+    let light = LightConstants::new(&view.settings.lighting);
     let v4 = |v: Vec3| [v.x, v.y, v.z, 0.0];
     let extent = layout.texture_extent();
     let mut level_step = [[0.0f32; 4]; LEVEL_STEP_VEC4S];
@@ -144,6 +155,17 @@ pub(super) fn frame_uniforms(
             1.0 / extent[1] as f32,
             1.0 / extent[2] as f32,
             0.0,
+        ],
+        light_direction: {
+            let [x, y, z, _] = v4(light.direction);
+            [x, y, z, light.cone_spread]
+        },
+        light_radiance: v4(light.radiance),
+        light_params: [
+            light.ambient,
+            light.phase_g,
+            light.emission,
+            if light.shadows { 1.0 } else { 0.0 },
         ],
         half_width: rays.half_width,
         half_height: rays.half_height,
@@ -168,7 +190,7 @@ pub(super) fn frame_uniforms(
         tile_nodes: layout.tile_nodes,
         slot_grid_x: layout.slot_grid[0],
         slot_grid_y: layout.slot_grid[1],
-        shaded: u32::from(view.settings.shading == Shading::Phong),
+        shading: shading_code(view.settings.shading),
         still: 0,
         first_slot_base: layout.tiles,
         first_node_base: layout.tiles + layout.slots(),

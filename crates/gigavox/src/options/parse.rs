@@ -54,6 +54,69 @@ pub fn rgba(s: &str) -> Result<[f32; 4], String> {
     Ok([v[0] * v[3], v[1] * v[3], v[2] * v[3], v[3]])
 }
 
+/// `--light DIR[,R,G,B]`: a direction towards the light (three numbers, not all zero), and optionally
+/// its radiance per channel (≥ 0; white, 1, if absent).
+pub fn light(s: &str) -> Result<crate::options::LightSpec, String> {
+    let expected = || {
+        format!(
+            "expected X,Y,Z or X,Y,Z,R,G,B (a direction towards the light, then its colour), got {s:?}"
+        )
+    };
+    let v: Vec<f32> = s
+        .split(',')
+        .map(|p| p.trim().parse::<f32>().ok().filter(|x| x.is_finite()))
+        .collect::<Option<_>>()
+        .ok_or_else(expected)?;
+    if v.len() != 3 && v.len() != 6 {
+        return Err(expected());
+    }
+    let direction = Vec3::new(v[0], v[1], v[2]);
+    if direction.length_squared() <= 0.0 {
+        return Err(format!("the light's direction must not be zero, got {s:?}"));
+    }
+    let radiance = if v.len() == 6 {
+        [v[3], v[4], v[5]]
+    } else {
+        [1.0; 3]
+    };
+    if radiance.iter().any(|&c| c < 0.0) {
+        return Err(format!(
+            "the light's colour must be ≥ 0 per channel, got {s:?}"
+        ));
+    }
+    Ok(crate::options::LightSpec {
+        direction,
+        radiance,
+    })
+}
+
+/// `--shadow-cone DEGREES|off`: the light's angular size, or no shadows.
+pub fn shadow_cone(s: &str) -> Result<ShadowCone, String> {
+    if s.trim().eq_ignore_ascii_case("off") {
+        return Ok(ShadowCone(None));
+    }
+    s.trim()
+        .parse::<f32>()
+        .ok()
+        .filter(|a| (0.0..90.0).contains(a))
+        .map(|a| ShadowCone(Some(a)))
+        .ok_or_else(|| format!("expected an angle in [0, 90) degrees or \"off\", got {s:?}"))
+}
+
+/// A parsed `--shadow-cone`: the angle in degrees, `None` for "off" (a type of its own, since a bare
+/// `Option` reads as "the flag may be absent" to argument parsers).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ShadowCone(pub Option<f32>);
+
+impl std::fmt::Display for ShadowCone {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self.0 {
+            Some(a) => write!(f, "{a}"),
+            None => f.write_str("off"),
+        }
+    }
+}
+
 /// `WxH` image size.
 pub fn size(s: &str) -> Result<(u32, u32), String> {
     let err = || format!("expected WIDTHxHEIGHT such as 512x512, got {s:?}");

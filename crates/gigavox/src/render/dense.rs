@@ -5,11 +5,16 @@
 //! level both take the same samples at the same positions) and the dense baseline of the benchmarks. It
 //! shares only the conventions — camera, transfer function tables, compositing — and none of the
 //! traversal or brick code.
+//!
+//! Lit by a light ([`Shading::Scatter`]) it traces every sample's shadow as a hard shadow ray at full
+//! resolution: midpoint samples of the grid at the same step towards the light, the last step cut at
+//! the volume's edge ([`super::light`]). A shadow cone of angle 0 at the finest level must match it.
 
 use glam::{Vec3, Vec4};
 use rayon::prelude::*;
 
-use super::camera::intersect_box;
+use super::camera::{Ray, intersect_box};
+use super::light::{LightConstants, SHADOW_CUTOFF};
 use super::shading::phong;
 use super::{Image, RenderStats, Shading, View};
 use crate::brick::encode_normal;
@@ -116,6 +121,32 @@ pub fn render_dense(grid: &dyn VoxelGrid, view: &View) -> (Image, RenderStats) {
         lerp(lerp(c00, c10, f[1]), lerp(c01, c11, f[1]), f[2])
     };
 
+    let light = LightConstants::new(&s.lighting);
+    // The light's transmittance at world point `p`: the optical depth to the volume's edge.
+    let light_transmittance = |p: Vec3| -> f32 {
+        if !light.shadows {
+            return 1.0;
+        }
+        let towards = Ray {
+            origin: p,
+            direction: light.direction,
+        };
+        let Some((_, s_far)) = intersect_box(&towards, Vec3::ZERO, world_hi) else {
+            return 1.0;
+        };
+        let (mut at, mut tau) = (0.0f32, 0.0f32);
+        while at < s_far && tau < -SHADOW_CUTOFF.ln() {
+            let h = step.min(s_far - at);
+            let mid = p + light.direction * (at + 0.5 * h);
+            tau += view
+                .tf
+                .point_at(view.window.apply(sample(mid / spacing_v)))
+                .w
+                * h;
+            at += h;
+        }
+        (-tau).exp()
+    };
     let width = view.width as usize;
     let results: Vec<([f32; 4], f32, u64)> = (0..width * view.height as usize)
         .into_par_iter()
@@ -142,8 +173,15 @@ pub fn render_dense(grid: &dyn VoxelGrid, view: &View) -> (Image, RenderStats) {
                 let i_x = view.tf.integral_at(x);
                 if let Some((t_prev, x_prev, i_prev)) = prev {
                     let mut seg = view.tf.segment(x_prev, i_prev, x, i_x, t - t_prev);
-                    if s.shading == Shading::Phong && seg.alpha > 1e-4 {
-                        seg.rgb = phong(seg.rgb, normal(q) * gradient_scale, ray.direction);
+                    match s.shading {
+                        Shading::Phong if seg.alpha > 1e-4 => {
+                            seg.rgb = phong(seg.rgb, normal(q) * gradient_scale, ray.direction);
+                        }
+                        Shading::Scatter if seg.alpha > 0.0 => {
+                            let lit = light_transmittance(ray.origin + ray.direction * t);
+                            seg.rgb = light.scatter(seg.rgb, ray.direction, lit);
+                        }
+                        _ => {}
                     }
                     if seg.alpha > 0.0 {
                         colour += Vec3::from(seg.rgb) * (transmittance * seg.alpha);

@@ -127,7 +127,13 @@ impl Lod {
     /// The continuous level `λ(t)` (see the module docs); the cap where the cone is empty.
     #[inline]
     pub fn level(&self, t: f32) -> f32 {
-        let cone = self.cone_base + self.cone_slope * t;
+        self.level_of_footprint(self.cone_base + self.cone_slope * t)
+    }
+
+    /// The continuous level for a cone of diameter `cone` (world units): a pixel's footprint, or a
+    /// shadow cone's ([`super::light`]); the cap where the cone is empty.
+    #[inline]
+    pub fn level_of_footprint(&self, cone: f32) -> f32 {
         if cone <= 0.0 {
             return self.cap as f32;
         }

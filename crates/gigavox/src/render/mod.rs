@@ -7,6 +7,7 @@ pub mod camera;
 pub mod caster;
 pub mod cell_entries;
 pub mod dense;
+pub mod light;
 pub mod lod;
 pub mod pixel_tiles;
 pub mod recent_descents;
@@ -27,6 +28,9 @@ pub enum Shading {
     None,
     /// Phong with a headlight, normals from the bricks' precomputed normal fields.
     Phong,
+    /// Single scattering of a directional light with a phase function and cone-traced shadows
+    /// ([`light`]): the transfer function's colour is the albedo.
+    Scatter,
 }
 
 /// Knobs of the ray caster, shared by every backend. The level-of-detail rule they feed is [`lod`].
@@ -52,6 +56,8 @@ pub struct RenderSettings {
     pub spp: u32,
     /// Perlin-noise detail below the data's finest level ([`amplify`]); off by default.
     pub amplify: amplify::Amplify,
+    /// The light of [`Shading::Scatter`] ([`light`]); the other models ignore it.
+    pub lighting: light::Lighting,
 }
 
 impl Default for RenderSettings {
@@ -66,6 +72,7 @@ impl Default for RenderSettings {
             subpixel: [0.5, 0.5],
             spp: 1,
             amplify: amplify::Amplify::OFF,
+            lighting: light::Lighting::default(),
         }
     }
 }

@@ -111,6 +111,7 @@ pub(super) struct Prev {
 }
 
 /// A ray while it marches: where it is, what it has accumulated, and what the next segment starts from.
+#[derive(Clone, Copy)]
 pub(super) struct Marching<'d> {
     pub(super) t: f32,
     pub(super) accum: Accum,

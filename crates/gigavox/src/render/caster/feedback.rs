@@ -30,6 +30,17 @@ pub(super) struct Scratch {
     /// Descents by the level they ended at. A descent visits one node per level down to its last, so
     /// these give [`RenderStats::nodes_visited`] at the end (one count per descent, not per visit).
     pub(super) descent_ends: [u64; MAX_LEVELS],
+    /// The descents of the shadow cone being traced in a still pass: what the ray needs again when it
+    /// resumes, listed only if the cone stops it ([`FrameConstants::list_shadow_trail`]).
+    pub(super) shadow_trail: Vec<ShadowTrailEntry>,
+}
+
+/// What one descent of a shadow cone used: its path's tiles and the bricks it located.
+#[derive(Clone, Copy)]
+pub(super) struct ShadowTrailEntry {
+    path: [u32; MAX_LEVELS],
+    path_len: usize,
+    slots: [Option<u32>; 2],
 }
 
 /// Keys are pool indices the caster made, not input an attacker picks: a fast hash without DoS
@@ -42,6 +53,15 @@ struct StillSeen {
 }
 
 impl Scratch {
+    /// Notes a still pass's shadow descent on the cone's trail.
+    pub(super) fn note_shadow_descent(&mut self, descent: &Descent) {
+        self.shadow_trail.push(ShadowTrailEntry {
+            path: descent.path,
+            path_len: descent.path_len,
+            slots: used_slots(descent),
+        });
+    }
+
     pub(super) fn merge(mut self, mut other: Scratch) -> Scratch {
         for (a, b) in self.descent_ends.iter_mut().zip(other.descent_ends) {
             *a += b;
@@ -129,23 +149,10 @@ impl FrameConstants<'_> {
     /// stamps them (each reported once per frame, in any order); a stopped still ray lists them in ray
     /// order, so that the cache manager knows whose needs come first.
     pub(super) fn stamp_descent(&self, descent: &Descent, mode: Mode, scratch: &mut Scratch) {
-        let slots = match &descent.located {
-            Located::Data { fine, coarse } => [Some(fine.slot), coarse.map(|c| c.slot)],
-            _ => [None, None],
-        };
+        let slots = used_slots(descent);
         let tiles = &descent.path[..descent.path_len];
         if mode == Mode::Still {
-            let seen = &mut scratch.still_seen;
-            for &tile in tiles {
-                if seen.tiles.insert(tile) {
-                    scratch.used_tiles.push(tile);
-                }
-            }
-            for slot in slots.into_iter().flatten() {
-                if seen.slots.insert(slot) {
-                    scratch.used_slots.push(slot);
-                }
-            }
+            list_still_use(tiles, slots, scratch);
             return;
         }
         for &tile in tiles {
@@ -181,6 +188,20 @@ impl FrameConstants<'_> {
         {
             self.request(parent, RequestKind::Brick, mode, scratch);
         }
+    }
+
+    /// Lists what the shadow cone that stopped a still ray used on its way, as the ray's needs.
+    pub(super) fn list_shadow_trail(&self, scratch: &mut Scratch) {
+        let trail = std::mem::take(&mut scratch.shadow_trail);
+        for entry in &trail {
+            list_still_use(&entry.path[..entry.path_len], entry.slots, scratch);
+        }
+        scratch.shadow_trail = trail;
+    }
+
+    /// Requests a brick in a still pass (in ray order).
+    pub(super) fn request_still_brick(&self, node: u32, scratch: &mut Scratch) {
+        self.request(node, RequestKind::Brick, Mode::Still, scratch);
     }
 
     #[inline]
@@ -222,6 +243,30 @@ impl FrameConstants<'_> {
             && flags.fetch_or(bit, Ordering::Relaxed) & bit == 0
         {
             list.push(request);
+        }
+    }
+}
+
+/// The bricks a descent samples: its fine brick and the parent's it blends with.
+#[inline]
+fn used_slots(descent: &Descent) -> [Option<u32>; 2] {
+    match &descent.located {
+        Located::Data { fine, coarse } => [Some(fine.slot), coarse.map(|c| c.slot)],
+        _ => [None, None],
+    }
+}
+
+/// Lists a still ray's needs once per accumulator, in ray order.
+fn list_still_use(tiles: &[u32], slots: [Option<u32>; 2], scratch: &mut Scratch) {
+    let seen = &mut scratch.still_seen;
+    for &tile in tiles {
+        if seen.tiles.insert(tile) {
+            scratch.used_tiles.push(tile);
+        }
+    }
+    for slot in slots.into_iter().flatten() {
+        if seen.slots.insert(slot) {
+            scratch.used_slots.push(slot);
         }
     }
 }

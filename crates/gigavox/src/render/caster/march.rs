@@ -10,11 +10,19 @@ use glam::Vec3;
 use super::composite::{Marching, RayState, RayStatus};
 use super::descend::{Descent, Located};
 use super::feedback::Scratch;
-use super::sample::DataNode;
+use super::sample::{DataNode, Stop};
 use super::segment::{UniformRegion, exit_distance};
+use super::shadow::{ShadowDescents, Shadows};
 use super::{FrameConstants, Mode};
 use crate::render::camera::intersect_box;
 use crate::render::recent_descents::RecentDescents;
+
+/// A tile's recent descents ([`RecentDescents`]): its primary rays', and their shadow cones'.
+#[derive(Default)]
+pub(super) struct TileDescents<'d> {
+    pub(super) primary: RecentDescents<Descent<'d>>,
+    pub(super) shadow: ShadowDescents<'d>,
+}
 
 /// A ray in tree space (the tree cube `[0,1]³`), clipped to the volume: `p(t) = origin + dir·t` for
 /// `t` in `[t_near, t_far]`, `t` the world distance along the camera ray.
@@ -46,9 +54,13 @@ impl<'d> FrameConstants<'d> {
         py: u32,
         state: &mut RayState,
         mode: Mode,
-        recent: &mut RecentDescents<Descent<'d>>,
+        recent: &mut TileDescents<'d>,
         scratch: &mut Scratch,
     ) {
+        let TileDescents {
+            primary: recent,
+            shadow: shadow_recent,
+        } = recent;
         if mode != Mode::LookAhead {
             scratch.stats.rays += 1;
         }
@@ -58,6 +70,10 @@ impl<'d> FrameConstants<'d> {
         };
         let done_opacity = self.settings.termination_opacity;
         let mut m = Marching::resume(state, ray.t_near);
+        let shadows = &mut Shadows {
+            mode,
+            recent: shadow_recent,
+        };
         while m.t <= ray.t_far && m.accum.opacity() < done_opacity {
             let level_wanted = self.lod.level(m.t);
             let p = ray.at(m.t);
@@ -80,10 +96,21 @@ impl<'d> FrameConstants<'d> {
                 }
                 Mode::Still | Mode::LookAhead => {}
             }
-            match descent.located {
-                Located::Nothing => m.cross_nothing(self.next_sample_after(exit, m.t, ray.t_near)),
+            // Where a shadow cone of a still pass meets missing data, the ray stops where it entered
+            // this node, as if the node's own data had been missing: resumed there, it repeats the
+            // same operations.
+            let entry = m;
+            let flow = match descent.located {
+                Located::Nothing => {
+                    m.cross_nothing(self.next_sample_after(exit, m.t, ray.t_near));
+                    ControlFlow::Continue(())
+                }
                 Located::Uniform { lo, hi, exact } => {
-                    self.integrate_uniform(&mut m, &ray, p, UniformRegion { lo, hi, exact }, exit)
+                    let region = UniformRegion { lo, hi, exact };
+                    match self.integrate_uniform(&mut m, &ray, p, region, exit, shadows, scratch) {
+                        Ok(()) => ControlFlow::Continue(()),
+                        Err(_) => ControlFlow::Break(Stop::ShadowMiss),
+                    }
                 }
                 Located::Data { fine, coarse } => {
                     let line = line.unwrap_or_else(|| self.lod.line_from(level_wanted, m.t, exit));
@@ -93,9 +120,18 @@ impl<'d> FrameConstants<'d> {
                         line,
                         exit,
                     };
-                    if let ControlFlow::Break(()) = self.march_data(&mut m, &ray, node, scratch) {
-                        break;
-                    }
+                    self.march_data(&mut m, &ray, node, shadows, scratch)
+                }
+            };
+            match flow {
+                ControlFlow::Continue(()) => {}
+                ControlFlow::Break(Stop::Opaque) => break,
+                ControlFlow::Break(Stop::ShadowMiss) => {
+                    self.stamp_descent(descent, mode, scratch);
+                    self.list_shadow_trail(scratch);
+                    *state = entry.stopped(self, p);
+                    scratch.stats.rays_stopped += 1;
+                    return;
                 }
             }
         }

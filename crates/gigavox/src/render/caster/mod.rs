@@ -51,6 +51,7 @@ mod feedback;
 mod march;
 mod sample;
 mod segment;
+mod shadow;
 mod skip;
 #[cfg(test)]
 mod tests;
@@ -61,9 +62,9 @@ use rayon::prelude::*;
 use super::amplify::AmplifyConstants;
 use super::camera::RayGenerator;
 use super::cell_entries::CellEntries;
+use super::light::LightConstants;
 use super::lod::{Lod, MAX_LEVELS};
 use super::pixel_tiles::{PixelTile, pixel_tiles, split_by_tile, to_row_major};
-use super::recent_descents::RecentDescents;
 use super::transfer::{TfTables, Window};
 use super::{Image, RenderSettings, RenderStats, View};
 use crate::brick::BrickLayout;
@@ -88,6 +89,8 @@ struct FrameConstants<'a> {
     lod: Lod,
     /// Noise detail past the finest level ([`super::amplify`]); no octaves when off.
     amplify: AmplifyConstants,
+    /// The light of the scattering model ([`super::light`]).
+    light: LightConstants,
     n: u32,
     brick_size: f32,
     edge: usize,
@@ -266,6 +269,7 @@ impl<'a> FrameConstants<'a> {
             tree_from_world: info.tree_extent().recip(),
             lod: Lod::new(info, &view.settings, &rays),
             amplify: AmplifyConstants::new(&view.settings.amplify, &tree),
+            light: LightConstants::new(&view.settings.lighting),
             n: tree.n,
             brick_size: tree.brick_size as f32,
             edge: BrickLayout::new(tree.brick_size).edge(),
@@ -290,12 +294,12 @@ impl FrameConstants<'_> {
         look_ahead: bool,
         scratch: &mut Scratch,
     ) {
-        let recent = &mut RecentDescents::default();
+        let recent = &mut march::TileDescents::default();
         for y in 0..tile.height {
             for x in 0..tile.width {
                 let i = y * tile.width + x;
                 let (px, py) = ((tile.x0 + x) as u32, (tile.y0 + y) as u32);
-                recent.begin_ray();
+                recent.primary.begin_ray();
                 let state = match states.as_deref_mut() {
                     Some(states) => {
                         let state = &mut states[i];

@@ -15,6 +15,7 @@ use super::composite::{Marching, Prev};
 use super::descend::BrickAt;
 use super::feedback::Scratch;
 use super::march::TreeRay;
+use super::shadow::{ShadowMiss, Shadows};
 use super::skip::{CellWalk, Span};
 use crate::brick::{Normal, normal_at, sample_trilinear, trilinear_at};
 use crate::render::Shading;
@@ -110,6 +111,15 @@ pub(super) struct DataNode<'d> {
     pub(super) exit: f32,
 }
 
+/// Why a data node's march ended before the ray left the node.
+#[derive(Clone, Copy, Debug)]
+pub(super) enum Stop {
+    /// The ray reached the termination opacity.
+    Opaque,
+    /// A still pass's shadow cone met data that is not resident ([`super::shadow`]).
+    ShadowMiss,
+}
+
 /// The parent level's brick and its line, for blending.
 type Coarse<'r, 'd> = (&'r BrickRef<'d>, &'r BrickLine);
 
@@ -122,7 +132,8 @@ struct Sample<'r, 'd> {
 }
 
 impl<'d> FrameConstants<'d> {
-    /// Marches a data node from `m.t` until the ray leaves it (`Continue`) or becomes opaque (`Break`).
+    /// Marches a data node from `m.t` until the ray leaves it (`Continue`), becomes opaque, or (in a
+    /// still pass) a sample's shadow cannot be traced (`Break`).
     #[inline]
     pub(super) fn march_data(
         &'d self,
@@ -134,8 +145,9 @@ impl<'d> FrameConstants<'d> {
             line,
             exit,
         }: DataNode<'d>,
+        shadows: &mut Shadows<'_, 'd>,
         scratch: &mut Scratch,
-    ) -> ControlFlow<()> {
+    ) -> ControlFlow<Stop> {
         let done_opacity = self.settings.termination_opacity;
         let step = self.lod.march_step(fine.level, line.level(m.t));
         // Noise may apply somewhere inside (the level only coarsens along the ray).
@@ -174,10 +186,15 @@ impl<'d> FrameConstants<'d> {
             let coarse_pair = coarse.as_ref().zip(coarse_line.as_ref());
             let sample = self.sample(&fine, &fine_line, coarse_pair, &line, m.t, noisy);
             scratch.stats.samples += 1;
-            self.composite_sample(m, ray, &fine, &sample);
+            if self
+                .composite_sample(m, ray, &fine, &sample, shadows, scratch)
+                .is_err()
+            {
+                return ControlFlow::Break(Stop::ShadowMiss);
+            }
             m.t += step;
             if m.accum.opacity() >= done_opacity {
-                return ControlFlow::Break(());
+                return ControlFlow::Break(Stop::Opaque);
             }
             if m.t > exit {
                 break;
@@ -188,22 +205,29 @@ impl<'d> FrameConstants<'d> {
     }
 
     /// Composites the segment from the previous sample to `sample` (at `m.t`), shaded where it absorbs
-    /// enough to be seen, and makes `sample` the previous one.
+    /// enough to be seen, and makes `sample` the previous one. Fails, compositing nothing, where a still
+    /// pass cannot trace the segment's shadow.
     #[inline(always)]
     fn composite_sample(
-        &self,
+        &'d self,
         m: &mut Marching<'d>,
         ray: &TreeRay,
         fine: &BrickRef,
         sample: &Sample,
-    ) {
+        shadows: &mut Shadows<'_, 'd>,
+        scratch: &mut Scratch,
+    ) -> Result<(), ShadowMiss> {
         let t = m.t;
         let i_x = self.tf.integral_at(sample.x);
         if let Some(q) = m.prev {
             let mut seg = self.tf.segment(q.x, q.integral, sample.x, i_x, t - q.t);
-            if self.settings.shading == Shading::Phong && seg.alpha > 1e-4 {
-                let n = self.normal(fine, sample);
-                seg.rgb = phong(seg.rgb, n * self.lod.gradient_scale, ray.view_dir);
+            match self.settings.shading {
+                Shading::Phong if seg.alpha > 1e-4 => {
+                    let n = self.normal(fine, sample);
+                    seg.rgb = phong(seg.rgb, n * self.lod.gradient_scale, ray.view_dir);
+                }
+                Shading::Scatter => seg = self.scatter(seg, ray, t, shadows, scratch)?,
+                Shading::None | Shading::Phong => {}
             }
             // A segment that absorbs nothing has σ = 0 at its back end (σ ≥ 0): the cheap test that lets
             // the next sample try to skip a transparent cell.
@@ -216,6 +240,7 @@ impl<'d> FrameConstants<'d> {
             integral: i_x,
             estimated: false,
         });
+        Ok(())
     }
 
     /// Where the previous sample ended a skipped transparent node, its value was estimated: it is this
@@ -309,7 +334,13 @@ impl<'d> FrameConstants<'d> {
     /// The windowed field at `p` at continuous level `level`, with the noise detail where it applies:
     /// what a sample at `p` would composite, for the ends of skipped regions.
     #[inline]
-    fn field_at(&self, fine: &BrickRef, coarse: Option<&BrickRef>, p: Vec3, level: f32) -> f32 {
+    pub(super) fn field_at(
+        &self,
+        fine: &BrickRef,
+        coarse: Option<&BrickRef>,
+        p: Vec3,
+        level: f32,
+    ) -> f32 {
         let x = self.window.apply(self.value_at(fine, coarse, p, level));
         if self.amplify.active(fine.level, level) {
             self.amplify

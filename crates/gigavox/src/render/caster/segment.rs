@@ -7,7 +7,11 @@ use glam::Vec3;
 
 use super::FrameConstants;
 use super::composite::{Marching, Prev};
+use super::feedback::Scratch;
 use super::march::TreeRay;
+use super::shadow::{ShadowMiss, Shadows};
+use crate::render::Shading;
+use crate::render::transfer::Segment;
 
 /// A region of one transfer-function coordinate: a constant node (`exact`: the field is `lo = hi`
 /// throughout), or a data node whose whole windowed range `[lo, hi]` is transparent.
@@ -28,16 +32,23 @@ fn stand_in(lo: f32, hi: f32, x_prev: Option<f32>) -> f32 {
 impl<'d> FrameConstants<'d> {
     /// Integrates the uniform region the ray entered at `p = p(m.t)` and leaves at `exit`: the segment
     /// from the previous sample to its entry, then one segment to its last grid point inside; the march
-    /// resumes at the next grid point.
+    /// resumes at the next grid point. Lit by a light ([`Shading::Scatter`]), a region that absorbs is
+    /// integrated in steps of the level wanted at its exit instead, each lit where it ends. Fails,
+    /// having composited only what it shaded, where a still pass cannot trace a shadow (the caller
+    /// rewinds to the region's entry).
+    #[allow(clippy::too_many_arguments)]
     #[inline]
     pub(super) fn integrate_uniform(
-        &self,
+        &'d self,
         m: &mut Marching<'d>,
         ray: &TreeRay,
         p: Vec3,
         UniformRegion { lo, hi, exact }: UniformRegion,
         exit: f32,
-    ) {
+        shadows: &mut Shadows<'_, 'd>,
+        scratch: &mut Scratch,
+    ) -> Result<(), ShadowMiss> {
+        let scatter = self.settings.shading == Shading::Scatter;
         let depth_opacity = self.settings.depth_opacity;
         let t = m.t;
         let x = stand_in(lo, hi, m.prev.map(|q| q.x));
@@ -49,7 +60,10 @@ impl<'d> FrameConstants<'d> {
         };
         let i_here = self.tf.integral_at(x_here);
         if let Some(q) = m.prev {
-            let seg = self.tf.segment(q.x, q.integral, x_here, i_here, t - q.t);
+            let mut seg = self.tf.segment(q.x, q.integral, x_here, i_here, t - q.t);
+            if scatter {
+                seg = self.scatter(seg, ray, t, shadows, scratch)?;
+            }
             m.accum.add(seg, t, depth_opacity);
         }
         // Every sample inside is x (a constant node) or transparent (a skipped data node): integrate to
@@ -59,7 +73,21 @@ impl<'d> FrameConstants<'d> {
         let t_next = next_sample_on_grid(exit, t, ray.t_near, exit_step);
         let t_last = (t_next - exit_step).max(t);
         let i_x = self.tf.integral_at(x);
-        if t_last > t {
+        if t_last > t && scatter && self.tf.point_at(x).w > 0.0 {
+            // Equal pieces no longer than the exit's step: each is lit where it ends.
+            let pieces = ((t_last - t) / exit_step).ceil().max(1.0);
+            let length = (t_last - t) / pieces;
+            let piece = self.tf.segment(x, i_x, x, i_x, length);
+            for k in 1..=pieces as u32 {
+                let t_k = if k == pieces as u32 {
+                    t_last
+                } else {
+                    t + length * k as f32
+                };
+                let seg: Segment = self.scatter(piece, ray, t_k, shadows, scratch)?;
+                m.accum.add(seg, t_k, depth_opacity);
+            }
+        } else if t_last > t {
             let seg = self.tf.segment(x, i_x, x, i_x, t_last - t);
             m.accum.add(seg, t_last, depth_opacity);
         }
@@ -74,6 +102,7 @@ impl<'d> FrameConstants<'d> {
         m.prev_transparent = self.tf.point_at(x).w <= 0.0;
         m.last_data = None;
         m.t = t_next;
+        Ok(())
     }
 
     /// The first sample position after a region ending at `exit` that was entered at `t`: on the step grid
