@@ -23,16 +23,35 @@ fn agree(scene: Scene, n: u32, lod_bias: f32) {
 
 /// `agree` for any producer of `scene`'s kind, with `adjust` applied to every view.
 fn agree_with(scene: Scene, producer: Arc<dyn Producer>, name: &str, adjust: impl Fn(&mut View)) {
+    agree_shaded(
+        scene,
+        producer,
+        name,
+        &[Shading::None, Shading::Phong],
+        adjust,
+    );
+}
+
+/// [`agree_with`] for the shading models `shadings`.
+fn agree_shaded(
+    scene: Scene,
+    producer: Arc<dyn Producer>,
+    name: &str,
+    shadings: &[Shading],
+    adjust: impl Fn(&mut View),
+) {
     let Some(gpu) = common::gpu() else { return };
     let info = producer.info().clone();
     let layout = layout(gpu, &info.tree, 16 << 20);
     for orthographic in [false, true] {
-        for shading in [Shading::None, Shading::Phong] {
+        for &shading in shadings {
             let mut view = view(scene, &info, orthographic, shading);
             adjust(&mut view);
             let what = format!(
-                "{scene:?} {name} lod_bias={} {:?} ortho={orthographic} {shading:?}",
-                view.settings.lod_bias, view.settings.amplify
+                "{scene:?} {name} lod_bias={} {:?} ortho={orthographic} {shading:?} {:?}",
+                view.settings.lod_bias,
+                view.settings.amplify,
+                view.settings.lighting.shadow_cone_degrees
             );
             let cpu = still(
                 producer.clone(),
@@ -55,6 +74,27 @@ fn agree_with(scene: Scene, producer: Arc<dyn Producer>, name: &str, adjust: imp
                 ),
                 Err(e) => panic!("{what}: {e}"),
             }
+        }
+    }
+}
+
+/// The scattering model: soft shadow cones that coarsen through the levels, hard ones, none; a light
+/// from the side with forward scattering, through constant and data nodes.
+#[test]
+fn scatter_with_soft_hard_and_no_shadows() {
+    for (scene, n) in [(Scene::Noise, 2), (Scene::Sponge, 3)] {
+        for cone in [Some(4.0), Some(0.0), None] {
+            agree_shaded(
+                scene,
+                producer(scene, n),
+                &format!("N={n}"),
+                &[Shading::Scatter],
+                |view| {
+                    view.settings.lighting.direction = [0.8, 0.5, -0.33];
+                    view.settings.lighting.shadow_cone_degrees = cone;
+                    view.settings.lighting.phase_g = 0.4;
+                },
+            );
         }
     }
 }
