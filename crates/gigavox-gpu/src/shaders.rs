@@ -32,13 +32,14 @@ pub const LEVEL_STEP_VEC4S: usize = MAX_LEVELS as usize / 4;
 /// Bits per node in the request-flag array (RequestKind::flag values); compacted request entries are
 /// `node << REQUEST_FLAG_BITS | flags`.
 pub const REQUEST_FLAG_BITS: u32 = 2;
-/// Layout of the ray caster's counters: rays, samples, descents, rays stopped (still passes), then node
-/// visits per level.
+/// Layout of the ray caster's counters: rays, samples, descents, rays stopped (still passes), shadow
+/// cones, then node visits per level.
 pub const STAT_RAYS: u32 = 0;
 pub const STAT_SAMPLES: u32 = 1;
 pub const STAT_DESCENTS: u32 = 2;
 pub const STAT_STOPPED: u32 = 3;
-pub const STAT_LEVELS: u32 = 4;
+pub const STAT_SHADOW_CONES: u32 = 4;
+pub const STAT_LEVELS: u32 = 5;
 pub const STATS_LEN: u32 = STAT_LEVELS + MAX_LEVELS;
 /// Depth written for rays that never reached `depth_opacity` (the host turns it into `f32::INFINITY`).
 pub const NO_DEPTH: f32 = -1.0;
@@ -194,6 +195,7 @@ const STAT_RAYS: u32 = {STAT_RAYS}u;
 const STAT_SAMPLES: u32 = {STAT_SAMPLES}u;
 const STAT_DESCENTS: u32 = {STAT_DESCENTS}u;
 const STAT_STOPPED: u32 = {STAT_STOPPED}u;
+const STAT_SHADOW_CONES: u32 = {STAT_SHADOW_CONES}u;
 const STAT_LEVELS: u32 = {STAT_LEVELS}u;
 const RAY_FRESH: u32 = {RAY_FRESH}u;
 const RAY_STOPPED: u32 = {RAY_STOPPED}u;

@@ -19,7 +19,7 @@ use gigavox::producer::Producer;
 use gigavox::producer::menger::MengerSponge;
 use gigavox::producer::noise::NoiseCloud;
 use gigavox::render::camera::Camera;
-use gigavox::render::cell_entries::CellEntries;
+use gigavox::render::caster::CasterTables;
 use gigavox::render::transfer::{TfTables, TransferFunction, Window};
 use gigavox::render::{RenderSettings, View, caster};
 use gigavox::session::Session;
@@ -73,10 +73,10 @@ fn traversal(c: &mut Criterion) {
         let info = producer.info().clone();
         let (session, view) = converged(producer, preset, size);
         let pools = session.backend().pools();
-        let mut cell_entries = CellEntries::default();
+        let mut tables = CasterTables::default();
         // Frame numbers of the converged session's past: stamps are already set, feedback stays small.
         g.bench_function(format!("ray_cast_{name}_{size}x{size}"), |b| {
-            b.iter(|| black_box(caster::render(pools, &mut cell_entries, &info, &view, 1)))
+            b.iter(|| black_box(caster::render(pools, &mut tables, &info, &view, 1)))
         });
     }
     g.finish();

@@ -2,8 +2,8 @@
 //! producers, camera, transfer function — is written once and drives any backend through it.
 
 use crate::pool::{CpuPools, Feedback, PoolLayout, PoolUpdates};
+use crate::render::caster::CasterTables;
 use crate::render::caster::RayState;
-use crate::render::cell_entries::CellEntries;
 use crate::render::{Image, RenderStats, View, caster};
 use crate::volume::VolumeInfo;
 
@@ -76,9 +76,9 @@ pub struct CpuBackend {
     info: VolumeInfo,
     /// The current still's rays, one per pixel, between passes.
     still_rays: Vec<RayState>,
-    /// The caster's table of the bricks' cells as transfer-function entries, kept between renders so
-    /// that it is allocated once, by the first render ([`crate::render::cell_entries`]).
-    cell_entries: CellEntries,
+    /// What the caster keeps between renders: the bricks' cells as transfer-function entries and the
+    /// light cache ([`CasterTables`]).
+    tables: CasterTables,
 }
 
 impl CpuBackend {
@@ -87,7 +87,7 @@ impl CpuBackend {
             pools: CpuPools::new(layout),
             info,
             still_rays: Vec::new(),
-            cell_entries: CellEntries::default(),
+            tables: CasterTables::default(),
         }
     }
 
@@ -106,13 +106,18 @@ impl Backend for CpuBackend {
     }
 
     fn apply(&mut self, updates: &PoolUpdates) -> Result<(), BackendError> {
+        // A slot that receives another brick loses the light traced for the one before.
+        for brick in &updates.bricks {
+            let slot = self.pools.layout.slot_index(brick.slot) as usize;
+            self.tables.light.forget(slot);
+        }
         self.pools.apply(updates);
         Ok(())
     }
 
     fn render(&mut self, view: &View, frame: u32) -> Result<Frame, BackendError> {
         let (image, feedback, stats) =
-            caster::render(&self.pools, &mut self.cell_entries, &self.info, view, frame);
+            caster::render(&self.pools, &mut self.tables, &self.info, view, frame);
         Ok(Frame {
             image,
             feedback,
@@ -138,7 +143,7 @@ impl Backend for CpuBackend {
         }
         let (image, feedback, stats) = caster::render_pass(
             &self.pools,
-            &mut self.cell_entries,
+            &mut self.tables,
             &self.info,
             view,
             frame,

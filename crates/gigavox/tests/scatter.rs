@@ -229,3 +229,81 @@ fn unlimited_slots(p: &Arc<dyn Producer>, view: &View) -> usize {
     s.render_still(view, 200, |_| {}).expect("renders");
     s.cache().occupancy().0 as usize
 }
+
+/// Interactive frames until the cache manager has nothing left to produce for `view`.
+fn settle(s: &mut gigavox::session::Session<gigavox::backend::CpuBackend>, view: &View) -> Image {
+    let mut last = None;
+    for _ in 0..60 {
+        let r = s.frame(view).expect("frame");
+        let idle = r.decision.actionable == 0;
+        last = Some(r.image);
+        if idle {
+            break;
+        }
+    }
+    last.expect("frames were rendered")
+}
+
+#[test]
+fn interactive_frames_read_the_light_per_brick_once_and_stay_close_to_the_still() {
+    let p = cloud();
+    let settings = RenderSettings {
+        lod_bias: 1.0,
+        spp: 1,
+        ..scatter_settings(lighting([0.6, 0.7, -0.4], 0.3, Some(3.0)))
+    };
+    // Large enough that shadow edges are a small part of the picture, as they are in use.
+    let mut view = cloud_view(&*p, settings);
+    (view.width, view.height) = (160, 144);
+    let still = converge(p.clone(), &view, BIG);
+    let mut s = session(p.clone(), BIG, CacheConfig::default());
+    let frame = settle(&mut s, &view);
+    // Light interpolated between a brick's grid points against each sample's own cone: close, not
+    // equal; the differences sit on shadow edges.
+    let within = pixels_within(&frame, &still.image, 6);
+    assert!(
+        within > 0.98,
+        "{:.1}% of pixels within 6/255",
+        within * 100.0
+    );
+    let (fa, fb) = (frame.to_rgba8(), still.image.to_rgba8());
+    let mean = fa
+        .iter()
+        .zip(&fb)
+        .map(|(a, b)| a.abs_diff(*b) as f64)
+        .sum::<f64>()
+        / fa.len() as f64;
+    assert!(mean < 1.0, "mean difference {mean:.2}/255");
+    // The same view again, and the camera turned by a degree: the light is cached, no cone is traced.
+    let again = s.frame(&view).expect("frame");
+    assert_eq!(
+        again.render.shadow_cones, 0,
+        "a settled view traces no cones"
+    );
+    assert_eq!(again.image.rgba, frame.rgba);
+    let mut turned = view.clone();
+    turned.camera = gigavox::render::camera::orbit(&view.camera, 1.0 / 360.0);
+    let moved = s.frame(&turned).expect("frame");
+    let fresh_cones = {
+        let mut cold = session(p.clone(), BIG, CacheConfig::default());
+        settle(&mut cold, &turned);
+        cold.frame(&turned).expect("frame");
+        // A cold session's first frame traces every entry it uses.
+        let mut first = session(p.clone(), BIG, CacheConfig::default());
+        first.frame(&turned).expect("frame").render.shadow_cones
+    };
+    assert!(
+        moved.render.shadow_cones * 10 < fresh_cones.max(1),
+        "a turned camera reuses the light: {} cones vs {fresh_cones} cold",
+        moved.render.shadow_cones
+    );
+    // Another light forgets it all.
+    let mut relit = view.clone();
+    relit.settings.lighting.direction = [-0.6, 0.7, 0.4];
+    let r = s.frame(&relit).expect("frame");
+    assert!(r.render.shadow_cones > 0, "a new light is traced");
+    assert!(
+        pixels_within(&r.image, &frame, 2) < 0.9,
+        "and lights differently"
+    );
+}

@@ -35,8 +35,11 @@ struct LodLine {
 
 // lod::Lod::line: the chord of lod_level over [t_entry, t_exit].
 fn lod_line(t_entry: f32, t_exit: f32) -> LodLine {
-    let l0 = lod_level(t_entry);
-    let l1 = lod_level(t_exit);
+    return lod_chord(lod_level(t_entry), lod_level(t_exit), t_entry, t_exit);
+}
+
+// lod::LodLine::chord: through (t_entry, l0) and (t_exit, l1).
+fn lod_chord(l0: f32, l1: f32, t_entry: f32, t_exit: f32) -> LodLine {
     let span = t_exit - t_entry;
     if span > 0.0 && span < HUGE_RECIPROCAL {
         let b = (l1 - l0) / span;

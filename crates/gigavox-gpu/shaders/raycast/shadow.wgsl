@@ -18,6 +18,7 @@ fn shadow_cone_width(footprint: f32, s: f32) -> f32 {
 // The light's transmittance at tree-space point p, for a sample whose footprint is `footprint` world
 // units.
 fn light_transmittance(p: vec3<f32>, footprint: f32) -> f32 {
+    atomicAdd(&wg_stats[STAT_SHADOW_CONES], 1u);
     let towards = frame.light_direction.xyz;
     let s_far = light_exit(p / frame.tree_from_world.xyz, towards);
     if !(s_far > 0.0) {
@@ -67,9 +68,16 @@ fn light_exit(p: vec3<f32>, towards: vec3<f32>) -> f32 {
     return min(min(far.x, far.y), far.z);
 }
 
-// The optical depth through one data node along the cone's span [s_from, s_to]: midpoint samples at the step
-// of the level the cone wants, the last step cut at the span's end.
+// The optical depth through one data node along the cone's span [s_from, s_to] (the CPU's
+// optical_depth_in): midpoint samples at the step of the level the cone wants where it enters, the last
+// step cut at the span's end, the level along the span its chord between the ends. The CPU also passes
+// over runs of transparent macro cells, landing on the same sample grid, so the sums agree; calling
+// skip_transparent_cells from here broke lavapipe's primary rays (pixels left empty even with its result
+// unused), so the GPU samples them.
 fn optical_depth_in(fine: BrickRef, coarse: BrickRef, p: vec3<f32>, dir: vec3<f32>, footprint: f32, s_from: f32, s_to: f32) -> f32 {
+    let line = lod_chord(lod_level_of_footprint(shadow_cone_width(footprint, s_from)), lod_level_of_footprint(shadow_cone_width(footprint, s_to)), s_from, s_to);
+    // One step for the node, its finest level's (the cone only widens), as on the CPU.
+    let step = level_step(min(lod_target_of(lod_line_level(line, s_from)), fine.level));
     var tau = 0.0;
     var s = s_from;
     var budget = MAX_RAY_ITERATIONS;
@@ -78,11 +86,9 @@ fn optical_depth_in(fine: BrickRef, coarse: BrickRef, p: vec3<f32>, dir: vec3<f3
             break;
         }
         budget = budget - 1u;
-        let level = lod_level_of_footprint(shadow_cone_width(footprint, s));
-        let h = min(level_step(min(lod_target_of(level), fine.level)), s_to - s);
+        let h = min(step, s_to - s);
         let mid = s + 0.5 * h;
-        let level_mid = lod_level_of_footprint(shadow_cone_width(footprint, mid));
-        let x = field_at(fine, coarse, p + dir * mid, level_mid);
+        let x = field_at(fine, coarse, p + dir * mid, lod_line_level(line, mid));
         tau = tau + point_at(x).w * h;
         s = s + h;
     }

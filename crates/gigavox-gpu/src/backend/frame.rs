@@ -14,7 +14,7 @@ use crate::device::GpuError;
 use crate::readback::{self, PendingRead};
 use crate::shaders::{
     NO_DEPTH, RAYCAST_WORKGROUP, REQUEST_FLAG_BITS, STAT_DESCENTS, STAT_LEVELS, STAT_RAYS,
-    STAT_SAMPLES, STAT_STOPPED, STATS_LEN,
+    STAT_SAMPLES, STAT_SHADOW_CONES, STAT_STOPPED, STATS_LEN,
 };
 use crate::uniforms::CompactKey;
 
@@ -344,6 +344,7 @@ impl GpuBackend {
                 .collect(),
             // Zero in interactive frames: only still passes stop rays.
             rays_stopped: stats_words[STAT_STOPPED as usize] as u64,
+            shadow_cones: stats_words[STAT_SHADOW_CONES as usize] as u64,
             seconds: start.elapsed().as_secs_f64(),
         };
         Frame {

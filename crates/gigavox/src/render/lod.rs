@@ -78,6 +78,22 @@ pub struct LodLine {
 }
 
 impl LodLine {
+    /// The chord through `(t_entry, l0)` and `(t_exit, l1)` (constant `l0` over an empty or unbounded
+    /// span): a primary ray's level inside a node, and a shadow cone's ([`super::light`]).
+    #[inline]
+    pub fn chord(l0: f32, l1: f32, t_entry: f32, t_exit: f32) -> Self {
+        let span = t_exit - t_entry;
+        if span > 0.0 && span.is_finite() {
+            let b = (l1 - l0) / span;
+            Self {
+                a: l0 - b * t_entry,
+                b,
+            }
+        } else {
+            Self { a: l0, b: 0.0 }
+        }
+    }
+
     #[inline]
     pub fn level(&self, t: f32) -> f32 {
         self.a + self.b * t
@@ -156,17 +172,7 @@ impl Lod {
     /// logarithm fewer per node.
     #[inline]
     pub fn line_from(&self, l0: f32, t_entry: f32, t_exit: f32) -> LodLine {
-        let l1 = self.level(t_exit);
-        let span = t_exit - t_entry;
-        if span > 0.0 && span.is_finite() {
-            let b = (l1 - l0) / span;
-            LodLine {
-                a: l0 - b * t_entry,
-                b,
-            }
-        } else {
-            LodLine { a: l0, b: 0.0 }
-        }
+        LodLine::chord(l0, self.level(t_exit), t_entry, t_exit)
     }
 
     /// World step length of `level`.

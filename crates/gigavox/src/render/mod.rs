@@ -8,6 +8,7 @@ pub mod caster;
 pub mod cell_entries;
 pub mod dense;
 pub mod light;
+pub mod light_cache;
 pub mod lod;
 pub mod pixel_tiles;
 pub mod recent_descents;
@@ -154,6 +155,9 @@ pub struct RenderStats {
     /// Rays of a still pass that stopped at data not yet resident; they continue in the next pass (0 in
     /// interactive frames, whose rays never stop).
     pub rays_stopped: u64,
+    /// Shadow cones traced ([`light`]): per lit sample in a still, per light-cache grid point in a
+    /// frame (the CPU caster; the GPU traces one per lit sample in both).
+    pub shadow_cones: u64,
     pub seconds: f64,
 }
 
@@ -164,6 +168,7 @@ impl RenderStats {
         self.descents += other.descents;
         self.descents_reused += other.descents_reused;
         self.rays_stopped += other.rays_stopped;
+        self.shadow_cones += other.shadow_cones;
         if self.nodes_visited.len() < other.nodes_visited.len() {
             self.nodes_visited.resize(other.nodes_visited.len(), 0);
         }

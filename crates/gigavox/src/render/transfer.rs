@@ -343,6 +343,11 @@ impl TfTables {
         table[i].lerp(table[i + 1], f)
     }
 
+    /// The same tables (two transfer functions that render alike), compared entry by entry.
+    pub fn same_tables(&self, other: &TfTables) -> bool {
+        self.point == other.point && self.integral == other.integral
+    }
+
     /// `(c, σ)` at `x`.
     #[inline]
     pub fn point_at(&self, x: f32) -> Vec4 {

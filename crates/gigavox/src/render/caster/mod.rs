@@ -63,6 +63,7 @@ use super::amplify::AmplifyConstants;
 use super::camera::RayGenerator;
 use super::cell_entries::CellEntries;
 use super::light::LightConstants;
+use super::light_cache::LightCache;
 use super::lod::{Lod, MAX_LEVELS};
 use super::pixel_tiles::{PixelTile, pixel_tiles, split_by_tile, to_row_major};
 use super::transfer::{TfTables, Window};
@@ -98,6 +99,9 @@ struct FrameConstants<'a> {
     cells_per_axis: usize,
     /// The cells' transfer-function entries for this render.
     cell_entries: &'a CellEntries,
+    /// The light's transmittance per brick, for an interactive frame's lit samples
+    /// ([`super::light_cache`]); `None` in a still pass or without shadows.
+    light_cache: Option<&'a LightCache>,
     /// The tree's bricks.
     brick_layout: BrickLayout,
 }
@@ -115,18 +119,26 @@ enum Mode {
     LookAhead,
 }
 
+/// What the caster keeps between renders of the same pools (their owner, the backend, keeps it): the
+/// cells' transfer-function entries ([`super::cell_entries`]) and the light cache
+/// ([`super::light_cache`]). Allocated by the first render that needs them.
+#[derive(Debug, Default)]
+pub struct CasterTables {
+    pub cells: CellEntries,
+    pub light: LightCache,
+}
+
 /// Renders `view` from `pools` as an interactive frame, stamping usage with `frame`. Returns the image,
 /// the deduplicated feedback, and the frame's counters. Clears the request flags it reports.
-/// `cell_entries` is the caster's table for these pools, kept by the caller between renders so that it
-/// is allocated once ([`super::cell_entries`]).
+/// `tables` are the caster's for these pools, kept by the caller between renders ([`CasterTables`]).
 pub fn render(
     pools: &CpuPools,
-    cell_entries: &mut CellEntries,
+    tables: &mut CasterTables,
     info: &VolumeInfo,
     view: &View,
     frame: u32,
 ) -> (Image, Feedback, RenderStats) {
-    render_with(pools, cell_entries, info, view, frame, None)
+    render_with(pools, tables, info, view, frame, None)
 }
 
 /// One pass of a still: continues every unfinished ray in `rays` (one per pixel, in the caster's
@@ -139,7 +151,7 @@ pub fn render(
 /// If `rays.len()` is not the view's pixel count.
 pub fn render_pass(
     pools: &CpuPools,
-    cell_entries: &mut CellEntries,
+    tables: &mut CasterTables,
     info: &VolumeInfo,
     view: &View,
     frame: u32,
@@ -151,27 +163,27 @@ pub fn render_pass(
         view.width as usize * view.height as usize,
         "one ray state per pixel"
     );
-    render_with(
-        pools,
-        cell_entries,
-        info,
-        view,
-        frame,
-        Some((rays, look_ahead)),
-    )
+    render_with(pools, tables, info, view, frame, Some((rays, look_ahead)))
 }
 
 fn render_with(
     pools: &CpuPools,
-    cell_entries: &mut CellEntries,
+    tables: &mut CasterTables,
     info: &VolumeInfo,
     view: &View,
     frame: u32,
     still: Option<(&mut [RayState], bool)>,
 ) -> (Image, Feedback, RenderStats) {
     let start = std::time::Instant::now();
-    begin_cell_entries(pools, cell_entries);
-    let constants = FrameConstants::new(pools, info, view, frame, cell_entries);
+    begin_cell_entries(pools, &mut tables.cells);
+    let lit = view.settings.shading == super::Shading::Scatter
+        && view.settings.lighting.shadow_cone_degrees.is_some();
+    let light_cache = (lit && still.is_none()).then(|| {
+        let slots = pools.layout.slots() as usize;
+        tables.light.begin(view, slots, info.tree.brick_size);
+        &tables.light
+    });
+    let constants = FrameConstants::new(pools, info, view, frame, &tables.cells, light_cache);
     let width = view.width as usize;
     let tiles = pixel_tiles(width, view.height as usize);
     let pixels = width * view.height as usize;
@@ -252,6 +264,7 @@ impl<'a> FrameConstants<'a> {
         view: &'a View,
         frame: u32,
         cell_entries: &'a CellEntries,
+        light_cache: Option<&'a LightCache>,
     ) -> Self {
         let rays = view
             .camera
@@ -275,6 +288,7 @@ impl<'a> FrameConstants<'a> {
             edge: BrickLayout::new(tree.brick_size).edge(),
             cells_per_axis: crate::brick::cells_per_axis(tree.brick_size),
             cell_entries,
+            light_cache,
             brick_layout: BrickLayout::new(tree.brick_size),
         }
     }

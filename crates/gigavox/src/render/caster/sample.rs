@@ -226,7 +226,9 @@ impl<'d> FrameConstants<'d> {
                     let n = self.normal(fine, sample);
                     seg.rgb = phong(seg.rgb, n * self.lod.gradient_scale, ray.view_dir);
                 }
-                Shading::Scatter => seg = self.scatter(seg, ray, t, shadows, scratch)?,
+                Shading::Scatter => {
+                    seg = self.scatter(seg, ray, t, Some(fine), shadows, scratch)?
+                }
                 Shading::None | Shading::Phong => {}
             }
             // A segment that absorbs nothing has σ = 0 at its back end (σ ≥ 0): the cheap test that lets
@@ -358,7 +360,7 @@ impl<'d> FrameConstants<'d> {
 
     /// [`Self::brick_coords`] of `origin + dir·t` as a function of `t`.
     #[inline]
-    fn brick_line(&self, brick: &BrickRef, origin: Vec3, dir: Vec3) -> BrickLine {
+    pub(super) fn brick_line(&self, brick: &BrickRef, origin: Vec3, dir: Vec3) -> BrickLine {
         let scale = brick.inv_size * self.brick_size;
         BrickLine::new(Vec3::ONE + (origin - brick.lo) * scale, dir * scale)
     }

@@ -62,7 +62,7 @@ impl<'d> FrameConstants<'d> {
         if let Some(q) = m.prev {
             let mut seg = self.tf.segment(q.x, q.integral, x_here, i_here, t - q.t);
             if scatter {
-                seg = self.scatter(seg, ray, t, shadows, scratch)?;
+                seg = self.scatter(seg, ray, t, None, shadows, scratch)?;
             }
             m.accum.add(seg, t, depth_opacity);
         }
@@ -84,7 +84,7 @@ impl<'d> FrameConstants<'d> {
                 } else {
                     t + length * k as f32
                 };
-                let seg: Segment = self.scatter(piece, ray, t_k, shadows, scratch)?;
+                let seg: Segment = self.scatter(piece, ray, t_k, None, shadows, scratch)?;
                 m.accum.add(seg, t_k, depth_opacity);
             }
         } else if t_last > t {

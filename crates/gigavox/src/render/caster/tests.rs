@@ -156,7 +156,7 @@ fn a_reused_descent_is_the_descent_a_new_one_makes() {
         let pools = session.backend().pools();
         let mut cell_entries = CellEntries::default();
         begin_cell_entries(pools, &mut cell_entries);
-        let frame = FrameConstants::new(pools, &info, &view, 1, &cell_entries);
+        let frame = FrameConstants::new(pools, &info, &view, 1, &cell_entries, None);
         let depth = info.tree.depth;
         let mut unit = crate::test_random::unit_stream(0x4f6c_dd1d);
         for _ in 0..4000 {
