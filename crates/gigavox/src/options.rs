@@ -14,7 +14,7 @@ use std::sync::Arc;
 
 use crate::producer::scenes::THREE_QUARTER;
 use crate::render::amplify::Amplify;
-use crate::render::camera::{Camera, DEFAULT_FOV_DEGREES, Projection};
+use crate::render::camera::{Camera, DEFAULT_FOV_DEGREES, Projection, RayGenerator};
 use crate::render::light::{self, Lighting};
 use crate::render::transfer::{TfTables, TransferError, TransferFunction, Window};
 use crate::render::{RenderSettings, Shading, View};
@@ -288,6 +288,45 @@ pub fn resolve_tf(
     TransferFunction::named(tf_name, info.world_extent().max_element()).map_err(OptionError::Tf)
 }
 
+/// The light `o` gives a camera with these rays: `--light`, or from over the camera's shoulder.
+fn lighting_of(o: &ViewOptions, rays: &RayGenerator) -> Lighting {
+    Lighting {
+        direction: o
+            .light
+            .map_or_else(
+                || light::default_direction(rays.forward, rays.up, rays.right),
+                |l| l.direction.normalize(),
+            )
+            .to_array(),
+        radiance: o.light.map_or([1.0; 3], |l| l.radiance),
+        ambient: o.ambient,
+        phase_g: o.phase,
+        emission: o.emission,
+        shadow_cone_degrees: o.shadow_cone,
+    }
+}
+
+/// The light [`build_view`] gives `o` seen through `camera` (`None` when the camera casts no rays):
+/// what a front end compares an edited light with to print only what differs from the defaults.
+pub fn lighting(o: &ViewOptions, camera: &Camera) -> Option<Lighting> {
+    camera.rays(1, 1).ok().map(|rays| lighting_of(o, &rays))
+}
+
+impl ViewOptions {
+    /// The options that give `lighting` (its direction explicit: it no longer follows the camera), as
+    /// a viewer writes back a light edited in its panel.
+    pub fn set_lighting(&mut self, lighting: &Lighting) {
+        self.light = Some(LightSpec {
+            direction: Vec3::from(lighting.direction),
+            radiance: lighting.radiance,
+        });
+        self.ambient = lighting.ambient;
+        self.phase = lighting.phase_g;
+        self.emission = lighting.emission;
+        self.shadow_cone = lighting.shadow_cone_degrees;
+    }
+}
+
 /// The view `o` describes of a volume `info` shown with `look` (the default camera frames the volume
 /// from the look's direction, [`Camera::framing_towards`]).
 pub fn build_view(o: &ViewOptions, info: &VolumeInfo, look: &Look) -> Result<View, OptionError> {
@@ -335,20 +374,7 @@ pub fn build_view(o: &ViewOptions, info: &VolumeInfo, look: &Look) -> Result<Vie
     let rays = camera
         .rays(width, height)
         .map_err(|e| OptionError::View(format!("bad camera: {e}")))?;
-    let lighting = Lighting {
-        direction: o
-            .light
-            .map_or_else(
-                || light::default_direction(rays.forward, rays.up, rays.right),
-                |l| l.direction.normalize(),
-            )
-            .to_array(),
-        radiance: o.light.map_or([1.0; 3], |l| l.radiance),
-        ambient: o.ambient,
-        phase_g: o.phase,
-        emission: o.emission,
-        shadow_cone_degrees: o.shadow_cone,
-    };
+    let lighting = lighting_of(o, &rays);
     let background = o.background.unwrap_or([0.0; 4]);
     Ok(View {
         camera,
