@@ -9,9 +9,9 @@ use gigavox::render::Shading;
 use gigavox::render::camera::{Camera, Projection};
 use percent_encoding::{AsciiSet, CONTROLS, percent_decode_str, utf8_percent_encode};
 
-use gigavox::options::ViewOptions;
-use gigavox::options::command_line::{shell_quote, vec3};
+use gigavox::options::command_line::{lighting_flags, shell_quote, vec3};
 use gigavox::options::parse as args;
+use gigavox::options::{self, ViewOptions};
 
 /// What a page's URL says.
 #[derive(Debug, Clone, PartialEq)]
@@ -53,6 +53,11 @@ pub const KEYS: &[&str] = &[
     "termination",
     "background",
     "amplify",
+    "light",
+    "phase",
+    "ambient",
+    "emission",
+    "shadow-cone",
     "node-pool",
     "brick-pool",
 ];
@@ -97,7 +102,10 @@ impl UrlState {
                     v.shading = match value.as_str() {
                         "none" => Shading::None,
                         "phong" => Shading::Phong,
-                        _ => return Err(format!("shading: none or phong, got {value:?}")),
+                        "scatter" => Shading::Scatter,
+                        _ => {
+                            return Err(format!("shading: none, phong or scatter, got {value:?}"));
+                        }
                     }
                 }
                 "lod-bias" => v.lod_bias = number(&key, &value)?,
@@ -106,6 +114,11 @@ impl UrlState {
                 "termination" => v.termination = number(&key, &value)?,
                 "background" => v.background = Some(args::rgba(&value).map_err(with_key)?),
                 "amplify" => v.amplify = Some(args::amplify(&value).map_err(with_key)?),
+                "light" => v.light = Some(args::light(&value).map_err(with_key)?),
+                "phase" => v.phase = number(&key, &value)?,
+                "ambient" => v.ambient = number(&key, &value)?,
+                "emission" => v.emission = number(&key, &value)?,
+                "shadow-cone" => v.shadow_cone = args::shadow_cone(&value).map_err(with_key)?.0,
                 "node-pool" => state.node_pool = Some(args::bytes(&value).map_err(with_key)?),
                 "brick-pool" => state.brick_pool = Some(args::bytes(&value).map_err(with_key)?),
                 _ => {
@@ -146,8 +159,19 @@ impl UrlState {
             out.push(("tf", tf.to_string()));
         }
         out.push(("window", format!("{},{}", window[0], window[1])));
-        if self.view.shading == Shading::None {
-            out.push(("shading", "none".into()));
+        match self.view.shading {
+            Shading::None => out.push(("shading", "none".into())),
+            Shading::Phong => {}
+            Shading::Scatter => {
+                out.push(("shading", "scatter".into()));
+                // The light as the view has it, printed where it differs from the default light of
+                // the camera printed (which comes from over that camera's shoulder).
+                if let Some(lighting) = options::lighting(&self.view, camera) {
+                    for (flag, value) in lighting_flags(&lighting, camera) {
+                        out.push((flag.trim_start_matches('-'), value));
+                    }
+                }
+            }
         }
         if self.view.spp != ViewOptions::default().spp {
             out.push(("spp", self.view.spp.to_string()));
@@ -222,6 +246,14 @@ mod tests {
             ("spp=0", "--spp"),
             ("colour=red", "colour"),
             ("brick-pool=12parsecs", "brick-pool"),
+            ("light=0,0,0", "light"),
+            ("light=1,2", "light"),
+            ("phase=1", "--phase"),
+            ("phase=x", "phase"),
+            ("ambient=-1", "--ambient"),
+            ("emission=-0.5", "--emission"),
+            ("shadow-cone=95", "shadow-cone"),
+            ("shadow-cone=abc", "shadow-cone"),
         ] {
             let e = UrlState::parse(q).unwrap_err();
             assert!(e.contains(key), "{q}: {e}");
@@ -257,5 +289,83 @@ mod tests {
             "{cmd}"
         );
         assert!(cmd.contains("--tf bone --window 0,4095"), "{cmd}");
+    }
+
+    fn camera() -> Camera {
+        Camera {
+            eye: Vec3::new(3.0, 1.5, 2.0),
+            target: Vec3::splat(0.5),
+            up: Vec3::Y,
+            projection: Projection::Perspective {
+                fov_y_degrees: 30.0,
+            },
+        }
+    }
+
+    #[test]
+    fn the_scatter_keys_parse_with_the_cli_syntax() {
+        let s = UrlState::parse(
+            "shading=scatter&light=1,2,3,1,0.5,0&phase=-0.25&ambient=0.3&emission=1.5&shadow_cone=off",
+        )
+        .unwrap();
+        let v = &s.view;
+        assert_eq!(v.shading, Shading::Scatter);
+        let light = v.light.expect("a light");
+        assert_eq!(light.direction, Vec3::new(1.0, 2.0, 3.0));
+        assert_eq!(light.radiance, [1.0, 0.5, 0.0]);
+        assert_eq!((v.phase, v.ambient, v.emission), (-0.25, 0.3, 1.5));
+        assert_eq!(v.shadow_cone, None);
+        let s = UrlState::parse("shading=scatter&shadow-cone=0").unwrap();
+        assert_eq!(s.view.shadow_cone, Some(0.0));
+        assert_eq!(s.view.light, None);
+    }
+
+    #[test]
+    fn a_scatter_query_reads_back_as_the_same_light() {
+        let camera = camera();
+        // Defaults print only the shading (the default light is the printed camera's).
+        let s = UrlState::parse("shading=scatter").unwrap();
+        let q = s.query(&camera, None, [0.0, 1.0]);
+        assert!(q.contains("shading=scatter"), "{q}");
+        for key in ["light", "phase", "ambient", "emission", "shadow-cone"] {
+            assert!(!q.contains(&format!("&{key}=")), "{key} in {q}");
+        }
+        let s = UrlState::parse(
+            "shading=scatter&light=0,1,0,2,2,2&phase=0.6&ambient=0&emission=0.5&shadow-cone=10.5",
+        )
+        .unwrap();
+        let q = s.query(&camera, None, [0.0, 1.0]);
+        let back = UrlState::parse(&q).unwrap();
+        assert_eq!(back.view.shading, Shading::Scatter);
+        let lit = |s: &UrlState| options::lighting(&s.view, &camera).unwrap();
+        assert_eq!(lit(&back), lit(&s), "{q}");
+        let cmd = s.render_command(&camera, None, [0.0, 1.0]);
+        assert!(
+            cmd.contains(
+                "--shading scatter --light 0,1,0,2,2,2 --phase 0.6 --ambient 0 --emission 0.5 \
+                 --shadow-cone 10.5"
+            ),
+            "{cmd}"
+        );
+        // A light made explicit (as the viewer writes an edited one back) and then seen from another
+        // camera is printed, so the link lights the volume as the page did.
+        let mut s = UrlState::parse("shading=scatter&shadow-cone=off").unwrap();
+        let first = lit(&s);
+        s.view.set_lighting(&first);
+        let moved = Camera {
+            eye: Vec3::new(-2.0, 0.5, 0.5),
+            ..camera
+        };
+        let q = s.query(&moved, None, [0.0, 1.0]);
+        assert!(
+            q.contains("&light=") && q.contains("&shadow-cone=off"),
+            "{q}"
+        );
+        let back = UrlState::parse(&q).unwrap();
+        let again = options::lighting(&back.view, &moved).unwrap();
+        assert!(
+            (Vec3::from(again.direction) - Vec3::from(first.direction)).length() < 1e-6,
+            "{q}"
+        );
     }
 }
