@@ -5,7 +5,8 @@
 //! both hand back what arrives as an [`Arrival`].
 
 use gigavox::render::camera::Camera;
-use gigavox::render::{Image, View};
+use gigavox::render::light::Lighting;
+use gigavox::render::{Image, Shading, View};
 
 use crate::refine::{Pass, Phase, Refiner};
 use crate::tf_editor::TfEditor;
@@ -32,6 +33,9 @@ pub struct Controller {
     base: View,
     camera: Camera,
     initial: Camera,
+    /// The light of `--shading scatter` now: the base view's at first (fixed in the world while the
+    /// camera moves), then as the panel and Shift+drag set it.
+    lighting: Lighting,
     refiner: Refiner,
 }
 
@@ -42,6 +46,7 @@ impl Controller {
         Self {
             camera: view.camera,
             initial: view.camera,
+            lighting: view.settings.lighting,
             base: view,
             refiner,
         }
@@ -76,6 +81,25 @@ impl Controller {
         true
     }
 
+    /// Whether the view is lit by a light the viewer can move (`--shading scatter`).
+    pub fn scatters(&self) -> bool {
+        self.base.settings.shading == Shading::Scatter
+    }
+
+    pub fn lighting(&self) -> &Lighting {
+        &self.lighting
+    }
+
+    /// Changes the light; true if it changed (the view is then invalidated, as a camera move is).
+    pub fn set_lighting(&mut self, lighting: Lighting) -> bool {
+        if lighting == self.lighting {
+            return false;
+        }
+        self.lighting = lighting;
+        self.invalidate();
+        true
+    }
+
     /// Back to the camera the viewer started with; true if that changed the camera.
     pub fn reset_camera(&mut self) -> bool {
         self.move_camera(self.initial)
@@ -92,6 +116,7 @@ impl Controller {
         v.camera = self.camera;
         v.tf = tf.tables();
         v.window = tf.render_window();
+        v.settings.lighting = self.lighting;
         v.settings.spp = 1;
         v
     }
@@ -272,6 +297,38 @@ mod tests {
         assert!(c.reset_camera());
         assert_eq!(*c.camera(), c.base().camera);
         assert_eq!(c.status(), "moving");
+    }
+
+    /// A new light is a change of the view like a camera move: orders carry it, and a converged still
+    /// starts over.
+    #[test]
+    fn a_changed_light_is_ordered_and_restarts_the_still() {
+        let tf = editor();
+        let mut c = Controller::new(view(), 20.0);
+        assert!(!c.scatters());
+        assert_eq!(*c.lighting(), c.base().settings.lighting);
+        let pass = c.refiner().next().expect("frame");
+        c.absorb(Arrival::Frame {
+            pass,
+            generation: c.generation(),
+            image: image(pass.width, pass.height),
+            seconds: 0.01,
+        });
+        assert!(c.absorb(Arrival::Still(Some(image(64, 32)))));
+        assert!(c.refiner().converged());
+        let before = c.generation();
+        let lit = Lighting {
+            phase_g: -0.4,
+            shadow_cone_degrees: None,
+            ..*c.lighting()
+        };
+        assert!(c.set_lighting(lit));
+        assert!(!c.set_lighting(lit), "the same light again is no change");
+        assert!(c.generation() > before);
+        assert!(!c.refiner().converged());
+        let (ordered, _) = c.order(&tf).expect("the new light is rendered");
+        assert_eq!(ordered.settings.lighting, lit);
+        assert_eq!(c.full_view(&tf).settings.lighting, lit);
     }
 
     fn navigation_step(camera: &Camera) -> Camera {

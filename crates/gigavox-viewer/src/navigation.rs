@@ -14,6 +14,9 @@
 //!   [`fly_speed`], the distance to the nearest data in view per second.
 //! - **Look** `[yaw, pitch]` in degrees: the view direction turns about the eye (positive yaw turns left,
 //!   positive pitch looks up; 1° short of the poles), the target staying at its distance ([`look`]).
+//! - **Light** `[yaw, pitch]` in degrees: `--shading scatter`'s light direction turns about the target as
+//!   the orbit turns the eye (yaw about `up`, pitch towards `up`; 1° short of the poles), the camera
+//!   staying put ([`orbit_light`]).
 
 use gigavox::render::camera::{Camera, Projection};
 use glam::{Quat, Vec3};
@@ -139,6 +142,28 @@ pub fn look(camera: &Camera, yaw_degrees: f32, pitch_degrees: f32) -> Camera {
     }
 }
 
+/// Degrees the light turns per pixel dragged (Shift+drag): as the orbit.
+pub const LIGHT_DEGREES_PER_PIXEL: f32 = ORBIT_DEGREES_PER_PIXEL;
+
+/// `direction` (towards the light) turned about the target by `yaw` about the camera's `up` and by
+/// `pitch` towards it: the orbit's rule with the light in the eye's place. A unit vector.
+pub fn orbit_light(camera: &Camera, direction: Vec3, yaw_degrees: f32, pitch_degrees: f32) -> Vec3 {
+    let direction = direction.normalize_or(camera.up);
+    if !direction.is_finite() {
+        return camera.up.normalize_or(Vec3::Y);
+    }
+    let turned = orbit(
+        &Camera {
+            eye: direction,
+            target: Vec3::ZERO,
+            ..*camera
+        },
+        yaw_degrees,
+        pitch_degrees,
+    );
+    turned.eye.normalize_or(direction)
+}
+
 /// Fly speed in world units per second: the distance to the nearest data in view (`nearest`, the last
 /// frame's smallest depth) — so the approach slows down near a surface and never overshoots it — or a
 /// quarter of the volume's diagonal when nothing is in view; never below a thousandth of the diagonal.
@@ -227,6 +252,23 @@ mod tests {
         let up = look(&camera(), 0.0, 30.0);
         let d = (up.target - up.eye).normalize();
         assert!((d.y - 30f32.to_radians().sin()).abs() < 1e-5, "{d:?}");
+    }
+
+    #[test]
+    fn the_light_turns_about_up_and_towards_it() {
+        // From behind the viewer (+z), a quarter turn counter-clockwise seen from above: +x.
+        let d = orbit_light(&camera(), Vec3::Z, 90.0, 0.0);
+        assert!((d - Vec3::X).length() < 1e-5, "{d:?}");
+        let d = orbit_light(&camera(), Vec3::new(0.0, 0.0, 2.0), 0.0, 30.0);
+        assert!((d.length() - 1.0).abs() < 1e-6);
+        assert!((d.y - 30f32.to_radians().sin()).abs() < 1e-5, "{d:?}");
+        // Not past the pole, and a zero direction gives a usable one.
+        let d = orbit_light(&camera(), Vec3::Z, 0.0, 500.0);
+        assert!(
+            (d.dot(Vec3::Y).acos().to_degrees() - 1.0).abs() < 1e-3,
+            "{d:?}"
+        );
+        assert!(orbit_light(&camera(), Vec3::ZERO, 10.0, 10.0).is_normalized());
     }
 
     #[test]

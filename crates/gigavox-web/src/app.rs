@@ -1,7 +1,8 @@
 //! The web viewer's eframe app: the native viewer's panels and rules (TF editor, HUD, navigation, the
 //! refiner: moving frames at a scale that holds the frame rate, then the converged still) over a
 //! [`Driver`] that renders on the UI loop without waiting. Drag orbits, right drag pans, the wheel
-//! zooms towards the cursor, R resets the camera; the panel copies the view as a link or as a
+//! zooms towards the cursor, R resets the camera, Shift+drag moves `shading=scatter`'s light; the panel
+//! sets the light's phase, ambient, emission and shadow cone and copies the view as a link or as a
 //! `gigavox render` command.
 
 use eframe::egui;
@@ -17,7 +18,8 @@ use gigavox_gpu::{GpuBackend, GpuDevice};
 use gigavox_viewer::controller::{Arrival, Controller};
 use gigavox_viewer::histogram::ValueSample;
 use gigavox_viewer::hud::{Hud, HudState};
-use gigavox_viewer::pointer;
+use gigavox_viewer::lighting::LightPanel;
+use gigavox_viewer::pointer::{self, PrimaryDrag};
 use gigavox_viewer::tf_editor::TfEditor;
 use gigavox_viewer::url_state::UrlState;
 use gigavox_viewer::volume_image::VolumeImage;
@@ -90,6 +92,8 @@ pub struct WebApp {
     controller: Controller,
     tf: TfEditor,
     hud: Hud,
+    /// The light's controls (shown under `--shading scatter`).
+    light_panel: LightPanel,
     image: VolumeImage,
     last_size: (u32, u32),
     fresh_image: bool,
@@ -154,6 +158,13 @@ impl WebApp {
         };
         let session = Session::new(source.producer, backend, config).map_err(|e| e.to_string())?;
         let backend = session.backend().description();
+        let mut state = state;
+        if view.settings.shading == gigavox::render::Shading::Scatter {
+            // The light stays where it was for the first camera while the camera moves: links and
+            // commands name it from now on.
+            state.view.set_lighting(&view.settings.lighting);
+        }
+        let light_panel = LightPanel::new(view.settings.lighting);
         Ok(Self {
             driver: Driver::new(session),
             last_size: (view.width, view.height),
@@ -162,6 +173,7 @@ impl WebApp {
             backend,
             tf: editor,
             hud: Hud::default(),
+            light_panel,
             image: VolumeImage::default(),
             fresh_image: false,
             failed: None,
@@ -242,9 +254,23 @@ impl WebApp {
         }
     }
 
+    /// The light changed: the controller renders it, links and commands carry it.
+    fn set_lighting(&mut self, lighting: gigavox::render::light::Lighting) {
+        if self.controller.set_lighting(lighting) {
+            self.state.view.set_lighting(&lighting);
+        }
+    }
+
     fn side_panel(&mut self, ui: &mut egui::Ui, ctx: &egui::Context) -> bool {
         let changed = self.tf.ui(ui);
         ui.separator();
+        if self.controller.scatters() {
+            let mut lighting = *self.controller.lighting();
+            if self.light_panel.ui(ui, &mut lighting) {
+                self.set_lighting(lighting);
+            }
+            ui.separator();
+        }
         let (tf, window) = (self.tf.spec().map(str::to_owned), self.tf.window());
         if ui.button("Copy link to this view").clicked() {
             ctx.copy_text(
@@ -296,12 +322,26 @@ impl WebApp {
 
     fn navigate(&mut self, ctx: &egui::Context, response: &egui::Response, area: egui::Rect) {
         let image = self.image_rect(area);
+        let primary = PrimaryDrag::of(ctx, false, self.controller.scatters());
+        if primary == PrimaryDrag::Light
+            && let Some(direction) = pointer::moved_light(
+                response,
+                self.controller.camera(),
+                self.controller.lighting().direction,
+            )
+        {
+            let lighting = gigavox::render::light::Lighting {
+                direction,
+                ..*self.controller.lighting()
+            };
+            self.set_lighting(lighting);
+        }
         let camera = pointer::moved_camera(
             ctx,
             response,
             self.controller.camera(),
             (area, image),
-            false,
+            primary,
         );
         self.controller.move_camera(camera);
         if !ctx.egui_wants_keyboard_input() && ctx.input(|i| i.key_pressed(egui::Key::R)) {

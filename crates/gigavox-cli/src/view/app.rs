@@ -11,6 +11,7 @@ use gigavox::backend::Backend;
 use gigavox::pool::PoolLayout;
 use gigavox::render::View;
 use gigavox::render::camera::Camera;
+use gigavox::render::light::Lighting;
 use gigavox::session::Session;
 
 use super::command_line;
@@ -19,8 +20,9 @@ use super::worker::{CacheState, RenderWorker, Rendered, Reply};
 use crate::output::{self, FrameRow};
 use gigavox_viewer::controller::{Arrival, Controller};
 use gigavox_viewer::hud::{Hud, HudState};
+use gigavox_viewer::lighting::LightPanel;
 use gigavox_viewer::navigation;
-use gigavox_viewer::pointer;
+use gigavox_viewer::pointer::{self, PrimaryDrag};
 use gigavox_viewer::tf_editor::TfEditor;
 use gigavox_viewer::volume_image::VolumeImage;
 
@@ -73,6 +75,8 @@ pub struct ViewerApp {
     /// where it started.
     controller: Controller,
     hud: Hud,
+    /// The light's controls (shown under `--shading scatter`).
+    light_panel: LightPanel,
     image: VolumeImage,
     rows: Vec<FrameRow>,
     frame: u32,
@@ -93,6 +97,8 @@ pub struct ViewerApp {
 const HELP: &str = "left drag: orbit · right/middle drag: pan · wheel: zoom towards the cursor\n\
 F: fly mode — W/S forward/back, A/D left/right, E/Q up/down, left drag looks around; the speed is the\n\
 distance to the nearest data in view per second (F again: back to orbiting)\n\
+--shading scatter: Shift+left drag moves the light about the target (the camera stays); the panel sets\n\
+its phase, ambient, emission and shadow cone\n\
 R: reset camera · C: print the camera as a `gigavox render` command\n\
 S: screenshot (full resolution; in fly mode S moves back, the panel's button still works)\n\
 H or ?: this help · Esc: quit";
@@ -108,6 +114,7 @@ impl ViewerApp {
         let session_diagonal = session.cache().volume().world_extent().length();
         let layout = *session.cache().layout();
         let controller = Controller::new(setup.view.clone(), setup.target_fps);
+        let light_panel = LightPanel::new(*controller.lighting());
         Ok(Self {
             worker: RenderWorker::spawn(session, ctx)?,
             layout,
@@ -115,6 +122,7 @@ impl ViewerApp {
             backend,
             controller,
             hud: Hud::default(),
+            light_panel,
             image: VolumeImage::default(),
             rows: Vec::new(),
             frame: 0,
@@ -141,11 +149,20 @@ impl ViewerApp {
             self.controller.camera(),
             self.setup.tf.window(),
             self.setup.tf.spec(),
+            self.controller
+                .scatters()
+                .then_some(self.controller.lighting()),
         )
     }
 
     fn move_camera(&mut self, camera: Camera) {
         if self.controller.move_camera(camera) {
+            self.worker.set_generation(self.controller.generation());
+        }
+    }
+
+    fn set_lighting(&mut self, lighting: Lighting) {
+        if self.controller.set_lighting(lighting) {
             self.worker.set_generation(self.controller.generation());
         }
     }
@@ -189,10 +206,18 @@ impl ViewerApp {
         }
     }
 
-    /// The right panel: the transfer-function editor, the camera and screenshot buttons, the HUD.
+    /// The right panel: the transfer-function editor, the light's controls (`--shading scatter`), the
+    /// camera and screenshot buttons, the HUD.
     fn side_panel(&mut self, ui: &mut egui::Ui, ctx: &egui::Context, tf_changed: &mut bool) {
         *tf_changed |= self.setup.tf.ui(ui);
         ui.separator();
+        if self.controller.scatters() {
+            let mut lighting = *self.controller.lighting();
+            if self.light_panel.ui(ui, &mut lighting) {
+                self.set_lighting(lighting);
+            }
+            ui.separator();
+        }
         if ui.button("Copy camera as `gigavox render`").clicked() {
             let line = self.render_command();
             println!("{line}");
@@ -442,12 +467,26 @@ impl eframe::App for ViewerApp {
             let response = ui.interact(area, ui.scope_id().with("volume"), egui::Sense::drag());
             if new_frame {
                 let image = self.image_rect(area);
+                let primary = PrimaryDrag::of(&ctx, self.flying, self.controller.scatters());
+                if primary == PrimaryDrag::Light
+                    && let Some(direction) = pointer::moved_light(
+                        &response,
+                        self.controller.camera(),
+                        self.controller.lighting().direction,
+                    )
+                {
+                    let lighting = Lighting {
+                        direction,
+                        ..*self.controller.lighting()
+                    };
+                    self.set_lighting(lighting);
+                }
                 let camera = pointer::moved_camera(
                     &ctx,
                     &response,
                     self.controller.camera(),
                     (area, image),
-                    self.flying,
+                    primary,
                 );
                 self.move_camera(camera);
                 self.keys(&ctx);
