@@ -42,6 +42,11 @@ fn _gigavox(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(render::preset_points, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add("PRESETS", gigavox::render::transfer::PRESETS.to_vec())?;
+    // `shading="scatter"`'s defaults, `gigavox render`'s (the wrapper's keyword defaults).
+    use gigavox::render::light;
+    m.add("DEFAULT_PHASE", light::DEFAULT_PHASE_G)?;
+    m.add("DEFAULT_AMBIENT", light::DEFAULT_AMBIENT)?;
+    m.add("DEFAULT_SHADOW_CONE", light::DEFAULT_SHADOW_CONE_DEGREES)?;
     m.add(
         "SCENES",
         volume::SCENES.iter().map(|(n, _)| *n).collect::<Vec<_>>(),

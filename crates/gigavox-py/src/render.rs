@@ -8,7 +8,7 @@ use std::sync::{Arc, Mutex};
 use gigavox::backend::{Backend, BackendError, CpuBackend};
 use gigavox::brick::Voxel;
 use gigavox::cache::{CacheConfig, FrameBudget, ProductionMode};
-use gigavox::options::{self, MAX_IMAGE_EDGE, MAX_SPP, Naming, ViewOptions};
+use gigavox::options::{self, LightSpec, MAX_IMAGE_EDGE, MAX_SPP, Naming, ViewOptions};
 use gigavox::pool::{PoolBudget, PoolLayout};
 use gigavox::producer::{NodeClass, ProduceError, Producer};
 use gigavox::render::camera::Camera;
@@ -275,10 +275,51 @@ fn tf_points(
 /// A `(eye, target, up, fov, ortho)` tuple, or `None` for the volume's default camera.
 type CameraArg = Option<([f32; 3], [f32; 3], [f32; 3], f32, Option<f32>)>;
 
+/// The keywords of `shading="scatter"`'s light as the wrapper passes them: `light` as floats (three for
+/// a direction, six with a colour; `None`: from over the viewer's shoulder), `shadow_cone` in degrees
+/// (`None`: no shadows). Their ranges are [`ViewOptions::validate`]'s.
+#[derive(Debug, Clone)]
+struct LightArgs {
+    light: Option<Vec<f32>>,
+    ambient: f32,
+    phase: f32,
+    emission: f32,
+    shadow_cone: Option<f32>,
+}
+
+impl LightArgs {
+    /// Writes these into `o`; only the light's shape is checked here.
+    fn apply(self, o: &mut ViewOptions) -> PyResult<()> {
+        o.light = match self.light.as_deref() {
+            None => None,
+            Some(&[x, y, z]) => Some(LightSpec {
+                direction: Vec3::new(x, y, z),
+                radiance: [1.0; 3],
+            }),
+            Some(&[x, y, z, r, g, b]) => Some(LightSpec {
+                direction: Vec3::new(x, y, z),
+                radiance: [r, g, b],
+            }),
+            Some(other) => {
+                return argument(format!(
+                    "light must be (x, y, z) or (x, y, z, r, g, b): a direction towards the light, \
+                     then its colour (got {} numbers)",
+                    other.len()
+                ));
+            }
+        };
+        o.ambient = self.ambient;
+        o.phase = self.phase;
+        o.emission = self.emission;
+        o.shadow_cone = self.shadow_cone;
+        Ok(())
+    }
+}
+
 /// The view and pass budget Python's arguments give: [`options::build_view`] of the same
 /// [`ViewOptions`] the CLI's flags make (its defaults, checks and framing), with messages in Python's
 /// keyword names. Only what the CLI spells differently is read here: integers that may be negative,
-/// shading and background as Python passes them, control-point lists, and `max_passes`.
+/// shading, background and light as Python passes them, control-point lists, and `max_passes`.
 #[allow(clippy::too_many_arguments)]
 fn build_request(
     volume: &Volume,
@@ -293,6 +334,7 @@ fn build_request(
     termination: f32,
     background: Option<[f32; 4]>,
     depth_opacity: f32,
+    lights: LightArgs,
     max_passes: i64,
 ) -> PyResult<Request> {
     let edge = i64::from(MAX_IMAGE_EDGE);
@@ -324,9 +366,10 @@ fn build_request(
     let shading = match shading {
         "none" => Shading::None,
         "phong" => Shading::Phong,
+        "scatter" => Shading::Scatter,
         other => {
             return argument(format!(
-                "shading must be \"none\" or \"phong\" (got {other:?})"
+                "shading must be \"none\", \"phong\" or \"scatter\" (got {other:?})"
             ));
         }
     };
@@ -352,6 +395,7 @@ fn build_request(
         spp,
         ..ViewOptions::default()
     };
+    lights.apply(&mut o)?;
     if let Some((eye, target, up, fov, ortho)) = camera {
         o.eye = Some(Vec3::from(eye));
         o.target = Some(Vec3::from(target));
@@ -476,7 +520,7 @@ impl Renderer {
     }
 
     /// A converged still (`interactive=False`) or one pass with what is resident (`interactive=True`).
-    #[pyo3(signature = (camera, size, tf, window, shading, spp, lod_bias, step, termination, background, depth_opacity, max_passes, float, depth, interactive))]
+    #[pyo3(signature = (camera, size, tf, window, shading, spp, lod_bias, step, termination, background, depth_opacity, light, ambient, phase, emission, shadow_cone, max_passes, float, depth, interactive))]
     #[allow(clippy::too_many_arguments)]
     fn render<'py>(
         &self,
@@ -492,6 +536,11 @@ impl Renderer {
         termination: f32,
         background: Option<[f32; 4]>,
         depth_opacity: f32,
+        light: Option<Vec<f32>>,
+        ambient: f32,
+        phase: f32,
+        emission: f32,
+        shadow_cone: Option<f32>,
         max_passes: i64,
         float: bool,
         depth: bool,
@@ -510,6 +559,13 @@ impl Renderer {
             termination,
             background,
             depth_opacity,
+            LightArgs {
+                light,
+                ambient,
+                phase,
+                emission,
+                shadow_cone,
+            },
             max_passes,
         )?;
         let info = self.volume.producer.info().clone();

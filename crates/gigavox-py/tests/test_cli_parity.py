@@ -47,3 +47,21 @@ def test_scene_and_stats_equal_cli(tmp_path, cli):
     assert set(got["cache"]) == set(expected["cache"])
     assert set(got["last_pass"]) == set(expected["last_pass"])
     assert got["convergence"] == "converged"
+
+
+@pytest.mark.parametrize("flags,keywords", [
+    ((), {}),
+    (("--light", "1,2,0.5,1,0.8,0.6", "--phase", "0.5", "--ambient", "0.1", "--emission", "0.2",
+      "--shadow-cone", "2"),
+     dict(light=(1, 2, 0.5, 1, 0.8, 0.6), phase=0.5, ambient=0.1, emission=0.2, shadow_cone=2)),
+    (("--shadow-cone", "off", "--phase", "-0.4"), dict(shadow_cone="off", phase=-0.4)),
+])
+def test_scatter_equals_cli(tmp_path, cli, flags, keywords):
+    png = tmp_path / "scatter.png"
+    cli("render", "noise", "--levels", 3, "--backend", "cpu", "--size", "40x32", "--spp", 1, "--shading",
+        "scatter", *flags, "-o", png)
+    expected = read_png(png)
+    img = gigavox.Renderer(gigavox.scene("noise", levels=3), backend="cpu").render(
+        size=(40, 32), spp=1, shading="scatter", **keywords)
+    assert expected[..., 3].any(), "the reference image is empty"
+    np.testing.assert_array_equal(np.asarray(img), expected)

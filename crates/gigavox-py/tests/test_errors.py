@@ -58,6 +58,16 @@ def test_nan_is_refused():
     (dict(spp=0), ValueError, "spp must be between 1 and 1024"),
     (dict(size=(0, 10)), ValueError, "size must be between"),
     (dict(lod_bias=-1), ValueError, "lod_bias must be positive"),
+    (dict(shading="scatter", phase=1), ValueError, r"phase must be in \(-1, 1\) \(got 1\)"),
+    (dict(shading="scatter", phase=-1.5), ValueError, r"phase must be in \(-1, 1\)"),
+    (dict(shading="scatter", light=(0, 0, 0)), ValueError, "light must be in a nonzero finite direction"),
+    (dict(shading="scatter", light=(1, 2)), ValueError, r"light must be \(x, y, z\) or \(x, y, z, r, g, b\)"),
+    (dict(shading="scatter", light="up"), ValueError, r"light must be \(x, y, z\)"),
+    (dict(shading="scatter", light=(1, 2, 3, 1, -1, 0)), ValueError, "light must be in"),
+    (dict(shading="scatter", shadow_cone=95), ValueError, r"shadow_cone must be in \[0, 90\) degrees"),
+    (dict(shading="scatter", shadow_cone="abc"), ValueError, "shadow_cone must be an angle"),
+    (dict(shading="scatter", ambient=-1), ValueError, "ambient must be in"),
+    (dict(shading="scatter", emission="bright"), ValueError, "emission must be a number"),
     (dict(dtype=np.int32), ValueError, "dtype must be uint8 or float32"),
 ])
 def test_bad_render_arguments(kwargs, kind, message):

@@ -119,3 +119,20 @@ def test_a_read_only_array_is_read_in_place_and_renders_like_a_copy():
     a = gigavox.Renderer(writable, backend="cpu").render(cam, size=(24, 24), spp=1)
     b = gigavox.Renderer(borrowed, backend="cpu").render(cam, size=(24, 24), spp=1)
     assert np.array_equal(a, b)
+
+
+def test_scatter_keywords_change_the_image():
+    r = gigavox.Renderer(gigavox.scene("noise", levels=3), backend="cpu")
+    lit = np.asarray(r.render(size=(32, 32), spp=1, shading="scatter"))
+    assert lit[..., 3].any() and lit[..., :3].any()
+    assert not np.array_equal(lit, np.asarray(r.render(size=(32, 32), spp=1)))
+    off = np.asarray(r.render(size=(32, 32), spp=1, shading="scatter", shadow_cone=None))
+    np.testing.assert_array_equal(off, np.asarray(r.render(size=(32, 32), spp=1, shading="scatter",
+                                                           shadow_cone="off")))
+    assert off[..., :3].astype(int).sum() > lit[..., :3].astype(int).sum(), "shadows darken"
+    red = np.asarray(r.render(size=(32, 32), spp=1, shading="scatter", light=(-1, 0.5, 0.2, 1, 0, 0),
+                              ambient=0))
+    assert not red[..., 1:3].any() and red[..., 0].any(), "a red light without ambient lights only red"
+    # An interactive frame takes the same keywords.
+    frame = r.frame(size=(32, 32), shading="scatter", phase=-0.5, emission=1.0)
+    assert frame.shape == (32, 32, 4)

@@ -76,6 +76,33 @@ def _floats(value: Any, count: int, message: str) -> List[float]:
     return out
 
 
+def _light(light: Any) -> Optional[List[float]]:
+    """A render's ``light`` as three or six floats (None stays None); the native side checks the count
+    and the ranges."""
+    if light is None:
+        return None
+    try:
+        return [float(v) for v in light]
+    except (TypeError, ValueError):
+        raise ArgumentError(f"light must be (x, y, z) or (x, y, z, r, g, b), got {light!r}") from None
+
+
+def _number(value: Any, what: str) -> float:
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        raise ArgumentError(f"{what} must be a number, got {value!r}") from None
+
+
+def _shadow_cone(cone: Any) -> Optional[float]:
+    """``shadow_cone`` in degrees, or None for no shadows (``None`` or ``"off"``)."""
+    if cone is None or (isinstance(cone, str) and cone.strip().lower() == "off"):
+        return None
+    if isinstance(cone, str):
+        raise ArgumentError(f'shadow_cone must be an angle in degrees, None or "off", got {cone!r}')
+    return _number(cone, "shadow_cone")
+
+
 def _window(window: Any) -> Optional[Tuple[float, float]]:
     """A render's ``window`` as ``(lo, hi)`` floats (None stays None)."""
     if window is None:
@@ -677,7 +704,8 @@ class Renderer:
 
     def _call(self, interactive: bool, camera: Optional[Camera], size: Tuple[int, int], tf: Any, window: Any,
               shading: str, spp: int, lod_bias: float, step: float, termination: float, background: Any,
-              depth_opacity: float, max_passes: int, dtype: Any, depth: bool):
+              depth_opacity: float, lights: Tuple[Any, Any, Any, Any, Any], max_passes: int, dtype: Any,
+              depth: bool):
         if camera is not None and not isinstance(camera, Camera):
             raise ArgumentError(f"camera must be a gigavox.Camera, got {type(camera).__name__}")
         try:
@@ -689,6 +717,11 @@ class Renderer:
         elif tf is not None and not isinstance(tf, (str, list, tuple)):
             raise ArgumentError(f"tf must be a TransferFunction, a preset name or a list of points, got {tf!r}")
         window = _window(window)
+        light, ambient, phase, emission, shadow_cone = lights
+        light = _light(light)
+        ambient, phase, emission = (_number(v, k) for v, k in ((ambient, "ambient"), (phase, "phase"),
+                                                                (emission, "emission")))
+        shadow_cone = _shadow_cone(shadow_cone)
         if background is not None:
             background = _floats(background, 4, "background must be (r, g, b, a) in [0, 1]")
         dt = np.dtype(dtype)
@@ -702,8 +735,9 @@ class Renderer:
             target = tuple(camera.target[i] - o[i] for i in range(3))
             view = (eye, target, camera.up, camera.fov, camera.ortho)
         out = self._inner.render(view, (w, h), tf, window, str(shading), int(spp), float(lod_bias), float(step),
-                                 float(termination), background, float(depth_opacity), int(max_passes),
-                                 dt == np.float32, bool(depth), interactive)
+                                 float(termination), background, float(depth_opacity), light, ambient, phase,
+                                 emission, shadow_cone, int(max_passes), dt == np.float32, bool(depth),
+                                 interactive)
         result = (_as_image(out[0]), out[1]) if depth else _as_image(out)
         if not interactive:
             stats = self.stats or {}
@@ -714,7 +748,10 @@ class Renderer:
     def render(self, camera: Optional[Camera] = None, size: Tuple[int, int] = (512, 512), *, tf: Any = None,
                window: Optional[Tuple[float, float]] = None, shading: str = "phong", spp: int = 4,
                lod_bias: float = 1.0, step: float = 0.5, termination: float = 0.99,
-               background: Optional[Sequence[float]] = None, depth_opacity: float = 0.5, max_passes: int = 100_000,
+               background: Optional[Sequence[float]] = None, depth_opacity: float = 0.5,
+               light: Optional[Sequence[float]] = None, phase: float = _gigavox.DEFAULT_PHASE,
+               ambient: float = _gigavox.DEFAULT_AMBIENT, emission: float = 0.0,
+               shadow_cone: Union[None, float, str] = _gigavox.DEFAULT_SHADOW_CONE, max_passes: int = 100_000,
                dtype: Any = np.uint8, depth: bool = False):
         """A still image converged to full detail: the very still ``gigavox render`` makes (the same
         bytes on the CPU backend). Each pass continues only the rays that stopped where data was not
@@ -728,8 +765,19 @@ class Renderer:
                 the volume's ``default_tf``.
             window: ``(lo, hi)`` in data units, mapped onto the transfer function's [0, 1]; default: the
                 volume's ``default_window``.
-            shading: ``"phong"`` (lit by a headlight from the gradient) or ``"none"`` (emission and
-                absorption only).
+            shading: ``"phong"`` (lit by a headlight from the gradient), ``"none"`` (emission and
+                absorption only) or ``"scatter"`` (single scattering of a directional light with soft
+                shadows: clouds, smoke, fog; the transfer function's colour is the albedo). The next five
+                keywords are scatter's (``gigavox render --shading scatter``'s flags of the same names).
+            light: ``(x, y, z)``, the world direction towards the light, or ``(x, y, z, r, g, b)`` with
+                its colour (radiance per channel, ≥ 0; white 1 lights an isotropic medium with its
+                albedo); default: from over the viewer's right shoulder, white.
+            phase: the Henyey–Greenstein phase function's asymmetry g in (-1, 1): 0 scatters evenly,
+                > 0 forward (clouds glow against the light), < 0 backward.
+            ambient: the unshadowed sky light, a fraction of the albedo, ≥ 0.
+            emission: how strongly the transfer function's colour also emits light of its own, ≥ 0.
+            shadow_cone: the light's angular size in degrees, in [0, 90): 0 hard shadows (the
+                costliest), wider softer and cheaper; ``None`` or ``"off"``: no shadows.
             spp: sub-pixel rays per pixel, 1–1024 (anti-aliasing).
             lod_bias: level of detail: 1 samples voxels about a pixel wide; 2 coarser and faster, 0.5
                 finer. Positive.
@@ -751,18 +799,21 @@ class Renderer:
         ``stats`` attached), ``KeyboardInterrupt`` after the current pass on Ctrl-C.
         """
         return self._call(False, camera, size, tf, window, shading, spp, lod_bias, step, termination, background,
-                          depth_opacity, max_passes, dtype, depth)
+                          depth_opacity, (light, ambient, phase, emission, shadow_cone), max_passes, dtype, depth)
 
     def frame(self, camera: Optional[Camera] = None, size: Tuple[int, int] = (512, 512), *, tf: Any = None,
               window: Optional[Tuple[float, float]] = None, shading: str = "phong", lod_bias: float = 1.0,
               step: float = 0.5, termination: float = 0.99, background: Optional[Sequence[float]] = None,
-              depth_opacity: float = 0.5, dtype: Any = np.uint8, depth: bool = False):
+              depth_opacity: float = 0.5, light: Optional[Sequence[float]] = None,
+              phase: float = _gigavox.DEFAULT_PHASE, ambient: float = _gigavox.DEFAULT_AMBIENT,
+              emission: float = 0.0, shadow_cone: Union[None, float, str] = _gigavox.DEFAULT_SHADOW_CONE,
+              dtype: Any = np.uint8, depth: bool = False):
         """One interactive pass with what is resident (the finest resident ancestor where data is
         missing), then the bricks its rays asked for are produced: call it again (e.g. per displayed
         frame) and the image sharpens. ``stats["convergence"]`` is ``"converged"`` once nothing is
         missing. Parameters as for :meth:`render`."""
         return self._call(True, camera, size, tf, window, shading, 1, lod_bias, step, termination, background,
-                          depth_opacity, 1, dtype, depth)
+                          depth_opacity, (light, ambient, phase, emission, shadow_cone), 1, dtype, depth)
 
 
 class _TextBar:

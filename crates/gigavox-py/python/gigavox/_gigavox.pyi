@@ -9,6 +9,9 @@ import numpy.typing as npt
 
 __version__: str
 PRESETS: List[str]
+DEFAULT_PHASE: float
+DEFAULT_AMBIENT: float
+DEFAULT_SHADOW_CONE: float
 SCENES: List[str]
 
 class Error(Exception):
@@ -86,6 +89,11 @@ class Renderer:
         termination: float,
         background: Optional[Sequence[float]],
         depth_opacity: float,
+        light: Optional[Sequence[float]],
+        ambient: float,
+        phase: float,
+        emission: float,
+        shadow_cone: Optional[float],
         max_passes: int,
         float: bool,
         depth: bool,
@@ -94,7 +102,10 @@ class Renderer:
         """A converged still (or one pass with ``interactive``): (h, w, 4) uint8 straight alpha, or
         float32 premultiplied with ``float``; with ``depth`` also (h, w) float32 distances. The GIL is
         released; calls from several threads take turns; Ctrl-C raises KeyboardInterrupt after the
-        current pass. A still's convergence is in ``stats_json`` (the wrapper raises on it)."""
+        current pass. A still's convergence is in ``stats_json`` (the wrapper raises on it).
+        ``shading`` is "none", "phong" or "scatter"; the light's arguments are scatter's: ``light`` three
+        (direction) or six (direction, colour) floats or None (over the viewer's shoulder),
+        ``shadow_cone`` degrees or None (no shadows)."""
 
 def from_numpy(
     array: npt.NDArray[Any], spacing: Tuple[float, float, float], n: int, brick: int, name: str
