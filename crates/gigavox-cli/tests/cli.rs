@@ -1,39 +1,11 @@
 //! The `gigavox` binary as a user meets it: bad input is one line on stderr and exit code 2, no output
 //! file left behind; good input writes what it says it wrote.
 
-use std::path::PathBuf;
 use std::process::Command;
 
 mod common;
 
-use common::{gigavox, gigavox_ok};
-
-/// A fresh folder per call (tests run in parallel threads of one process).
-fn scratch(name: &str) -> PathBuf {
-    static NEXT: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
-    let n = NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-    let dir = std::env::temp_dir().join(format!("gigavox-cli-{name}-{}-{n}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
-
-/// Exit code 2, exactly one line on stderr mentioning `needle`, and no output image.
-fn assert_user_error(args: &[&str], needle: &str) {
-    let dir = scratch("bad");
-    let out = gigavox(args, &dir);
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(2), "{args:?}: stderr {stderr}");
-    let lines: Vec<&str> = stderr.lines().filter(|l| !l.trim().is_empty()).collect();
-    assert_eq!(lines.len(), 1, "{args:?}: one line expected, got {lines:?}");
-    assert!(
-        stderr.contains(needle),
-        "{args:?}: {stderr:?} lacks {needle:?}"
-    );
-    assert!(!stderr.contains("panicked"), "{args:?}: {stderr}");
-    let leftovers: Vec<_> = std::fs::read_dir(&dir).unwrap().collect();
-    assert!(leftovers.is_empty(), "{args:?} left {leftovers:?}");
-}
+use common::{assert_user_error, gigavox, gigavox_ok, scratch};
 
 #[test]
 fn bad_input_is_one_line_and_exit_code_2() {
