@@ -213,7 +213,8 @@ impl<B: Backend> Session<B> {
     /// With `view.settings.spp = S > 1` the still is supersampled: after the pixel-centre image has
     /// converged, each further sub-pixel position ([`crate::render::subpixel::offset`]) is converged the
     /// same way, and the result is the mean of the `S` images (premultiplied RGBA; depth from the centre
-    /// sample). `max_passes` bounds all passes together. With `spp = 1` the rays start where
+    /// sample). With a lens (`settings.aperture > 0`) each sample also has its own lens point
+    /// ([`crate::render::lens::sample`]). `max_passes` bounds all passes together. With `spp = 1` the rays start where
     /// `settings.subpixel` says (the centre by default).
     pub fn render_still(
         &mut self,
@@ -314,6 +315,12 @@ impl StillRun {
         let mut sample_view = self.view.clone();
         if self.spp > 1 {
             sample_view.settings.subpixel = crate::render::subpixel::offset(k);
+            // With a lens, each sample also starts on its own lens point and its cone covers its share of
+            // the lens (`render::lens`: the shares tile the lens, so the mean is a thin-lens image).
+            let (lens, aperture) =
+                crate::render::lens::sample(k, self.spp, self.view.settings.aperture);
+            sample_view.settings.lens = lens;
+            sample_view.settings.aperture = aperture;
         }
         sample_view.settings.spp = 1;
         self.sample_view = sample_view;

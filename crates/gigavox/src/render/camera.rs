@@ -131,6 +131,7 @@ impl Camera {
             orthographic: matches!(self.projection, Projection::Orthographic { .. }),
             cone_slope,
             cone_base,
+            target_distance: to_target.length(),
         })
     }
 }
@@ -157,6 +158,8 @@ pub struct RayGenerator {
     pub orthographic: bool,
     pub cone_slope: f32,
     pub cone_base: f32,
+    /// `|target − eye|`: the default focus distance of a lens ([`super::lens`]).
+    pub target_distance: f32,
 }
 
 impl RayGenerator {
@@ -182,6 +185,33 @@ impl RayGenerator {
                 origin: self.eye,
                 direction: (self.forward + self.right * sx + self.up * sy).normalize(),
             }
+        }
+    }
+
+    /// [`Self::ray_at`] through a thin lens: the ray starts at `lens` (world units along `right` and `up`
+    /// from where the pinhole ray starts) and passes through the point where the pinhole ray meets the
+    /// focal plane, at depth `focus` along `forward` ([`super::lens`]). `lens = [0, 0]` is the pinhole ray,
+    /// bit for bit.
+    #[inline]
+    pub fn ray_through_lens(
+        &self,
+        px: u32,
+        py: u32,
+        sub: [f32; 2],
+        lens: [f32; 2],
+        focus: f32,
+    ) -> Ray {
+        let pinhole = self.ray_at(px, py, sub);
+        if lens == [0.0, 0.0] {
+            return pinhole;
+        }
+        // The pinhole direction has a positive component along `forward` (the image plane lies ahead).
+        let focal_point =
+            pinhole.origin + pinhole.direction * (focus / pinhole.direction.dot(self.forward));
+        let origin = pinhole.origin + self.right * lens[0] + self.up * lens[1];
+        Ray {
+            origin,
+            direction: (focal_point - origin).normalize(),
         }
     }
 
@@ -249,6 +279,42 @@ mod tests {
         assert!((g.cone(0.0) - 0.5).abs() < 1e-6 && (g.cone(100.0) - 0.5).abs() < 1e-6);
         // Frame 2 wide, 1 high: pixel (0,0) centre at x offset −0.75, y offset +0.25.
         assert!((a.origin.y - 0.75).abs() < 1e-6);
+    }
+
+    #[test]
+    fn lens_rays_meet_the_pinhole_ray_on_the_focal_plane() {
+        for projection in [
+            Projection::Perspective {
+                fov_y_degrees: 40.0,
+            },
+            Projection::Orthographic { width: 2.0 },
+        ] {
+            let cam = Camera {
+                eye: Vec3::new(0.3, 0.2, 4.0),
+                target: Vec3::new(0.5, 0.5, 0.5),
+                up: Vec3::Y,
+                projection,
+            };
+            let g = cam.rays(8, 6).unwrap();
+            assert!((g.target_distance - (cam.target - cam.eye).length()).abs() < 1e-6);
+            let focus = 2.5;
+            for (px, py, sub) in [(0, 0, [0.5, 0.5]), (7, 5, [0.1, 0.9]), (3, 2, [0.5, 0.2])] {
+                let pinhole = g.ray_at(px, py, sub);
+                assert_eq!(g.ray_through_lens(px, py, sub, [0.0, 0.0], focus), pinhole);
+                let lens = g.ray_through_lens(px, py, sub, [0.1, -0.05], focus);
+                assert!((lens.direction.length() - 1.0).abs() < 1e-6);
+                assert!(
+                    (lens.origin - pinhole.origin - g.right * 0.1 + g.up * 0.05).length() < 1e-6
+                );
+                // Both reach depth `focus` (along forward) at the same point.
+                let at_focus = |r: Ray| {
+                    let t =
+                        (focus - (r.origin - g.eye).dot(g.forward)) / r.direction.dot(g.forward);
+                    r.origin + r.direction * t
+                };
+                assert!((at_focus(lens) - at_focus(pinhole)).length() < 1e-5);
+            }
+        }
     }
 
     #[test]

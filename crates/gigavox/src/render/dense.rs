@@ -120,7 +120,14 @@ pub fn render_dense(grid: &dyn VoxelGrid, view: &View) -> (Image, RenderStats) {
     let results: Vec<([f32; 4], f32, u64)> = (0..width * view.height as usize)
         .into_par_iter()
         .map(|i| {
-            let ray = rays.ray_at((i % width) as u32, (i / width) as u32, s.subpixel);
+            // The lens point too (the finest level everywhere: no circle of confusion to widen).
+            let ray = rays.ray_through_lens(
+                (i % width) as u32,
+                (i / width) as u32,
+                s.subpixel,
+                s.lens,
+                s.focus_distance(&rays),
+            );
             let bg = s.background;
             let Some((t_near, t_far)) = intersect_box(&ray, Vec3::ZERO, world_hi) else {
                 return (bg, f32::INFINITY, 0);

@@ -28,8 +28,24 @@
 //!
 //! `λ(t)` costs a logarithm. Inside one node a ray samples along the chord of `λ` between the node's entry
 //! and exit ([`Lod::line`]): linear in `t`, exact at both ends, so the weight is continuous across nodes
-//! and never needs a `ln` per sample. `λ` decreases along a perspective ray (`c` grows), so the weight at
-//! the exit bounds the weights inside.
+//! and never needs a `ln` per sample.
+//!
+//! # A lens: a cone that shrinks, then grows
+//!
+//! With depth of field ([`super::lens`]) the footprint is the pixel cone plus the circle of confusion,
+//! `c(t) = cone_base + cone_slope·t + coc_scale·|t − focus|` with `coc_scale = 2·aperture/focus`
+//! ([`Lod::footprint`]). It is convex in `t` with its minimum at `focus` (where the lens is wider than
+//! the pixel cone), so `λ` rises up to the focal distance and falls beyond it: it is *unimodal*, no longer
+//! monotone. Without a lens `λ` only falls along a ray, and the casters used that: the weight at a node's
+//! exit bounded the weights inside, the entry's level was the finest wanted inside. With a lens:
+//! - a data node's march is cut into *pieces* ([`Lod::piece_end`]) at the focal distance and where the
+//!   rising `λ` passes the node's own level (so the ray descends again to the finer level it now wants);
+//!   inside a piece `λ` and its chord are monotone, so their extremes are at the piece's ends;
+//! - [`Lod::coarsest_on`] and [`Lod::finest_on`] give those extremes: the parent brick is idle if the
+//!   fine weight is 1 at both ends, the march step and the noise follow the finer end.
+//!
+//! Without a lens every one of these is the old expression (the exit's level, the entry's level, no
+//! cut), evaluated the same way: the pinhole images are unchanged bit for bit.
 
 use glam::Vec3;
 
@@ -44,6 +60,9 @@ pub const MAX_LEVELS: usize = 24;
 /// How many levels coarser than "voxel = footprint" a ray samples; see the module docs.
 pub const LOD_SHIFT: f32 = 0.5;
 
+/// `ln` of a footprint larger than any scene's ([`Lod::piece_end`]); the GPU's prelude has the same.
+pub const MAX_FOOTPRINT_EXPONENT: f32 = 80.0;
+
 /// Stands in for an unbounded level (a zero footprint): far above any tree's finest level, and finite
 /// so that the GPU never sees an infinity in a uniform.
 const UNBOUNDED_LEVEL: f32 = 1.0e6;
@@ -57,6 +76,11 @@ pub struct Lod {
     pub inv_ln_n: f32,
     pub cone_base: f32,
     pub cone_slope: f32,
+    /// `2·aperture/focus`: the circle of confusion's growth per unit of distance from the focal plane
+    /// (0 without a lens; [`super::lens`]).
+    pub coc_scale: f32,
+    /// The focus distance (> 0).
+    pub focus: f32,
     /// The finest level of the tree's data.
     pub finest: u32,
     /// `λ` never exceeds it: `finest`, or `finest + octaves` with amplification ([`super::amplify`]),
@@ -96,6 +120,7 @@ impl Lod {
             UNBOUNDED_LEVEL
         };
         let cap = tree.finest_level() + settings.amplify.virtual_levels(&tree);
+        let focus = settings.focus_distance(rays);
         let mut level_step = [0.0; MAX_LEVELS];
         let finest_voxel = info.voxel_world_size(tree.finest_level());
         for (level, step) in level_step.iter_mut().enumerate().take(cap as usize + 1) {
@@ -117,6 +142,8 @@ impl Lod {
             inv_ln_n,
             cone_base: rays.cone_base,
             cone_slope: rays.cone_slope,
+            coc_scale: lens_coc_scale(settings.aperture, focus),
+            focus,
             finest: tree.finest_level(),
             cap,
             level_step,
@@ -124,10 +151,29 @@ impl Lod {
         }
     }
 
+    /// The footprint `c(t)` of a pixel at distance `t`: its cone ([`RayGenerator::cone`]) plus, with a lens,
+    /// the circle of confusion `coc_scale·|t − focus|` (see the module docs). The one definition; the
+    /// WGSL `cone` is its port.
+    #[inline]
+    pub fn footprint(&self, t: f32) -> f32 {
+        let pixel = self.cone_base + self.cone_slope * t;
+        if self.coc_scale > 0.0 {
+            pixel + self.coc_scale * (t - self.focus).abs()
+        } else {
+            pixel
+        }
+    }
+
+    /// Whether a lens widens the cone, making `λ` unimodal instead of non-increasing along a ray.
+    #[inline]
+    pub fn has_lens(&self) -> bool {
+        self.coc_scale > 0.0
+    }
+
     /// The continuous level `λ(t)` (see the module docs); the cap where the cone is empty.
     #[inline]
     pub fn level(&self, t: f32) -> f32 {
-        let cone = self.cone_base + self.cone_slope * t;
+        let cone = self.footprint(t);
         if cone <= 0.0 {
             return self.cap as f32;
         }
@@ -163,15 +209,88 @@ impl Lod {
         }
     }
 
+    /// Where the piece of a data node of `node_level` that a ray enters at `t` ends, the node's own exit
+    /// being `exit`: `exit` without a lens. With one the piece ends at the focal distance (the cusp of
+    /// `λ`) or sooner where `λ` crosses a level that makes its chord a poor fit: rising before the focus,
+    /// where it exceeds `node_level` (the ray wants a finer node; the next descent finds it); falling
+    /// after it, where it drops below `node_level − 1` (the fine weight reaches 0: the parent is the node
+    /// wanted); and where the raw `λ` crosses the cap, where the capped one bends. So inside a piece `λ`
+    /// is monotone and spans at most one level, as inside a node without a lens, and its chord stays
+    /// close (see the module docs). A node coarser than wanted (children not resident, or none) is cut
+    /// the same way; its re-descents find it again.
+    #[inline]
+    pub fn piece_end(&self, t: f32, exit: f32, node_level: u32) -> f32 {
+        if !self.has_lens() {
+            return exit;
+        }
+        let mut end = exit;
+        let mut cut = |t_cross: f32| {
+            if t_cross > t && t_cross < end {
+                end = t_cross;
+            }
+        };
+        // On either side of the focus the footprint is linear, c(t) = c0 + s·t; λ(t) crosses L where
+        // c(t) = N^(offset − L) (`level_footprint`).
+        if t < self.focus {
+            cut(self.focus);
+            let s = self.cone_slope - self.coc_scale;
+            if s < 0.0 {
+                let c0 = self.cone_base + self.coc_scale * self.focus;
+                cut((self.level_footprint(node_level) - c0) / s);
+                cut((self.level_footprint(self.cap) - c0) / s);
+            }
+        } else {
+            let s = self.cone_slope + self.coc_scale;
+            let c0 = self.cone_base - self.coc_scale * self.focus;
+            cut((self.level_footprint(self.cap) - c0) / s);
+            if node_level > 0 {
+                cut((self.level_footprint(node_level - 1) - c0) / s);
+            }
+        }
+        end
+    }
+
+    /// The footprint at which `λ = level` (before the cap): `N^(level_offset − level)`. The exponent is
+    /// capped so that no infinity arises (WGSL does not promise IEEE ones): a footprint of e^80 is never
+    /// reached, so the cap changes no cut.
+    #[inline]
+    fn level_footprint(&self, level: u32) -> f32 {
+        ((self.level_offset - level as f32) / self.inv_ln_n)
+            .min(MAX_FOOTPRINT_EXPONENT)
+            .exp()
+    }
+
+    /// The coarsest (lowest) value of `line` over `[t0, t1]`, a piece ([`Self::piece_end`]): the exit's
+    /// without a lens (the level only coarsens along the ray), else the lower end's (monotone in a piece).
+    #[inline]
+    pub fn coarsest_on(&self, line: &LodLine, t0: f32, t1: f32) -> f32 {
+        if self.has_lens() {
+            line.level(t0).min(line.level(t1))
+        } else {
+            line.level(t1)
+        }
+    }
+
+    /// The finest (highest) value of `line` over a piece `[t0, t1]`: the entry's without a lens, else the
+    /// higher end's.
+    #[inline]
+    pub fn finest_on(&self, line: &LodLine, t0: f32, t1: f32) -> f32 {
+        if self.has_lens() {
+            line.level(t0).max(line.level(t1))
+        } else {
+            line.level(t0)
+        }
+    }
+
     /// World step length of `level`.
     #[inline]
     pub fn step(&self, level: u32) -> f32 {
         self.level_step[level as usize]
     }
 
-    /// The step inside a data node of `node_level` entered at continuous level `level`: the node's own
-    /// level's, or, for a finest-level node sampled past the finest level (amplification), the virtual
-    /// level's the entry wants. The level only coarsens along a ray, so the entry's is the finest needed.
+    /// The step inside a data node of `node_level` whose finest continuous level on the piece marched is
+    /// `level` ([`Self::finest_on`]: the entry's without a lens): the node's own level's, or, for a
+    /// finest-level node sampled past the finest level (amplification), the virtual level's that wants.
     #[inline]
     pub fn march_step(&self, node_level: u32, level: f32) -> f32 {
         if node_level == self.finest && level > self.finest as f32 {
@@ -179,6 +298,17 @@ impl Lod {
         } else {
             self.step(node_level)
         }
+    }
+}
+
+/// `2·aperture/focus`, 0 for the pinhole (aperture 0) or a focus that is not a positive finite number
+/// (the options refuse those; a renderer given one anyway draws the pinhole image).
+fn lens_coc_scale(aperture: f32, focus: f32) -> f32 {
+    let scale = 2.0 * aperture / focus;
+    if aperture > 0.0 && focus > 0.0 && scale.is_finite() {
+        scale
+    } else {
+        0.0
     }
 }
 

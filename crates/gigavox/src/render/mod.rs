@@ -7,6 +7,7 @@ pub mod camera;
 pub mod caster;
 pub mod cell_entries;
 pub mod dense;
+pub mod lens;
 pub mod lod;
 pub mod pixel_tiles;
 pub mod recent_descents;
@@ -52,6 +53,18 @@ pub struct RenderSettings {
     pub spp: u32,
     /// Perlin-noise detail below the data's finest level ([`amplify`]); off by default.
     pub amplify: amplify::Amplify,
+    /// Depth of field ([`lens`]): the radius, in world units, of the thin lens whose circle of confusion
+    /// widens each ray's cone (the level of detail blurs out-of-focus regions with the mipmaps). 0 is
+    /// the pinhole camera, bit for bit. A still's sample views cover a share of the lens each
+    /// ([`lens::sample`]).
+    pub aperture: f32,
+    /// The focus distance along the view direction, in world units (> 0); `None`: the distance from the
+    /// eye to the camera's target.
+    pub focus: Option<f32>,
+    /// Where on the lens a ray starts, in world units along the camera's right and up axes; `[0, 0]`
+    /// (the centre, the pinhole ray) by default. A still with `spp > 1` sets it per sample, like
+    /// `subpixel`.
+    pub lens: [f32; 2],
 }
 
 impl Default for RenderSettings {
@@ -66,7 +79,18 @@ impl Default for RenderSettings {
             subpixel: [0.5, 0.5],
             spp: 1,
             amplify: amplify::Amplify::OFF,
+            aperture: 0.0,
+            focus: None,
+            lens: [0.0, 0.0],
         }
+    }
+}
+
+impl RenderSettings {
+    /// The focus distance for a camera whose rays are `rays`: `focus`, or the eye's distance to the
+    /// target.
+    pub fn focus_distance(&self, rays: &camera::RayGenerator) -> f32 {
+        self.focus.unwrap_or(rays.target_distance)
     }
 }
 

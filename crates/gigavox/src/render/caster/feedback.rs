@@ -100,11 +100,13 @@ impl FrameConstants<'_> {
     /// In a still pass: whether everything the ray wants at this descent is resident — the node the level
     /// of detail asks for, its own brick, and its parent's brick if the blend inside the node uses it.
     /// When the parent's brick is missing it is requested here, with the rest, so both arrive together.
-    /// `line` is the node's level line, made once per data descent for this check and the march.
+    /// `line` is the node's level line over the piece `[t, exit]` the ray marches next
+    /// ([`crate::render::lod::Lod::piece_end`]), made once per data descent for this check and the march.
     pub(super) fn all_resident(
         &self,
         descent: &Descent,
         line: Option<&LodLine>,
+        t: f32,
         exit: f32,
         scratch: &mut Scratch,
     ) -> bool {
@@ -113,9 +115,12 @@ impl FrameConstants<'_> {
             Located::Uniform { .. } => true,
             Located::Data { coarse, .. } => {
                 let level = descent.level;
-                // `line` is the data node's level line (the caller makes one for every data descent).
-                let needs_coarse =
-                    level > 0 && line.is_some_and(|l| fine_weight(l.level(exit), level) < 1.0);
+                // `line` is the data node's level line over the piece `[t, exit]` (the caller makes one
+                // for every data descent); its coarsest end decides whether the blend reads the parent.
+                let needs_coarse = level > 0
+                    && line.is_some_and(|l| {
+                        fine_weight(self.lod.coarsest_on(l, t, exit), level) < 1.0
+                    });
                 let coarse_missing = needs_coarse && coarse.is_none();
                 if coarse_missing && let Some((parent, false)) = descent.parent {
                     self.request(parent, RequestKind::Brick, Mode::Still, scratch);

@@ -64,14 +64,21 @@ impl<'d> FrameConstants<'d> {
             let (descent, new) = self.locate(p, level_wanted, mode, recent, scratch);
             let exit =
                 exit_distance(ray.origin, ray.inv_dir, descent.lo, descent.size).min(ray.t_far);
+            let is_data = matches!(descent.located, Located::Data { .. });
+            // With a lens the level is not monotone along the ray: a data node is marched in pieces on
+            // which it is (`Lod::piece_end`; the node's exit without a lens).
+            let exit = if is_data {
+                self.lod.piece_end(m.t, exit, descent.level)
+            } else {
+                exit
+            };
             // The level along the ray inside a data node: its chord, exact at entry and exit.
-            let line = matches!(descent.located, Located::Data { .. })
-                .then(|| self.lod.line_from(level_wanted, m.t, exit));
+            let line = is_data.then(|| self.lod.line_from(level_wanted, m.t, exit));
             match mode {
                 // A reused descent was stamped when it was new, this frame.
                 Mode::Frame if new => self.stamp_descent(descent, mode, scratch),
                 Mode::Frame => {}
-                Mode::Still if !self.all_resident(descent, line.as_ref(), exit, scratch) => {
+                Mode::Still if !self.all_resident(descent, line.as_ref(), m.t, exit, scratch) => {
                     // Stop before sampling anything here; what the ray needs to go on stays protected.
                     self.stamp_descent(descent, mode, scratch);
                     *state = m.stopped(self, p);
@@ -106,7 +113,13 @@ impl<'d> FrameConstants<'d> {
     /// misses the box.
     #[inline]
     fn tree_ray(&self, px: u32, py: u32) -> Option<TreeRay> {
-        let ray = self.rays.ray_at(px, py, self.settings.subpixel);
+        let ray = self.rays.ray_through_lens(
+            px,
+            py,
+            self.settings.subpixel,
+            self.settings.lens,
+            self.lod.focus,
+        );
         let (t_near, t_far) = intersect_box(&ray, Vec3::ZERO, self.world_hi)?;
         let dir = ray.direction * self.tree_from_world;
         Some(TreeRay {

@@ -102,7 +102,8 @@ impl LastData<'_> {
 }
 
 /// A data node as a ray enters it: the brick to sample (`fine`), its parent's for the blend, the level
-/// of detail along the ray inside, and where the ray leaves it.
+/// of detail along the ray inside, and where the ray leaves it (or the piece of it marched now, with a
+/// lens: `Lod::piece_end`).
 pub(super) struct DataNode<'d> {
     pub(super) fine: BrickRef<'d>,
     pub(super) coarse: Option<BrickRef<'d>>,
@@ -137,12 +138,15 @@ impl<'d> FrameConstants<'d> {
         scratch: &mut Scratch,
     ) -> ControlFlow<()> {
         let done_opacity = self.settings.termination_opacity;
-        let step = self.lod.march_step(fine.level, line.level(m.t));
-        // Noise may apply somewhere inside (the level only coarsens along the ray).
-        let noisy = self.amplify.active(fine.level, line.level(m.t));
-        // The level of detail only coarsens along a ray: if the fine level's weight is still 1 where the
-        // ray leaves the node, no sample here blends, and the coarse brick is idle.
-        let coarse = coarse.filter(|_| fine_weight(line.level(exit), fine.level) < 1.0);
+        // On the piece `[m.t, exit]` the level is monotone (`Lod::piece_end`; without a lens it only
+        // coarsens along the ray): its finest end sets the step and whether noise applies anywhere, and
+        // if the fine level's weight is still 1 at its coarsest end, no sample here blends, and the coarse
+        // brick is idle.
+        let finest = self.lod.finest_on(&line, m.t, exit);
+        let step = self.lod.march_step(fine.level, finest);
+        let noisy = self.amplify.active(fine.level, finest);
+        let coarsest = self.lod.coarsest_on(&line, m.t, exit);
+        let coarse = coarse.filter(|_| fine_weight(coarsest, fine.level) < 1.0);
         let blend = coarse.as_ref().map(|cb| self.blend_cells(&fine, cb));
         let fine_line = self.brick_line(&fine, ray.origin, ray.dir);
         let walk = CellWalk::new(&fine_line, self.brick_size);
