@@ -59,6 +59,8 @@ pub enum Opt {
     Termination,
     Spp,
     Tf,
+    Aperture,
+    Focus,
 }
 
 impl Opt {
@@ -70,6 +72,8 @@ impl Opt {
             Opt::Termination => ("--termination", "termination"),
             Opt::Spp => ("--spp", "spp"),
             Opt::Tf => ("--tf", "tf"),
+            Opt::Aperture => ("--aperture", "aperture"),
+            Opt::Focus => ("--focus", "focus"),
         };
         match naming {
             Naming::Flags => flag,
@@ -85,6 +89,8 @@ pub enum OptionError {
     NotPositive { option: Opt, value: f32 },
     #[error("{}", self.message(Naming::Flags))]
     Termination(f32),
+    #[error("{}", self.message(Naming::Flags))]
+    Aperture(f32),
     #[error("{}", self.message(Naming::Flags))]
     Spp(u32),
     #[error("{}", self.message(Naming::Flags))]
@@ -103,6 +109,10 @@ impl OptionError {
             OptionError::NotPositive { option, value } => format!(
                 "{} must be positive and finite (got {value})",
                 option.name(naming)
+            ),
+            OptionError::Aperture(v) => format!(
+                "{} must be zero or positive and finite (got {v})",
+                Opt::Aperture.name(naming)
             ),
             OptionError::Termination(v) => format!(
                 "{} must be in (0, 1] (got {v})",
@@ -154,6 +164,11 @@ pub struct ViewOptions {
     pub depth_opacity: f32,
     pub spp: u32,
     pub amplify: Option<Amplify>,
+    /// The lens radius in world units (0: the pinhole camera; `RenderSettings::aperture`).
+    pub aperture: f32,
+    /// The focus distance along the view direction in world units; `None`: the eye's distance to the
+    /// target.
+    pub focus: Option<f32>,
 }
 
 impl Default for ViewOptions {
@@ -176,6 +191,8 @@ impl Default for ViewOptions {
             depth_opacity: 0.5,
             spp: crate::render::subpixel::DEFAULT_STILL_SPP,
             amplify: None,
+            aperture: 0.0,
+            focus: None,
         }
     }
 }
@@ -197,6 +214,17 @@ impl ViewOptions {
         }
         if !(1..=MAX_SPP).contains(&self.spp) {
             return Err(OptionError::Spp(self.spp));
+        }
+        if !(self.aperture >= 0.0 && self.aperture.is_finite()) {
+            return Err(OptionError::Aperture(self.aperture));
+        }
+        if let Some(value) = self.focus
+            && !(value > 0.0 && value.is_finite())
+        {
+            return Err(OptionError::NotPositive {
+                option: Opt::Focus,
+                value,
+            });
         }
         Ok(())
     }
@@ -277,6 +305,9 @@ pub fn build_view(o: &ViewOptions, info: &VolumeInfo, look: &Look) -> Result<Vie
             subpixel: [0.5, 0.5],
             spp: o.spp,
             amplify: o.amplify.unwrap_or_default(),
+            aperture: o.aperture,
+            focus: o.focus,
+            lens: [0.0, 0.0],
         },
     })
 }
