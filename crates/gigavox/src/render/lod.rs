@@ -401,6 +401,66 @@ mod tests {
     }
 
     #[test]
+    fn with_a_lens_the_pieces_are_monotone_and_span_at_most_a_level() {
+        let tree = TreeShape::new(2, 8, 8).unwrap();
+        let info = VolumeInfo::unit_cube("test", tree);
+        let rays = Camera::framing(Vec3::ONE).rays(256, 256).unwrap();
+        let focus = 2.0;
+        let settings = RenderSettings {
+            aperture: 0.05,
+            focus: Some(focus),
+            ..Default::default()
+        };
+        let lod = Lod::new(&info, &settings, &rays);
+        assert!(lod.has_lens() && lod.focus == focus);
+        // The footprint: the cone plus the circle of confusion, smallest at the focus.
+        assert_eq!(lod.footprint(focus), rays.cone(focus));
+        assert!((lod.footprint(1.0) - rays.cone(1.0) - 0.05).abs() < 1e-6);
+        assert!(lod.level(1.5) < lod.level(focus) && lod.level(3.0) < lod.level(focus));
+        // March a ray through pieces, each piece in a node at the level the descent wants at its entry.
+        let (mut t, far) = (0.5f32, 6.0f32);
+        let mut crossed_focus = false;
+        while t < far {
+            let level = lod.target_level(t).min(lod.finest);
+            let end = lod.piece_end(t, far, level);
+            assert!(end > t);
+            crossed_focus |= end == focus;
+            let samples: Vec<f32> = (0..=32)
+                .map(|k| lod.level(t + (end - t) * k as f32 / 32.0))
+                .collect();
+            let rising = samples.windows(2).all(|w| w[1] >= w[0] - 1e-5);
+            let falling = samples.windows(2).all(|w| w[1] <= w[0] + 1e-5);
+            assert!(rising || falling, "[{t}, {end}]: {samples:?}");
+            let (lo, hi) = samples
+                .iter()
+                .fold((f32::MAX, f32::MIN), |(a, b), &l| (a.min(l), b.max(l)));
+            // At most one level, apart from the last piece, which runs to the ray's end.
+            assert!(
+                hi - lo <= 1.0 + 1e-4 || end == far,
+                "[{t}, {end}]: {lo}..{hi}"
+            );
+            let line = lod.line(t, end);
+            assert_eq!(
+                lod.coarsest_on(&line, t, end),
+                line.level(t).min(line.level(end))
+            );
+            assert_eq!(
+                lod.finest_on(&line, t, end),
+                line.level(t).max(line.level(end))
+            );
+            t = end + 1e-4;
+        }
+        assert!(crossed_focus);
+        // Without a lens, nothing is cut and the old ends are used.
+        let pinhole = Lod::new(&info, &RenderSettings::default(), &rays);
+        assert!(!pinhole.has_lens());
+        assert_eq!(pinhole.piece_end(1.0, 3.0, 4), 3.0);
+        let line = pinhole.line(1.0, 3.0);
+        assert_eq!(pinhole.coarsest_on(&line, 1.0, 3.0), line.level(3.0));
+        assert_eq!(pinhole.finest_on(&line, 1.0, 3.0), line.level(1.0));
+    }
+
+    #[test]
     fn blend_weight_is_continuous_along_a_ray_across_nodes_and_levels() {
         for n in [2u32, 3] {
             let (lod, _) = make_lod(n, Camera::framing(Vec3::ONE), 512, 1.0);
