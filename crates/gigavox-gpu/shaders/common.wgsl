@@ -63,6 +63,12 @@ struct FrameUniforms {
     cells_per_brick: u32,
     pad0: u32,
     pad1: u32,
+    // Depth of field (gigavox::render::lens): where on the lens the rays start (RenderSettings::lens,
+    // world units along right and up), the focus distance and Lod::coc_scale (0: the pinhole).
+    lens_x: f32,
+    lens_y: f32,
+    focus: f32,
+    coc_scale: f32,
     // World step length per level, four levels per vec4.
     level_step: array<vec4<f32>, LEVEL_STEP_VEC4S>,
 }

@@ -14,6 +14,7 @@ use gigavox::node::{
 };
 use gigavox::pool::RequestKind;
 use gigavox::render::amplify::{GAIN, OCTAVE_SEED};
+use gigavox::render::lod::MAX_FOOTPRINT_EXPONENT;
 use gigavox::render::shading::{AMBIENT, DIFFUSE, MIN_GRADIENT_SQUARED, SHININESS, SPECULAR};
 use gigavox::render::transfer::TABLE_SIZE;
 
@@ -184,6 +185,7 @@ const NO_DEPTH: f32 = {NO_DEPTH:?};
 const NO_PIXEL: u32 = {NO_PIXEL:#x}u;
 const MAX_RAY_ITERATIONS: u32 = {MAX_RAY_ITERATIONS}u;
 const MAX_LEVELS: u32 = {MAX_LEVELS}u;
+const MAX_FOOTPRINT_EXPONENT: f32 = {MAX_FOOTPRINT_EXPONENT:?};
 const LEVEL_STEP_VEC4S: u32 = {LEVEL_STEP_VEC4S}u;
 const STAT_RAYS: u32 = {STAT_RAYS}u;
 const STAT_SAMPLES: u32 = {STAT_SAMPLES}u;

@@ -81,6 +81,12 @@ gpu_struct! {
         /// Keep `level_step` at a multiple of 16 bytes, where WGSL puts an array of vec4.
         pub pad0: u32,
         pub pad1: u32,
+        /// Depth of field: `RenderSettings::lens` (world units along `right` and `up`), the focus distance
+        /// and `Lod::coc_scale` (0: the pinhole camera).
+        pub lens_x: f32,
+        pub lens_y: f32,
+        pub focus: f32,
+        pub coc_scale: f32,
         pub level_step: [[f32; 4]; LEVEL_STEP_VEC4S],
     }
 }

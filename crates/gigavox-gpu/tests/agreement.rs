@@ -1,7 +1,8 @@
 //! The GPU image equals the CPU backend's (the oracle) for the same producer, scene, camera, transfer
 //! function and level of detail, both converged with `Session::render_still`: gigavox's sponge, noise
 //! cloud, SDF shells and a raw integer volume, N=2 and N=3, perspective and orthographic, shading on and
-//! off; noise amplification past the finest level; an instanced grid.
+//! off; noise amplification past the finest level; an instanced grid; depth of field (cones and lens
+//! samples), and its aperture 0 as the pinhole image bit for bit.
 
 mod common;
 
@@ -149,4 +150,55 @@ fn instanced_noise_n2() {
     let source = producer(Scene::Noise, 2);
     let instanced = InstanceProducer::new(source, [2, 2, 2]).expect("instance grid");
     agree_with(Scene::Noise, Arc::new(instanced), "N=2 ×2×2", |_| {});
+}
+
+/// Depth of field: a lens focused inside the volume, so that rays cross both the shrinking and the
+/// growing branch of the cone (pieces cut at the focus), with one sample (cones alone) and with three
+/// (lens samples too).
+#[test]
+fn depth_of_field_sponge_n3_and_noise_n2() {
+    for (scene, n) in [(Scene::Sponge, 3), (Scene::Noise, 2)] {
+        let p = producer(scene, n);
+        let extent = p.info().world_extent().length();
+        for spp in [1, 3] {
+            agree_with(scene, p.clone(), &format!("N={n} lens spp={spp}"), |view| {
+                let to_target = (view.camera.target - view.camera.eye).length();
+                view.settings.aperture = 0.03 * extent;
+                view.settings.focus = Some(to_target - 0.15 * extent);
+                view.settings.spp = spp;
+            });
+        }
+    }
+}
+
+/// Aperture 0 draws the pinhole image on the GPU too, bit for bit, wherever the focus is.
+#[test]
+fn aperture_zero_is_the_gpu_pinhole_image_bit_for_bit() {
+    let Some(gpu) = common::gpu() else { return };
+    let p = producer(Scene::Sponge, 3);
+    let info = p.info().clone();
+    let layout = layout(gpu, &info.tree, 16 << 20);
+    for orthographic in [false, true] {
+        let mut pinhole = view(Scene::Sponge, &info, orthographic, Shading::Phong);
+        pinhole.settings.spp = 2;
+        let render = |v: &View| {
+            let backend = GpuBackend::new(info.clone(), layout, gpu).expect("gpu backend");
+            still(p.clone(), backend, v).image
+        };
+        let reference = render(&pinhole);
+        for focus in [Some(0.5), Some(40.0)] {
+            let mut v = pinhole.clone();
+            v.settings.aperture = 0.0;
+            v.settings.focus = focus;
+            assert_eq!(
+                render(&v),
+                reference,
+                "ortho={orthographic} focus={focus:?}"
+            );
+        }
+        // And a lens changes it.
+        let mut lens = pinhole.clone();
+        lens.settings.aperture = 0.05 * info.world_extent().length();
+        assert_ne!(render(&lens).rgba, reference.rgba, "ortho={orthographic}");
+    }
 }

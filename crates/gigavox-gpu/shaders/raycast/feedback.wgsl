@@ -38,7 +38,7 @@ fn all_resident(d: Descent, t: f32, exit: f32) -> bool {
     if d.kind == LOCATED_UNIFORM {
         return true;
     }
-    let needs_coarse = d.level > 0u && lod_fine_weight(lod_line_level(lod_line(t, exit), exit), d.level) < 1.0;
+    let needs_coarse = d.level > 0u && lod_fine_weight(lod_coarsest_on(lod_line(t, exit), t, exit), d.level) < 1.0;
     let coarse_missing = needs_coarse && !d.coarse.valid;
     if coarse_missing && d.has_parent && !d.parent_has_brick {
         request(d.parent_index, REQUEST_BRICK);

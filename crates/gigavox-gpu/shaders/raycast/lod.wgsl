@@ -50,7 +50,69 @@ fn lod_fine_weight(level: f32, fine_level: u32) -> f32 {
     return clamp(level - (f32(fine_level) - 1.0), 0.0, 1.0);
 }
 
-// lod::Lod::march_step: the step inside a data node of node_level entered at continuous level `level`.
+// lod::Lod::has_lens: λ is unimodal along a ray (rises to the focus, then falls) instead of non-increasing.
+fn lod_has_lens() -> bool {
+    return frame.coc_scale > 0.0;
+}
+
+// lod::Lod::level_footprint: the footprint at which λ = level, N^(level_offset − level).
+fn lod_level_footprint(level: u32) -> f32 {
+    return exp(min((frame.level_offset - f32(level)) / frame.inv_ln_n, MAX_FOOTPRINT_EXPONENT));
+}
+
+// lod::Lod::piece_end: where the piece of a data node of node_level entered at t ends: its exit without a
+// lens; else at the focus, or sooner where λ crosses node_level rising, node_level − 1 falling, or the
+// cap, so that λ is monotone and spans at most one level inside.
+fn lod_piece_end(t: f32, exit: f32, node_level: u32) -> f32 {
+    if !lod_has_lens() {
+        return exit;
+    }
+    var end = exit;
+    if t < frame.focus {
+        end = lod_cut(t, end, frame.focus);
+        let s = frame.cone_slope - frame.coc_scale;
+        if s < 0.0 {
+            let c0 = frame.cone_base + frame.coc_scale * frame.focus;
+            end = lod_cut(t, end, (lod_level_footprint(node_level) - c0) / s);
+            end = lod_cut(t, end, (lod_level_footprint(frame.level_cap) - c0) / s);
+        }
+    } else {
+        let s = frame.cone_slope + frame.coc_scale;
+        let c0 = frame.cone_base - frame.coc_scale * frame.focus;
+        end = lod_cut(t, end, (lod_level_footprint(frame.level_cap) - c0) / s);
+        if node_level > 0u {
+            end = lod_cut(t, end, (lod_level_footprint(node_level - 1u) - c0) / s);
+        }
+    }
+    return end;
+}
+
+// The piece end `end` cut at t_cross if that lies strictly inside (t, end).
+fn lod_cut(t: f32, end: f32, t_cross: f32) -> f32 {
+    if t_cross > t && t_cross < end {
+        return t_cross;
+    }
+    return end;
+}
+
+// lod::Lod::coarsest_on: the lowest value of `line` over a piece [t0, t1].
+fn lod_coarsest_on(line: LodLine, t0: f32, t1: f32) -> f32 {
+    if lod_has_lens() {
+        return min(lod_line_level(line, t0), lod_line_level(line, t1));
+    }
+    return lod_line_level(line, t1);
+}
+
+// lod::Lod::finest_on: the highest value of `line` over a piece [t0, t1].
+fn lod_finest_on(line: LodLine, t0: f32, t1: f32) -> f32 {
+    if lod_has_lens() {
+        return max(lod_line_level(line, t0), lod_line_level(line, t1));
+    }
+    return lod_line_level(line, t0);
+}
+
+// lod::Lod::march_step: the step inside a data node of node_level whose finest continuous level on the
+// piece marched is `level`.
 fn lod_march_step(node_level: u32, level: f32) -> f32 {
     if node_level == frame.finest && level > f32(frame.finest) {
         return level_step(min(lod_target_of(level), frame.level_cap));

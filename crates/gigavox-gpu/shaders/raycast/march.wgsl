@@ -77,7 +77,11 @@ fn march(m: ptr<function, March>, ray: TreeRay) -> bool {
         (*m).budget = (*m).budget - 1u;
         let t = (*m).t;
         let descent = descend(ray.origin + ray.dir * t, lod_level(t), (*m).x_prev, (*m).has_prev);
-        let exit = min(exit_distance(ray.origin, ray.inv_dir, descent.lo, descent.size), ray.t_far);
+        var exit = min(exit_distance(ray.origin, ray.inv_dir, descent.lo, descent.size), ray.t_far);
+        // With a lens a data node is marched in pieces on which the level is monotone (lod_piece_end).
+        if descent.kind == LOCATED_DATA {
+            exit = lod_piece_end(t, exit, descent.level);
+        }
         if frame.still != 0u && !all_resident(descent, t, exit) {
             // Stop before sampling anything here; what the ray needs to go on is stamped as used.
             let p = ray.origin + ray.dir * t;

@@ -177,12 +177,13 @@ fn march_data(m: ptr<function, March>, ray: TreeRay, descent: Descent, exit: f32
     let fine = descent.fine;
     // The level along the ray inside this node: its chord, exact at entry and exit.
     let line = lod_line((*m).t, exit);
-    let step = lod_march_step(fine.level, lod_line_level(line, (*m).t));
-    // Noise may apply somewhere inside (the level only coarsens along the ray).
-    let noisy = amplify_active(fine.level, lod_line_level(line, (*m).t));
-    // No blend at the exit means none inside (the level only coarsens along a ray).
+    // On the piece [m.t, exit] the level is monotone (lod_piece_end; without a lens it only coarsens): its
+    // finest end sets the step and the noise, and no blend at its coarsest end means none inside.
+    let finest = lod_finest_on(line, (*m).t, exit);
+    let step = lod_march_step(fine.level, finest);
+    let noisy = amplify_active(fine.level, finest);
     var coarse = descent.coarse;
-    if lod_fine_weight(lod_line_level(line, exit), fine.level) >= 1.0 {
+    if lod_fine_weight(lod_coarsest_on(line, (*m).t, exit), fine.level) >= 1.0 {
         coarse = no_brick();
     }
     let fine_line = brick_line(fine, ray.origin, ray.dir);

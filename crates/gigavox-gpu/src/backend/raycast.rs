@@ -181,6 +181,10 @@ pub(super) fn frame_uniforms(
         cells_per_brick: layout.cells_per_brick() as u32,
         pad0: 0,
         pad1: 0,
+        lens_x: view.settings.lens[0],
+        lens_y: view.settings.lens[1],
+        focus: lod.focus,
+        coc_scale: lod.coc_scale,
         level_step,
     })
 }
