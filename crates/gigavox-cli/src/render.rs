@@ -118,6 +118,22 @@ pub struct RenderArgs {
     /// air and solid stay as they are. Distant views are unchanged; stills still converge exactly.
     #[arg(long, value_parser = args::amplify, value_name = "A[,SCALE[,OCTAVES]]")]
     pub amplify: Option<gigavox::render::amplify::Amplify>,
+    /// Depth of field: the radius of a thin lens in world units (0, the default, is the pinhole camera).
+    /// Out-of-focus regions are blurred the GigaVoxels way: a pixel's cone widens by the circle of
+    /// confusion 2·A·|t − focus|/focus at distance t, so rays read the coarser mip levels it covers, at no
+    /// extra cost. Stills with --spp > 1 also spread their rays over the lens, so the converged image is a
+    /// thin-lens image.
+    #[arg(
+        long,
+        default_value_t = 0.0,
+        allow_negative_numbers = true,
+        value_name = "A"
+    )]
+    pub aperture: f32,
+    /// Focus distance along the view direction in world units, with --aperture (default: the distance
+    /// from the eye to the target).
+    #[arg(long, allow_negative_numbers = true, value_name = "D")]
+    pub focus: Option<f32>,
     /// Background colour r,g,b,a in [0,1] (default transparent black).
     #[arg(long, value_parser = args::rgba, value_name = "R,G,B,A")]
     pub background: Option<[f32; 4]>,

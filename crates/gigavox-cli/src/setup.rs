@@ -127,6 +127,8 @@ pub fn view_options(a: &RenderArgs) -> ViewOptions {
         depth_opacity: a.depth_opacity,
         spp: a.spp,
         amplify: a.amplify,
+        aperture: a.aperture,
+        focus: a.focus,
     }
 }
 

@@ -55,6 +55,31 @@ fn bad_input_is_one_line_and_exit_code_2() {
         "--lod-bias",
     );
     assert_user_error(&["render", "noise", "--spp", "0", "-o", "x.png"], "--spp");
+    for bad in ["-0.1", "nan", "inf"] {
+        assert_user_error(
+            &["render", "noise", "--aperture", bad, "-o", "x.png"],
+            "--aperture must be zero or positive and finite",
+        );
+    }
+    for bad in ["0", "-2", "inf"] {
+        assert_user_error(
+            &[
+                "render",
+                "noise",
+                "--aperture",
+                "0.1",
+                "--focus",
+                bad,
+                "-o",
+                "x.png",
+            ],
+            "--focus must be positive and finite",
+        );
+    }
+    assert_user_error(
+        &["render", "noise", "--aperture", "wide", "-o", "x.png"],
+        "--aperture",
+    );
     assert_user_error(
         &["render", "noise", "--spp", "5000", "-o", "x.png"],
         "--spp",
