@@ -81,6 +81,22 @@ impl Controller {
         self.move_camera(self.initial)
     }
 
+    /// Sets the lens (`RenderSettings::aperture`, `focus`); true if that changed the view (it is then
+    /// invalidated). Values the options would refuse are ignored.
+    pub fn set_lens(&mut self, aperture: f32, focus: Option<f32>) -> bool {
+        let valid = aperture >= 0.0
+            && aperture.is_finite()
+            && focus.is_none_or(|f| f > 0.0 && f.is_finite());
+        let settings = &mut self.base.settings;
+        if !valid || (settings.aperture, settings.focus) == (aperture, focus) {
+            return false;
+        }
+        settings.aperture = aperture;
+        settings.focus = focus;
+        self.invalidate();
+        true
+    }
+
     /// The view changed otherwise (the transfer function): the refiner starts over.
     pub fn invalidate(&mut self) {
         self.refiner.invalidate();
@@ -199,6 +215,26 @@ mod tests {
             rgba: vec![[0.0; 4]; (w * h) as usize],
             depth: vec![f32::INFINITY; (w * h) as usize],
         }
+    }
+
+    /// The lens controls change the views ordered from then on, and invalidate the one shown; refused
+    /// values and repeats change nothing.
+    #[test]
+    fn the_lens_reaches_the_orders() {
+        let tf = editor();
+        let mut c = Controller::new(view(), 20.0);
+        let generation = c.generation();
+        assert!(!c.set_lens(0.0, None), "the pinhole is the default");
+        assert!(c.set_lens(0.05, Some(2.0)));
+        assert!(c.generation() > generation);
+        assert!(!c.set_lens(0.05, Some(2.0)));
+        assert!(!c.set_lens(-1.0, None) && !c.set_lens(0.1, Some(0.0)));
+        assert!(!c.set_lens(f32::NAN, None));
+        let full = c.full_view(&tf);
+        assert_eq!(
+            (full.settings.aperture, full.settings.focus),
+            (0.05, Some(2.0))
+        );
     }
 
     /// The full view is the base view with the camera now and the editor's tables and window, one ray

@@ -14,6 +14,7 @@ pub mod controller;
 pub mod files;
 pub mod histogram;
 pub mod hud;
+pub mod lens;
 pub mod navigation;
 pub mod pointer;
 pub mod refine;

@@ -53,6 +53,8 @@ pub const KEYS: &[&str] = &[
     "termination",
     "background",
     "amplify",
+    "aperture",
+    "focus",
     "node-pool",
     "brick-pool",
 ];
@@ -106,6 +108,8 @@ impl UrlState {
                 "termination" => v.termination = number(&key, &value)?,
                 "background" => v.background = Some(args::rgba(&value).map_err(with_key)?),
                 "amplify" => v.amplify = Some(args::amplify(&value).map_err(with_key)?),
+                "aperture" => v.aperture = number(&key, &value)?,
+                "focus" => v.focus = Some(number(&key, &value)?),
                 "node-pool" => state.node_pool = Some(args::bytes(&value).map_err(with_key)?),
                 "brick-pool" => state.brick_pool = Some(args::bytes(&value).map_err(with_key)?),
                 _ => {
@@ -151,6 +155,13 @@ impl UrlState {
         }
         if self.view.spp != ViewOptions::default().spp {
             out.push(("spp", self.view.spp.to_string()));
+        }
+        // Depth of field only when on: a pinhole view's link stays as it was.
+        if self.view.aperture > 0.0 {
+            out.push(("aperture", self.view.aperture.to_string()));
+            if let Some(focus) = self.view.focus {
+                out.push(("focus", focus.to_string()));
+            }
         }
         out
     }
@@ -222,6 +233,9 @@ mod tests {
             ("spp=0", "--spp"),
             ("colour=red", "colour"),
             ("brick-pool=12parsecs", "brick-pool"),
+            ("aperture=-0.1", "--aperture"),
+            ("aperture=wide", "aperture"),
+            ("focus=0", "--focus"),
         ] {
             let e = UrlState::parse(q).unwrap_err();
             assert!(e.contains(key), "{q}: {e}");
@@ -257,5 +271,26 @@ mod tests {
             "{cmd}"
         );
         assert!(cmd.contains("--tf bone --window 0,4095"), "{cmd}");
+        assert!(!q.contains("aperture") && !q.contains("focus"), "{q}");
+    }
+
+    #[test]
+    fn the_lens_round_trips_through_the_query_and_the_command() {
+        let s = UrlState::parse("source=sponge&aperture=0.025&focus=2.75").unwrap();
+        assert_eq!((s.view.aperture, s.view.focus), (0.025, Some(2.75)));
+        let camera = Camera::framing(Vec3::ONE);
+        let q = s.query(&camera, None, [0.0, 1.0]);
+        let back = UrlState::parse(&q).unwrap();
+        assert_eq!((back.view.aperture, back.view.focus), (0.025, Some(2.75)));
+        let cmd = s.render_command(&camera, None, [0.0, 1.0]);
+        assert!(cmd.ends_with("--aperture 0.025 --focus 2.75"), "{cmd}");
+        // The focus alone (the default aperture 0) parses, and has nothing to say in a link.
+        let focus_only = UrlState::parse("focus=3").unwrap();
+        assert_eq!(focus_only.view.focus, Some(3.0));
+        assert!(
+            !focus_only
+                .query(&camera, None, [0.0, 1.0])
+                .contains("focus")
+        );
     }
 }

@@ -243,7 +243,15 @@ impl WebApp {
     }
 
     fn side_panel(&mut self, ui: &mut egui::Ui, ctx: &egui::Context) -> bool {
-        let changed = self.tf.ui(ui);
+        let mut changed = self.tf.ui(ui);
+        ui.separator();
+        // The lens is part of the view like the transfer function; the link and the command carry it.
+        if gigavox_viewer::lens::ui(ui, &mut self.controller) {
+            let settings = &self.controller.base().settings;
+            self.state.view.aperture = settings.aperture;
+            self.state.view.focus = settings.focus;
+            changed = true;
+        }
         ui.separator();
         let (tf, window) = (self.tf.spec().map(str::to_owned), self.tf.window());
         if ui.button("Copy link to this view").clicked() {

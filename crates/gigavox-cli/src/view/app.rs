@@ -136,11 +136,13 @@ impl ViewerApp {
     }
 
     fn render_command(&self) -> String {
+        let settings = &self.controller.base().settings;
         command_line::render_command(
             &self.setup.args,
             self.controller.camera(),
             self.setup.tf.window(),
             self.setup.tf.spec(),
+            (settings.aperture, settings.focus),
         )
     }
 
@@ -192,6 +194,9 @@ impl ViewerApp {
     /// The right panel: the transfer-function editor, the camera and screenshot buttons, the HUD.
     fn side_panel(&mut self, ui: &mut egui::Ui, ctx: &egui::Context, tf_changed: &mut bool) {
         *tf_changed |= self.setup.tf.ui(ui);
+        ui.separator();
+        // The lens is part of the view like the transfer function: a change invalidates it.
+        *tf_changed |= gigavox_viewer::lens::ui(ui, &mut self.controller);
         ui.separator();
         if ui.button("Copy camera as `gigavox render`").clicked() {
             let line = self.render_command();

@@ -24,15 +24,19 @@ const DROPPED: &[(&str, bool)] = &[
     ("--ortho", true),
     ("--window", true),
     ("--tf", true),
+    ("--aperture", true),
+    ("--focus", true),
 ];
 
 /// `args` are the arguments after `view`; `tf` the transfer function's preset name or file, `None` when
-/// it was edited and not saved (the command then uses the scene's own and says so).
+/// it was edited and not saved (the command then uses the scene's own and says so); `lens` the panel's
+/// aperture and focus now (printed only when the aperture is not 0, the pinhole).
 pub fn render_command(
     args: &[String],
     camera: &Camera,
     window: [f64; 2],
     tf: Option<&str>,
+    lens: (f32, Option<f32>),
 ) -> String {
     let mut out = vec!["gigavox".to_string(), "render".to_string()];
     let mut i = 0;
@@ -59,6 +63,13 @@ pub fn render_command(
     out.push(format!("--window {},{}", window[0], window[1]));
     if let Some(tf) = tf {
         out.push(format!("--tf {}", quote(tf)));
+    }
+    let (aperture, focus) = lens;
+    if aperture > 0.0 {
+        out.push(format!("--aperture {aperture}"));
+        if let Some(focus) = focus {
+            out.push(format!("--focus {focus}"));
+        }
     }
     out.join(" ")
 }
@@ -104,11 +115,31 @@ mod tests {
                 fov_y_degrees: 35.5,
             },
         };
-        let line = render_command(&args, &camera, [0.0, 1.0], Some("bone"));
+        let line = render_command(&args, &camera, [0.0, 1.0], Some("bone"), (0.0, Some(2.0)));
         assert_eq!(
             line,
             "gigavox render sponge --size 96x96 -o 'my file.png' --eye 0.1,0.2,3 --target 0.5,0.5,0.5 \
              --up 0,1,0 --fov 35.5 --window 0,1 --tf bone"
+        );
+    }
+
+    #[test]
+    fn the_panels_lens_replaces_the_command_lines() {
+        let args: Vec<String> = ["sponge", "--aperture", "0.5", "--focus=9"]
+            .iter()
+            .map(|s| s.to_string())
+            .collect();
+        let camera = Camera::framing(Vec3::ONE);
+        let line = render_command(&args, &camera, [0.0, 1.0], None, (0.02, Some(2.5)));
+        assert!(line.starts_with("gigavox render sponge --eye"), "{line}");
+        assert!(
+            line.ends_with("--window 0,1 --aperture 0.02 --focus 2.5"),
+            "{line}"
+        );
+        let pinhole = render_command(&args, &camera, [0.0, 1.0], None, (0.0, None));
+        assert!(
+            !pinhole.contains("--aperture") && !pinhole.contains("--focus"),
+            "{pinhole}"
         );
     }
 }
