@@ -293,6 +293,7 @@ fn build_request(
     termination: f32,
     background: Option<[f32; 4]>,
     depth_opacity: f32,
+    lens: (f32, Option<f32>),
     max_passes: i64,
 ) -> PyResult<Request> {
     let edge = i64::from(MAX_IMAGE_EDGE);
@@ -350,6 +351,8 @@ fn build_request(
         background,
         depth_opacity,
         spp,
+        aperture: lens.0,
+        focus: lens.1,
         ..ViewOptions::default()
     };
     if let Some((eye, target, up, fov, ortho)) = camera {
@@ -476,7 +479,7 @@ impl Renderer {
     }
 
     /// A converged still (`interactive=False`) or one pass with what is resident (`interactive=True`).
-    #[pyo3(signature = (camera, size, tf, window, shading, spp, lod_bias, step, termination, background, depth_opacity, max_passes, float, depth, interactive))]
+    #[pyo3(signature = (camera, size, tf, window, shading, spp, lod_bias, step, termination, background, depth_opacity, aperture, focus, max_passes, float, depth, interactive))]
     #[allow(clippy::too_many_arguments)]
     fn render<'py>(
         &self,
@@ -492,6 +495,8 @@ impl Renderer {
         termination: f32,
         background: Option<[f32; 4]>,
         depth_opacity: f32,
+        aperture: f32,
+        focus: Option<f32>,
         max_passes: i64,
         float: bool,
         depth: bool,
@@ -510,6 +515,7 @@ impl Renderer {
             termination,
             background,
             depth_opacity,
+            (aperture, focus),
             max_passes,
         )?;
         let info = self.volume.producer.info().clone();

@@ -677,7 +677,8 @@ class Renderer:
 
     def _call(self, interactive: bool, camera: Optional[Camera], size: Tuple[int, int], tf: Any, window: Any,
               shading: str, spp: int, lod_bias: float, step: float, termination: float, background: Any,
-              depth_opacity: float, max_passes: int, dtype: Any, depth: bool):
+              depth_opacity: float, max_passes: int, dtype: Any, depth: bool, aperture: float = 0.0,
+              focus: Optional[float] = None):
         if camera is not None and not isinstance(camera, Camera):
             raise ArgumentError(f"camera must be a gigavox.Camera, got {type(camera).__name__}")
         try:
@@ -702,7 +703,8 @@ class Renderer:
             target = tuple(camera.target[i] - o[i] for i in range(3))
             view = (eye, target, camera.up, camera.fov, camera.ortho)
         out = self._inner.render(view, (w, h), tf, window, str(shading), int(spp), float(lod_bias), float(step),
-                                 float(termination), background, float(depth_opacity), int(max_passes),
+                                 float(termination), background, float(depth_opacity), float(aperture),
+                                 None if focus is None else float(focus), int(max_passes),
                                  dt == np.float32, bool(depth), interactive)
         result = (_as_image(out[0]), out[1]) if depth else _as_image(out)
         if not interactive:
@@ -715,7 +717,7 @@ class Renderer:
                window: Optional[Tuple[float, float]] = None, shading: str = "phong", spp: int = 4,
                lod_bias: float = 1.0, step: float = 0.5, termination: float = 0.99,
                background: Optional[Sequence[float]] = None, depth_opacity: float = 0.5, max_passes: int = 100_000,
-               dtype: Any = np.uint8, depth: bool = False):
+               dtype: Any = np.uint8, depth: bool = False, aperture: float = 0.0, focus: Optional[float] = None):
         """A still image converged to full detail: the very still ``gigavox render`` makes (the same
         bytes on the CPU backend). Each pass continues only the rays that stopped where data was not
         yet in the pools, until every ray is done; then ``spp`` jittered sub-pixel positions are
@@ -742,6 +744,12 @@ class Renderer:
             dtype: ``numpy.uint8`` (straight alpha) or ``numpy.float32`` (premultiplied, unquantised).
             depth: also return the (h, w) float32 world distance at which each ray reached
                 ``depth_opacity`` (inf: never).
+            aperture: depth of field: the radius of a thin lens in world units, ≥ 0 (0: the pinhole
+                camera, as ``--aperture``). A pixel's cone widens by the circle of confusion
+                ``2·aperture·|t − focus|/focus``, so out-of-focus regions read coarser levels (a blur at
+                no extra cost), and with ``spp`` > 1 the rays also spread over the lens.
+            focus: the focus distance along the view direction in world units, positive; default: the
+                distance from the camera's eye to its target (``--focus``).
 
         Returns an :class:`Image` (h, w, 4), or ``(image, depth)`` with ``depth=True``. ``stats`` then
         holds the render's statistics.
@@ -751,18 +759,19 @@ class Renderer:
         ``stats`` attached), ``KeyboardInterrupt`` after the current pass on Ctrl-C.
         """
         return self._call(False, camera, size, tf, window, shading, spp, lod_bias, step, termination, background,
-                          depth_opacity, max_passes, dtype, depth)
+                          depth_opacity, max_passes, dtype, depth, aperture, focus)
 
     def frame(self, camera: Optional[Camera] = None, size: Tuple[int, int] = (512, 512), *, tf: Any = None,
               window: Optional[Tuple[float, float]] = None, shading: str = "phong", lod_bias: float = 1.0,
               step: float = 0.5, termination: float = 0.99, background: Optional[Sequence[float]] = None,
-              depth_opacity: float = 0.5, dtype: Any = np.uint8, depth: bool = False):
+              depth_opacity: float = 0.5, dtype: Any = np.uint8, depth: bool = False, aperture: float = 0.0,
+              focus: Optional[float] = None):
         """One interactive pass with what is resident (the finest resident ancestor where data is
         missing), then the bricks its rays asked for are produced: call it again (e.g. per displayed
         frame) and the image sharpens. ``stats["convergence"]`` is ``"converged"`` once nothing is
         missing. Parameters as for :meth:`render`."""
         return self._call(True, camera, size, tf, window, shading, 1, lod_bias, step, termination, background,
-                          depth_opacity, 1, dtype, depth)
+                          depth_opacity, 1, dtype, depth, aperture, focus)
 
 
 class _TextBar:

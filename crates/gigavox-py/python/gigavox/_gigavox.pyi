@@ -86,6 +86,8 @@ class Renderer:
         termination: float,
         background: Optional[Sequence[float]],
         depth_opacity: float,
+        aperture: float,
+        focus: Optional[float],
         max_passes: int,
         float: bool,
         depth: bool,
