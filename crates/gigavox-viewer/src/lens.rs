@@ -32,10 +32,11 @@ pub fn ui(ui: &mut egui::Ui, controller: &mut Controller) -> bool {
         .on_hover_text("Lens radius in world units (0: pinhole camera)")
         .changed();
     let [lo, hi] = FOCUS_FRACTIONS.map(|f| f * distance);
+    let range = lo.min(focus)..=hi.max(focus);
     ui.add_enabled_ui(aperture > 0.0, |ui| {
         changed |= ui
             .add(
-                egui::Slider::new(&mut focus, lo.min(focus)..=hi.max(focus))
+                egui::Slider::new(&mut focus, range)
                     .text("focus")
                     .logarithmic(true),
             )
