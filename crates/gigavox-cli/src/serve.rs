@@ -70,6 +70,8 @@ struct Stores {
     served: Vec<Served>,
     /// The web viewer's folder, if there is one.
     web: Option<PathBuf>,
+    /// Why there is none, said once the server listens (bad input before that gets one line only).
+    no_web_note: Option<String>,
     log: bool,
 }
 
@@ -78,10 +80,12 @@ struct Stores {
 pub const WEB_FILES: &[&str] = &["index.html", "gigavox_web.js", "gigavox_web_bg.wasm"];
 
 pub fn run(a: ServeArgs) -> anyhow::Result<()> {
-    let web = find_web(a.web.as_deref(), !a.stores.is_empty())?;
+    let served = check_stores(&a.stores)?;
+    let (web, no_web_note) = find_web(a.web.as_deref(), !a.stores.is_empty())?;
     let stores = Arc::new(Stores {
-        served: check_stores(&a.stores)?,
+        served,
         web,
+        no_web_note,
         log: a.log,
     });
     let runtime = tokio::runtime::Builder::new_multi_thread()
@@ -93,9 +97,12 @@ pub fn run(a: ServeArgs) -> anyhow::Result<()> {
 }
 
 /// The web viewer's folder: `explicit` (an error if it lacks a file of [`WEB_FILES`]), else the first
-/// folder beside the binary that has them all (`None`, with a one-line note on stderr, when none does).
+/// folder beside the binary that has them all (`None` and a one-line note for stderr when none does).
 /// Without stores to serve, no viewer is an error.
-fn find_web(explicit: Option<&Path>, serving_stores: bool) -> anyhow::Result<Option<PathBuf>> {
+fn find_web(
+    explicit: Option<&Path>,
+    serving_stores: bool,
+) -> anyhow::Result<(Option<PathBuf>, Option<String>)> {
     let complete = |dir: &Path| WEB_FILES.iter().all(|f| dir.join(f).is_file());
     if let Some(dir) = explicit {
         if let Some(missing) = WEB_FILES.iter().find(|f| !dir.join(f).is_file()) {
@@ -104,13 +111,16 @@ fn find_web(explicit: Option<&Path>, serving_stores: bool) -> anyhow::Result<Opt
                 dir.display()
             )));
         }
-        return Ok(Some(dir.to_path_buf()));
+        return Ok((Some(dir.to_path_buf()), None));
     }
     let exe = std::env::current_exe().context("cannot find the gigavox binary's folder")?;
     let beside = exe.parent().map(Path::to_path_buf).unwrap_or_default();
     let candidates = [beside.join("web"), beside.join("../web")];
     match candidates.iter().find(|d| complete(d)) {
-        Some(dir) => Ok(Some(dir.canonicalize().unwrap_or_else(|_| dir.clone()))),
+        Some(dir) => Ok((
+            Some(dir.canonicalize().unwrap_or_else(|_| dir.clone())),
+            None,
+        )),
         None => {
             if !serving_stores {
                 return Err(user(format!(
@@ -120,13 +130,13 @@ fn find_web(explicit: Option<&Path>, serving_stores: bool) -> anyhow::Result<Opt
                     candidates[1].display()
                 )));
             }
-            eprintln!(
+            let note = format!(
                 "gigavox: no web viewer in {} or {}: serving the stores only (build it with \
                  web/build.sh, or pass --web DIR)",
                 candidates[0].display(),
                 candidates[1].display()
             );
-            Ok(None)
+            Ok((None, Some(note)))
         }
     }
 }
@@ -174,6 +184,9 @@ async fn serve(stores: Arc<Stores>, address: SocketAddr) -> anyhow::Result<()> {
         .await
         .map_err(|e| user(format!("cannot listen on {address}: {e}")))?;
     let local = listener.local_addr()?;
+    if let Some(note) = &stores.no_web_note {
+        eprintln!("{note}");
+    }
     // Store URLs first (scripts read the first line), then the viewer's, in one write; a reader that
     // stops after the first line (closing the pipe) must not stop the server, so errors are ignored.
     let mut urls: String = stores

@@ -133,6 +133,8 @@ pub fn view_options(a: &RenderArgs) -> ViewOptions {
         phase: a.phase,
         emission: a.emission,
         shadow_cone: a.shadow_cone.0,
+        aperture: a.aperture,
+        focus: a.focus,
     }
 }
 

@@ -335,6 +335,7 @@ fn build_request(
     background: Option<[f32; 4]>,
     depth_opacity: f32,
     lights: LightArgs,
+    lens: (f32, Option<f32>),
     max_passes: i64,
 ) -> PyResult<Request> {
     let edge = i64::from(MAX_IMAGE_EDGE);
@@ -393,6 +394,8 @@ fn build_request(
         background,
         depth_opacity,
         spp,
+        aperture: lens.0,
+        focus: lens.1,
         ..ViewOptions::default()
     };
     lights.apply(&mut o)?;
@@ -520,7 +523,7 @@ impl Renderer {
     }
 
     /// A converged still (`interactive=False`) or one pass with what is resident (`interactive=True`).
-    #[pyo3(signature = (camera, size, tf, window, shading, spp, lod_bias, step, termination, background, depth_opacity, light, ambient, phase, emission, shadow_cone, max_passes, float, depth, interactive))]
+    #[pyo3(signature = (camera, size, tf, window, shading, spp, lod_bias, step, termination, background, depth_opacity, light, ambient, phase, emission, shadow_cone, aperture, focus, max_passes, float, depth, interactive))]
     #[allow(clippy::too_many_arguments)]
     fn render<'py>(
         &self,
@@ -541,6 +544,8 @@ impl Renderer {
         phase: f32,
         emission: f32,
         shadow_cone: Option<f32>,
+        aperture: f32,
+        focus: Option<f32>,
         max_passes: i64,
         float: bool,
         depth: bool,
@@ -566,6 +571,7 @@ impl Renderer {
                 emission,
                 shadow_cone,
             },
+            (aperture, focus),
             max_passes,
         )?;
         let info = self.volume.producer.info().clone();

@@ -58,6 +58,8 @@ pub const KEYS: &[&str] = &[
     "ambient",
     "emission",
     "shadow-cone",
+    "aperture",
+    "focus",
     "node-pool",
     "brick-pool",
 ];
@@ -119,6 +121,8 @@ impl UrlState {
                 "ambient" => v.ambient = number(&key, &value)?,
                 "emission" => v.emission = number(&key, &value)?,
                 "shadow-cone" => v.shadow_cone = args::shadow_cone(&value).map_err(with_key)?.0,
+                "aperture" => v.aperture = number(&key, &value)?,
+                "focus" => v.focus = Some(number(&key, &value)?),
                 "node-pool" => state.node_pool = Some(args::bytes(&value).map_err(with_key)?),
                 "brick-pool" => state.brick_pool = Some(args::bytes(&value).map_err(with_key)?),
                 _ => {
@@ -175,6 +179,13 @@ impl UrlState {
         }
         if self.view.spp != ViewOptions::default().spp {
             out.push(("spp", self.view.spp.to_string()));
+        }
+        // Depth of field only when on: a pinhole view's link stays as it was.
+        if self.view.aperture > 0.0 {
+            out.push(("aperture", self.view.aperture.to_string()));
+            if let Some(focus) = self.view.focus {
+                out.push(("focus", focus.to_string()));
+            }
         }
         out
     }
@@ -254,6 +265,9 @@ mod tests {
             ("emission=-0.5", "--emission"),
             ("shadow-cone=95", "shadow-cone"),
             ("shadow-cone=abc", "shadow-cone"),
+            ("aperture=-0.1", "--aperture"),
+            ("aperture=wide", "aperture"),
+            ("focus=0", "--focus"),
         ] {
             let e = UrlState::parse(q).unwrap_err();
             assert!(e.contains(key), "{q}: {e}");
@@ -289,6 +303,27 @@ mod tests {
             "{cmd}"
         );
         assert!(cmd.contains("--tf bone --window 0,4095"), "{cmd}");
+        assert!(!q.contains("aperture") && !q.contains("focus"), "{q}");
+    }
+
+    #[test]
+    fn the_lens_round_trips_through_the_query_and_the_command() {
+        let s = UrlState::parse("source=sponge&aperture=0.025&focus=2.75").unwrap();
+        assert_eq!((s.view.aperture, s.view.focus), (0.025, Some(2.75)));
+        let camera = Camera::framing(Vec3::ONE);
+        let q = s.query(&camera, None, [0.0, 1.0]);
+        let back = UrlState::parse(&q).unwrap();
+        assert_eq!((back.view.aperture, back.view.focus), (0.025, Some(2.75)));
+        let cmd = s.render_command(&camera, None, [0.0, 1.0]);
+        assert!(cmd.ends_with("--aperture 0.025 --focus 2.75"), "{cmd}");
+        // The focus alone (the default aperture 0) parses, and has nothing to say in a link.
+        let focus_only = UrlState::parse("focus=3").unwrap();
+        assert_eq!(focus_only.view.focus, Some(3.0));
+        assert!(
+            !focus_only
+                .query(&camera, None, [0.0, 1.0])
+                .contains("focus")
+        );
     }
 
     fn camera() -> Camera {

@@ -65,6 +65,8 @@ pub enum Opt {
     Phase,
     Emission,
     ShadowCone,
+    Aperture,
+    Focus,
 }
 
 impl Opt {
@@ -81,6 +83,8 @@ impl Opt {
             Opt::Phase => ("--phase", "phase"),
             Opt::Emission => ("--emission", "emission"),
             Opt::ShadowCone => ("--shadow-cone", "shadow_cone"),
+            Opt::Aperture => ("--aperture", "aperture"),
+            Opt::Focus => ("--focus", "focus"),
         };
         match naming {
             Naming::Flags => flag,
@@ -96,6 +100,8 @@ pub enum OptionError {
     NotPositive { option: Opt, value: f32 },
     #[error("{}", self.message(Naming::Flags))]
     Termination(f32),
+    #[error("{}", self.message(Naming::Flags))]
+    Aperture(f32),
     #[error("{}", self.message(Naming::Flags))]
     Spp(u32),
     #[error("{}", self.message(Naming::Flags))]
@@ -121,6 +127,10 @@ impl OptionError {
             OptionError::NotPositive { option, value } => format!(
                 "{} must be positive and finite (got {value})",
                 option.name(naming)
+            ),
+            OptionError::Aperture(v) => format!(
+                "{} must be zero or positive and finite (got {v})",
+                Opt::Aperture.name(naming)
             ),
             OptionError::Termination(v) => format!(
                 "{} must be in (0, 1] (got {v})",
@@ -185,6 +195,11 @@ pub struct ViewOptions {
     pub emission: f32,
     /// The light's angular size in degrees; `None`: no shadows.
     pub shadow_cone: Option<f32>,
+    /// The lens radius in world units (0: the pinhole camera; `RenderSettings::aperture`).
+    pub aperture: f32,
+    /// The focus distance along the view direction in world units; `None`: the eye's distance to the
+    /// target.
+    pub focus: Option<f32>,
 }
 
 /// `--light DIR[,R,G,B]`: a directional light.
@@ -219,6 +234,8 @@ impl Default for ViewOptions {
             phase: light::DEFAULT_PHASE_G,
             emission: 0.0,
             shadow_cone: Some(light::DEFAULT_SHADOW_CONE_DEGREES),
+            aperture: 0.0,
+            focus: None,
         }
     }
 }
@@ -272,6 +289,17 @@ impl ViewOptions {
             && !((0.0..90.0).contains(&angle))
         {
             return out_of(Opt::ShadowCone, angle, "[0, 90) degrees");
+        }
+        if !(self.aperture >= 0.0 && self.aperture.is_finite()) {
+            return Err(OptionError::Aperture(self.aperture));
+        }
+        if let Some(value) = self.focus
+            && !(value > 0.0 && value.is_finite())
+        {
+            return Err(OptionError::NotPositive {
+                option: Opt::Focus,
+                value,
+            });
         }
         Ok(())
     }
@@ -393,6 +421,9 @@ pub fn build_view(o: &ViewOptions, info: &VolumeInfo, look: &Look) -> Result<Vie
             spp: o.spp,
             amplify: o.amplify.unwrap_or_default(),
             lighting,
+            aperture: o.aperture,
+            focus: o.focus,
+            lens: [0.0, 0.0],
         },
     })
 }

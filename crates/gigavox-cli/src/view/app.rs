@@ -144,6 +144,7 @@ impl ViewerApp {
     }
 
     fn render_command(&self) -> String {
+        let settings = &self.controller.base().settings;
         command_line::render_command(
             &self.setup.args,
             self.controller.camera(),
@@ -152,6 +153,7 @@ impl ViewerApp {
             self.controller
                 .scatters()
                 .then_some(self.controller.lighting()),
+            (settings.aperture, settings.focus),
         )
     }
 
@@ -218,6 +220,9 @@ impl ViewerApp {
             }
             ui.separator();
         }
+        // The lens is part of the view like the transfer function: a change invalidates it.
+        *tf_changed |= gigavox_viewer::lens::ui(ui, &mut self.controller);
+        ui.separator();
         if ui.button("Copy camera as `gigavox render`").clicked() {
             let line = self.render_command();
             println!("{line}");

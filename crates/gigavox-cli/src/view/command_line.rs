@@ -26,6 +26,8 @@ const DROPPED: &[(&str, bool)] = &[
     ("--ortho", true),
     ("--window", true),
     ("--tf", true),
+    ("--aperture", true),
+    ("--focus", true),
 ];
 
 /// The light's options, which the light now replaces under `--shading scatter`.
@@ -39,13 +41,15 @@ const LIGHT: &[(&str, bool)] = &[
 
 /// `args` are the arguments after `view`; `tf` the transfer function's preset name or file, `None` when
 /// it was edited and not saved (the command then uses the scene's own and says so); `lighting` the light
-/// now under `--shading scatter` (`None` otherwise).
+/// now under `--shading scatter` (`None` otherwise); `lens` the panel's aperture and focus now (printed
+/// only when the aperture is not 0, the pinhole).
 pub fn render_command(
     args: &[String],
     camera: &Camera,
     window: [f64; 2],
     tf: Option<&str>,
     lighting: Option<&Lighting>,
+    lens: (f32, Option<f32>),
 ) -> String {
     let mut out = vec!["gigavox".to_string(), "render".to_string()];
     let light: &[(&str, bool)] = if lighting.is_some() { LIGHT } else { &[] };
@@ -78,6 +82,13 @@ pub fn render_command(
     if let Some(lighting) = lighting {
         for (flag, value) in lighting_flags(lighting, camera) {
             out.push(format!("{flag} {}", quote(&value)));
+        }
+    }
+    let (aperture, focus) = lens;
+    if aperture > 0.0 {
+        out.push(format!("--aperture {aperture}"));
+        if let Some(focus) = focus {
+            out.push(format!("--focus {focus}"));
         }
     }
     out.join(" ")
@@ -124,7 +135,14 @@ mod tests {
                 fov_y_degrees: 35.5,
             },
         };
-        let line = render_command(&args, &camera, [0.0, 1.0], Some("bone"), None);
+        let line = render_command(
+            &args,
+            &camera,
+            [0.0, 1.0],
+            Some("bone"),
+            None,
+            (0.0, Some(2.0)),
+        );
         assert_eq!(
             line,
             "gigavox render sponge --size 96x96 -o 'my file.png' --eye 0.1,0.2,3 --target 0.5,0.5,0.5 \
@@ -158,7 +176,14 @@ mod tests {
         let options = gigavox::options::ViewOptions::default();
         let defaults = gigavox::options::lighting(&options, &camera).unwrap();
         // Back to the defaults in the panel: none of the light's flags is left.
-        let line = render_command(&args, &camera, [0.0, 1.0], None, Some(&defaults));
+        let line = render_command(
+            &args,
+            &camera,
+            [0.0, 1.0],
+            None,
+            Some(&defaults),
+            (0.0, None),
+        );
         assert_eq!(
             line,
             "gigavox render noise --shading scatter --eye 0.5,0.5,3 --target 0.5,0.5,0.5 --up 0,1,0 \
@@ -170,16 +195,36 @@ mod tests {
             shadow_cone_degrees: None,
             ..defaults
         };
-        let line = render_command(&args, &camera, [0.0, 1.0], None, Some(&edited));
+        let line = render_command(&args, &camera, [0.0, 1.0], None, Some(&edited), (0.0, None));
         assert!(
             line.ends_with("--window 0,1 --light 0,1,0 --phase -0.25 --shadow-cone off"),
             "{line}"
         );
         // Without scatter, the light's flags pass through as typed.
-        let line = render_command(&args, &camera, [0.0, 1.0], None, None);
+        let line = render_command(&args, &camera, [0.0, 1.0], None, None, (0.0, None));
         assert!(
             line.contains("--phase 0.7 --shadow-cone=off --ambient 0.5"),
             "{line}"
+        );
+    }
+
+    #[test]
+    fn the_panels_lens_replaces_the_command_lines() {
+        let args: Vec<String> = ["sponge", "--aperture", "0.5", "--focus=9"]
+            .iter()
+            .map(|s| s.to_string())
+            .collect();
+        let camera = Camera::framing(Vec3::ONE);
+        let line = render_command(&args, &camera, [0.0, 1.0], None, None, (0.02, Some(2.5)));
+        assert!(line.starts_with("gigavox render sponge --eye"), "{line}");
+        assert!(
+            line.ends_with("--window 0,1 --aperture 0.02 --focus 2.5"),
+            "{line}"
+        );
+        let pinhole = render_command(&args, &camera, [0.0, 1.0], None, None, (0.0, None));
+        assert!(
+            !pinhole.contains("--aperture") && !pinhole.contains("--focus"),
+            "{pinhole}"
         );
     }
 }

@@ -704,8 +704,8 @@ class Renderer:
 
     def _call(self, interactive: bool, camera: Optional[Camera], size: Tuple[int, int], tf: Any, window: Any,
               shading: str, spp: int, lod_bias: float, step: float, termination: float, background: Any,
-              depth_opacity: float, lights: Tuple[Any, Any, Any, Any, Any], max_passes: int, dtype: Any,
-              depth: bool):
+              depth_opacity: float, lights: Tuple[Any, Any, Any, Any, Any], lens: Tuple[Any, Any],
+              max_passes: int, dtype: Any, depth: bool):
         if camera is not None and not isinstance(camera, Camera):
             raise ArgumentError(f"camera must be a gigavox.Camera, got {type(camera).__name__}")
         try:
@@ -722,6 +722,9 @@ class Renderer:
         ambient, phase, emission = (_number(v, k) for v, k in ((ambient, "ambient"), (phase, "phase"),
                                                                 (emission, "emission")))
         shadow_cone = _shadow_cone(shadow_cone)
+        aperture, focus = lens
+        aperture = _number(aperture, "aperture")
+        focus = None if focus is None else _number(focus, "focus")
         if background is not None:
             background = _floats(background, 4, "background must be (r, g, b, a) in [0, 1]")
         dt = np.dtype(dtype)
@@ -736,8 +739,8 @@ class Renderer:
             view = (eye, target, camera.up, camera.fov, camera.ortho)
         out = self._inner.render(view, (w, h), tf, window, str(shading), int(spp), float(lod_bias), float(step),
                                  float(termination), background, float(depth_opacity), light, ambient, phase,
-                                 emission, shadow_cone, int(max_passes), dt == np.float32, bool(depth),
-                                 interactive)
+                                 emission, shadow_cone, aperture, focus,
+                                 int(max_passes), dt == np.float32, bool(depth), interactive)
         result = (_as_image(out[0]), out[1]) if depth else _as_image(out)
         if not interactive:
             stats = self.stats or {}
@@ -751,8 +754,9 @@ class Renderer:
                background: Optional[Sequence[float]] = None, depth_opacity: float = 0.5,
                light: Optional[Sequence[float]] = None, phase: float = _gigavox.DEFAULT_PHASE,
                ambient: float = _gigavox.DEFAULT_AMBIENT, emission: float = 0.0,
-               shadow_cone: Union[None, float, str] = _gigavox.DEFAULT_SHADOW_CONE, max_passes: int = 100_000,
-               dtype: Any = np.uint8, depth: bool = False):
+               shadow_cone: Union[None, float, str] = _gigavox.DEFAULT_SHADOW_CONE, aperture: float = 0.0,
+               focus: Optional[float] = None, max_passes: int = 100_000, dtype: Any = np.uint8,
+               depth: bool = False):
         """A still image converged to full detail: the very still ``gigavox render`` makes (the same
         bytes on the CPU backend). Each pass continues only the rays that stopped where data was not
         yet in the pools, until every ray is done; then ``spp`` jittered sub-pixel positions are
@@ -790,6 +794,12 @@ class Renderer:
             dtype: ``numpy.uint8`` (straight alpha) or ``numpy.float32`` (premultiplied, unquantised).
             depth: also return the (h, w) float32 world distance at which each ray reached
                 ``depth_opacity`` (inf: never).
+            aperture: depth of field: the radius of a thin lens in world units, ≥ 0 (0: the pinhole
+                camera, as ``--aperture``). A pixel's cone widens by the circle of confusion
+                ``2·aperture·|t − focus|/focus``, so out-of-focus regions read coarser levels (a blur at
+                no extra cost), and with ``spp`` > 1 the rays also spread over the lens.
+            focus: the focus distance along the view direction in world units, positive; default: the
+                distance from the camera's eye to its target (``--focus``).
 
         Returns an :class:`Image` (h, w, 4), or ``(image, depth)`` with ``depth=True``. ``stats`` then
         holds the render's statistics.
@@ -799,7 +809,8 @@ class Renderer:
         ``stats`` attached), ``KeyboardInterrupt`` after the current pass on Ctrl-C.
         """
         return self._call(False, camera, size, tf, window, shading, spp, lod_bias, step, termination, background,
-                          depth_opacity, (light, ambient, phase, emission, shadow_cone), max_passes, dtype, depth)
+                          depth_opacity, (light, ambient, phase, emission, shadow_cone), (aperture, focus),
+                          max_passes, dtype, depth)
 
     def frame(self, camera: Optional[Camera] = None, size: Tuple[int, int] = (512, 512), *, tf: Any = None,
               window: Optional[Tuple[float, float]] = None, shading: str = "phong", lod_bias: float = 1.0,
@@ -807,13 +818,15 @@ class Renderer:
               depth_opacity: float = 0.5, light: Optional[Sequence[float]] = None,
               phase: float = _gigavox.DEFAULT_PHASE, ambient: float = _gigavox.DEFAULT_AMBIENT,
               emission: float = 0.0, shadow_cone: Union[None, float, str] = _gigavox.DEFAULT_SHADOW_CONE,
-              dtype: Any = np.uint8, depth: bool = False):
+              aperture: float = 0.0, focus: Optional[float] = None, dtype: Any = np.uint8,
+              depth: bool = False):
         """One interactive pass with what is resident (the finest resident ancestor where data is
         missing), then the bricks its rays asked for are produced: call it again (e.g. per displayed
         frame) and the image sharpens. ``stats["convergence"]`` is ``"converged"`` once nothing is
         missing. Parameters as for :meth:`render`."""
         return self._call(True, camera, size, tf, window, shading, 1, lod_bias, step, termination, background,
-                          depth_opacity, (light, ambient, phase, emission, shadow_cone), 1, dtype, depth)
+                          depth_opacity, (light, ambient, phase, emission, shadow_cone), (aperture, focus), 1,
+                          dtype, depth)
 
 
 class _TextBar:

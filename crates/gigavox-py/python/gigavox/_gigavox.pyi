@@ -94,6 +94,8 @@ class Renderer:
         phase: float,
         emission: float,
         shadow_cone: Optional[float],
+        aperture: float,
+        focus: Optional[float],
         max_passes: int,
         float: bool,
         depth: bool,
