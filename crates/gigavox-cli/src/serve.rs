@@ -376,6 +376,7 @@ mod tests {
                 root: root.canonicalize().unwrap(),
             }],
             web: None,
+            no_web_note: None,
             log: false,
         };
         assert!(stores.resolve("/s.zarr/zarr.json").is_some());
