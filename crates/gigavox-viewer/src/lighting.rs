@@ -123,8 +123,8 @@ mod tests {
         };
         let mut h = harness(initial);
         assert_eq!(h.state().changes, 0, "showing the panel changes nothing");
-        assert!(h.query_by_label_contains("phase g").is_some());
-        assert!(h.query_by_label_contains("Shift+drag").is_some());
+        assert!(h.query_all_by_label_contains("phase g").next().is_some());
+        assert!(h.query_all_by_label_contains("Shift+drag").next().is_some());
         h.get_by_label("shadows").click();
         h.run();
         assert_eq!(h.state().lighting.shadow_cone_degrees, None);
