@@ -265,37 +265,3 @@ fn a_converged_still_is_blurred_by_its_lens_samples_alone() {
     let plain = converge(p, &checker_view(one), BIG);
     assert_eq!(cone_only.image.rgba, plain.image.rgba);
 }
-
-#[test]
-#[ignore = "writes PPMs to /tmp, for looking at the test scene"]
-fn dump_images() {
-    let p = checkers();
-    let base = RenderSettings {
-        spp: 1,
-        ..settings(1.0, Shading::None)
-    };
-    for (name, s) in [
-        ("pinhole", base),
-        ("cone", lens(base, APERTURE, NEAR_FOCUS)),
-        (
-            "jitter",
-            lens(
-                RenderSettings {
-                    spp: 32,
-                    ..settings(1.0e-6, Shading::None)
-                },
-                APERTURE,
-                NEAR_FOCUS,
-            ),
-        ),
-    ] {
-        let image = converge(p.clone(), &checker_view(s), BIG).image;
-        let rgba = image.to_rgba8();
-        let path = format!("/tmp/dof-{name}.ppm");
-        let mut out = format!("P6 {} {} 255\n", image.width, image.height).into_bytes();
-        for px in rgba.chunks(4) {
-            out.extend_from_slice(&px[..3]);
-        }
-        std::fs::write(path, out).unwrap();
-    }
-}
