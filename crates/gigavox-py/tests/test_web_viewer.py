@@ -11,6 +11,7 @@ import json
 import os
 import re
 import shutil
+import signal
 import subprocess
 import tempfile
 import threading
@@ -58,11 +59,13 @@ class Page:
     def __init__(self, chromium, url):
         import websocket
 
-        self.profile = tempfile.TemporaryDirectory()
+        # Chromium's helpers (GPU, renderer, crash handler) may still be writing the profile for a moment
+        # after they are killed: its removal must not fail the test.
+        self.profile = tempfile.TemporaryDirectory(ignore_cleanup_errors=True)
         self.process = subprocess.Popen(
             [chromium, "--headless=new", "--no-sandbox", "--enable-unsafe-webgpu", "--enable-features=Vulkan",
              "--remote-debugging-port=0", "--no-first-run", f"--user-data-dir={self.profile.name}", "about:blank"],
-            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, start_new_session=True)
         endpoint = None
         for line in self.process.stderr:
             m = re.search(r"DevTools listening on (ws://\S+)", line)
@@ -108,7 +111,11 @@ class Page:
 
     def close(self):
         self.socket.close()
-        self.process.kill()
+        # The whole process group: the browser and every helper it started.
+        try:
+            os.killpg(self.process.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
         self.process.wait()
         self.profile.cleanup()
 
