@@ -98,6 +98,16 @@ fn scatter_with_soft_hard_and_no_shadows() {
             );
         }
     }
+    // With a lens, a shadow cone starts at the sample's footprint, its circle of confusion included.
+    let p = producer(Scene::Noise, 2);
+    let extent = p.info().world_extent().length();
+    agree_shaded(Scene::Noise, p, "N=2 lens", &[Shading::Scatter], |view| {
+        let to_target = (view.camera.target - view.camera.eye).length();
+        view.settings.aperture = 0.03 * extent;
+        view.settings.focus = Some(to_target - 0.15 * extent);
+        view.settings.lighting.direction = [0.8, 0.5, -0.33];
+        view.settings.lighting.shadow_cone_degrees = Some(4.0);
+    });
 }
 
 #[test]

@@ -63,6 +63,18 @@ fn cast_ray(px: u32, py: u32) {
     }
 }
 
+// A still pass's ray stops at t, the entry of `descent`'s node: what it needs to go on is stamped as used,
+// and the value it last sampled is kept as the border the resumed march starts from (the CPU's
+// Marching::stopped).
+fn stop_at(m: ptr<function, March>, ray: TreeRay, descent: Descent, t: f32) {
+    let p = ray.origin + ray.dir * t;
+    stamp_stop(p, descent);
+    if (*m).last_fine.valid || (*m).has_border {
+        (*m).border_x = last_data_value((*m).last_fine, (*m).last_coarse, (*m).border_x, p, t);
+        (*m).has_border = true;
+    }
+}
+
 // Marches from m.t until the ray leaves the volume, becomes opaque or, in a still pass, reaches data that
 // is not resident (returns true: the ray stopped there).
 fn march(m: ptr<function, March>, ray: TreeRay) -> bool {
@@ -84,12 +96,7 @@ fn march(m: ptr<function, March>, ray: TreeRay) -> bool {
         }
         if frame.still != 0u && !all_resident(descent, t, exit) {
             // Stop before sampling anything here; what the ray needs to go on is stamped as used.
-            let p = ray.origin + ray.dir * t;
-            stamp_stop(p, descent);
-            if (*m).last_fine.valid || (*m).has_border {
-                (*m).border_x = last_data_value((*m).last_fine, (*m).last_coarse, (*m).border_x, p, t);
-                (*m).has_border = true;
-            }
+            stop_at(m, ray, descent, t);
             stopped = true;
             break;
         }
@@ -110,12 +117,7 @@ fn march(m: ptr<function, March>, ray: TreeRay) -> bool {
             *m = entry;
             (*m).samples = samples;
             (*m).budget = budget;
-            let p = ray.origin + ray.dir * t;
-            stamp_stop(p, descent);
-            if (*m).last_fine.valid || (*m).has_border {
-                (*m).border_x = last_data_value((*m).last_fine, (*m).last_coarse, (*m).border_x, p, t);
-                (*m).has_border = true;
-            }
+            stop_at(m, ray, descent, t);
             stopped = true;
             break;
         }

@@ -255,7 +255,8 @@ impl<'d> FrameConstants<'d> {
                 self.cached_transmittance(cache, brick, p, shadows, scratch)
             }
             (true, ..) => {
-                let footprint = self.rays.cone(t);
+                // The sample's own footprint, the circle of confusion included (WGSL `cone`).
+                let footprint = self.lod.footprint(t);
                 self.light_transmittance(p, footprint, shadows.mode, shadows.recent, scratch)?
                     .transmittance
             }
