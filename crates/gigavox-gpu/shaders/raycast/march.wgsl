@@ -10,6 +10,8 @@ struct TreeRay {
     dir: vec3<f32>,
     inv_dir: vec3<f32>,
     view_dir: vec3<f32>,
+    // The scattering model's relative phase towards the eye: the same for every sample of the ray.
+    phase: f32,
     t_near: f32,
     t_far: f32,
 }
@@ -49,7 +51,7 @@ fn cast_ray(px: u32, py: u32) {
         return;
     }
     let dir = camera.direction * frame.tree_from_world.xyz;
-    let ray = TreeRay(camera.origin * frame.tree_from_world.xyz, dir, safe_recip(dir), camera.direction, t_near, t_far);
+    let ray = TreeRay(camera.origin * frame.tree_from_world.xyz, dir, safe_recip(dir), camera.direction, phase_towards(camera.direction), t_near, t_far);
     var m = march_start(t_near);
     if resumed {
         m = march_resumed(state);

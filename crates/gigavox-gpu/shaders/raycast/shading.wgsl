@@ -19,10 +19,15 @@ fn relative_phase(g: f32, cos_theta: f32) -> f32 {
     return (1.0 - g2) / (d * sqrt(d));
 }
 
+// light::LightConstants::phase_towards: the relative phase towards an eye looking along view_dir, once per
+// ray.
+fn phase_towards(view_dir: vec3<f32>) -> f32 {
+    return relative_phase(frame.light_params.y, dot(frame.light_direction.xyz, view_dir));
+}
+
 // light::LightConstants::scatter: the light scattered towards the eye by albedo rgb where the light's
-// transmittance is `transmittance`, plus the ambient and emitted light.
-fn scatter_light(rgb: vec3<f32>, view_dir: vec3<f32>, transmittance: f32) -> vec3<f32> {
-    let phase = relative_phase(frame.light_params.y, dot(frame.light_direction.xyz, view_dir));
+// transmittance is `transmittance` (`phase` from phase_towards), plus the ambient and emitted light.
+fn scatter_light(rgb: vec3<f32>, phase: f32, transmittance: f32) -> vec3<f32> {
     let light = frame.light_radiance.xyz * (phase * transmittance) + vec3<f32>(frame.light_params.x + frame.light_params.z);
     return rgb * light;
 }

@@ -144,6 +144,6 @@ fn scatter(seg: Segment, ray: TreeRay, t: f32) -> Segment {
         }
     }
     var out = seg;
-    out.rgb = scatter_light(seg.rgb, ray.view_dir, lit);
+    out.rgb = scatter_light(seg.rgb, ray.phase, lit);
     return out;
 }

@@ -186,7 +186,8 @@ pub fn render_dense(grid: &dyn VoxelGrid, view: &View) -> (Image, RenderStats) {
                         }
                         Shading::Scatter if seg.alpha > 0.0 => {
                             let lit = light_transmittance(ray.origin + ray.direction * t);
-                            seg.rgb = light.scatter(seg.rgb, ray.direction, lit);
+                            seg.rgb =
+                                light.scatter(seg.rgb, light.phase_towards(ray.direction), lit);
                         }
                         _ => {}
                     }

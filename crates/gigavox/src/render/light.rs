@@ -126,11 +126,18 @@ impl LightConstants {
         }
     }
 
-    /// The light scattered towards the eye (view direction `view_dir`) by a segment of albedo `rgb`
-    /// where the light's transmittance is `transmittance`, plus the ambient and emitted light.
+    /// The relative phase `4π·p(L·d)` towards an eye looking along `view_dir`: constant along a ray
+    /// (the light is directional), so a caster takes it once per ray.
     #[inline]
-    pub fn scatter(&self, rgb: [f32; 3], view_dir: Vec3, transmittance: f32) -> [f32; 3] {
-        let phase = relative_phase(self.phase_g, self.direction.dot(view_dir));
+    pub fn phase_towards(&self, view_dir: Vec3) -> f32 {
+        relative_phase(self.phase_g, self.direction.dot(view_dir))
+    }
+
+    /// The light scattered towards the eye by a segment of albedo `rgb` where the light's
+    /// transmittance is `transmittance`, `phase` being [`Self::phase_towards`] the eye, plus the
+    /// ambient and emitted light.
+    #[inline]
+    pub fn scatter(&self, rgb: [f32; 3], phase: f32, transmittance: f32) -> [f32; 3] {
         let light =
             self.radiance * (phase * transmittance) + Vec3::splat(self.ambient + self.emission);
         [rgb[0] * light.x, rgb[1] * light.y, rgb[2] * light.z]
@@ -198,9 +205,10 @@ mod tests {
             ambient: 0.0,
             ..Lighting::default()
         });
-        let c = light.scatter([0.2, 0.5, 0.8], Vec3::X, 1.0);
+        let phase = light.phase_towards(Vec3::X);
+        let c = light.scatter([0.2, 0.5, 0.8], phase, 1.0);
         assert_eq!(c, [0.2, 0.5, 0.8]);
-        assert_eq!(light.scatter([0.2, 0.5, 0.8], Vec3::X, 0.0), [0.0; 3]);
+        assert_eq!(light.scatter([0.2, 0.5, 0.8], phase, 0.0), [0.0; 3]);
     }
 
     #[test]

@@ -116,12 +116,6 @@ impl LightCache {
     pub fn points(&self) -> usize {
         self.points
     }
-
-    /// Slots holding an entry, and how many of those are provisional.
-    pub fn occupancy(&self) -> (usize, usize) {
-        let held: Vec<&LightEntry> = self.slots.iter().filter_map(OnceLock::get).collect();
-        (held.len(), held.iter().filter(|e| e.provisional).count())
-    }
 }
 
 /// Trilinear interpolation of an entry's grid at grid coordinates `u` (each in `[0, points − 1]`).

@@ -34,6 +34,9 @@ pub(super) struct TreeRay {
     pub(super) inv_dir: Vec3,
     /// The world direction, for shading.
     pub(super) view_dir: Vec3,
+    /// The scattering model's relative phase towards the eye, the same for every sample of the ray
+    /// (`LightConstants::phase_towards`).
+    pub(super) phase: f32,
     pub(super) t_near: f32,
     pub(super) t_far: f32,
 }
@@ -163,6 +166,7 @@ impl<'d> FrameConstants<'d> {
             dir,
             inv_dir: dir.recip(),
             view_dir: ray.direction,
+            phase: self.light.phase_towards(ray.direction),
             t_near,
             t_far,
         })

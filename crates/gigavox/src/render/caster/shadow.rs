@@ -261,7 +261,7 @@ impl<'d> FrameConstants<'d> {
                     .transmittance
             }
         };
-        seg.rgb = self.light.scatter(seg.rgb, ray.view_dir, transmittance);
+        seg.rgb = self.light.scatter(seg.rgb, ray.phase, transmittance);
         Ok(seg)
     }
 
