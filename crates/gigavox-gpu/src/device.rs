@@ -1,6 +1,6 @@
 //! Finding an adapter and opening a device with the features and limits the backend needs.
 
-use crate::shaders::RAYCAST_STORAGE_BUFFERS;
+use crate::shaders::{FrameBinding, RAYCAST_STORAGE_BUFFERS};
 
 /// Which adapters [`GpuDevice::new`] may pick.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -253,6 +253,7 @@ pub struct GpuDevice {
     queue: wgpu::Queue,
     info: wgpu::AdapterInfo,
     brick_format: BrickFormat,
+    frame_binding: FrameBinding,
 }
 
 /// Best first: real GPUs, then anything else, CPU implementations last.
@@ -293,11 +294,13 @@ impl GpuDevice {
                     source,
                 }
             })?;
+        let frame_binding = FrameBinding::for_adapter(&info, &device.limits());
         Ok(Self {
             device,
             queue,
             info,
             brick_format,
+            frame_binding,
         })
     }
 
@@ -350,11 +353,13 @@ impl GpuDevice {
                 late_errors::keep(GpuError::device("running", error))
             }));
         }
+        let frame_binding = FrameBinding::for_adapter(&info, &device.limits());
         Self {
             device,
             queue,
             info,
             brick_format,
+            frame_binding,
         }
     }
 
@@ -376,6 +381,19 @@ impl GpuDevice {
 
     pub fn brick_format(&self) -> BrickFormat {
         self.brick_format
+    }
+
+    /// How the ray caster binds its frame uniforms on this device.
+    pub fn frame_binding(&self) -> FrameBinding {
+        self.frame_binding
+    }
+
+    /// The device with its backends binding their frame uniforms as `binding` says instead (for
+    /// measurements: `examples/dispatch_memory.rs` shows lavapipe's growth with a uniform buffer). A
+    /// storage binding needs one storage buffer more than the device may allow.
+    pub fn with_frame_binding(mut self, binding: FrameBinding) -> Self {
+        self.frame_binding = binding;
+        self
     }
 
     /// The largest 3D texture edge in texels: pass it to `PoolLayout::new` so the brick pool fits.

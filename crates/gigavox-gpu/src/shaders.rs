@@ -26,6 +26,10 @@ use crate::backend::shading_code;
 pub const RAYCAST_WORKGROUP: [u32; 2] = [8, 8];
 /// Invocations per compaction workgroup, and so the block size of each scan level.
 pub const SCAN_WORKGROUP_SIZE: u32 = 256;
+/// Source elements per invocation at a compaction's first level: each counts its chunk serially, so the
+/// workgroup scans (and their barriers, costly on CPU implementations) cover 16× fewer values and the
+/// scratch holds one prefix per chunk, not per element.
+pub const SCAN_CHUNK: u32 = 16;
 /// Levels the ray caster supports (per-level step lengths and visit counters): the core's
 /// [`gigavox::render::lod::MAX_LEVELS`].
 pub const MAX_LEVELS: u32 = gigavox::render::lod::MAX_LEVELS as u32;
@@ -76,6 +80,72 @@ pub const NO_PIXEL: u32 = u32::MAX;
 /// `predicate` of compaction: `value == key` (timestamps), or `value != 0` taking and clearing it (flags).
 pub const PREDICATE_EQUALS_KEY: u32 = 0;
 pub const PREDICATE_TAKE_NONZERO: u32 = 1;
+
+/// Where the ray caster reads its [`FrameUniforms`](crate::uniforms::FrameUniforms) from: binding 0,
+/// declared `var<uniform> frame` in `shaders/raycast/main.wgsl`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FrameBinding {
+    /// A uniform buffer: GPUs read it through their constant caches. Everywhere but lavapipe.
+    Uniform,
+    /// A read-only storage buffer, for Mesa's lavapipe: it inlines the values of uniforms that feed
+    /// branches into a new variant of the shader, compiled at each dispatch after the buffer was written
+    /// and never freed: the ray caster grew by ~6 MB per frame at 64×64 (`examples/dispatch_memory.rs`
+    /// reproduces it; storage buffers are not inlined, and with them memory stays flat).
+    Storage,
+}
+
+impl FrameBinding {
+    /// Storage on CPU implementations (lavapipe) that allow the one more storage buffer, else uniform.
+    pub fn for_adapter(info: &wgpu::AdapterInfo, limits: &wgpu::Limits) -> Self {
+        if info.device_type == wgpu::DeviceType::Cpu
+            && limits.max_storage_buffers_per_shader_stage > RAYCAST_STORAGE_BUFFERS
+        {
+            FrameBinding::Storage
+        } else {
+            FrameBinding::Uniform
+        }
+    }
+
+    /// The buffer binding type of binding 0.
+    pub(crate) fn binding_type(self) -> wgpu::BufferBindingType {
+        match self {
+            FrameBinding::Uniform => wgpu::BufferBindingType::Uniform,
+            FrameBinding::Storage => wgpu::BufferBindingType::Storage { read_only: true },
+        }
+    }
+
+    /// The usage the frame-uniform buffer needs besides `COPY_DST`.
+    pub(crate) fn usage(self) -> wgpu::BufferUsages {
+        match self {
+            FrameBinding::Uniform => wgpu::BufferUsages::UNIFORM,
+            FrameBinding::Storage => wgpu::BufferUsages::STORAGE,
+        }
+    }
+}
+
+/// `main.wgsl`'s declaration of the frame uniforms; [`raycast_source`] swaps its address space.
+const FRAME_DECLARATION: &str = "var<uniform> frame: FrameUniforms;";
+
+/// The ray caster's complete WGSL with its frame uniforms bound as `binding` says.
+pub fn raycast_source(binding: FrameBinding) -> String {
+    let source = Stage::Raycast.source();
+    debug_assert_eq!(source.matches(FRAME_DECLARATION).count(), 1);
+    match binding {
+        FrameBinding::Uniform => source,
+        FrameBinding::Storage => source.replace(
+            FRAME_DECLARATION,
+            "var<storage, read> frame: FrameUniforms;",
+        ),
+    }
+}
+
+/// The ray caster's shader module with its frame uniforms bound as `binding` says.
+pub(crate) fn raycast_module(device: &wgpu::Device, binding: FrameBinding) -> wgpu::ShaderModule {
+    device.create_shader_module(wgpu::ShaderModuleDescriptor {
+        label: Some(Stage::Raycast.name()),
+        source: wgpu::ShaderSource::Wgsl(raycast_source(binding).into()),
+    })
+}
 
 /// The stages, one WGSL file each.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -215,6 +285,7 @@ const RAYCAST_WORKGROUP_X: u32 = {wx}u;
 const RAYCAST_WORKGROUP_Y: u32 = {wy}u;
 const RAYCAST_INVOCATIONS: u32 = {invocations}u;
 const SCAN_WORKGROUP_SIZE: u32 = {SCAN_WORKGROUP_SIZE}u;
+const SCAN_CHUNK: u32 = {SCAN_CHUNK}u;
 const PREDICATE_EQUALS_KEY: u32 = {PREDICATE_EQUALS_KEY}u;
 const PREDICATE_TAKE_NONZERO: u32 = {PREDICATE_TAKE_NONZERO}u;
 const AMPLIFY_GAIN: f32 = {GAIN:?};

@@ -1,7 +1,7 @@
 //! The WGSL the backend compiles parses and validates (no GPU needed), and every host-filled struct has
 //! the same member names, offsets and size in WGSL (as naga lays it out) as its Rust `#[repr(C)]` mirror.
 
-use gigavox_gpu::shaders::{Stage, prelude};
+use gigavox_gpu::shaders::{FrameBinding, Stage, prelude, raycast_source};
 use gigavox_gpu::uniforms::{CompactKey, FrameUniforms, GatherParams, RayState, ScanParams};
 
 fn parse(stage: Stage) -> naga::Module {
@@ -21,6 +21,33 @@ fn every_stage_parses_and_validates() {
         .validate(&module)
         .unwrap_or_else(|e| panic!("{}: {e:?}", stage.name()));
     }
+}
+
+/// With the frame uniforms in a storage buffer (lavapipe's binding), the ray caster still validates and
+/// binds exactly one storage buffer more, `frame` at binding 0.
+#[test]
+fn the_storage_bound_ray_caster_validates_with_frame_in_storage() {
+    let source = raycast_source(FrameBinding::Storage);
+    let module = naga::front::wgsl::parse_str(&source)
+        .unwrap_or_else(|e| panic!("raycast: {}", e.emit_to_string(&source)));
+    naga::valid::Validator::new(
+        naga::valid::ValidationFlags::all(),
+        naga::valid::Capabilities::empty(),
+    )
+    .validate(&module)
+    .unwrap_or_else(|e| panic!("raycast with storage frame: {e:?}"));
+    let frame = module
+        .global_variables
+        .iter()
+        .find(|(_, v)| v.name.as_deref() == Some("frame"))
+        .map(|(_, v)| v.clone())
+        .expect("a global named frame");
+    assert!(matches!(frame.space, naga::AddressSpace::Storage { .. }));
+    assert_eq!(frame.binding.map(|b| (b.group, b.binding)), Some((0, 0)));
+    assert_eq!(
+        raycast_source(FrameBinding::Uniform),
+        Stage::Raycast.source()
+    );
 }
 
 /// The device check (`GpuDevice::new`) asks for as many storage buffers per stage as the ray caster

@@ -94,17 +94,26 @@ impl GpuBackend {
         let device = gpu.device().clone();
         let format = gpu.brick_format();
         let pools = DevicePools::new(&device, &layout, format, sizes);
-        let uniform = |label: &str, size: usize| {
+        let buffer = |label: &str, size: usize, usage: wgpu::BufferUsages| {
             device.create_buffer(&wgpu::BufferDescriptor {
                 label: Some(label),
                 size: size as u64,
-                usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+                usage: usage | wgpu::BufferUsages::COPY_DST,
                 mapped_at_creation: false,
             })
         };
-        let frame_uniforms = uniform("frame uniforms", std::mem::size_of::<FrameUniforms>());
-        let compact_key = uniform("compact key", std::mem::size_of::<CompactKey>());
-        let raycast = Raycast::new(&device, pools.cell_base);
+        let frame_binding = gpu.frame_binding();
+        let frame_uniforms = buffer(
+            "frame uniforms",
+            std::mem::size_of::<FrameUniforms>(),
+            frame_binding.usage(),
+        );
+        let compact_key = buffer(
+            "compact key",
+            std::mem::size_of::<CompactKey>(),
+            wgpu::BufferUsages::UNIFORM,
+        );
+        let raycast = Raycast::new(&device, pools.cell_base, frame_binding);
         let feedback = FrameFeedback::new(
             &device,
             &layout,
