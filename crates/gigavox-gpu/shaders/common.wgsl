@@ -109,15 +109,19 @@ struct GatherParams {
 
 // Parameters of one dispatch of the compaction stages (`ScanParams`).
 struct ScanParams {
-    // Elements this dispatch covers.
+    // Elements this dispatch covers (at the first level and in the scatter: chunks of SCAN_CHUNK source
+    // elements).
     count: u32,
-    // 1: the elements are PREDICATE(source[i]); 0: they are scratch[in_offset + i].
+    // 1: the elements are the numbers of source elements in each chunk that satisfy the predicate; 0: they
+    // are scratch[in_offset + i].
     from_source: u32,
     predicate: u32,
     in_offset: u32,
     out_offset: u32,
+    // Scan: where the block totals go. Scatter: the index of the total count.
     sums_offset: u32,
-    pad0: u32,
+    // Length of the source array.
+    source_len: u32,
     pad1: u32,
 }
 

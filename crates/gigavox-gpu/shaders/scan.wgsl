@@ -1,6 +1,7 @@
 // Stage 1 of stream compaction: exclusive prefix sum within each workgroup-sized block.
 //
-// Level 0 scans the predicate bits of the source array; level k > 0 scans the block totals of level k − 1.
+// Level 0 scans, per chunk of SCAN_CHUNK source elements, how many satisfy the predicate; level k > 0 scans
+// the block totals of level k − 1.
 // Each block writes its elements' exclusive prefixes to scratch[out_offset + i] and its total to
 // scratch[sums_offset + block]. The top level has a single block, so its total is the number of elements
 // the predicate selects (the count the host reads back). scan_add.wgsl then adds the scanned block totals
@@ -24,7 +25,10 @@ fn main(
     var value = 0u;
     if i < params.count {
         if params.from_source != 0u {
-            value = select(0u, 1u, predicate_holds(params.predicate, source[i], key.key));
+            let end = min(params.source_len, (i + 1u) * SCAN_CHUNK);
+            for (var j = i * SCAN_CHUNK; j < end; j = j + 1u) {
+                value = value + select(0u, 1u, predicate_holds(params.predicate, source[j], key.key));
+            }
         } else {
             value = scratch[params.in_offset + i];
         }

@@ -1,4 +1,6 @@
-// Stage 3 of stream compaction: every selected element writes itself to its slot in the compact list.
+// Stage 3 of stream compaction: the selected elements of every chunk write themselves, in index order, to
+// their slots in the compact list, from the chunk's prefix on. A chunk with none (its prefix equals the
+// next one's) reads nothing of the source: the arrays compacted are mostly unselected.
 //
 // PREDICATE_EQUALS_KEY (timestamps == frame): the list entry is the element's index.
 // PREDICATE_TAKE_NONZERO (request flags): the entry is `index << REQUEST_FLAG_BITS | flags`, and the flags
@@ -16,19 +18,26 @@ fn main(
     @builtin(workgroup_id) wid: vec3<u32>,
     @builtin(num_workgroups) nwg: vec3<u32>,
 ) {
-    let i = workgroup_linear(wid, nwg) * SCAN_WORKGROUP_SIZE + lid;
-    if i >= params.count {
+    let chunk = workgroup_linear(wid, nwg) * SCAN_WORKGROUP_SIZE + lid;
+    if chunk >= params.count {
         return;
     }
-    let value = source[i];
-    if !predicate_holds(params.predicate, value, key.key) {
-        return;
+    var slot = scratch[params.out_offset + chunk];
+    var next = scratch[params.sums_offset];
+    if chunk + 1u < params.count {
+        next = scratch[params.out_offset + chunk + 1u];
     }
-    let slot = scratch[params.out_offset + i];
-    if params.predicate == PREDICATE_TAKE_NONZERO {
-        list[slot] = (i << REQUEST_FLAG_BITS) | value;
-        source[i] = 0u;
-    } else {
-        list[slot] = i;
+    let end = min(params.source_len, (chunk + 1u) * SCAN_CHUNK);
+    for (var i = chunk * SCAN_CHUNK; i < end && slot < next; i = i + 1u) {
+        let value = source[i];
+        if predicate_holds(params.predicate, value, key.key) {
+            if params.predicate == PREDICATE_TAKE_NONZERO {
+                list[slot] = (i << REQUEST_FLAG_BITS) | value;
+                source[i] = 0u;
+            } else {
+                list[slot] = i;
+            }
+            slot = slot + 1u;
+        }
     }
 }

@@ -1,10 +1,11 @@
 //! GPU stream compaction: the indices of the elements of a `u32` array that satisfy a predicate, in
 //! ascending order, as a compact list plus its count.
 //!
-//! A multi-level exclusive scan (blocks of [`SCAN_WORKGROUP_SIZE`]): level 0 scans the predicate bits of
-//! the source; each further level scans the block totals of the one below, until a level fits one block,
-//! whose total is the count. The block prefixes are then added back down the levels and every selected
-//! element writes itself to its prefix in the list. Every size, including 0 and sizes that are not a
+//! A multi-level exclusive scan (blocks of [`SCAN_WORKGROUP_SIZE`]): level 0 scans, per chunk of
+//! [`SCAN_CHUNK`] source elements, how many satisfy the predicate; each further level scans the block
+//! totals of the one below, until a level fits one block, whose total is the count. The block prefixes
+//! are then added back down the levels and every chunk writes its selected elements, in order, from its
+//! prefix on in the list. Every size, including 0 and sizes that are not a
 //! multiple of the block, is handled by bounds checks in the shaders.
 //!
 //! The sizes of the arrays a backend compacts are fixed by its pool layout, so a [`CompactionPlan`] builds
@@ -15,7 +16,9 @@ use wgpu::util::DeviceExt;
 
 use crate::device::{GpuDevice, GpuError, catch_device_errors};
 use crate::readback::read_buffers;
-use crate::shaders::{PREDICATE_EQUALS_KEY, PREDICATE_TAKE_NONZERO, SCAN_WORKGROUP_SIZE, Stage};
+use crate::shaders::{
+    PREDICATE_EQUALS_KEY, PREDICATE_TAKE_NONZERO, SCAN_CHUNK, SCAN_WORKGROUP_SIZE, Stage,
+};
 use crate::uniforms::{CompactKey, ScanParams};
 
 /// What the compaction selects.
@@ -156,8 +159,9 @@ impl CompactionPlan {
         key: &wgpu::Buffer,
     ) -> Self {
         let block = SCAN_WORKGROUP_SIZE;
-        // Element counts per level: level k + 1 holds the block totals of level k.
-        let mut levels = vec![len];
+        // Element counts per level: level 0 holds one count per chunk of the source, level k + 1 the
+        // block totals of level k.
+        let mut levels = vec![len.div_ceil(SCAN_CHUNK)];
         while *levels.last().unwrap_or(&0) > block {
             let last = levels[levels.len() - 1];
             levels.push(last.div_ceil(block));
@@ -240,7 +244,7 @@ impl CompactionPlan {
                     in_offset: values[k],
                     out_offset: prefix[k],
                     sums_offset: sums,
-                    pad0: 0,
+                    source_len: len,
                     pad1: 0,
                 },
                 n.div_ceil(block),
@@ -257,7 +261,7 @@ impl CompactionPlan {
                     in_offset: prefix[k + 1],
                     out_offset: prefix[k],
                     sums_offset: 0,
-                    pad0: 0,
+                    source_len: len,
                     pad1: 0,
                 },
                 levels[k].div_ceil(block),
@@ -266,16 +270,16 @@ impl CompactionPlan {
         add(
             Pass::Scatter,
             ScanParams {
-                count: len,
+                count: levels[0],
                 from_source: 1,
                 predicate: predicate.code(),
                 in_offset: 0,
                 out_offset: prefix[0],
-                sums_offset: 0,
-                pad0: 0,
+                sums_offset: count_index,
+                source_len: len,
                 pad1: 0,
             },
-            len.div_ceil(block),
+            levels[0].div_ceil(block),
         );
         Self {
             len,

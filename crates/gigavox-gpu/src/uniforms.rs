@@ -103,7 +103,7 @@ gpu_struct! {
         pub in_offset: u32,
         pub out_offset: u32,
         pub sums_offset: u32,
-        pub pad0: u32,
+        pub source_len: u32,
         pub pad1: u32,
     }
 }

@@ -1,10 +1,10 @@
-//! GPU stream compaction against a CPU reference, on sizes around the block size and its powers (one,
-//! two and three scan levels), empty and full selections.
+//! GPU stream compaction against a CPU reference, on sizes around the chunk, the block size and their
+//! products (one, two and three scan levels), empty and full selections.
 
 mod common;
 
 use gigavox_gpu::compact::{Predicate, compact_values};
-use gigavox_gpu::shaders::{REQUEST_FLAG_BITS, SCAN_WORKGROUP_SIZE};
+use gigavox_gpu::shaders::{REQUEST_FLAG_BITS, SCAN_CHUNK, SCAN_WORKGROUP_SIZE};
 
 /// xorshift: deterministic pseudo-random words without a dependency.
 fn random_words(len: usize, seed: u64, modulo: u32) -> Vec<u32> {
@@ -23,10 +23,14 @@ fn random_words(len: usize, seed: u64, modulo: u32) -> Vec<u32> {
 fn compaction_matches_a_cpu_prefix_sum() {
     let Some(gpu) = common::gpu() else { return };
     let b = SCAN_WORKGROUP_SIZE as usize;
+    let c = SCAN_CHUNK as usize;
     let sizes = [
         0,
         1,
         2,
+        c - 1,
+        c,
+        c + 1,
         255,
         256,
         257,
@@ -34,7 +38,11 @@ fn compaction_matches_a_cpu_prefix_sum() {
         b * b - 1,
         b * b,
         b * b + 3,
+        c * b - 1,
+        c * b,
+        c * b + 1,
         70_001,
+        c * b * b + 5,
     ];
     for (i, &len) in sizes.iter().enumerate() {
         // Timestamps: frames 0..4, select frame 3.
@@ -55,6 +63,23 @@ fn compaction_matches_a_cpu_prefix_sum() {
             .collect();
         assert_eq!(list, expected, "flags, len {len}");
         assert!(after.iter().all(|&f| f == 0), "flags taken, len {len}");
+
+        // Sparse requests (about 1 in 97 non-zero), as the ray caster leaves them: most chunks select
+        // nothing and skip their elements in the scatter.
+        let sparse: Vec<u32> = random_words(len, i as u64 + 200, 97)
+            .into_iter()
+            .map(|w| if w < 2 { w + 1 } else { 0 })
+            .collect();
+        let (list, after) = compact_values(gpu, &sparse, Predicate::TakeNonZero, 0).unwrap();
+        let expected: Vec<u32> = (0..len as u32)
+            .filter(|&j| sparse[j as usize] != 0)
+            .map(|j| (j << REQUEST_FLAG_BITS) | sparse[j as usize])
+            .collect();
+        assert_eq!(list, expected, "sparse flags, len {len}");
+        assert!(
+            after.iter().all(|&f| f == 0),
+            "sparse flags taken, len {len}"
+        );
     }
 }
 
