@@ -4,7 +4,7 @@
 //! backend, converged (nothing is produced or uploaded any more), once with the frame uniforms in a
 //! uniform buffer and once in a storage buffer. On Mesa's lavapipe the uniform buffer grows by megabytes
 //! per frame: lavapipe inlines the values of uniforms that feed branches and compiles a variant of the
-//! shader at every dispatch after the buffer was written, keeping each. `FrameBinding::for_adapter`
+//! shader at every dispatch after the buffer was written, keeping each. `RaycastVariant::for_adapter`
 //! picks the storage buffer there. Defaults: 200 frames at 64×64.
 
 use std::error::Error;
@@ -20,7 +20,7 @@ use gigavox::render::View;
 use gigavox::render::camera::Camera;
 use gigavox::render::transfer::{TfTables, TransferFunction, Window};
 use gigavox::session::Session;
-use gigavox_gpu::shaders::FrameBinding;
+use gigavox_gpu::shaders::{FrameBinding, RaycastVariant};
 use gigavox_gpu::{AdapterPreference, GpuBackend, GpuDevice};
 use glam::Vec3;
 
@@ -41,7 +41,12 @@ const WARM_FRAMES: u32 = 20;
 
 /// RSS growth in KiB over `frames` converged frames and the median frame in ms.
 fn growth(binding: FrameBinding, frames: u32, size: u32) -> Result<(i64, f64), Box<dyn Error>> {
-    let gpu = GpuDevice::new(AdapterPreference::Any)?.with_frame_binding(binding);
+    let gpu = GpuDevice::new(AdapterPreference::Any)?;
+    let variant = RaycastVariant {
+        frame: binding,
+        ..gpu.raycast_variant()
+    };
+    let gpu = gpu.with_raycast_variant(variant);
     let producer: Arc<dyn Producer> = Arc::new(MengerSponge::new(27, 5)?);
     let info = producer.info().clone();
     let budget = PoolBudget {

@@ -1,6 +1,6 @@
 //! Finding an adapter and opening a device with the features and limits the backend needs.
 
-use crate::shaders::{FrameBinding, RAYCAST_STORAGE_BUFFERS};
+use crate::shaders::{RAYCAST_STORAGE_BUFFERS, RaycastVariant};
 
 /// Which adapters [`GpuDevice::new`] may pick.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -253,7 +253,7 @@ pub struct GpuDevice {
     queue: wgpu::Queue,
     info: wgpu::AdapterInfo,
     brick_format: BrickFormat,
-    frame_binding: FrameBinding,
+    raycast_variant: RaycastVariant,
 }
 
 /// Best first: real GPUs, then anything else, CPU implementations last.
@@ -294,13 +294,13 @@ impl GpuDevice {
                     source,
                 }
             })?;
-        let frame_binding = FrameBinding::for_adapter(&info, &device.limits());
+        let raycast_variant = RaycastVariant::for_adapter(&info, &device.limits());
         Ok(Self {
             device,
             queue,
             info,
             brick_format,
-            frame_binding,
+            raycast_variant,
         })
     }
 
@@ -353,13 +353,13 @@ impl GpuDevice {
                 late_errors::keep(GpuError::device("running", error))
             }));
         }
-        let frame_binding = FrameBinding::for_adapter(&info, &device.limits());
+        let raycast_variant = RaycastVariant::for_adapter(&info, &device.limits());
         Self {
             device,
             queue,
             info,
             brick_format,
-            frame_binding,
+            raycast_variant,
         }
     }
 
@@ -383,16 +383,16 @@ impl GpuDevice {
         self.brick_format
     }
 
-    /// How the ray caster binds its frame uniforms on this device.
-    pub fn frame_binding(&self) -> FrameBinding {
-        self.frame_binding
+    /// How the ray caster is built on this device.
+    pub fn raycast_variant(&self) -> RaycastVariant {
+        self.raycast_variant
     }
 
-    /// The device with its backends binding their frame uniforms as `binding` says instead (for
+    /// The device with its backends building the ray caster as `variant` says instead (for
     /// measurements: `examples/dispatch_memory.rs` shows lavapipe's growth with a uniform buffer). A
-    /// storage binding needs one storage buffer more than the device may allow.
-    pub fn with_frame_binding(mut self, binding: FrameBinding) -> Self {
-        self.frame_binding = binding;
+    /// storage frame binding needs one storage buffer more than the device may allow.
+    pub fn with_raycast_variant(mut self, variant: RaycastVariant) -> Self {
+        self.raycast_variant = variant;
         self
     }
 

@@ -95,17 +95,6 @@ pub enum FrameBinding {
 }
 
 impl FrameBinding {
-    /// Storage on CPU implementations (lavapipe) that allow the one more storage buffer, else uniform.
-    pub fn for_adapter(info: &wgpu::AdapterInfo, limits: &wgpu::Limits) -> Self {
-        if info.device_type == wgpu::DeviceType::Cpu
-            && limits.max_storage_buffers_per_shader_stage > RAYCAST_STORAGE_BUFFERS
-        {
-            FrameBinding::Storage
-        } else {
-            FrameBinding::Uniform
-        }
-    }
-
     /// The buffer binding type of binding 0.
     pub(crate) fn binding_type(self) -> wgpu::BufferBindingType {
         match self {
@@ -119,6 +108,42 @@ impl FrameBinding {
         match self {
             FrameBinding::Uniform => wgpu::BufferUsages::UNIFORM,
             FrameBinding::Storage => wgpu::BufferUsages::STORAGE,
+        }
+    }
+}
+
+/// How the ray caster is built for one adapter: GPUs and CPU implementations of Vulkan (lavapipe) want
+/// different things of two details, chosen once per device.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct RaycastVariant {
+    pub frame: FrameBinding,
+    /// WGSL `WORKGROUP_COUNTERS`: the frame's counters summed per workgroup before the global atomics
+    /// (GPUs), or added straight to them without workgroup barriers (CPU implementations, which turn a
+    /// shader with barriers into coroutines: 19% of a lavapipe frame).
+    pub workgroup_counters: bool,
+}
+
+impl RaycastVariant {
+    /// The variant for real GPUs.
+    pub const GPU: Self = RaycastVariant {
+        frame: FrameBinding::Uniform,
+        workgroup_counters: true,
+    };
+
+    /// [`Self::GPU`] on GPUs; on CPU implementations no workgroup counters, and the frame uniforms in
+    /// storage where the device allows the one more storage buffer.
+    pub fn for_adapter(info: &wgpu::AdapterInfo, limits: &wgpu::Limits) -> Self {
+        if info.device_type != wgpu::DeviceType::Cpu {
+            return Self::GPU;
+        }
+        let frame = if limits.max_storage_buffers_per_shader_stage > RAYCAST_STORAGE_BUFFERS {
+            FrameBinding::Storage
+        } else {
+            FrameBinding::Uniform
+        };
+        RaycastVariant {
+            frame,
+            workgroup_counters: false,
         }
     }
 }

@@ -98,7 +98,7 @@ fn save_ray(pixel: u32, m: March, stopped: bool) {
     if stopped {
         status = RAY_STOPPED;
         flags |= select(0u, RAY_HAS_BORDER, m.has_border);
-        atomicAdd(&wg_stats[STAT_STOPPED], 1u);
+        tally(STAT_STOPPED, 1u);
     }
     rays[pixel] = RayState(m.acc.colour, m.acc.transmittance, m.i_prev, status, m.t, m.acc.depth, flags, m.t_prev, m.x_prev, m.border_x, 0u);
 }

@@ -47,7 +47,7 @@ fn descend(p: vec3<f32>, level_wanted: f32, x_prev: f32, has_prev: bool) -> Desc
     var lo = vec3<f32>(0.0);
     var size = 1.0;
     var found = Found(no_brick(), no_brick(), false);
-    atomicAdd(&wg_stats[STAT_DESCENTS], 1u);
+    tally(STAT_DESCENTS, 1u);
     // A still pass stamps only where a ray stops (stamp_stop), after the descent.
     let stamp = frame.still == 0u;
     if stamp {
@@ -66,7 +66,7 @@ fn descend(p: vec3<f32>, level_wanted: f32, x_prev: f32, has_prev: bool) -> Desc
     d.parent_has_brick = false;
     loop {
         // level ≤ finest < MAX_LEVELS (the host checks the tree depth).
-        atomicAdd(&wg_stats[STAT_LEVELS + d.level], 1u);
+        tally(STAT_LEVELS + d.level, 1u);
         let node = nodes[node_index];
         d.lo = lo;
         d.size = size;

@@ -60,28 +60,46 @@ override CELL_BASE: u32;
 // The pixel of this invocation's ray, for the first-pixel records.
 var<private> ray_pixel: u32;
 
-// Counters are summed per workgroup first, so the global atomics see one add per workgroup.
+// Where the frame's counters are summed (the last STATS_LEN words of first_pixel): true, per workgroup
+// first, so that the global atomics see one add per workgroup (GPUs); false, straight into the global
+// counters, for CPU implementations, which compile a shader with workgroup barriers into coroutines
+// (lavapipe: 19% of a frame). See `RaycastVariant`.
+override WORKGROUP_COUNTERS: bool;
+
 var<workgroup> wg_stats: array<atomic<u32>, STATS_LEN>;
+
+// Adds v to counter `stat`.
+fn tally(stat: u32, v: u32) {
+    if WORKGROUP_COUNTERS {
+        atomicAdd(&wg_stats[stat], v);
+    } else {
+        atomicAdd(&first_pixel[arrayLength(&first_pixel) - STATS_LEN + stat], v);
+    }
+}
 
 @compute @workgroup_size(RAYCAST_WORKGROUP_X, RAYCAST_WORKGROUP_Y)
 fn main(
     @builtin(global_invocation_id) gid: vec3<u32>,
     @builtin(local_invocation_index) lid: u32,
 ) {
-    for (var i = lid; i < STATS_LEN; i = i + RAYCAST_INVOCATIONS) {
-        atomicStore(&wg_stats[i], 0u);
+    if WORKGROUP_COUNTERS {
+        for (var i = lid; i < STATS_LEN; i = i + RAYCAST_INVOCATIONS) {
+            atomicStore(&wg_stats[i], 0u);
+        }
+        workgroupBarrier();
     }
-    workgroupBarrier();
     // Invocations past the image edge skip the ray but not the barriers below: every invocation of the
     // workgroup must reach them.
     if gid.x < frame.width && gid.y < frame.height {
         cast_ray(gid.x, gid.y);
     }
-    workgroupBarrier();
-    for (var i = lid; i < STATS_LEN; i = i + RAYCAST_INVOCATIONS) {
-        let v = atomicLoad(&wg_stats[i]);
-        if v != 0u {
-            atomicAdd(&first_pixel[arrayLength(&first_pixel) - STATS_LEN + i], v);
+    if WORKGROUP_COUNTERS {
+        workgroupBarrier();
+        for (var i = lid; i < STATS_LEN; i = i + RAYCAST_INVOCATIONS) {
+            let v = atomicLoad(&wg_stats[i]);
+            if v != 0u {
+                atomicAdd(&first_pixel[arrayLength(&first_pixel) - STATS_LEN + i], v);
+            }
         }
     }
 }

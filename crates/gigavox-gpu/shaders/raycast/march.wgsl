@@ -32,7 +32,7 @@ fn cast_ray(px: u32, py: u32) {
         }
         resumed = state.status == RAY_STOPPED;
     }
-    atomicAdd(&wg_stats[STAT_RAYS], 1u);
+    tally(STAT_RAYS, 1u);
     let camera = camera_ray(px, py);
     // Clip to the real volume [0, world_hi].
     let inv_world = safe_recip(camera.direction);
@@ -57,7 +57,7 @@ fn cast_ray(px: u32, py: u32) {
         m = march_resumed(state);
     }
     let stopped = march(&m, ray);
-    atomicAdd(&wg_stats[STAT_SAMPLES], m.samples);
+    tally(STAT_SAMPLES, m.samples);
     // The image of a pass is what every ray has accumulated so far.
     write_pixel(pixel, m.acc);
     if still {

@@ -18,7 +18,7 @@ fn shadow_cone_width(footprint: f32, s: f32) -> f32 {
 // The light's transmittance at tree-space point p, for a sample whose footprint is `footprint` world
 // units.
 fn light_transmittance(p: vec3<f32>, footprint: f32) -> f32 {
-    atomicAdd(&wg_stats[STAT_SHADOW_CONES], 1u);
+    tally(STAT_SHADOW_CONES, 1u);
     let towards = frame.light_direction.xyz;
     let s_far = light_exit(p / frame.tree_from_world.xyz, towards);
     if !(s_far > 0.0) {

@@ -102,18 +102,18 @@ impl GpuBackend {
                 mapped_at_creation: false,
             })
         };
-        let frame_binding = gpu.frame_binding();
+        let variant = gpu.raycast_variant();
         let frame_uniforms = buffer(
             "frame uniforms",
             std::mem::size_of::<FrameUniforms>(),
-            frame_binding.usage(),
+            variant.frame.usage(),
         );
         let compact_key = buffer(
             "compact key",
             std::mem::size_of::<CompactKey>(),
             wgpu::BufferUsages::UNIFORM,
         );
-        let raycast = Raycast::new(&device, pools.cell_base, frame_binding);
+        let raycast = Raycast::new(&device, pools.cell_base, variant);
         let feedback = FrameFeedback::new(
             &device,
             &layout,

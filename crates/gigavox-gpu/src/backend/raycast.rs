@@ -10,7 +10,7 @@ use gigavox::volume::VolumeInfo;
 use glam::Vec3;
 
 use crate::device::GpuError;
-use crate::shaders::{FrameBinding, LEVEL_STEP_VEC4S, raycast_module};
+use crate::shaders::{LEVEL_STEP_VEC4S, RaycastVariant, raycast_module};
 use crate::uniforms::FrameUniforms;
 
 /// The ray caster's bind group layout and pipeline.
@@ -22,15 +22,15 @@ pub(super) struct Raycast {
 
 impl Raycast {
     /// The pipeline for pools whose macro-cell ranges begin at word `cell_base` of the range buffer,
-    /// reading its frame uniforms as `frame` says.
-    pub(super) fn new(device: &wgpu::Device, cell_base: u64, frame: FrameBinding) -> Self {
+    /// built as `variant` says.
+    pub(super) fn new(device: &wgpu::Device, cell_base: u64, variant: RaycastVariant) -> Self {
         let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("raycast"),
             entries: &[
                 entry(
                     0,
                     wgpu::BindingType::Buffer {
-                        ty: frame.binding_type(),
+                        ty: variant.frame.binding_type(),
                         has_dynamic_offset: false,
                         min_binding_size: None,
                     },
@@ -75,11 +75,17 @@ impl Raycast {
         let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
             label: Some("raycast"),
             layout: Some(&pipeline_layout),
-            module: &raycast_module(device, frame),
+            module: &raycast_module(device, variant.frame),
             entry_point: Some("main"),
             compilation_options: wgpu::PipelineCompilationOptions {
                 // f64 holds every u32 exactly; `new` checked the node count against the 32-bit index.
-                constants: &[("CELL_BASE", cell_base as f64)],
+                constants: &[
+                    ("CELL_BASE", cell_base as f64),
+                    (
+                        "WORKGROUP_COUNTERS",
+                        f64::from(u8::from(variant.workgroup_counters)),
+                    ),
+                ],
                 ..Default::default()
             },
             cache: None,
