@@ -1,7 +1,7 @@
-//! `cargo run --release -p gigavox-gpu --example gpu_vs_cpu [sponge|noise|sdf|all] [size]`
+//! `cargo run --release -p gigavox-gpu --example gpu_vs_cpu [sponge|noise|sdf|all] [size] [phong|none|scatter]`
 //!
 //! Milliseconds per converged, warm frame of the GPU and CPU backends on the same scene, camera and
-//! transfer function (the CLI's defaults for the scene; Phong shading), as the median of 5 frames after
+//! transfer function (the CLI's defaults for the scene; Phong shading unless named), as the median of 5 frames after
 //! `Session::render_still` has converged, printed as a table with the GPU/CPU ratio. `frame` is the
 //! whole `Session::frame` (cache bookkeeping included), `render` the backend's `render` alone (rays,
 //! compaction and read-back on the GPU). Defaults: `all` at 512×512.
@@ -98,9 +98,9 @@ fn converged_ms<B: Backend>(
     Ok(([median(frame_ms), median(render_ms)], description))
 }
 
-fn run(names: &[&'static str], size: u32) -> Result<(), Box<dyn Error>> {
+fn run(names: &[&'static str], size: u32, shading: Shading) -> Result<(), Box<dyn Error>> {
     let gpu = GpuDevice::new(AdapterPreference::Any)?;
-    println!("{size}x{size}, Phong, median of {TIMED_FRAMES} converged frames");
+    println!("{size}x{size}, {shading:?}, median of {TIMED_FRAMES} converged frames");
     println!(
         "{:<7} {:<36} {:>10} {:>10} {:>8} {:>11} {:>11} {:>8}",
         "scene", "tree", "gpu frame", "cpu frame", "gpu/cpu", "gpu render", "cpu render", "gpu/cpu"
@@ -118,7 +118,7 @@ fn run(names: &[&'static str], size: u32) -> Result<(), Box<dyn Error>> {
             tf: Arc::new(TfTables::new(&tf)),
             window: Window::IDENTITY,
             settings: RenderSettings {
-                shading: Shading::Phong,
+                shading,
                 ..Default::default()
             },
         };
@@ -175,7 +175,16 @@ fn main() -> ExitCode {
             return ExitCode::from(2);
         }
     };
-    match run(&names, size) {
+    let shading = match args.next().as_deref() {
+        None | Some("phong") => Shading::Phong,
+        Some("none") => Shading::None,
+        Some("scatter") => Shading::Scatter,
+        Some(other) => {
+            eprintln!("gpu_vs_cpu: unknown shading {other:?} (phong, none, scatter)");
+            return ExitCode::from(2);
+        }
+    };
+    match run(&names, size, shading) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("gpu_vs_cpu: {e}");
