@@ -83,6 +83,15 @@ pub struct BenchArgs {
     /// shading; on lavapipe it shares the CPU's cores).
     #[arg(long)]
     pub no_gpu: bool,
+    /// Only the GPU backend's cases, at every image size of the suite, and the fractal dive into the
+    /// sponge (no CPU, dense or peer cases): the suite for a machine with a real GPU (`bench/gpu.sh`).
+    /// Fails without a GPU adapter.
+    #[arg(long, conflicts_with = "no_gpu")]
+    pub gpu_only: bool,
+    /// Also time this store (a folder or URL) as the scene "store", cold and warm: `bench/gpu.sh` gives it
+    /// a 2048³ one. Only with --gpu-only (a dense baseline of it would not fit in memory).
+    #[arg(long, value_name = "STORE", requires = "gpu_only")]
+    pub store: Option<String>,
     /// Only these scenes (comma-separated: sponge, noise, bunny).
     #[arg(long, value_delimiter = ',')]
     pub scenes: Option<Vec<String>>,
@@ -122,7 +131,8 @@ pub struct Case {
     pub height: u32,
     /// `cpu`, `gpu` or `dense`.
     pub backend: String,
-    /// `cold` (first converged still), `warm` (orbit stills, pools populated) or `none` (dense).
+    /// `cold` (first converged still), `warm` (orbit stills, pools populated), `dive` (interactive
+    /// frames of the fractal dive from a fresh session) or `none` (dense).
     pub cache: String,
     /// `phong` or `none`.
     pub shading: String,
@@ -221,8 +231,14 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
             }
         }
     }
+    if let Some(store) = &args.store {
+        scenes.push(suite::store(store));
+    }
     let peers_dir = args.peers_dir.clone().unwrap_or_else(peers::default_dir);
-    let peer_list = if args.no_peers {
+    let peer_list = if args.gpu_only {
+        notes.push("GPU cases only (--gpu-only): no CPU, dense or peer cases".into());
+        Vec::new()
+    } else if args.no_peers {
         notes.push("peers: not run (--no-peers)".into());
         Vec::new()
     } else {
@@ -249,6 +265,9 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     } else {
         match gigavox_gpu::GpuDevice::new(gigavox_gpu::AdapterPreference::Any) {
             Ok(device) => Some(device),
+            Err(e) if args.gpu_only => {
+                return Err(BenchError::Input(format!("--gpu-only: no GPU adapter ({e})")).into());
+            }
             Err(e) => {
                 notes.push(format!("GPU backend: not run ({e})"));
                 None
@@ -265,7 +284,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
             .iter()
             .flat_map(|&size| {
                 let mut shadings = vec![Shading::Phong];
-                if size == mode.peer_size() {
+                if size == mode.peer_size() && !args.gpu_only {
                     shadings.push(Shading::None);
                 }
                 shadings.into_iter().map(move |s| (size, s))
@@ -281,14 +300,18 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
                 view.height,
                 shading_name(*shading)
             ));
-            let (cold, warm, image) = gigavox_cases(scene, &info, view, runs, |info, layout| {
-                Ok(CpuBackend::new(info, layout))
-            })?;
-            output::write_png(&image_path(&args.out, scene, view, "cpu", *shading), &image)?;
-            cases.push(cold.with("cpu"));
-            cases.push(warm.with("cpu"));
+            if !args.gpu_only {
+                let (cold, warm, image) =
+                    gigavox_cases(scene, &info, view, runs, |info, layout| {
+                        Ok(CpuBackend::new(info, layout))
+                    })?;
+                output::write_png(&image_path(&args.out, scene, view, "cpu", *shading), &image)?;
+                cases.push(cold.with("cpu"));
+                cases.push(warm.with("cpu"));
+            }
             if let Some(device) = gpu.as_ref().filter(|_| {
-                (view.width, view.height) == mode.peer_size() && *shading == Shading::Phong
+                args.gpu_only
+                    || ((view.width, view.height) == mode.peer_size() && *shading == Shading::Phong)
             }) {
                 bar.set_message(format!(
                     "{} {}x{} gpu cold+warm",
@@ -301,12 +324,25 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
                 output::write_png(&image_path(&args.out, scene, view, "gpu", *shading), &image)?;
                 cases.push(cold.with("gpu"));
                 cases.push(warm.with("gpu"));
+                if args.gpu_only && scene.name == "sponge" {
+                    bar.set_message(format!(
+                        "{} {}x{} gpu dive",
+                        scene.name, view.width, view.height
+                    ));
+                    let dive = dive_case(scene, &info, view, mode, |info, layout| {
+                        Ok(gigavox_gpu::GpuBackend::new(info, layout, device)?)
+                    })?;
+                    cases.push(dive.with("gpu"));
+                }
             }
             if *shading == Shading::Phong {
                 bar.inc(2);
             }
         }
 
+        if args.gpu_only {
+            continue;
+        }
         bar.set_message(format!("{}: building the dense grid", scene.name));
         let dense_producer = scene.dense_source.producer()?;
         let dense_info = dense_producer.info().clone();
@@ -613,6 +649,58 @@ fn gigavox_cases<B: Backend>(
     }
     let warm = warm.case(scene, &scene.label, view, "warm");
     Ok((Measured(cold), Measured(warm), image))
+}
+
+/// The fractal dive: a fresh session's interactive frames along `gigavox render --path zoom`'s path into
+/// the scene (`camera::dive` by [`suite::DIVE_ZOOM`] over the mode's dive frames), one frame each as
+/// the viewer renders them, never waiting for production; ms per frame over all of them.
+fn dive_case<B: Backend>(
+    scene: &SceneSpec,
+    info: &VolumeInfo,
+    view: &View,
+    mode: Mode,
+    make: impl Fn(VolumeInfo, PoolLayout) -> anyhow::Result<B>,
+) -> anyhow::Result<Measured> {
+    let layout = PoolLayout::new(
+        &info.tree,
+        suite::POOLS,
+        gigavox::pool::CPU_MAX_TEXTURE_EDGE,
+    )?;
+    measure::reset_peak_memory();
+    let producer: Arc<dyn Producer> = scene.source.producer()?;
+    let mut session = Session::new(
+        producer,
+        make(info.clone(), layout)?,
+        CacheConfig::default(),
+    )?;
+    let frames = mode.dive_frames();
+    let mut counters = RunCounters::default();
+    for i in 0..frames {
+        let mut v = view.clone();
+        v.camera = gigavox::render::camera::dive(
+            &view.camera,
+            suite::DIVE_ZOOM,
+            i as f32 / (frames - 1) as f32,
+        );
+        let read0 = measure::bytes_read();
+        let start = Instant::now();
+        let frame = session.frame(&v)?;
+        counters.push(
+            start.elapsed().as_secs_f64(),
+            &frame.render,
+            1,
+            &frame.cache,
+        );
+        counters
+            .bytes_read
+            .push(measure::bytes_read().saturating_sub(read0) as f64);
+    }
+    Ok(Measured(counters.case(
+        scene,
+        &format!("{}, dive ×{}", scene.label, suite::DIVE_ZOOM),
+        view,
+        "dive",
+    )))
 }
 
 /// The dense baseline: `runs` renders of the same view over the prebuilt grid.

@@ -73,7 +73,19 @@ impl Mode {
     pub fn peer_size(self) -> (u32, u32) {
         self.sizes()[0]
     }
+
+    /// Frames of the fractal dive (`--gpu-only`), at least 2.
+    pub fn dive_frames(self) -> u32 {
+        match self {
+            Mode::Full => 120,
+            Mode::Quick => 40,
+            Mode::Tiny => 4,
+        }
+    }
 }
+
+/// How far the fractal dive zooms: `gigavox render --path zoom`'s default.
+pub const DIVE_ZOOM: f32 = gigavox::render::camera::DEFAULT_DIVE_ZOOM;
 
 /// How a producer is made, so each cold run can start from a fresh one (a store reopened: its chunk
 /// cache starts empty).
@@ -228,6 +240,25 @@ pub fn bunny(data_dir: &Path, cache_dir: &Path) -> anyhow::Result<SceneSpec> {
         window: Some([0.0, 4095.0]),
         view_direction: THREE_QUARTER,
     })
+}
+
+/// A store given by the user (`--store`, a folder or URL): the bone preset over its value range, from
+/// the three-quarter view.
+pub fn store(location: &str) -> SceneSpec {
+    let source = Source::Store {
+        path: PathBuf::from(location),
+    };
+    SceneSpec {
+        name: "store",
+        label: format!("store {location}"),
+        source: source.clone(),
+        dense_source: source,
+        dense_label: format!("store {location}"),
+        dense_is_same_volume: true,
+        tf_preset: "bone",
+        window: None,
+        view_direction: THREE_QUARTER,
+    }
 }
 
 /// The bunny's folder: `--data`, else `../shared/data/bunny` beside the workspace (or the working folder).

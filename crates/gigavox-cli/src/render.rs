@@ -10,7 +10,6 @@ use gigavox::backend::{Backend, CpuBackend};
 use gigavox::cache::{CacheConfig, FrameBudget, ProductionMode};
 use gigavox::producer::Producer;
 use gigavox::render::View;
-use gigavox::render::camera::{Camera, Projection};
 use gigavox::session::{Convergence, FrameReport, Session};
 use gigavox::volume::VolumeInfo;
 use gigavox_gpu::GpuBackend;
@@ -220,7 +219,7 @@ pub struct RenderArgs {
     #[arg(long, value_parser = args::grid, value_name = "AxBxC")]
     pub instance: Option<[u32; 3]>,
     /// Zoom factor of --path zoom over its frames (> 1 dives in).
-    #[arg(long, default_value_t = 1000.0)]
+    #[arg(long, default_value_t = gigavox::render::camera::DEFAULT_DIVE_ZOOM)]
     pub zoom: f32,
     /// Seed of the noise scene.
     #[arg(long, default_value_t = 1)]
@@ -490,7 +489,7 @@ fn camera_path<B: Backend>(
             PathArg::Orbit => {
                 gigavox::render::camera::orbit(&view.camera, i as f32 / a.frames as f32)
             }
-            PathArg::Zoom => zoom_camera(
+            PathArg::Zoom => gigavox::render::camera::dive(
                 &view.camera,
                 a.zoom,
                 i as f32 / (a.frames.max(2) - 1) as f32,
@@ -517,21 +516,4 @@ fn camera_path<B: Backend>(
     // Wait for producers to finish so nothing is left running behind the process.
     session.cache_mut().wait_for_pending();
     Ok(())
-}
-
-/// The camera moved towards its target so that its distance is divided by `zoom^fraction` (an
-/// exponential dive: equal zoom ratios per frame). An orthographic frame width shrinks alike.
-pub fn zoom_camera(camera: &Camera, zoom: f32, fraction: f32) -> Camera {
-    let scale = zoom.powf(-fraction);
-    let projection = match camera.projection {
-        Projection::Orthographic { width } => Projection::Orthographic {
-            width: width * scale,
-        },
-        p => p,
-    };
-    Camera {
-        eye: camera.target + (camera.eye - camera.target) * scale,
-        projection,
-        ..*camera
-    }
 }

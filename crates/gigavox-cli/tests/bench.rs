@@ -222,3 +222,83 @@ fn bad_bench_input_is_one_line_and_exit_2() {
         assert_eq!(err.trim().lines().count(), 1, "{args:?}: {err}");
     }
 }
+
+/// `bench --gpu-only --store S` (what `scripts/gpu.sh` runs on a real GPU): only GPU cases, cold and
+/// warm at every size for the sponge and the store, plus the sponge's fractal dive of the mode's frames
+/// from a fresh session; the machine names the adapter. Without an adapter it is a one-line exit 2.
+#[test]
+fn gpu_only_suite_times_the_gpu_cases_the_store_and_the_dive() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let store = dir.path().join("sphere.zarr");
+    run_ok(
+        gigavox()
+            .args(["convert", "sphere"])
+            .arg(&store)
+            .args(["--dims", "40,40,40", "--dtype", "u16"]),
+    );
+    let out = dir.path().join("results");
+    let run = gigavox()
+        .args([
+            "bench",
+            "--tiny",
+            "--gpu-only",
+            "--scenes",
+            "sponge",
+            "--store",
+        ])
+        .arg(&store)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .expect("gigavox starts");
+    if !run.status.success() {
+        let why = String::from_utf8_lossy(&run.stderr);
+        assert_eq!(run.status.code(), Some(2), "{why}");
+        assert_eq!(why.trim().lines().count(), 1, "{why}");
+        if std::env::var("GIGAVOX_REQUIRE_GPU").as_deref() == Ok("1") {
+            panic!("GIGAVOX_REQUIRE_GPU=1 but bench --gpu-only failed: {why}");
+        }
+        eprintln!("note: skipping bench --gpu-only: {}", why.trim());
+        return;
+    }
+    let json: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("bench.json")).expect("bench.json"))
+            .expect("bench.json is JSON");
+    assert!(
+        json["machine"]["gpu_adapter"]
+            .as_str()
+            .is_some_and(|a| !a.is_empty()),
+        "{}",
+        json["machine"]
+    );
+    assert!(json["peers"].as_array().expect("peers").is_empty());
+    let cases = json["cases"].as_array().expect("cases");
+    assert!(cases.iter().all(|c| c["backend"] == "gpu"), "{cases:?}");
+    let has = |scene: &str, cache: &str| {
+        cases
+            .iter()
+            .any(|c| c["scene"] == scene && c["cache"] == cache)
+    };
+    for scene in ["sponge", "store"] {
+        assert!(
+            has(scene, "cold") && has(scene, "warm"),
+            "{scene}: {cases:?}"
+        );
+        let cold = cases
+            .iter()
+            .find(|c| c["scene"] == scene && c["cache"] == "cold")
+            .expect("cold case");
+        assert_eq!(cold["convergence"], "converged", "{cold}");
+    }
+    assert!(!has("store", "dive"));
+    let dive = cases
+        .iter()
+        .find(|c| c["scene"] == "sponge" && c["cache"] == "dive")
+        .expect("a dive case");
+    assert_eq!(dive["runs"], 4, "the tiny dive's frames: {dive}");
+    assert!(number(dive, "rays_per_s") > 0.0, "{dive}");
+    assert!(
+        out.join("images/store_48x40_gpu_phong.png").is_file(),
+        "the store's image"
+    );
+}

@@ -53,6 +53,27 @@ pub fn orbit(camera: &Camera, fraction: f32) -> Camera {
     }
 }
 
+/// The zoom of `gigavox render --path zoom` and of the benchmark's fractal dive.
+pub const DEFAULT_DIVE_ZOOM: f32 = 1000.0;
+
+/// `camera` moved towards its target so that its distance is divided by `zoom^fraction` (an exponential
+/// dive: equal zoom ratios per frame); an orthographic frame width shrinks alike. The path of
+/// `gigavox render --path zoom` (frame i of n at fraction i/(n−1)) and of the benchmark's fractal dive.
+pub fn dive(camera: &Camera, zoom: f32, fraction: f32) -> Camera {
+    let scale = zoom.powf(-fraction);
+    let projection = match camera.projection {
+        Projection::Orthographic { width } => Projection::Orthographic {
+            width: width * scale,
+        },
+        p => p,
+    };
+    Camera {
+        eye: camera.target + (camera.eye - camera.target) * scale,
+        projection,
+        ..*camera
+    }
+}
+
 impl Camera {
     /// The default camera: looks at the centre of a box of `extent` (origin at 0) from a three-quarter
     /// view above it, far enough that the box's bounding sphere fills the frame.
