@@ -69,7 +69,8 @@ struct FrameUniforms {
     // slot s's cell ranges are cell_ranges[s · cells_per_brick ..][..cells_per_brick], x fastest.
     cells_per_axis: u32,
     cells_per_brick: u32,
-    pad0: u32,
+    // The word of `ranges` where the macro-cell ranges begin (after the node ranges).
+    cell_base: u32,
     pad1: u32,
     // Depth of field (gigavox::render::lens): where on the lens the rays start (RenderSettings::lens,
     // world units along right and up), the focus distance and Lod::coc_scale (0: the pinhole).

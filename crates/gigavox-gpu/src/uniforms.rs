@@ -81,8 +81,9 @@ gpu_struct! {
         /// `PoolLayout::cells_per_brick`): slot `s`'s cell ranges start at word `s · cells_per_brick`.
         pub cells_per_axis: u32,
         pub cells_per_brick: u32,
-        /// Keep `level_step` at a multiple of 16 bytes, where WGSL puts an array of vec4.
-        pub pad0: u32,
+        /// The word of the range buffer where the macro-cell ranges begin (after the node ranges).
+        pub cell_base: u32,
+        /// Keeps `level_step` at a multiple of 16 bytes, where WGSL puts an array of vec4.
         pub pad1: u32,
         /// Depth of field: `RenderSettings::lens` (world units along `right` and `up`), the focus distance
         /// and `Lod::coc_scale` (0: the pinhole camera).

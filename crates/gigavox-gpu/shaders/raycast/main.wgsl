@@ -53,9 +53,10 @@
 @group(0) @binding(14) var<storage, read_write> first_pixel: array<atomic<u32>>;
 // Macro-cell value ranges of each slot's brick (gigavox::brick::cell_ranges, packed like node ranges),
 // frame.cells_per_brick words per slot, written with the brick: slot s's cell k (x fastest) is word
-// CELL_BASE + s · cells_per_brick + k of `ranges` (after the node ranges: one binding, for WebGPU's
-// storage-buffer limit). Every sample a ray takes inside cell k lies in its range.
-override CELL_BASE: u32;
+// frame.cell_base + s · cells_per_brick + k of `ranges` (after the node ranges: one binding, for WebGPU's
+// storage-buffer limit). Every sample a ray takes inside cell k lies in its range. A uniform, not an
+// override: one pipeline serves every pool layout, so a driver compiles the ray caster once (lavapipe
+// takes ~15 s) and its shader cache serves every volume after that.
 
 // The pixel of this invocation's ray, for the first-pixel records.
 var<private> ray_pixel: u32;

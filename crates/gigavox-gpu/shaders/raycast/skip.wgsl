@@ -22,7 +22,7 @@ fn noise_widened(range: vec2<f32>, noisy: bool) -> vec2<f32> {
 fn cell_range(fine: BrickRef, coarse: BrickRef, k: vec3<u32>, noisy: bool) -> vec2<f32> {
     let per = frame.cells_per_axis;
     let cells = frame.cells_per_brick;
-    var r = noise_widened(windowed_range(ranges[CELL_BASE + fine.slot * cells + k.x + per * (k.y + per * k.z)]), noisy);
+    var r = noise_widened(windowed_range(ranges[frame.cell_base + fine.slot * cells + k.x + per * (k.y + per * k.z)]), noisy);
     if coarse.valid {
         let m = u32(frame.brick_size);
         let n = f32(frame.n);

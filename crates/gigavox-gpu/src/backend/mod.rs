@@ -113,7 +113,7 @@ impl GpuBackend {
             std::mem::size_of::<CompactKey>(),
             wgpu::BufferUsages::UNIFORM,
         );
-        let raycast = Raycast::new(&device, pools.cell_base, variant);
+        let raycast = Raycast::new(&device, variant);
         let feedback = FrameFeedback::new(
             &device,
             &layout,

@@ -1,5 +1,5 @@
 //! The ray caster's pipeline: its bindings (as `shaders/raycast/main.wgsl` declares them), the compute
-//! pipeline with the pool's `CELL_BASE`, and the per-frame uniforms.
+//! pipeline with the device's `WORKGROUP_COUNTERS`, and the per-frame uniforms.
 
 use gigavox::pool::PoolLayout;
 use gigavox::render::amplify::AmplifyConstants;
@@ -21,9 +21,8 @@ pub(super) struct Raycast {
 }
 
 impl Raycast {
-    /// The pipeline for pools whose macro-cell ranges begin at word `cell_base` of the range buffer,
-    /// built as `variant` says.
-    pub(super) fn new(device: &wgpu::Device, cell_base: u64, variant: RaycastVariant) -> Self {
+    /// The pipeline, built as `variant` says; the same for every pool layout.
+    pub(super) fn new(device: &wgpu::Device, variant: RaycastVariant) -> Self {
         let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("raycast"),
             entries: &[
@@ -78,14 +77,11 @@ impl Raycast {
             module: &raycast_module(device, variant.frame),
             entry_point: Some("main"),
             compilation_options: wgpu::PipelineCompilationOptions {
-                // f64 holds every u32 exactly; `new` checked the node count against the 32-bit index.
-                constants: &[
-                    ("CELL_BASE", cell_base as f64),
-                    (
-                        "WORKGROUP_COUNTERS",
-                        f64::from(u8::from(variant.workgroup_counters)),
-                    ),
-                ],
+                // The device's counter choice; nothing of the pool layout, so one compile serves all.
+                constants: &[(
+                    "WORKGROUP_COUNTERS",
+                    f64::from(u8::from(variant.workgroup_counters)),
+                )],
                 ..Default::default()
             },
             cache: None,
@@ -208,7 +204,8 @@ pub(super) fn frame_uniforms(
         amplify_cells: amplify.cells,
         cells_per_axis: gigavox::brick::cells_per_axis(tree.brick_size) as u32,
         cells_per_brick: layout.cells_per_brick() as u32,
-        pad0: 0,
+        // GpuBackend::new checked the node count against the 32-bit index.
+        cell_base: layout.nodes() as u32,
         pad1: 0,
         lens_x: view.settings.lens[0],
         lens_y: view.settings.lens[1],
