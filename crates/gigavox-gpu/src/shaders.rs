@@ -17,7 +17,10 @@ use gigavox::render::Shading;
 use gigavox::render::amplify::{GAIN, OCTAVE_SEED};
 use gigavox::render::light::SHADOW_CUTOFF;
 use gigavox::render::lod::MAX_FOOTPRINT_EXPONENT;
-use gigavox::render::shading::{AMBIENT, DIFFUSE, MIN_GRADIENT_SQUARED, SHININESS, SPECULAR};
+use gigavox::render::shading::{
+    AMBIENT, COHERENCE_EXPONENT, COHERENT_NORMAL_LENGTH, DIFFUSE, MIN_GRADIENT_SQUARED, SHININESS,
+    SPECULAR,
+};
 use gigavox::render::transfer::TABLE_SIZE;
 
 use crate::backend::shading_code;
@@ -280,6 +283,8 @@ const DIFFUSE: f32 = {DIFFUSE:?};
 const SPECULAR: f32 = {SPECULAR:?};
 const SHININESS: i32 = {SHININESS}i;
 const MIN_GRADIENT_SQUARED: f32 = {MIN_GRADIENT_SQUARED:?};
+const COHERENT_NORMAL_LENGTH: f32 = {COHERENT_NORMAL_LENGTH:?};
+const COHERENCE_EXPONENT: i32 = {COHERENCE_EXPONENT}i;
 const F32_MIN_POSITIVE: f32 = {min_positive:?};
 const HUGE_RECIPROCAL: f32 = {HUGE_RECIPROCAL:?};
 const NO_DEPTH: f32 = {NO_DEPTH:?};

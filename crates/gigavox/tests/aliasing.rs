@@ -91,11 +91,13 @@ fn a_sponge_finer_than_the_pixels_renders_like_its_supersampled_reference() {
         * 255.0;
     eprintln!("high-frequency ratio {ratio:.3}, mean difference {mean_diff:.2}/255");
     // One ray per pixel at the old rule (the fine level down to a third of a pixel, normals differentiated
-    // per sample) measured 3.2× and 17/255 on this view; 1.3× and 12/255 now. Part of the remaining
-    // difference is no aliasing at all: shading a filtered field is not the mean of shading the detail.
+    // per sample) measured 3.2× and 17/255 on this view; the level-of-detail rule and supersampling 1.3×
+    // and 12/255. The rest was shading: a coarse level's normal field shaded as one sharp surface, where
+    // the reference averages the shading of its detail. With the normals' coherence
+    // (render::shading) 0.80× and 5.1/255: neither sharper nor much blurrier than the reference.
     assert!(
-        ratio < 1.6,
+        (0.5..1.5).contains(&ratio),
         "high-frequency energy {ratio:.2}× the reference's"
     );
-    assert!(mean_diff < 14.0, "mean difference {mean_diff:.2}/255");
+    assert!(mean_diff < 6.0, "mean difference {mean_diff:.2}/255");
 }

@@ -209,7 +209,7 @@ fn march_data(m: ptr<function, March>, ray: TreeRay, descent: Descent, exit: f32
             var seg = segment((*m).x_prev, (*m).i_prev, s.x, i_x, t - (*m).t_prev);
             if frame.shading == SHADING_PHONG && seg.alpha > 1e-4 {
                 let nrm = sample_normal_blended(fine, coarse, s);
-                seg.rgb = phong(seg.rgb, nrm * frame.gradient_scale.xyz, ray.view_dir);
+                seg.rgb = phong(seg.rgb, nrm, frame.gradient_scale.xyz, ray.view_dir);
             } else if frame.shading == SHADING_SCATTER {
                 seg = scatter(seg, ray, t);
                 if shadow_missed {

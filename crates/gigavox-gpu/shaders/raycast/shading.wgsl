@@ -1,14 +1,27 @@
 // Phong from the bricks' precomputed normals (gigavox::render::shading), a headlight; and the scattering
 // model's phase function and light (gigavox::render::light).
 
-fn phong(rgb: vec3<f32>, gradient: vec3<f32>, view_dir: vec3<f32>) -> vec3<f32> {
+// shading::coherence: κ from the mean normal's squared length.
+fn coherence(normal_len2: f32) -> f32 {
+    let k = min(normal_len2 * (1.0 / (COHERENT_NORMAL_LENGTH * COHERENT_NORMAL_LENGTH)), 1.0);
+    var kappa = 1.0;
+    for (var i = 0; i < COHERENCE_EXPONENT / 2; i = i + 1) {
+        kappa = kappa * k;
+    }
+    return kappa;
+}
+
+// shading::phong: `normal` the interpolated normal field (brick space), faded by its coherence.
+fn phong(rgb: vec3<f32>, normal: vec3<f32>, gradient_scale: vec3<f32>, view_dir: vec3<f32>) -> vec3<f32> {
+    let gradient = normal * gradient_scale;
     let len2 = dot(gradient, gradient);
     if len2 < MIN_GRADIENT_SQUARED {
         return rgb;
     }
+    let kappa = coherence(dot(normal, normal));
     let cos_angle = abs(dot(gradient, view_dir) / sqrt(len2));
-    let diffuse = AMBIENT + DIFFUSE * cos_angle;
-    let specular = SPECULAR * pow(cos_angle, f32(SHININESS));
+    let diffuse = AMBIENT + DIFFUSE * (0.5 + (cos_angle - 0.5) * kappa);
+    let specular = SPECULAR * kappa * pow(cos_angle, f32(SHININESS));
     return min(rgb * diffuse + vec3<f32>(specular), vec3<f32>(1.0));
 }
 

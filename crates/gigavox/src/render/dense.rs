@@ -182,7 +182,7 @@ pub fn render_dense(grid: &dyn VoxelGrid, view: &View) -> (Image, RenderStats) {
                     let mut seg = view.tf.segment(x_prev, i_prev, x, i_x, t - t_prev);
                     match s.shading {
                         Shading::Phong if seg.alpha > 1e-4 => {
-                            seg.rgb = phong(seg.rgb, normal(q) * gradient_scale, ray.direction);
+                            seg.rgb = phong(seg.rgb, normal(q), gradient_scale, ray.direction);
                         }
                         Shading::Scatter if seg.alpha > 0.0 => {
                             let lit = light_transmittance(ray.origin + ray.direction * t);

@@ -228,7 +228,7 @@ impl<'d> FrameConstants<'d> {
             match self.settings.shading {
                 Shading::Phong if seg.alpha > 1e-4 => {
                     let n = self.normal(fine, sample);
-                    seg.rgb = phong(seg.rgb, n * self.lod.gradient_scale, ray.view_dir);
+                    seg.rgb = phong(seg.rgb, n, self.lod.gradient_scale, ray.view_dir);
                 }
                 Shading::Scatter => {
                     seg = self.scatter(seg, ray, t, Some(fine), shadows, scratch)?
