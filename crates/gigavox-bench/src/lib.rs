@@ -34,7 +34,7 @@ use gigavox::render::camera::Camera;
 use gigavox::render::dense::render_dense;
 use gigavox::render::transfer::{TfTables, Window};
 use gigavox::render::{Image, RenderSettings, RenderStats, Shading, View};
-use gigavox::session::{Convergence, Session};
+use gigavox::session::{Convergence, FrameReport, Session};
 use gigavox::volume::VolumeInfo;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use serde::{Deserialize, Serialize};
@@ -542,6 +542,26 @@ impl RunCounters {
         self.bytes_uploaded.push(cache.bytes_uploaded as f64);
     }
 
+    /// Times one interactive frame of `session` at `view` and records it (one pass, its bytes read).
+    fn push_frame<B: Backend>(
+        &mut self,
+        session: &mut Session<B>,
+        view: &View,
+    ) -> anyhow::Result<FrameReport> {
+        let read0 = measure::bytes_read();
+        let start = Instant::now();
+        let frame = session.frame(view)?;
+        self.push(
+            start.elapsed().as_secs_f64(),
+            &frame.render,
+            1,
+            &frame.cache,
+        );
+        self.bytes_read
+            .push(measure::bytes_read().saturating_sub(read0) as f64);
+        Ok(frame)
+    }
+
     fn case(self, scene: &SceneSpec, volume: &str, view: &View, cache: &str) -> Case {
         let med = |v: &[f64]| {
             let mut s = v.to_vec();
@@ -594,11 +614,7 @@ fn gigavox_cases<B: Backend>(
     runs: usize,
     make: impl Fn(VolumeInfo, PoolLayout) -> anyhow::Result<B>,
 ) -> anyhow::Result<(Measured, Measured, Image)> {
-    let layout = PoolLayout::new(
-        &info.tree,
-        suite::POOLS,
-        gigavox::pool::CPU_MAX_TEXTURE_EDGE,
-    )?;
+    let layout = suite::layout(info)?;
     measure::reset_peak_memory();
     let mut cold = RunCounters::default();
     let mut last = None;
@@ -628,19 +644,9 @@ fn gigavox_cases<B: Backend>(
     for k in 1..=runs {
         let mut v = view.clone();
         v.camera = gigavox::render::camera::orbit(&view.camera, k as f32 * suite::ORBIT_FRACTION);
-        let read0 = measure::bytes_read();
-        let start = Instant::now();
         // One frame per orbit step, as an interactive session renders it: the pools are warm, and what
         // the small camera move asks for is produced for the next frame.
-        let frame = session.frame(&v)?;
-        warm.push(
-            start.elapsed().as_secs_f64(),
-            &frame.render,
-            1,
-            &frame.cache,
-        );
-        warm.bytes_read
-            .push(measure::bytes_read().saturating_sub(read0) as f64);
+        let frame = warm.push_frame(&mut session, &v)?;
         warm.convergence.push(if frame.decision.actionable == 0 {
             Convergence::Converged
         } else {
@@ -661,11 +667,7 @@ fn dive_case<B: Backend>(
     mode: Mode,
     make: impl Fn(VolumeInfo, PoolLayout) -> anyhow::Result<B>,
 ) -> anyhow::Result<Measured> {
-    let layout = PoolLayout::new(
-        &info.tree,
-        suite::POOLS,
-        gigavox::pool::CPU_MAX_TEXTURE_EDGE,
-    )?;
+    let layout = suite::layout(info)?;
     measure::reset_peak_memory();
     let producer: Arc<dyn Producer> = scene.source.producer()?;
     let mut session = Session::new(
@@ -682,18 +684,7 @@ fn dive_case<B: Backend>(
             suite::DIVE_ZOOM,
             i as f32 / (frames - 1) as f32,
         );
-        let read0 = measure::bytes_read();
-        let start = Instant::now();
-        let frame = session.frame(&v)?;
-        counters.push(
-            start.elapsed().as_secs_f64(),
-            &frame.render,
-            1,
-            &frame.cache,
-        );
-        counters
-            .bytes_read
-            .push(measure::bytes_read().saturating_sub(read0) as f64);
+        counters.push_frame(&mut session, &v)?;
     }
     Ok(Measured(counters.case(
         scene,
@@ -759,11 +750,7 @@ fn agreement_check() -> anyhow::Result<Agreement> {
     let mut view = scene_view(&scene, &info, (64, 56), Shading::Phong)?;
     let lod_bias = 1e-4;
     view.settings.lod_bias = lod_bias;
-    let layout = PoolLayout::new(
-        &info.tree,
-        suite::POOLS,
-        gigavox::pool::CPU_MAX_TEXTURE_EDGE,
-    )?;
+    let layout = suite::layout(&info)?;
     let grid = DenseGrid::of(&*producer)?;
     let mut session = Session::new(
         producer,

@@ -27,6 +27,15 @@ pub const POOLS: PoolBudget = PoolBudget {
     brick_pool_bytes: 512 << 20,
 };
 
+/// The pools of every gigavox case ([`POOLS`]) laid out for `info`'s tree.
+pub fn layout(info: &gigavox::volume::VolumeInfo) -> anyhow::Result<gigavox::pool::PoolLayout> {
+    Ok(gigavox::pool::PoolLayout::new(
+        &info.tree,
+        POOLS,
+        gigavox::pool::CPU_MAX_TEXTURE_EDGE,
+    )?)
+}
+
 /// The orbit step of warm frames: one turn in 120 frames, `gigavox render --path orbit`'s default.
 pub const ORBIT_FRACTION: f32 = 1.0 / 120.0;
 
