@@ -246,7 +246,11 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     };
 
     let sizes = mode.sizes();
-    let steps = scenes.len() as u64 * (sizes.len() as u64 * 3 + 1 + peer_list.len() as u64) + 1;
+    // Per scene and size: 2 for the gigavox cases, 1 for the dense baseline (not with --gpu-only); then
+    // the peers; and the agreement check.
+    let per_size = if args.gpu_only { 2 } else { 3 };
+    let steps =
+        scenes.len() as u64 * (sizes.len() as u64 * per_size + 1 + peer_list.len() as u64) + 1;
     let bar = ProgressBar::with_draw_target(Some(steps), ProgressDrawTarget::stderr());
     bar.set_style(
         ProgressStyle::with_template("{spinner} [{bar:30}] {pos}/{len} {elapsed_precise} {msg}")

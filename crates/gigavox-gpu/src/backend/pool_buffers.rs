@@ -145,11 +145,17 @@ pub(super) fn storage_buffer(device: &wgpu::Device, label: &str, size: u64) -> w
 }
 
 /// The pools' buffers and textures on a device.
+/// The word of the range buffer where the macro-cell ranges begin: right after the node ranges, one
+/// word per node. The uploads write there and the ray caster reads there (`frame.cell_base`).
+pub(super) fn cell_base(layout: &PoolLayout) -> u64 {
+    layout.nodes() as u64
+}
+
 #[derive(Debug)]
 pub(super) struct DevicePools {
     pub(super) nodes: wgpu::Buffer,
     /// The node ranges (one word per node), then each slot's macro-cell ranges
-    /// ([`gigavox::brick::cell_ranges`]) from word [`Self::cell_base`], `cells_per_brick` words per slot,
+    /// ([`gigavox::brick::cell_ranges`]) from word [`cell_base`], `cells_per_brick` words per slot,
     /// written with the slot's brick: the ray caster skips runs of transparent cells with them. One buffer
     /// because WebGPU adapters allow as few as 10 storage buffers per shader stage.
     pub(super) ranges: wgpu::Buffer,
@@ -158,8 +164,6 @@ pub(super) struct DevicePools {
     /// The bricks' normals ([`gigavox::brick::normals`]), `Rgba8Snorm`, at the same texel addresses.
     pub(super) normals: wgpu::Texture,
     pub(super) normal_view: wgpu::TextureView,
-    /// The word of `ranges` where the macro-cell ranges begin (the node pool's length).
-    pub(super) cell_base: u64,
     pub(super) sampler: wgpu::Sampler,
     pub(super) tf: wgpu::Buffer,
     pub(super) tile_used: wgpu::Buffer,
@@ -239,7 +243,6 @@ impl DevicePools {
             brick_view,
             normals,
             normal_view,
-            cell_base: nodes_len,
             sampler,
             tf,
             tile_used,

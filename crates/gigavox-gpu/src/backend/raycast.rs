@@ -9,6 +9,7 @@ use gigavox::render::{Shading, View};
 use gigavox::volume::VolumeInfo;
 use glam::Vec3;
 
+use super::pool_buffers::cell_base;
 use crate::device::GpuError;
 use crate::shaders::{LEVEL_STEP_VEC4S, RaycastVariant, raycast_module};
 use crate::uniforms::FrameUniforms;
@@ -205,7 +206,7 @@ pub(super) fn frame_uniforms(
         cells_per_axis: gigavox::brick::cells_per_axis(tree.brick_size) as u32,
         cells_per_brick: layout.cells_per_brick() as u32,
         // GpuBackend::new checked the node count against the 32-bit index.
-        cell_base: layout.nodes() as u32,
+        cell_base: cell_base(layout) as u32,
         pad1: 0,
         lens_x: view.settings.lens[0],
         lens_y: view.settings.lens[1],

@@ -8,6 +8,7 @@ use gigavox::pool::PoolUpdates;
 use gigavox::render::transfer::{TABLE_SIZE, TfTables};
 
 use super::GpuBackend;
+use super::pool_buffers::cell_base;
 use crate::device::{BrickFormat, GpuError};
 
 /// What [`Backend::apply`] has written to the device since the backend was created, counted where the
@@ -112,7 +113,7 @@ impl GpuBackend {
             gigavox::brick::cell_ranges(&b.voxels, brick_layout, &mut cells);
             let cell_words: &[u8] = bytemuck::cast_slice(&cells);
             let slot = self.layout.slot_index(b.slot) as u64;
-            let cell_word = self.pools.cell_base + slot * cells_per_brick;
+            let cell_word = cell_base(&self.layout) + slot * cells_per_brick;
             self.queue
                 .write_buffer(&self.pools.ranges, cell_word * 4, cell_words);
             self.uploads.bricks += 1;
