@@ -95,6 +95,25 @@ pub struct ConvertArgs {
     /// Seed of the noise scene (as `render --seed`).
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// The unit of the spacing, written on the store's axes so viewers show real sizes (napari, OME
+    /// tools): an OME-Zarr unit name (millimeter, micrometer, nanometer, …) or its symbol (mm, um, nm).
+    /// Overrides the input's own (NIfTI, NRRD and DICOM headers give one; raw files do not).
+    #[arg(long, value_parser = parse_unit)]
+    pub unit: Option<&'static str>,
+    /// The display window LO,HI in data units, written as the store's `omero` channel window (the
+    /// contrast limits napari and other OME-Zarr viewers open it with). Default: the data's 0.5th and
+    /// 99.5th percentiles.
+    #[arg(long, value_parser = gigavox::options::parse::pair, allow_hyphen_values = true)]
+    pub window: Option<[f64; 2]>,
+}
+
+fn parse_unit(s: &str) -> Result<&'static str, String> {
+    gigavox_store::layout::space_unit(s).ok_or_else(|| {
+        format!(
+            "unknown unit {s:?}: use an OME-Zarr unit of length ({}) or mm, um, nm",
+            gigavox_store::layout::SPACE_UNITS.join(", ")
+        )
+    })
 }
 
 /// A progress bar with ETA on a terminal; nothing otherwise.
@@ -161,6 +180,8 @@ pub fn run(args: ConvertArgs) -> anyhow::Result<()> {
         threads: args.threads,
         force: args.force,
         name: None,
+        unit: args.unit.map(str::to_owned),
+        window: args.window,
     };
     let bar = if std::io::stderr().is_terminal() {
         let bar = ProgressBar::new(0);

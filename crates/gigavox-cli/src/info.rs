@@ -25,7 +25,14 @@ pub fn run(args: InfoArgs) -> anyhow::Result<()> {
         info.dims[0], info.dims[1], info.dims[2]
     );
     println!("dtype      {}", p.dtype());
-    println!("spacing    {:?}", info.spacing);
+    println!(
+        "spacing    {:?}{}",
+        info.spacing,
+        p.unit().map(|u| format!(" {u}")).unwrap_or_default()
+    );
+    if let Some([lo, hi]) = p.window() {
+        println!("window     [{lo}, {hi}] (the store's display window)");
+    }
     println!(
         "values     [{}, {}] normalised to [0, 1]",
         info.value_range[0], info.value_range[1]

@@ -68,6 +68,7 @@ pub fn load(source: &str, raw: &RawOptions, tree: TreeOptions) -> anyhow::Result
     if let Some(scene) = procedural {
         return Ok(scene);
     }
+    gigavox_store::producer::location::check_scheme(source)?;
     let scene = match source {
         store if is_store(store) => load_store(store)?,
         path if gigavox_store::source::is_vdb(Path::new(path)) => {

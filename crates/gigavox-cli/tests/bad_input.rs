@@ -194,6 +194,41 @@ fn unreachable_url_and_existing_output() {
     );
 }
 
+/// A URL scheme gigavox does not serve is refused, never taken for a local folder named `s3:`; a unit
+/// or a display window that does not parse is a usage error.
+#[test]
+fn unserved_schemes_units_and_windows() {
+    let t = tempfile::tempdir().expect("tempdir");
+    let d = t.path();
+    std::fs::write(d.join("v.raw"), vec![0u8; 8]).expect("write");
+    let raw = ["convert", "v.raw", "--dims", "2,2,2", "--dtype", "u8"];
+    fails(
+        d,
+        &[&raw[..], &["s3://bucket/x.zarr"]].concat(),
+        "s3:// is not one of them",
+    );
+    fails(
+        d,
+        &["convert", "gs://b/v.raw", "o.zarr"],
+        "gs:// is not one of them",
+    );
+    for command in ["render", "info"] {
+        fails(
+            d,
+            &[command, "s3://bucket/x.zarr"],
+            "s3:// is not one of them",
+        );
+    }
+    let out = [&raw[..], &["o.zarr"]].concat();
+    fails(
+        d,
+        &[&out[..], &["--unit", "furlong"]].concat(),
+        "unknown unit",
+    );
+    fails(d, &[&out[..], &["--window", "5,1"]].concat(), "LO < HI");
+    fails(d, &[&out[..], &["--window", "a,b"]].concat(), "--window");
+}
+
 #[test]
 fn convert_then_info_succeeds() {
     let t = tempfile::tempdir().expect("tempdir");
@@ -222,13 +257,19 @@ fn convert_then_info_succeeds() {
         "8",
         "--spacing",
         "1,1,2",
+        "--unit",
+        "um",
+        "--window",
+        "-10,200",
     ]);
     assert!(c.status.success(), "{}", String::from_utf8_lossy(&c.stderr));
     let i = run(&["info", "o.zarr"]);
     let text = String::from_utf8_lossy(&i.stdout);
     assert!(i.status.success());
     assert!(
-        text.contains("16 x 16 x 16") && text.contains("[1.0, 1.0, 2.0]"),
+        text.contains("16 x 16 x 16")
+            && text.contains("[1.0, 1.0, 2.0] micrometer")
+            && text.contains("window     [-10, 200]"),
         "{text}"
     );
     assert_eq!(list(d), vec!["o.zarr".to_owned(), "v.raw".to_owned()]);

@@ -94,7 +94,7 @@ fn in_python_terms(e: &gigavox_store::Error) -> Failure {
 }
 
 #[pyfunction]
-#[pyo3(signature = (input, output, dims, dtype, endian, spacing, n, brick, compression, shard, threads, force, progress, grid=None))]
+#[pyo3(signature = (input, output, dims, dtype, endian, spacing, n, brick, compression, shard, threads, force, progress, grid=None, unit=None, window=None))]
 #[allow(clippy::too_many_arguments)]
 pub fn convert<'py>(
     py: Python<'py>,
@@ -112,6 +112,8 @@ pub fn convert<'py>(
     force: bool,
     progress: Option<Bound<'py, PyAny>>,
     grid: Option<String>,
+    unit: Option<String>,
+    window: Option<(f64, f64)>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let dtype = match dtype.as_deref() {
         None => None,
@@ -124,7 +126,11 @@ pub fn convert<'py>(
             "endian must be \"little\" or \"big\", got {endian:?}"
         ))
     })?;
-    let options = convert_options(n, brick, compression, shard, threads, force)?;
+    let options = with_display(
+        convert_options(n, brick, compression, shard, threads, force)?,
+        unit.as_deref(),
+        window,
+    )?;
     let raw = RawOptions {
         // The store's axes are (x, y, z); Python gives shapes as (z, y, x).
         dims: dims.map(|(z, y, x)| [x, y, z]),
@@ -144,7 +150,7 @@ pub fn convert<'py>(
 /// `gigavox.convert` of an in-memory or lazy array (numpy, dask, zarr-python): `read(z0, z1)` returns
 /// planes `[z0, z1)` as a C-contiguous `(z1 − z0, Y, X)` numpy array of `dtype`.
 #[pyfunction]
-#[pyo3(signature = (read, shape, dtype, output, spacing, n, brick, compression, shard, threads, force, progress))]
+#[pyo3(signature = (read, shape, dtype, output, spacing, n, brick, compression, shard, threads, force, progress, unit=None, window=None))]
 #[allow(clippy::too_many_arguments)]
 pub fn convert_array<'py>(
     py: Python<'py>,
@@ -160,11 +166,17 @@ pub fn convert_array<'py>(
     threads: Option<usize>,
     force: bool,
     progress: Option<Bound<'py, PyAny>>,
+    unit: Option<String>,
+    window: Option<(f64, f64)>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let Some(dtype) = DType::parse(dtype) else {
         return argument(format!("unsupported dtype {dtype:?} (u8, u16, i16, f32)"));
     };
-    let options = convert_options(n, brick, compression, shard, threads, force)?;
+    let options = with_display(
+        convert_options(n, brick, compression, shard, threads, force)?,
+        unit.as_deref(),
+        window,
+    )?;
     let (z, y, x) = shape;
     let header = Header {
         dims: [x, y, z],
@@ -209,7 +221,35 @@ fn convert_options(
         zstd_level: compression,
         threads,
         force,
-        name: None,
+        ..ConvertOptions::default()
+    })
+}
+
+/// `options` with the store's display metadata: the axes' `unit` (an OME-Zarr unit name or symbol, as
+/// `gigavox convert --unit` takes) and the `omero` window (`--window`).
+fn with_display(
+    options: ConvertOptions,
+    unit: Option<&str>,
+    window: Option<(f64, f64)>,
+) -> PyResult<ConvertOptions> {
+    let unit = match unit {
+        None => None,
+        Some(u) => Some(gigavox_store::layout::space_unit(u).ok_or_else(|| {
+            Failure::argument(format!(
+                "unknown unit {u:?}: use an OME-Zarr unit of length (millimeter, micrometer, \
+                 nanometer, …) or mm, um, nm"
+            ))
+        })?),
+    };
+    let window = window.map(|(lo, hi)| [lo, hi]);
+    if let Some(w) = window {
+        gigavox_store::writer::display::check_window(w)
+            .map_err(|e| Failure::argument(e.to_string()))?;
+    }
+    Ok(ConvertOptions {
+        unit: unit.map(str::to_owned),
+        window,
+        ..options
     })
 }
 

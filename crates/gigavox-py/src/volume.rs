@@ -10,7 +10,7 @@ use std::sync::atomic::AtomicBool;
 use gigavox::mip::{DType, Sample};
 use gigavox::producer::Producer;
 use gigavox::producer::dense::{DenseData, DenseProducer, DenseVolume, SharedData, SharedSlice};
-use numpy::{PyReadonlyArray3, PyUntypedArrayMethods};
+use numpy::{PyArrayMethods, PyReadonlyArray3, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
@@ -31,6 +31,15 @@ pub struct Volume {
     pub look: Look,
     /// The lazy producer, when this volume reads a Python array-like (its read errors are re-raised).
     pub lazy: Option<Arc<ArrayProducer>>,
+    /// What a store's metadata says about showing it (nothing for other volumes).
+    pub display: Display,
+}
+
+/// A store's display metadata: its axes' unit and its `omero` window.
+#[derive(Debug, Clone, Default)]
+pub struct Display {
+    pub unit: Option<String>,
+    pub window: Option<[f64; 2]>,
 }
 
 #[pymethods]
@@ -71,6 +80,82 @@ impl Volume {
     #[getter]
     fn default_window(&self) -> (f64, f64) {
         (self.look.default_window[0], self.look.default_window[1])
+    }
+
+    /// The unit of the spacing ("millimeter", …) when the store names one.
+    #[getter]
+    fn unit(&self) -> Option<String> {
+        self.display.unit.clone()
+    }
+
+    /// The store's display window (its `omero` channel's start and end) when it has one, else the
+    /// default window: the contrast a viewer opens the volume with.
+    #[getter]
+    fn contrast_limits(&self) -> (f64, f64) {
+        let [lo, hi] = self.display.window.unwrap_or(self.look.default_window);
+        (lo, hi)
+    }
+
+    /// Each level's shape (z, y, x), finest first (as OME-Zarr orders a multiscale image).
+    #[getter]
+    fn level_shapes(&self) -> Vec<(u64, u64, u64)> {
+        let info = self.producer.info();
+        (0..info.tree.depth)
+            .rev()
+            .map(|level| {
+                let d = gigavox::producer::grid::level_dims(info, level);
+                (d[2], d[1], d[0])
+            })
+            .collect()
+    }
+
+    /// The voxels of level `level` (0 the finest) in `[z0, z1) × [y0, y1) × [x0, x1)` (clamped to the
+    /// level), as a float32 array (z, y, x) in data units: the voxels the rays sample, read through the
+    /// volume's producer (`gigavox::producer::region`).
+    #[pyo3(signature = (level, z, y, x))]
+    fn read_level<'py>(
+        &self,
+        py: Python<'py>,
+        level: u32,
+        z: (u64, u64),
+        y: (u64, u64),
+        x: (u64, u64),
+    ) -> PyResult<Bound<'py, numpy::PyArray3<f32>>> {
+        use gigavox::producer::region::{Region, read_region};
+        let info = self.producer.info().clone();
+        let Some(tree_level) = info.tree.depth.checked_sub(level + 1) else {
+            return argument(format!(
+                "level {level} out of range: the volume has {} levels",
+                info.tree.depth
+            ));
+        };
+        let region = Region {
+            lo: [x.0, y.0, z.0],
+            hi: [x.1, y.1, z.1],
+        };
+        let producer = self.producer.clone();
+        let read = interrupt::run(
+            py,
+            &AtomicBool::new(false),
+            move || read_region(producer.as_ref(), tree_level, region),
+            |_| Ok(()),
+        )?;
+        if let Some(lazy) = &self.lazy
+            && let Some(e) = lazy.take_error()
+        {
+            return Err(e);
+        }
+        let (region, voxels) = read.map_err(|e| Failure::file(e.to_string()))?;
+        let [lo, hi] = info.value_range;
+        let scale = (hi - lo) / 65535.0;
+        let values: Vec<f32> = voxels
+            .iter()
+            .map(|&v| (lo + v as f64 * scale) as f32)
+            .collect();
+        let [rx, ry, rz] = region.dims();
+        numpy::PyArray1::from_vec(py, values)
+            .reshape([rz, ry, rx])
+            .map_err(|e| Failure::internal(e.to_string()).into())
     }
 
     /// The transfer function preset used when `render` is given none.
@@ -247,6 +332,7 @@ pub fn from_numpy(
             view_direction: THREE_QUARTER,
         },
         lazy: None,
+        display: Display::default(),
     })
 }
 
@@ -306,6 +392,7 @@ pub fn from_array(
             view_direction: THREE_QUARTER,
         },
         lazy: Some(producer),
+        display: Display::default(),
     })
 }
 
@@ -316,6 +403,8 @@ pub fn open_store(py: Python<'_>, location: String) -> PyResult<Volume> {
         py,
         &AtomicBool::new(false),
         move || {
+            gigavox_store::producer::location::check_scheme(&location)
+                .map_err(|e| Failure::store(&e))?;
             if !location.starts_with("http://")
                 && !location.starts_with("https://")
                 && !std::path::Path::new(&location).join("zarr.json").is_file()
@@ -329,10 +418,15 @@ pub fn open_store(py: Python<'_>, location: String) -> PyResult<Volume> {
         |_| Ok(()),
     )??;
     let look = Look::of_store(store.data_range(), store.info().value_range);
+    let display = Display {
+        unit: store.unit().map(str::to_owned),
+        window: store.window(),
+    };
     Ok(Volume {
         producer: Arc::new(store),
         look,
         lazy: None,
+        display,
     })
 }
 
@@ -364,6 +458,7 @@ pub fn open_vdb(
         producer: scene.producer,
         look: scene.look,
         lazy: None,
+        display: Display::default(),
     })
 }
 
@@ -388,6 +483,7 @@ pub fn scene(
             producer,
             look,
             lazy: None,
+            display: Display::default(),
         }),
         None => {
             let names: Vec<&str> = SCENES.iter().map(|(n, _)| *n).collect();

@@ -6,10 +6,18 @@
 //!   zarr.json        group; attributes "ome" (OME-Zarr 0.5 multiscales) and "gigavox" (GigavoxAttrs)
 //!   0/ … L−1/        level k: array [z, y, x] in the source dtype, reduced by N^k per axis (box filter,
 //!                    gigavox::mip::reduce); chunk (brick) M³, shards of S³ chunks, zstd per chunk
-//!   stats/k          array [bz, by, bx, 2] in the source dtype: (min, max) of brick (bx, by, bz) of level
+//!   k/gigavox_stats/ array [bz, by, bx, 2] in the source dtype: (min, max) of brick (bx, by, bz) of level
 //!                    k over its region WITH its 1-voxel border, clamped to the level (clamp-to-edge) —
 //!                    exactly the voxels the renderer's brick holds, so it classifies nodes from it alone
 //! ```
+//!
+//! **Where the statistics live.** Generic readers list a group's children and take them for the image:
+//! napari's builtin zarr reader opens the first child *group* it finds, and every child *array* would
+//! join the multiscale list. So the statistics are no child of the root group: each level's array sits
+//! under that level's folder (`0/gigavox_stats`), where zarr-python, ome-zarr-py and napari never look
+//! (an array has no children in Zarr v3; its folder holds only `zarr.json` and `c/`). Stores of format
+//! version 1 kept them in a `stats` group (`stats/k`); readers still find them there
+//! ([`stats_paths`]).
 //!
 //! Statistics stay in the source dtype (not normalised) because normalisation of f32 data depends on the
 //! data range, which is only known once the whole volume has been read.
@@ -27,16 +35,72 @@ use gigavox::mip::DType;
 use serde::{Deserialize, Serialize};
 
 /// Version of this layout, stored in [`GigavoxAttrs::format_version`].
-pub const FORMAT_VERSION: u32 = 1;
+pub const FORMAT_VERSION: u32 = 2;
 
 /// Path of level `k`'s array.
 pub fn level_path(k: usize) -> String {
     format!("/{k}")
 }
 
-/// Path of level `k`'s statistics array.
+/// Path of level `k`'s statistics array, where `convert` writes it.
 pub fn stats_path(k: usize) -> String {
-    format!("/stats/{k}")
+    format!("/{k}/gigavox_stats")
+}
+
+/// Where readers look for level `k`'s statistics, in order: today's path, then format version 1's
+/// `stats` group.
+pub fn stats_paths(k: usize) -> [String; 2] {
+    [stats_path(k), format!("/stats/{k}")]
+}
+
+/// OME-Zarr's units of length (UDUNITS-2 names, as the specification lists them for space axes).
+pub const SPACE_UNITS: [&str; 26] = [
+    "angstrom",
+    "attometer",
+    "centimeter",
+    "decimeter",
+    "exameter",
+    "femtometer",
+    "foot",
+    "gigameter",
+    "hectometer",
+    "inch",
+    "kilometer",
+    "megameter",
+    "meter",
+    "micrometer",
+    "mile",
+    "millimeter",
+    "nanometer",
+    "parsec",
+    "petameter",
+    "picometer",
+    "terameter",
+    "yard",
+    "yoctometer",
+    "yottameter",
+    "zeptometer",
+    "zettameter",
+];
+
+/// The OME-Zarr unit name of `s`: one of [`SPACE_UNITS`] (any case) or a usual symbol (`mm`, `um`,
+/// `µm`, `nm`, `cm`, `m`, `pm`, `Å`); `None` for anything else.
+pub fn space_unit(s: &str) -> Option<&'static str> {
+    let lower = s.trim().to_lowercase();
+    let symbol = match lower.as_str() {
+        "m" => Some("meter"),
+        "cm" => Some("centimeter"),
+        "mm" => Some("millimeter"),
+        "um" | "µm" | "μm" | "micron" | "microns" => Some("micrometer"),
+        "nm" => Some("nanometer"),
+        "pm" => Some("picometer"),
+        "å" | "a" => Some("angstrom"),
+        _ => None,
+    };
+    symbol.or_else(|| {
+        let name = lower.strip_suffix('s').unwrap_or(&lower);
+        SPACE_UNITS.iter().copied().find(|u| *u == name)
+    })
 }
 
 /// The `gigavox` attribute of the root group.

@@ -20,6 +20,10 @@ pub struct StoreMeta {
     /// Finest first, as OME-Zarr orders them.
     pub datasets: Vec<DatasetMeta>,
     pub gigavox: Option<GigavoxAttrs>,
+    /// The unit of the space axes (the first axis that names one), e.g. "millimeter".
+    pub unit: Option<String>,
+    /// The first `omero` channel's display window (start, end) in data units, when the store has one.
+    pub window: Option<[f64; 2]>,
 }
 
 pub fn parse(location: &str, root: &serde_json::Value) -> Result<StoreMeta> {
@@ -83,9 +87,25 @@ pub fn parse(location: &str, root: &serde_json::Value) -> Result<StoreMeta> {
                 .map_err(|e| bad(format!("gigavox attributes are malformed: {e}")))?,
         ),
     };
+    let unit = ms["axes"].as_array().and_then(|axes| {
+        axes.iter()
+            .find_map(|a| a["unit"].as_str().map(str::to_owned))
+    });
+    // OME-Zarr 0.5 keeps `omero` inside `ome`; writers of 0.4 habits put it beside.
+    let omero = if ome["omero"].is_object() {
+        &ome["omero"]
+    } else {
+        &attrs["omero"]
+    };
+    let window = omero["channels"][0]["window"]
+        .as_object()
+        .and_then(|w| Some([w.get("start")?.as_f64()?, w.get("end")?.as_f64()?]))
+        .filter(|[lo, hi]| lo.is_finite() && hi.is_finite() && lo < hi);
     Ok(StoreMeta {
         name: ms["name"].as_str().unwrap_or("").to_owned(),
         datasets,
         gigavox,
+        unit,
+        window,
     })
 }

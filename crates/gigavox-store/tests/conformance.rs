@@ -95,11 +95,72 @@ fn a_store_without_statistics() {
     let dir = tempfile::tempdir().expect("tempdir");
     for n in [2, 3] {
         let path = store_of(dir.path(), DType::U16, n, 6);
-        std::fs::remove_dir_all(path.join("stats")).expect("remove statistics");
+        let levels = open(&path).info().tree.depth as usize;
+        for k in 0..levels {
+            std::fs::remove_dir_all(stats_dir(&path, k)).expect("remove statistics");
+        }
         let p = open(&path);
         let report = conformance::check(&p, &options(&p));
         assert_not_vacuous(&report, &format!("no statistics N={n}"), false);
     }
+}
+
+/// Level `k`'s statistics folder in a store `convert` wrote.
+fn stats_dir(store: &Path, k: usize) -> PathBuf {
+    store.join(gigavox_store::layout::stats_path(k).trim_start_matches('/'))
+}
+
+/// Every node's class down to `levels` levels, in a fixed order.
+fn classes(p: &StoreProducer, levels: u32) -> Vec<gigavox::producer::NodeClass> {
+    let tree = p.info().tree;
+    let mut out = Vec::new();
+    for level in 0..levels.min(tree.depth) {
+        let per_axis = tree.nodes_per_axis(level) as u32;
+        for z in 0..per_axis {
+            for y in 0..per_axis {
+                for x in 0..per_axis {
+                    let key = gigavox::tree::NodeKey::new(level, x, y, z);
+                    out.push(p.classify(key).expect("classify"));
+                }
+            }
+        }
+    }
+    out
+}
+
+/// A store of format version 1 kept its statistics in a `stats` group (`stats/k`): readers still
+/// find them there, and classify every node exactly as from today's layout (where the statistics
+/// make empty and constant nodes that a store without them would call data).
+#[test]
+fn statistics_in_the_version_1_layout_are_still_read() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let path = store_of(dir.path(), DType::U16, 2, 6);
+    let depth = open(&path).info().tree.depth;
+    let today = classes(&open(&path), depth);
+    let constant = |c: &[gigavox::producer::NodeClass]| {
+        c.iter().filter(|c| c.constant_value().is_some()).count()
+    };
+    assert!(
+        constant(&today) > 0,
+        "the synthetic volume makes constant nodes"
+    );
+    std::fs::create_dir(path.join("stats")).expect("stats group");
+    std::fs::write(
+        path.join("stats/zarr.json"),
+        r#"{"zarr_format":3,"node_type":"group","attributes":{}}"#,
+    )
+    .expect("stats group metadata");
+    for k in 0..depth as usize {
+        std::fs::rename(stats_dir(&path, k), path.join(format!("stats/{k}"))).expect("move");
+    }
+    assert_eq!(classes(&open(&path), depth), today);
+    std::fs::remove_dir_all(path.join("stats")).expect("remove statistics");
+    let none = classes(&open(&path), depth);
+    assert!(
+        constant(&none) < constant(&today),
+        "without statistics: {}",
+        constant(&none)
+    );
 }
 
 /// A store with fewer levels than its tree (as other tools may write it): the missing coarse levels are
@@ -116,7 +177,6 @@ fn a_store_whose_coarse_levels_are_synthesised() {
         // Keep store levels 0 and 1; drop the rest and say so in the OME metadata.
         for level in 2..depth {
             std::fs::remove_dir_all(path.join(level.to_string())).expect("remove level");
-            let _ = std::fs::remove_dir_all(path.join("stats").join(level.to_string()));
         }
         let meta_path = path.join("zarr.json");
         let mut meta: serde_json::Value =

@@ -51,7 +51,7 @@ fn python_reads_gigavox_stores() {
         return;
     }
     let dir = tempfile::tempdir().expect("tempdir");
-    for (dtype, n) in [(DType::U16, 2), (DType::F32, 3)] {
+    for (dtype, n, unit) in [(DType::U16, 2, Some("micrometer")), (DType::F32, 3, None)] {
         let vol = common::synthetic([37, 20, 13], dtype);
         let raw = dir.path().join(format!("{dtype}.raw"));
         common::write_raw(&raw, &vol, dtype);
@@ -66,6 +66,7 @@ fn python_reads_gigavox_stores() {
             n,
             brick_size: 8,
             shard: 2,
+            unit: unit.map(str::to_owned),
             ..Default::default()
         };
         convert(
@@ -80,19 +81,14 @@ fn python_reads_gigavox_stores() {
         } else {
             "float32"
         };
-        script(
-            &[
-                "check",
-                &out.display().to_string(),
-                &raw.display().to_string(),
-                "37",
-                "20",
-                "13",
-                np,
-                &n.to_string(),
-            ],
-            dir.path(),
+        let (store, raw, n) = (
+            out.display().to_string(),
+            raw.display().to_string(),
+            n.to_string(),
         );
+        let mut args = vec!["check", &store, &raw, "37", "20", "13", np, &n];
+        args.extend(unit);
+        script(&args, dir.path());
     }
 }
 

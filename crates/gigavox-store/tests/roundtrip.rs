@@ -74,7 +74,8 @@ fn check(dtype: DType, n: usize) {
             "{dtype} N={n} level {k} differs from the reference box filter"
         );
         // Statistics with border.
-        let (sshape, stats) = common::read_array(&out, &format!("/stats/{k}"), dtype);
+        let (sshape, stats) =
+            common::read_array(&out, &gigavox_store::layout::stats_path(k), dtype);
         let b = level.dims.map(|d| d.div_ceil(M));
         assert_eq!(sshape, vec![b[2] as u64, b[1] as u64, b[0] as u64, 2]);
         for bz in 0..b[2] {

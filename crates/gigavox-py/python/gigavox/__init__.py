@@ -43,6 +43,7 @@ __all__ = [
     "FileError",
     "ConvergenceError",
     "Volume",
+    "LevelArray",
     "Renderer",
     "Camera",
     "TransferFunction",
@@ -355,6 +356,42 @@ class Volume:
         return self._inner.value_range
 
     @property
+    def unit(self) -> Optional[str]:
+        """The unit of ``spacing`` (an OME-Zarr unit name such as ``"millimeter"``) when the store's
+        axes name one, else None."""
+        return self._inner.unit
+
+    @property
+    def contrast_limits(self) -> Tuple[float, float]:
+        """The contrast a viewer opens the volume with, in data units: a store's display window (its
+        ``omero`` channel's start and end, which ``convert`` writes) when it has one, else
+        ``default_window``."""
+        return self._inner.contrast_limits
+
+    @property
+    def levels(self) -> List["LevelArray"]:
+        """The volume's levels of detail, finest first (as an OME-Zarr multiscale image lists them): lazy
+        array-likes of shape (z, y, x) whose slices read the voxels the rays sample (float32, data
+        units), whatever the volume comes from — a store, a numpy or lazy array, an OpenVDB grid, a
+        procedural scene. Each level is reduced by the tree's N per axis; see
+        :attr:`level_transforms` for where its voxels lie."""
+        return [LevelArray(self, k, shape) for k, shape in enumerate(self._inner.level_shapes)]
+
+    @property
+    def level_transforms(self) -> List[Tuple[Tuple[float, float, float], Tuple[float, float, float]]]:
+        """``(scale, translate)`` of each level, finest first, each in array order (z, y, x): voxel ``j``
+        of level ``k`` has its centre at ``translate + j·scale``, with ``scale = spacing·N^k`` and
+        ``translate = origin + ½·scale`` — OME-Zarr's ``coordinateTransformations`` as ``convert``
+        writes them, and napari's ``scale``/``translate`` of a multiscale layer."""
+        n = int(self.tree["n"])
+        out = []
+        for k in range(len(self._inner.level_shapes)):
+            scale = tuple(s * n ** k for s in self.spacing)
+            translate = tuple(o + 0.5 * sc for o, sc in zip(self._origin, scale))
+            out.append((scale, translate))
+        return out  # type: ignore[return-value]
+
+    @property
     def default_window(self) -> Tuple[float, float]:
         """The window (data units, mapped onto the transfer function's [0, 1]) that :meth:`Renderer.render`
         uses when given none: the data's range (a store's measured range, a type's full range for
@@ -382,6 +419,73 @@ class Volume:
         if any(self._origin):
             text = text[:-1] + f", origin (z, y, x) = {self._origin}>"
         return text
+
+
+class LevelArray:
+    """One level of detail of a :class:`Volume` as a lazy, read-only array-like (``shape`` (z, y, x),
+    ``dtype`` float32, ``ndim`` 3): indexing with integers and slices reads just that box through the
+    volume's producer (``numpy.asarray`` reads it all). Viewers that take array-likes (napari's
+    multiscale layers, dask's ``from_array``) read it directly."""
+
+    __slots__ = ("_volume", "level", "shape")
+
+    dtype = np.dtype(np.float32)
+    ndim = 3
+
+    def __init__(self, volume: Volume, level: int, shape: Tuple[int, int, int]) -> None:
+        self._volume = volume
+        #: 0 is the finest level.
+        self.level = level
+        self.shape = tuple(int(v) for v in shape)
+
+    @property
+    def size(self) -> int:
+        return int(np.prod(self.shape))
+
+    def __len__(self) -> int:
+        return self.shape[0]
+
+    def __getitem__(self, key: Any) -> np.ndarray:
+        if not isinstance(key, tuple):
+            key = (key,)
+        if any(k is Ellipsis for k in key):
+            at = next(i for i, k in enumerate(key) if k is Ellipsis)
+            key = key[:at] + (slice(None),) * (3 - len(key) + 1) + key[at + 1:]
+        if len(key) > 3:
+            raise IndexError(f"too many indices for a 3-D level: {key!r}")
+        key = key + (slice(None),) * (3 - len(key))
+        boxes, picks = [], []
+        for k, size in zip(key, self.shape):
+            if isinstance(k, slice):
+                # Read the span the slice covers, then take the slice's own steps inside it.
+                idx = range(*k.indices(size))
+                if not idx:
+                    boxes.append((0, 0))
+                    picks.append(slice(0, 0))
+                    continue
+                lo, hi = min(idx[0], idx[-1]), max(idx[0], idx[-1]) + 1
+                boxes.append((lo, hi))
+                stop = idx.stop - lo
+                picks.append(slice(idx.start - lo, stop if stop >= 0 else None, idx.step))
+            else:
+                try:
+                    i = int(k)  # numpy integers too
+                except TypeError:
+                    raise IndexError(f"levels take integers and slices, got {k!r}") from None
+                if not -size <= i < size:
+                    raise IndexError(f"index {i} is out of bounds for an axis of size {size}")
+                i %= size
+                boxes.append((i, i + 1))
+                picks.append(0)
+        block = self._volume._inner.read_level(self.level, *boxes)
+        return block[tuple(picks)]
+
+    def __array__(self, dtype: Any = None, copy: Any = None) -> np.ndarray:
+        a = self[...]
+        return a if dtype is None else a.astype(dtype)
+
+    def __repr__(self) -> str:
+        return f"<gigavox.LevelArray level {self.level} of {self._volume.name!r}: shape {self.shape}, float32>"
 
 
 def open(location: Union[str, "os.PathLike[str]"], *,  # noqa: A001 - the package's verb
@@ -871,7 +975,8 @@ def convert(input: Any, output: Union[str, "os.PathLike[str]"], *,
             shape: Optional[Tuple[int, int, int]] = None, dtype: Optional[str] = None, endian: str = "little",
             spacing: Optional[Sequence[float]] = None, n: int = 2, brick: int = _DEFAULT_BRICK,
             compression: int = 3, shard: int = 4, threads: Optional[int] = None, force: bool = False,
-            progress: Union[bool, Callable[[int, int], None]] = True, grid: Optional[str] = None) -> dict:
+            progress: Union[bool, Callable[[int, int], None]] = True, grid: Optional[str] = None,
+            unit: Optional[str] = None, window: Optional[Tuple[float, float]] = None) -> dict:
     """Converts a volume into a gigavox OME-Zarr store (sharded, zstd-compressed, with per-brick
     statistics), as ``gigavox convert`` does.
 
@@ -884,9 +989,14 @@ def convert(input: Any, output: Union[str, "os.PathLike[str]"], *,
     ``"u8"``, ``"u16"``, ``"i16"``, ``"f32"``, ...; ``n`` the tree's branching factor, ``brick`` the
     brick edge; ``compression`` the zstd level; ``shard`` bricks per shard edge; ``force`` replaces an
     existing output. ``progress``: True for a progress bar (tqdm when installed, else a text bar on
-    stderr), False for none, or a callable ``(done, total)`` in slices. Returns a summary dict (shape,
-    dtype, levels, data_range, bytes_on_disk, seconds, ...).
+    stderr), False for none, or a callable ``(done, total)`` in slices. ``unit`` names the spacing's unit
+    on the store's axes (``"millimeter"``, ``"micrometer"``, ``"nm"``, ...; default: the file's own, if
+    it names one); ``window`` ``(lo, hi)`` in data units is the display window written in the store's
+    ``omero`` block, which napari and other OME-Zarr viewers take for contrast limits (default: the
+    data's 0.5th and 99.5th percentiles). Returns a summary dict (shape, dtype, levels, data_range,
+    bytes_on_disk, seconds, ...).
     """
+    display = (None if unit is None else str(unit), _window(window))
     callback, bar = _progress_callback(progress)
     try:
         if _is_array_like(input):
@@ -910,13 +1020,13 @@ def convert(input: Any, output: Union[str, "os.PathLike[str]"], *,
             return _gigavox.convert_array(
                 read, array_shape, _DTYPES[dt], os.fspath(output),
                 None if spacing is None else _spacing(spacing), int(n), int(brick), int(compression), int(shard),
-                None if threads is None else int(threads), bool(force), callback)
+                None if threads is None else int(threads), bool(force), callback, *display)
         return _gigavox.convert(
             os.fspath(input), os.fspath(output),
             None if shape is None else tuple(int(v) for v in shape), dtype, str(endian),
             None if spacing is None else _spacing(spacing), int(n), int(brick), int(compression), int(shard),
             None if threads is None else int(threads), bool(force), callback,
-            None if grid is None else str(grid))
+            None if grid is None else str(grid), *display)
     finally:
         if bar is not None:
             bar.close()

@@ -49,6 +49,16 @@ class Volume:
     @property
     def default_window(self) -> Tuple[float, float]: ...
     @property
+    def unit(self) -> Optional[str]: ...
+    @property
+    def contrast_limits(self) -> Tuple[float, float]: ...
+    @property
+    def level_shapes(self) -> List[Tuple[int, int, int]]:
+        """Each level's shape (z, y, x), finest first."""
+    def read_level(self, level: int, z: Tuple[int, int], y: Tuple[int, int],
+                   x: Tuple[int, int]) -> "np.ndarray":
+        """Level ``level``'s (0 finest) voxels in the box, float32 (z, y, x), data units."""
+    @property
     def default_tf(self) -> str: ...
     @property
     def view_direction(self) -> Tuple[float, float, float]:
@@ -155,6 +165,8 @@ def convert(
     force: bool,
     progress: Optional[Callable[[int, int], None]],
     grid: Optional[str] = None,
+    unit: Optional[str] = None,
+    window: Optional[Tuple[float, float]] = None,
 ) -> dict:
     """``gigavox convert`` of a file or folder into a store; ``progress(done, total)`` is called on the
     calling thread as slices complete. Returns the summary."""
@@ -172,6 +184,8 @@ def convert_array(
     threads: Optional[int],
     force: bool,
     progress: Optional[Callable[[int, int], None]],
+    unit: Optional[str] = None,
+    window: Optional[Tuple[float, float]] = None,
 ) -> dict:
     """``convert`` of an array: ``read(z0, z1)`` returns planes ``[z0, z1)`` as a C-contiguous
     (z1 − z0, Y, X) array of ``dtype`` ("u8", "u16", "i16", "f32"); ``shape`` is (z, y, x)."""

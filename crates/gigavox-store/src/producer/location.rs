@@ -13,9 +13,40 @@ pub fn is_url(location: &str) -> bool {
     location.starts_with("http://") || location.starts_with("https://")
 }
 
+/// The scheme of a location written as a URL (`s3` of `s3://bucket/key`), if it is one: letters, digits,
+/// `+`, `-` or `.` after a letter, then `://`. A Windows path (`C:\\x`) or a relative path holding `:`
+/// is none.
+pub fn url_scheme(location: &str) -> Option<&str> {
+    let (scheme, _) = location.split_once("://")?;
+    let mut chars = scheme.chars();
+    let first = chars.next()?;
+    (first.is_ascii_alphabetic() && chars.all(|c| c.is_ascii_alphanumeric() || "+-.".contains(c)))
+        .then_some(scheme)
+}
+
+/// Refuses a location that names a URL scheme gigavox does not serve (everything but `http` and
+/// `https`), so `s3://bucket/x.zarr` is an error rather than a local folder named `s3:`.
+pub fn check_scheme(location: &str) -> Result<()> {
+    match url_scheme(location) {
+        Some(scheme)
+            if !scheme.eq_ignore_ascii_case("http") && !scheme.eq_ignore_ascii_case("https") =>
+        {
+            Err(Error::unsupported(
+                location,
+                format!(
+                    "gigavox reads and writes stores in folders and reads them from http(s):// URLs; \
+                     {scheme}:// is not one of them"
+                ),
+            ))
+        }
+        _ => Ok(()),
+    }
+}
+
 /// Opens `location` and reads its root `zarr.json`, so an unreachable URL or a folder that is not a
 /// Zarr v3 store fails here, with one clear error, rather than at the first brick.
 pub fn open(location: &str) -> Result<(ReadableStorage, serde_json::Value)> {
+    check_scheme(location)?;
     let storage: ReadableStorage = if is_url(location) {
         let store = zarrs_http::HTTPStore::new(location).map_err(|e| Error::Unreachable {
             url: location.to_owned(),
@@ -67,4 +98,33 @@ pub fn read_json(
                 .map_err(|e| Error::bad_store(location, format!("{key} is not valid JSON: {e}")))
         })
         .transpose()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn schemes_other_than_http_are_refused_and_paths_are_not_urls() {
+        for bad in [
+            "s3://bucket/x.zarr",
+            "gs://b/x",
+            "az://c/x",
+            "file:///tmp/x",
+            "S3://b/x",
+        ] {
+            let e = check_scheme(bad).expect_err(bad).to_string();
+            assert!(e.starts_with(bad) && e.contains("not one of them"), "{e}");
+        }
+        for ok in [
+            "http://h/x.zarr",
+            "HTTPS://h/x",
+            "x.zarr",
+            "/tmp/a:b/x.zarr",
+            "C:\\data\\x",
+            "./a://b",
+        ] {
+            assert!(check_scheme(ok).is_ok(), "{ok}");
+        }
+    }
 }

@@ -109,6 +109,9 @@ pub struct StoreProducer {
     missing_is_damage: bool,
     /// The data's own min and max, when the store records them.
     data_range: Option<[f64; 2]>,
+    /// What the store's metadata says about showing it: its axes' unit and `omero` window.
+    unit: Option<String>,
+    window: Option<[f64; 2]>,
     storage: ReadableStorage,
     /// [`voxel_table`] of the store's sample type (`None` for `float32`).
     voxel_table: Option<Vec<Voxel>>,
@@ -283,6 +286,8 @@ impl StoreProducer {
             cache: ChunkCache::new(options.cache_chunks),
             missing_is_damage: meta.gigavox.as_ref().is_some_and(|g| g.all_chunks_written),
             data_range: meta.gigavox.as_ref().map(|g| g.data_range),
+            unit: meta.unit,
+            window: meta.window,
             storage,
             voxel_table,
         })
@@ -291,6 +296,16 @@ impl StoreProducer {
     /// The data's own min and max in its units (gigavox stores record them), for a default window.
     pub fn data_range(&self) -> Option<[f64; 2]> {
         self.data_range
+    }
+
+    /// The unit of the store's space axes ("millimeter", …), when its metadata names one.
+    pub fn unit(&self) -> Option<&str> {
+        self.unit.as_deref()
+    }
+
+    /// The display window (start, end) of the store's first `omero` channel, when it has one.
+    pub fn window(&self) -> Option<[f64; 2]> {
+        self.window
     }
 
     pub fn location(&self) -> &str {
@@ -474,7 +489,8 @@ fn sample_bits<T: StoreSample>(v: &T) -> usize {
     }
 }
 
-/// Reads `stats/s` (raw `[bz, by, bx, 2]`) and normalises it; `None` when the store has none.
+/// Reads level `s`'s statistics (raw `[bz, by, bx, 2]`, at [`layout::stats_paths`]) and normalises
+/// them; `None` when the store has none.
 fn load_stats<T: StoreSample>(
     storage: &ReadableStorage,
     location: &str,
@@ -483,8 +499,10 @@ fn load_stats<T: StoreSample>(
     m: usize,
     info: &VolumeInfo,
 ) -> Result<Option<Vec<Range16>>> {
-    let path = layout::stats_path(s);
-    let Ok(array) = Array::open(storage.clone(), &path) else {
+    let Some((path, array)) = layout::stats_paths(s)
+        .into_iter()
+        .find_map(|path| Array::open(storage.clone(), &path).ok().map(|a| (path, a)))
+    else {
         return Ok(None);
     };
     let [bx, by, bz] = dims.map(|d| d.div_ceil(m));

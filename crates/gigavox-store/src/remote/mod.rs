@@ -402,7 +402,7 @@ impl RemoteStore {
     }
 }
 
-/// Reads and normalises `stats/s` of level `s` (`dims` voxels, bricks of `m`); `None` when the store
+/// Reads and normalises the statistics of level `s` (at [`layout::stats_paths`]) (`dims` voxels, bricks of `m`); `None` when the store
 /// has none. `json` reads a JSON document; `reads` are the fetch, its tries and the counters.
 async fn read_stats<J, F>(
     json: &J,
@@ -415,11 +415,18 @@ where
     J: Fn(String) -> F,
     F: std::future::Future<Output = Result<Option<serde_json::Value>>>,
 {
-    let path = layout::stats_path(s).trim_matches('/').to_owned();
-    let bad = |reason: String| Error::bad_store(location, format!("{path}: {reason}"));
-    let Some(meta) = json(format!("{path}/zarr.json")).await? else {
+    let mut found = None;
+    for candidate in layout::stats_paths(s) {
+        let candidate = candidate.trim_matches('/').to_owned();
+        if let Some(meta) = json(format!("{candidate}/zarr.json")).await? {
+            found = Some((candidate, meta));
+            break;
+        }
+    }
+    let Some((path, meta)) = found else {
         return Ok(None);
     };
+    let bad = |reason: String| Error::bad_store(location, format!("{path}: {reason}"));
     let format = ArrayFormat::parse(&meta).map_err(bad)?;
     let [bx, by, bz] = dims.map(|d| d.div_ceil(m) as u64);
     let shape = [bz, by, bx, 2];

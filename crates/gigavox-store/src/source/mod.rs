@@ -109,6 +109,9 @@ pub fn open_grid(
     raw: &RawOptions,
     grid: Option<&str>,
 ) -> Result<Box<dyn SlabReader>> {
+    if let Some(location) = input.to_str() {
+        crate::producer::location::check_scheme(location)?;
+    }
     let meta = std::fs::metadata(input).map_err(|e| Error::open(input, e))?;
     if grid.is_some() && (meta.is_dir() || !is_vdb(input)) {
         return Err(Error::BadOptions(format!(

@@ -61,7 +61,7 @@ impl ZarrReader {
             dims: [x as usize, y as usize, z as usize],
             dtype,
             spacing,
-            unit: None,
+            unit: meta.unit.clone(),
             origin,
         };
         Ok(Self {

@@ -7,6 +7,7 @@
 //! (N² times smaller) coarser buffers, the reader's M-plane slab, and the shards being encoded. Shards of a slab are encoded in parallel on
 //! the rayon pool (`threads`).
 
+pub mod display;
 pub mod level;
 pub mod partial;
 
@@ -44,6 +45,12 @@ pub struct ConvertOptions {
     pub force: bool,
     /// The multiscale image's name; the output's file stem when `None`.
     pub name: Option<String>,
+    /// The unit of the spacing (an OME-Zarr axis unit: "millimeter", "micrometer", …); overrides the
+    /// input's own (NIfTI, NRRD and DICOM headers name one; raw files do not).
+    pub unit: Option<String>,
+    /// The display window (data units) written as the `omero` channel's window; `None` takes robust
+    /// percentiles of the data ([`display::DisplayWindow`]).
+    pub window: Option<[f64; 2]>,
 }
 
 impl Default for ConvertOptions {
@@ -56,6 +63,8 @@ impl Default for ConvertOptions {
             threads: None,
             force: false,
             name: None,
+            unit: None,
+            window: None,
         }
     }
 }
@@ -105,6 +114,9 @@ pub fn convert(
     if options.shard == 0 {
         return Err(Error::BadOptions("--shard must be at least 1".into()));
     }
+    if let Some(location) = output.to_str() {
+        crate::producer::location::check_scheme(location)?;
+    }
     if output.exists() && !options.force {
         return Err(Error::OutputExists(output.to_owned()));
     }
@@ -127,14 +139,16 @@ pub fn convert(
         zstd_level: options.zstd_level,
     };
     progress.start(header.dims[2] as u64);
-    let ranges = pool.install(|| {
+    if let Some(window) = options.window {
+        display::check_window(window)?;
+    }
+    let (data_range, percentiles) = pool.install(|| {
         crate::with_dtype!(header.dtype, T => write_levels::<T>(
             reader.as_mut(), &store, tree, chunking, progress
         ))
     })?;
     progress.finish();
 
-    let data_range = ranges;
     let attrs = GigavoxAttrs {
         format_version: layout::FORMAT_VERSION,
         n: tree.n,
@@ -155,7 +169,9 @@ pub fn convert(
             .map(|s| s.to_string_lossy().into_owned())
             .unwrap_or_default()
     });
-    write_groups(&store, &attrs, &name, header.unit.as_deref())?;
+    let unit = options.unit.as_deref().or(header.unit.as_deref());
+    let omero = display::omero_attrs(&name, data_range, options.window.unwrap_or(percentiles));
+    write_groups(&store, &attrs, &name, unit, omero)?;
     let bytes_on_disk = dir_size(partial.path());
     partial.commit(output)?;
     Ok(ConvertSummary {
@@ -168,14 +184,15 @@ pub fn convert(
     })
 }
 
-/// Streams the volume through the level cascade; returns the data's (min, max).
+/// Streams the volume through the level cascade; returns the data's (min, max) and its robust display
+/// window.
 fn write_levels<T: StoreSample>(
     reader: &mut dyn SlabReader,
     store: &Arc<FilesystemStore>,
     tree: TreeShape,
     chunking: Chunking,
     progress: &dyn Progress,
-) -> Result<[f64; 2]> {
+) -> Result<([f64; 2], [f64; 2])> {
     let header = reader.header().clone();
     let n = tree.n as usize;
     let mut levels = Vec::with_capacity(tree.depth as usize);
@@ -189,6 +206,7 @@ fn write_levels<T: StoreSample>(
     }
     let slab = chunking.brick;
     let dz = header.dims[2];
+    let mut window = display::DisplayWindow::new(header.dims.iter().map(|&d| d as u64).product());
     let mut z = 0;
     while z < dz {
         let planes = slab.min(dz - z);
@@ -200,6 +218,7 @@ fn write_levels<T: StoreSample>(
                 format!("reader yielded {got} samples, header says {}", T::DTYPE),
             )
         })?;
+        window.observe(&data);
         z += planes;
         let last = z == dz;
         for level in levels.iter_mut() {
@@ -223,7 +242,7 @@ fn write_levels<T: StoreSample>(
         .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), s| {
             (lo.min(s[0].to_f64()), hi.max(s[1].to_f64()))
         });
-    Ok([lo, hi])
+    Ok(([lo, hi], window.percentiles()))
 }
 
 fn write_groups(
@@ -231,19 +250,19 @@ fn write_groups(
     attrs: &GigavoxAttrs,
     name: &str,
     unit: Option<&str>,
+    omero: serde_json::Value,
 ) -> Result<()> {
-    let mut root = serde_json::Map::new();
-    root.insert(
-        "ome".into(),
-        layout::ome_attrs(
-            name,
-            attrs.spacing,
-            attrs.origin,
-            attrs.n,
-            attrs.levels as usize,
-            unit,
-        ),
+    let mut ome = layout::ome_attrs(
+        name,
+        attrs.spacing,
+        attrs.origin,
+        attrs.n,
+        attrs.levels as usize,
+        unit,
     );
+    ome["omero"] = omero;
+    let mut root = serde_json::Map::new();
+    root.insert("ome".into(), ome);
     root.insert(
         "gigavox".into(),
         serde_json::to_value(attrs).map_err(|e| Error::write("/", e))?,
@@ -253,12 +272,7 @@ fn write_groups(
         .build(store.clone(), "/")
         .map_err(|e| Error::write("/", e))?
         .store_metadata()
-        .map_err(|e| Error::write("/", e))?;
-    GroupBuilder::new()
-        .build(store.clone(), "/stats")
-        .map_err(|e| Error::write("/stats", e))?
-        .store_metadata()
-        .map_err(|e| Error::write("/stats", e))
+        .map_err(|e| Error::write("/", e))
 }
 
 /// Total size of the files under `path`.

@@ -1,8 +1,12 @@
 """Interop between gigavox stores and the Python OME-Zarr stack (zarr-python v3, ome-zarr-py).
 
-check STORE RAW X Y Z DTYPE N   open a gigavox-written store with zarr-python and ome-zarr-py; check the
-                                multiscales metadata (scale/translation per level) and the values of
-                                level 0 (= RAW) and level 1 (= box filter of level 0).
+check STORE RAW X Y Z DTYPE N [UNIT]
+                                open a gigavox-written store with zarr-python and ome-zarr-py; check the
+                                multiscales metadata (scale/translation per level, the axes' UNIT or
+                                none), that the root's only children are the levels' arrays (no group a
+                                generic reader would open instead), the omero window (the data's 0.5th
+                                and 99.5th percentiles, nearest rank) and the values of level 0 (= RAW)
+                                and level 1 (= box filter of level 0).
 write OUT RAW                   write a 2-level OME-Zarr 0.5 image with ome-zarr-py (uint16, 30x20x12,
                                 chunks 8^3), and its level-0 voxels to RAW (little-endian u16, x fastest),
                                 for gigavox to read.
@@ -37,7 +41,13 @@ def fail(msg):
     sys.exit(1)
 
 
-def check(store, raw, dims, dtype, n):
+def nearest_rank(values, p):
+    """The p-th percentile of values by nearest rank: sorted[floor(p/100·(count−1) + ½)]."""
+    v = np.sort(values.ravel().astype(np.float64))
+    return v[int(np.floor(p / 100.0 * (len(v) - 1) + 0.5))]
+
+
+def check(store, raw, dims, dtype, n, unit=None):
     from ome_zarr.io import parse_url
     from ome_zarr.reader import Multiscales, Reader
 
@@ -56,6 +66,21 @@ def check(store, raw, dims, dtype, n):
             fail(f"level {k} scale {t['scale']['scale']} != {want}")
         if not np.allclose(t["translation"]["translation"], [w / 2 for w in want]):
             fail(f"level {k} translation {t['translation']['translation']}")
+    for axis in ms["axes"]:
+        if axis.get("unit") != unit:
+            fail(f"axis {axis['name']} has unit {axis.get('unit')!r}, expected {unit!r}")
+    if sorted(root.group_keys()):
+        fail(f"the root has child groups {sorted(root.group_keys())}: generic readers open them")
+    paths = sorted(ds["path"] for ds in ms["datasets"])
+    if sorted(root.array_keys()) != paths:
+        fail(f"the root's arrays {sorted(root.array_keys())} are not the levels {paths}")
+    channel = ome["omero"]["channels"][0]
+    window = channel["window"]
+    want = [nearest_rank(src, 0.5), nearest_rank(src, 99.5)]
+    if [window["start"], window["end"]] != want:
+        fail(f"omero window {window} is not the 0.5th/99.5th percentiles {want}")
+    if not (window["min"] <= window["start"] < window["end"] <= window["max"]):
+        fail(f"omero window {window} is not inside its range")
     level0 = root["0"][...]
     if level0.dtype != src.dtype or not np.array_equal(level0, src):
         fail("level 0 differs from the raw source")
@@ -98,8 +123,9 @@ def write(out, raw):
 
 if __name__ == "__main__":
     if sys.argv[1] == "check":
-        _, _, store, raw, x, y, z, dtype, n = sys.argv
-        check(store, raw, (int(x), int(y), int(z)), dtype, int(n))
+        store, raw, x, y, z, dtype, n = sys.argv[2:9]
+        unit = sys.argv[9] if len(sys.argv) > 9 else None
+        check(store, raw, (int(x), int(y), int(z)), dtype, int(n), unit)
     elif sys.argv[1] == "write":
         write(sys.argv[2], sys.argv[3])
     else:

@@ -57,6 +57,7 @@ pub mod instance;
 pub mod latency;
 pub mod menger;
 pub mod noise;
+pub mod region;
 pub mod scenes;
 pub mod sdf;
 pub mod slab;
