@@ -341,6 +341,10 @@ impl Producer for ArrayProducer {
         &self.info
     }
 
+    fn sample_type(&self) -> Option<DType> {
+        Some(self.dtype)
+    }
+
     fn classify(&self, key: NodeKey) -> Result<NodeClass, ProduceError> {
         check_request(&self.info, key, None)?;
         let m = self.info.tree.brick_size;

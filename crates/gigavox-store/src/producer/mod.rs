@@ -612,6 +612,10 @@ impl Producer for StoreProducer {
         &self.geometry.info
     }
 
+    fn sample_type(&self) -> Option<DType> {
+        Some(self.dtype)
+    }
+
     fn classify(&self, key: NodeKey) -> Result<NodeClass, ProduceError> {
         self.geometry.classify(key)
     }

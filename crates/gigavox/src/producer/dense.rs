@@ -408,6 +408,10 @@ impl Producer for DenseProducer {
         &self.info
     }
 
+    fn sample_type(&self) -> Option<DType> {
+        Some(self.pyramid.dtype())
+    }
+
     fn classify(&self, key: NodeKey) -> Result<NodeClass, ProduceError> {
         check_request(&self.info, key, None)?;
         let ranges = &self.ranges[key.level as usize];

@@ -5,8 +5,12 @@
 //! empty padding (the last copy on each axis is not padded: the volume ends with its data). With copies
 //! on the tree cube's grid, every node of level `l ≥ j` (`N^j ≥ max(A,B,C)`) lies in one copy and *is*
 //! the source's node of level `l − j`: instancing is exact at brick granularity at every level the
-//! source has. The `j` coarser levels span several copies; their bricks are box filters of the source's
-//! root brick tiled over the grid (`M` must be a multiple of `N^j`).
+//! source has. The `j` coarser levels span several copies; they are built from the source's root brick
+//! tiled over the grid (`M` must be a multiple of `N^j`) by the box filter in the source's sample type,
+//! one factor N at a time ([`crate::mip::reduce`], [`Producer::sample_type`]), as a dense volume's
+//! pyramid is: the same volume tiled and made dense (`np.tile`) has the same voxels at every level
+//! (bit for bit for integer types; a float source's levels above its root may differ by a quantum,
+//! as they are reduced from its normalised root rather than from its values).
 //!
 //! **Borders and sharing.** A node's brick border reads its neighbours at the same level. Inside a copy
 //! that is the source's own brick, so a node away from its copy's faces has its source node's brick and
@@ -25,18 +29,21 @@
 //! subtrees of nodes away from the faces between copies are produced once for all copies. Nodes of the
 //! `j` coarser levels span several copies and name no subtree.
 //!
-//! **Classes** are the source's, except at such faces, where the bounds are widened by the source
-//! root's bounds (and 0 for padding) and a constant node stays constant only when that adds nothing. The
-//! same volume materialised as one dense volume (copies and padding written out) therefore has the same
-//! voxels in every brick; it may call a face node `Constant` where this producer says `Data` with the
-//! same voxels (when only the adjacent layer of the neighbour is uniform).
+//! **Classes** are the source's, except at such faces, where the bounds of data nodes are widened by the
+//! source root's bounds (and 0 where there is padding). A face node whose source node is constant is
+//! constant exactly when the dense volume's would be: its brick, which reads the neighbouring copy at
+//! its border, holds that one value, and so do its face children, recursively. So the same volume
+//! materialised as one dense volume has the same voxels in every brick and the same constant nodes
+//! (which the renderer integrates as leaves, so their classes matter to the image); only the bounds of
+//! data nodes may be looser here.
 
 use std::collections::HashMap;
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 
 use thiserror::Error;
 
-use crate::brick::{BrickLayout, Voxel};
+use crate::brick::{BrickLayout, Voxel, quantize};
+use crate::mip::{self, DType, Normaliser, Sample};
 use crate::producer::grid::{BrickAxes, beyond_dims, level_dims};
 use crate::producer::{Content, ContentKey, NodeClass, ProduceError, Producer, check_request};
 use crate::tree::{NodeKey, TreeError, TreeShape};
@@ -74,6 +81,11 @@ pub struct InstanceProducer {
     j: u32,
     /// The source root's class (bounds every source voxel).
     root: NodeClass,
+    /// Copies are followed by empty padding on some axis (the source is smaller than its tree cube).
+    padding: bool,
+    /// Levels `0..j`, coarsest first, each its level's voxels over its dims (x fastest): made on first
+    /// use ([`InstanceProducer::coarse_levels`]).
+    coarse: Mutex<Option<Arc<Vec<Vec<Voxel>>>>>,
 }
 
 impl InstanceProducer {
@@ -96,6 +108,7 @@ impl InstanceProducer {
         let r = source.tree.virtual_resolution();
         let dims = std::array::from_fn(|a| (grid[a] as u64 - 1) * r + source.dims[a]);
         let root = inner.classify(NodeKey::ROOT)?;
+        let padding = (0..3).any(|a| grid[a] > 1 && source.dims[a] < r);
         let info = VolumeInfo {
             name: format!("{} ×{}x{}x{}", source.name, grid[0], grid[1], grid[2]),
             tree,
@@ -109,6 +122,8 @@ impl InstanceProducer {
             grid,
             j,
             root,
+            padding,
+            coarse: Mutex::new(None),
         })
     }
 
@@ -208,48 +223,125 @@ impl InstanceProducer {
         Ok(())
     }
 
-    /// A node of level `< j`: box filter of the level-`j` grid of source roots (zero in the padding).
+    /// A node of level `< j`: its brick cut from [`Self::coarse_levels`] (clamp-to-edge border, as
+    /// every producer's).
     fn produce_coarse(&self, key: NodeKey, brick: &mut [Voxel]) -> Result<(), ProduceError> {
+        let levels = self.coarse_levels()?;
+        let level = &levels[key.level as usize];
+        let dims = level_dims(&self.info, key.level);
+        let axes = BrickAxes::new(key, self.info.tree.brick_size, dims);
         let layout = BrickLayout::new(self.info.tree.brick_size);
-        let mut root = vec![0; layout.voxels()];
-        self.inner.produce_brick(NodeKey::ROOT, &mut root)?;
-        let m = self.info.tree.brick_size as u64;
-        let root_dims = level_dims(self.source(), 0);
-        let s = (self.info.tree.n as u64).pow(self.j - key.level);
-        let level_j = |q: [u64; 3]| -> u64 {
-            let copy: [u64; 3] = q.map(|c| c / m);
-            let x: [u64; 3] = q.map(|c| c % m);
-            if (0..3).any(|a| copy[a] >= self.grid[a] as u64 || x[a] >= root_dims[a]) {
-                0
-            } else {
-                root[layout.index(x[0] as usize + 1, x[1] as usize + 1, x[2] as usize + 1)] as u64
-            }
-        };
-        let axes = BrickAxes::new(
-            key,
-            self.info.tree.brick_size,
-            level_dims(&self.info, key.level),
-        );
         let e = layout.edge();
+        let (dx, dy) = (dims[0] as usize, dims[1] as usize);
         for z in 0..e {
             for y in 0..e {
                 for x in 0..e {
-                    let p = [axes.axis(0)[x], axes.axis(1)[y], axes.axis(2)[z]];
-                    let mut sum = 0u64;
-                    for dz in 0..s {
-                        for dy in 0..s {
-                            for dx in 0..s {
-                                sum += level_j([p[0] * s + dx, p[1] * s + dy, p[2] * s + dz]);
-                            }
-                        }
-                    }
-                    let count = s * s * s;
-                    brick[layout.index(x, y, z)] = ((sum + count / 2) / count) as Voxel;
+                    let p = [axes.axis(0)[x], axes.axis(1)[y], axes.axis(2)[z]].map(|v| v as usize);
+                    brick[layout.index(x, y, z)] = level[(p[2] * dy + p[1]) * dx + p[0]];
                 }
             }
         }
         Ok(())
     }
+
+    /// Levels `0..j` (index = level) of the instanced volume over their dims: level `j` would be the grid
+    /// of source roots (zero in the padding); each coarser level is the box filter of the next finer one
+    /// by N in the source's sample type, as a dense pyramid is built.
+    fn coarse_levels(&self) -> Result<Arc<Vec<Vec<Voxel>>>, ProduceError> {
+        let mut cached = self.coarse.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some(levels) = cached.as_ref() {
+            return Ok(levels.clone());
+        }
+        let layout = BrickLayout::new(self.info.tree.brick_size);
+        let mut root = vec![0; layout.voxels()];
+        self.inner.produce_brick(NodeKey::ROOT, &mut root)?;
+        let m = self.info.tree.brick_size as usize;
+        let root_dims = level_dims(self.source(), 0).map(|d| d as usize);
+        let dims_j = level_dims(&self.info, self.j).map(|d| d as usize);
+        let mut grid = Vec::with_capacity(dims_j.iter().product());
+        for z in 0..dims_j[2] {
+            for y in 0..dims_j[1] {
+                for x in 0..dims_j[0] {
+                    let q = [x, y, z];
+                    let local = q.map(|c| c % m);
+                    let voxel = if (0..3).any(|a| local[a] >= root_dims[a]) {
+                        0
+                    } else {
+                        root[layout.index(local[0] + 1, local[1] + 1, local[2] + 1)]
+                    };
+                    grid.push(voxel);
+                }
+            }
+        }
+        let n = self.info.tree.n as usize;
+        let value_range = self.info.value_range;
+        let mut levels = vec![Vec::new(); self.j as usize];
+        let (mut finer, mut finer_dims) = (grid, dims_j);
+        for level in (0..self.j as usize).rev() {
+            let reduced = match self.inner.sample_type().unwrap_or(DType::U16) {
+                DType::U8 => reduce_as::<u8>(&finer, finer_dims, n, value_range),
+                DType::U16 => reduce_as::<u16>(&finer, finer_dims, n, value_range),
+                DType::I16 => reduce_as::<i16>(&finer, finer_dims, n, value_range),
+                DType::F32 => reduce_as::<f32>(&finer, finer_dims, n, value_range),
+            };
+            finer_dims = mip::reduced_dims(finer_dims, n);
+            levels[level] = reduced.clone();
+            finer = reduced;
+        }
+        let levels = Arc::new(levels);
+        *cached = Some(levels.clone());
+        Ok(levels)
+    }
+
+    /// Whether face node `key`, whose source node is `Constant(c)` (`c` its stored voxel), is uniform
+    /// `c` in the tiled volume: its brick (which reads the neighbouring copies at its border) holds
+    /// only `c`, and so does every face child's, recursively (children away from the faces are the
+    /// source's own, constant with it).
+    fn face_is_constant(&self, key: NodeKey, c: Voxel) -> Result<bool, ProduceError> {
+        let layout = BrickLayout::new(self.info.tree.brick_size);
+        let mut brick = vec![0; layout.voxels()];
+        self.produce_fine(key, &mut brick)?;
+        if brick.iter().any(|&v| v != c) {
+            return Ok(false);
+        }
+        if key.level + 1 >= self.info.tree.depth {
+            return Ok(true);
+        }
+        let n = self.info.tree.n;
+        let dims = level_dims(&self.info, key.level + 1);
+        for child in 0..n * n * n {
+            let child = key.child(n, child);
+            if beyond_dims(child, self.info.tree.brick_size, dims) {
+                continue;
+            }
+            let (_, _, faces) = self.locate(child);
+            if faces != 0 && !self.face_is_constant(child, c)? {
+                return Ok(false);
+            }
+        }
+        Ok(true)
+    }
+}
+
+/// One box-filter step of stored voxels in the sample type `T` they were normalised from over
+/// `value_range`: voxels back to values, [`mip::reduce`], values to voxels (exact for integer types,
+/// whose values the voxels hold exactly).
+fn reduce_as<T: Sample>(
+    voxels: &[Voxel],
+    dims: [usize; 3],
+    n: usize,
+    value_range: [f64; 2],
+) -> Vec<Voxel> {
+    let [lo, hi] = value_range;
+    let values: Vec<T> = voxels
+        .iter()
+        .map(|&q| T::from_f64(lo + q as f64 * (hi - lo) / 65535.0))
+        .collect();
+    let normaliser = Normaliser::new(value_range);
+    mip::reduce(&values, dims, n)
+        .into_iter()
+        .map(|v| normaliser.voxel(v.to_f64()))
+        .collect()
 }
 
 /// The bounds of a class (`Empty` is `[0,0]`).
@@ -266,6 +358,10 @@ impl Producer for InstanceProducer {
         &self.info
     }
 
+    fn sample_type(&self) -> Option<DType> {
+        self.inner.sample_type()
+    }
+
     fn classify(&self, key: NodeKey) -> Result<NodeClass, ProduceError> {
         check_request(&self.info, key, None)?;
         let m = self.info.tree.brick_size;
@@ -274,24 +370,35 @@ impl Producer for InstanceProducer {
         {
             return Ok(NodeClass::EMPTY);
         }
+        let padding = if self.padding { 0.0 } else { f32::INFINITY };
         if key.level < self.j {
+            if let Some(c) = self.root.constant_value()
+                && !self.padding
+            {
+                return Ok(NodeClass::constant(c));
+            }
             let (lo, hi) = bounds(&self.root);
-            return Ok(NodeClass::data(lo.min(0.0), hi, false));
+            return Ok(NodeClass::data(lo.min(padding), hi, false));
         }
         let (_, inner_key, faces) = self.locate(key);
         let class = self.inner.classify(inner_key)?;
         if faces == 0 {
             return Ok(class);
         }
+        if let Some(c) = class.constant_value()
+            && self.face_is_constant(key, quantize(c))?
+        {
+            return Ok(class);
+        }
         // The border reaches another copy or the padding: widen by what those can hold.
         let (lo, hi) = bounds(&class);
         let (rlo, rhi) = bounds(&self.root);
-        let (wlo, whi) = (lo.min(rlo).min(0.0), hi.max(rhi));
-        if class.constant_value().is_some() && wlo == lo && whi == hi {
-            return Ok(class);
-        }
         let terminal = key.level + 1 == self.info.tree.depth;
-        Ok(NodeClass::data(wlo, whi, terminal))
+        Ok(NodeClass::data(
+            lo.min(rlo).min(padding),
+            hi.max(rhi),
+            terminal,
+        ))
     }
 
     fn produce_brick(&self, key: NodeKey, brick: &mut [Voxel]) -> Result<(), ProduceError> {

@@ -198,6 +198,14 @@ pub trait Producer: Send + Sync + fmt::Debug {
         None
     }
 
+    /// The sample type the voxels were normalised from, for sampled data whose coarse levels
+    /// [`crate::mip::reduce`] built in that type (dense volumes, stores, arrays); `None` for procedural
+    /// producers. Whoever builds levels above this producer's root (instancing) reduces the same way,
+    /// so they equal the pyramid of the same data made dense.
+    fn sample_type(&self) -> Option<crate::mip::DType> {
+        None
+    }
+
     /// The content key of the subtree below `key` (its children and everything under them), when the
     /// producer knows that other nodes have the same one (see the module docs). Called on the frame
     /// loop's thread for every subdivision request, so it must be cheap. The default, `None`, makes
