@@ -83,8 +83,28 @@ fn quiet_vulkan_probe() {
     }
 }
 
+/// Output piped into a reader that stops early (`gigavox info s.zarr | head -3`) closes stdout, and the
+/// next `println!` panics. That is no error of gigavox's: end quietly, as `head` expects of a program
+/// whose reader left.
+fn quiet_broken_pipe() {
+    let default = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        let payload = info.payload();
+        let message = payload
+            .downcast_ref::<String>()
+            .map(String::as_str)
+            .or_else(|| payload.downcast_ref::<&str>().copied())
+            .unwrap_or("");
+        if message.starts_with("failed printing to stdout") && message.contains("Broken pipe") {
+            std::process::exit(0);
+        }
+        default(info)
+    }));
+}
+
 fn main() -> ExitCode {
     quiet_vulkan_probe();
+    quiet_broken_pipe();
     let cli = match Cli::try_parse() {
         Ok(cli) => cli,
         // Help and version go to stdout as clap formats them; a usage error is one line and exit 2.

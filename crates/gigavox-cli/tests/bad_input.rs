@@ -341,3 +341,34 @@ fn unwritable_render_outputs_fail_before_rendering() {
         list(d)
     );
 }
+
+/// A reader that leaves early (`gigavox info s.zarr | head -1`) is no error: no panic, exit 0.
+#[test]
+fn a_closed_stdout_ends_quietly() {
+    let t = tempfile::tempdir().expect("tempdir");
+    let d = t.path();
+    std::fs::write(d.join("v.raw"), vec![7u8; 4096]).expect("write");
+    let c = Command::new(env!("CARGO_BIN_EXE_gigavox"))
+        .current_dir(d)
+        .args([
+            "convert", "v.raw", "o.zarr", "--dims", "16,16,16", "--dtype", "u8",
+        ])
+        .output()
+        .expect("convert");
+    assert!(c.status.success(), "{}", String::from_utf8_lossy(&c.stderr));
+    let mut child = Command::new(env!("CARGO_BIN_EXE_gigavox"))
+        .current_dir(d)
+        .args(["info", "o.zarr"])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("info");
+    drop(child.stdout.take()); // the reader leaves before the first line
+    let out = child.wait_with_output().expect("wait");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        out.status.success() && !stderr.contains("panicked"),
+        "{:?}: {stderr}",
+        out.status
+    );
+}
