@@ -171,3 +171,120 @@ fn bunny_converts_with_exact_metadata_and_stats() {
         summary[0].bricks
     );
 }
+
+/// Issue 31's case: the CT bunny reduced 4× (box mean of its first 360 slices, 128×128×90), padded with
+/// its minimum to a 128³ cube, rendered `--instance 2x2x2` and as the cube tiled 2×2×2 into one dense
+/// 256³ volume (numpy's `np.tile`): the same image, byte for byte, at the level of detail a 160² view
+/// picks and coarser, with and without shading.
+#[test]
+fn the_instanced_bunny_renders_like_the_tiled_bunny() {
+    use gigavox::producer::dense::{DenseData, DenseProducer, DenseVolume};
+    use gigavox::producer::instance::InstanceProducer;
+    use gigavox::render::Shading;
+    use gigavox::render::camera::Projection;
+    use std::sync::Arc;
+
+    let Some(file) = shared_bunny() else { return };
+    let opts = RawOptions {
+        dims: Some([512, 512, 361]),
+        dtype: StoredType::parse("int16"),
+        ..Default::default()
+    };
+    let mut reader = source::open(&file, &opts).expect("open bunny");
+    let gigavox_store::Samples::I16(ct) = reader.read_planes(361).expect("read") else {
+        panic!("the bunny is int16");
+    };
+    let e = 128usize;
+    let mut cube = vec![0i16; e * e * e];
+    for z in 0..90 {
+        for y in 0..e {
+            for x in 0..e {
+                let mut sum = 0i64;
+                for dz in 0..4 {
+                    for dy in 0..4 {
+                        for dx in 0..4 {
+                            sum += ct[((4 * z + dz) * 512 + 4 * y + dy) * 512 + 4 * x + dx] as i64;
+                        }
+                    }
+                }
+                cube[(z * e + y) * e + x] = (sum as f64 / 64.0).round() as i16;
+            }
+        }
+    }
+    let min = cube[..90 * e * e].iter().copied().min().expect("voxels");
+    cube[90 * e * e..].fill(min);
+    let n = 2 * e;
+    let mut tiled = vec![0i16; n * n * n];
+    for z in 0..n {
+        for y in 0..n {
+            for x in 0..n {
+                tiled[(z * n + y) * n + x] = cube[((z % e) * e + y % e) * e + x % e];
+            }
+        }
+    }
+    let dense = |v: Vec<i16>, d: u64| -> DenseProducer {
+        let volume = DenseVolume::new(DenseData::I16(v), [d; 3], [2.0; 3]).expect("volume");
+        DenseProducer::new(volume, 2, 32).expect("dense")
+    };
+    let tiled: Arc<dyn Producer> = Arc::new(dense(tiled, n as u64));
+    let instanced: Arc<dyn Producer> = Arc::new(
+        InstanceProducer::new(Arc::new(dense(cube, e as u64)), [2, 2, 2]).expect("instance"),
+    );
+    let info = tiled.info().clone();
+    assert_eq!(instanced.info().tree, info.tree);
+    let tf = TransferFunction::preset("bone", info.world_extent().max_element()).expect("preset");
+    let render = |p: &Arc<dyn Producer>, lod_bias: f32, shading: Shading| {
+        let view = View {
+            camera: Camera {
+                eye: glam::Vec3::new(700.0, -400.0, 300.0),
+                target: glam::Vec3::new(256.0, 256.0, 128.0),
+                up: glam::Vec3::Z,
+                projection: Projection::Perspective {
+                    fov_y_degrees: 30.0,
+                },
+            },
+            width: 160,
+            height: 160,
+            tf: Arc::new(TfTables::new(&tf)),
+            window: Window::new(info.value_range, 0.0, 4095.0).expect("window"),
+            settings: RenderSettings {
+                lod_bias,
+                shading,
+                ..Default::default()
+            },
+        };
+        let budget = PoolBudget {
+            node_pool_bytes: 8 << 20,
+            brick_pool_bytes: 256 << 20,
+        };
+        let layout = PoolLayout::new(&p.info().tree, budget, gigavox::pool::CPU_MAX_TEXTURE_EDGE)
+            .expect("layout");
+        let backend = CpuBackend::new(p.info().clone(), layout);
+        let mut session =
+            Session::new(p.clone(), backend, CacheConfig::default()).expect("session");
+        let still = session.render_still(&view, 200, |_| {}).expect("render");
+        assert_eq!(still.convergence, Convergence::Converged);
+        still.image.to_rgba8()
+    };
+    for (lod_bias, shading) in [
+        (1.0, Shading::Phong),
+        (1.0, Shading::None),
+        (3.0, Shading::Phong),
+    ] {
+        let want = render(&tiled, lod_bias, shading);
+        assert!(
+            want.chunks(4).filter(|p| p[3] > 32).count() > 500,
+            "the bunnies are visible"
+        );
+        let got = render(&instanced, lod_bias, shading);
+        let differ = want
+            .chunks(4)
+            .zip(got.chunks(4))
+            .filter(|(a, b)| a != b)
+            .count();
+        assert_eq!(
+            differ, 0,
+            "lod bias {lod_bias}, {shading:?}: {differ} pixels differ"
+        );
+    }
+}

@@ -1,7 +1,9 @@
-//! Instancing is exact: `--instance A×B×C` of a volume has, at every level, the bricks and the constant
-//! nodes of the same volume tiled A×B×C and made dense (numpy's `np.tile`), the oracle here — not a
-//! materialisation by the instancing producer's own rules. (Data nodes at the faces between copies may
-//! have looser bounds than the dense volume's.)
+//! Instancing is exact: `--instance A×B×C` of a volume has, at every level, the bricks and the node
+//! classes of the same volume tiled A×B×C and made dense (numpy's `np.tile`), the oracle here — not a
+//! materialisation by the instancing producer's own rules — the same classes, bounds included, and so
+//! the same image.
+
+mod common;
 
 use std::sync::Arc;
 
@@ -33,13 +35,22 @@ fn cube(e: usize) -> Vec<i16> {
     v
 }
 
-fn tile(v: &[i16], e: usize, grid: [usize; 3]) -> (Vec<i16>, [usize; 3]) {
-    let dims = grid.map(|g| g * e);
+/// `v` (an `e`³ cube) tiled `grid` with period `r`: copy `(a, b, c)` starts at `(a·r, b·r, c·r)` and is
+/// followed by empty padding up to the next copy (none after the last): `np.tile` when `r == e`, else the
+/// instancing producer's padded layout written out. Padding is normalised 0, no material: `i16::MIN`.
+fn tile(v: &[i16], e: usize, r: usize, grid: [usize; 3]) -> (Vec<i16>, [usize; 3]) {
+    let dims = grid.map(|g| (g - 1) * r + e);
     let mut out = Vec::with_capacity(dims.iter().product());
     for z in 0..dims[2] {
         for y in 0..dims[1] {
             for x in 0..dims[0] {
-                out.push(v[((z % e) * e + (y % e)) * e + (x % e)]);
+                let [lx, ly, lz] = [x % r, y % r, z % r];
+                let inside = lx < e && ly < e && lz < e;
+                out.push(if inside {
+                    v[(lz * e + ly) * e + lx]
+                } else {
+                    i16::MIN
+                });
             }
         }
     }
@@ -54,10 +65,13 @@ fn dense(v: Vec<i16>, dims: [usize; 3], m: u32) -> DenseProducer {
 
 #[test]
 fn every_brick_of_an_instanced_volume_is_the_tiled_volumes() {
-    let (e, m) = (16usize, 4u32);
-    let v = cube(e);
-    for grid in [[2usize, 2, 2], [3, 1, 2]] {
-        let (t, dims) = tile(&v, e, grid);
+    let (r, m) = (16usize, 4u32);
+    // Sources that fill their tree cube, as the bunny cube does: copies abut, as in np.tile.
+    // (Copies of a smaller source are padded to the cube, and each copy keeps its own pyramid, so
+    // where a coarse voxel would straddle a copy's data and its padding the two layouts differ.)
+    for (e, grid) in [(16usize, [2usize, 2, 2]), (16, [3, 1, 2])] {
+        let v = cube(e);
+        let (t, dims) = tile(&v, e, r, grid);
         let tiled = dense(t, dims, m);
         let source = Arc::new(dense(v.clone(), [e; 3], m));
         let inst = InstanceProducer::new(source, grid.map(|g| g as u32)).expect("instance");
@@ -85,7 +99,7 @@ fn every_brick_of_an_instanced_volume_is_the_tiled_volumes() {
                             let worst = ba.iter().zip(&bb).map(|(p, q)| p.abs_diff(*q)).max();
                             differ
                                 .push(format!("{key}: bricks differ by {worst:?} ({a:?} / {b:?})"));
-                        } else if a.constant_value() != b.constant_value() {
+                        } else if a != b {
                             differ.push(format!("{key}: classes {a:?} / {b:?}"));
                         }
                         constants += usize::from(b.constant_value().is_some());
@@ -102,6 +116,59 @@ fn every_brick_of_an_instanced_volume_is_the_tiled_volumes() {
             "{grid:?}: {} nodes differ: {:#?}",
             differ.len(),
             &differ[..differ.len().min(12)]
+        );
+    }
+}
+
+/// The same bricks and classes make the same image: renders of the instanced volume and of the tiled one
+/// are byte-identical at every level of detail — also where transparent nodes are skipped whole, whose
+/// bounds decide it (a transfer function transparent below the margin's value and above the data).
+#[test]
+fn an_instanced_volume_renders_like_the_tiled_one() {
+    use gigavox::render::Shading;
+    use gigavox::render::transfer::{ControlPoint, TransferFunction};
+    use gigavox::session::Convergence;
+
+    let (e, m) = (16usize, 4u32);
+    let v = cube(e);
+    let grid = [2usize, 2, 2];
+    let (t, dims) = tile(&v, e, e, grid);
+    let tiled: Arc<dyn Producer> = Arc::new(dense(t, dims, m));
+    let inst: Arc<dyn Producer> = Arc::new(
+        InstanceProducer::new(Arc::new(dense(v, [e; 3], m)), [2, 2, 2]).expect("instance"),
+    );
+    // Visible only between the data's values -1000 and 1600 (i16, normalised over its natural range):
+    // the -2000 margins and whatever lies outside are transparent, so whole nodes are skipped.
+    let x = |v: f32| (v + 32768.0) / 65535.0;
+    let point = |value: f32, rgb: [f32; 3], extinction: f32| ControlPoint {
+        value,
+        rgb,
+        extinction,
+    };
+    let tf = TransferFunction::new(vec![
+        point(0.0, [0.0; 3], 0.0),
+        point(x(-1000.0), [0.0; 3], 0.0),
+        point(x(0.0), [1.0, 0.6, 0.3], 0.4),
+        point(x(1500.0), [0.9, 0.9, 1.0], 0.8),
+        point(x(1600.0), [0.0; 3], 0.0),
+        point(1.0, [0.0; 3], 0.0),
+    ])
+    .expect("tf");
+    for (lod_bias, shading) in [
+        (1.0, Shading::Phong),
+        (1.7, Shading::None),
+        (2.5, Shading::Phong),
+    ] {
+        let view = common::view_of(&*tiled, 48, 40, &tf, common::settings(lod_bias, shading));
+        let a = common::converge(tiled.clone(), &view, common::BIG);
+        let b = common::converge(inst.clone(), &view, common::BIG);
+        assert!(a.convergence == Convergence::Converged && b.convergence == Convergence::Converged);
+        let lit = a.image.to_rgba8().chunks(4).filter(|p| p[3] > 32).count();
+        assert!(lit > 100, "{lit} pixels lit: an empty image proves nothing");
+        assert_eq!(
+            a.image.to_rgba8(),
+            b.image.to_rgba8(),
+            "lod bias {lod_bias}, {shading:?}"
         );
     }
 }

@@ -8,9 +8,11 @@
 //! source has. The `j` coarser levels span several copies; they are built from the source's root brick
 //! tiled over the grid (`M` must be a multiple of `N^j`) by the box filter in the source's sample type,
 //! one factor N at a time ([`crate::mip::reduce`], [`Producer::sample_type`]), as a dense volume's
-//! pyramid is: the same volume tiled and made dense (`np.tile`) has the same voxels at every level
-//! (bit for bit for integer types; a float source's levels above its root may differ by a quantum,
-//! as they are reduced from its normalised root rather than from its values).
+//! pyramid is: a source that fills its tree cube, tiled and made dense (`np.tile`), has the same voxels
+//! at every level (bit for bit for integer types; a float source's levels above its root may differ by
+//! a quantum, as they are reduced from its normalised root rather than from its values). A smaller
+//! source's copies are padded, and each keeps its own pyramid: a coarse voxel that would straddle a
+//! copy's data and its padding in a written-out volume is the copy's own there.
 //!
 //! **Borders and sharing.** A node's brick border reads its neighbours at the same level. Inside a copy
 //! that is the source's own brick, so a node away from its copy's faces has its source node's brick and
@@ -29,20 +31,24 @@
 //! subtrees of nodes away from the faces between copies are produced once for all copies. Nodes of the
 //! `j` coarser levels span several copies and name no subtree.
 //!
-//! **Classes** are the source's, except at such faces, where the bounds of data nodes are widened by the
-//! source root's bounds (and 0 where there is padding). A face node whose source node is constant is
-//! constant exactly when the dense volume's would be: its brick, which reads the neighbouring copy at
-//! its border, holds that one value, and so do its face children, recursively. So the same volume
-//! materialised as one dense volume has the same voxels in every brick and the same constant nodes
-//! (which the renderer integrates as leaves, so their classes matter to the image); only the bounds of
-//! data nodes may be looser here.
+//! **Classes** are the dense volume's, exactly: the range of every brick of the node's subtree, borders
+//! included (a dense producer's subtree range). Away from the faces between copies that is the source's
+//! class. At such a face it adds what the subtree's bricks read across it: at every level from the
+//! node's down, the one-voxel shell around the node's region that lies in another copy or the padding,
+//! read from the source (the tiled volume is periodic, clamped at its outer faces). The levels above
+//! the source's root join their own bricks' ranges with their children's. So a source that fills its
+//! tree cube, tiled and materialised as one dense volume (`np.tile`), has the same voxels in every
+//! brick and the same classes — which
+//! matters to the image, not only to speed: the renderer integrates constant nodes as leaves, and skips
+//! a transparent data node whole, which places the samples after it differently from a march through
+//! it. Ranges are computed once per source node and face pattern (the same key as the shared bricks').
 
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
 
 use thiserror::Error;
 
-use crate::brick::{BrickLayout, Voxel, quantize};
+use crate::brick::{BrickLayout, Voxel, dequantize, quantize};
 use crate::mip::{self, DType, Normaliser, Sample};
 use crate::producer::grid::{BrickAxes, beyond_dims, level_dims};
 use crate::producer::{Content, ContentKey, NodeClass, ProduceError, Producer, check_request};
@@ -81,11 +87,12 @@ pub struct InstanceProducer {
     j: u32,
     /// The source root's class (bounds every source voxel).
     root: NodeClass,
-    /// Copies are followed by empty padding on some axis (the source is smaller than its tree cube).
-    padding: bool,
     /// Levels `0..j`, coarsest first, each its level's voxels over its dims (x fastest): made on first
     /// use ([`InstanceProducer::coarse_levels`]).
     coarse: Mutex<Option<Arc<Vec<Vec<Voxel>>>>>,
+    /// Subtree ranges (stored voxels) of face nodes by source key and face pattern, and of the nodes
+    /// above the source's root by key, as they are computed.
+    ranges: Mutex<HashMap<(NodeKey, u8), (Voxel, Voxel)>>,
 }
 
 impl InstanceProducer {
@@ -108,7 +115,6 @@ impl InstanceProducer {
         let r = source.tree.virtual_resolution();
         let dims = std::array::from_fn(|a| (grid[a] as u64 - 1) * r + source.dims[a]);
         let root = inner.classify(NodeKey::ROOT)?;
-        let padding = (0..3).any(|a| grid[a] > 1 && source.dims[a] < r);
         let info = VolumeInfo {
             name: format!("{} ×{}x{}x{}", source.name, grid[0], grid[1], grid[2]),
             tree,
@@ -122,8 +128,8 @@ impl InstanceProducer {
             grid,
             j,
             root,
-            padding,
             coarse: Mutex::new(None),
+            ranges: Mutex::new(HashMap::new()),
         })
     }
 
@@ -293,34 +299,111 @@ impl InstanceProducer {
         Ok(levels)
     }
 
-    /// Whether face node `key`, whose source node is `Constant(c)` (`c` its stored voxel), is uniform
-    /// `c` in the tiled volume: its brick (which reads the neighbouring copies at its border) holds
-    /// only `c`, and so does every face child's, recursively (children away from the faces are the
-    /// source's own, constant with it).
-    fn face_is_constant(&self, key: NodeKey, c: Voxel) -> Result<bool, ProduceError> {
+    /// The subtree range of node `key` in stored voxels: its class in the dense volume of the tiled
+    /// data, exactly (module docs).
+    fn subtree_range(&self, key: NodeKey) -> Result<(Voxel, Voxel), ProduceError> {
+        if key.level >= self.j {
+            let (_, inner_key, faces) = self.locate(key);
+            let source = voxel_range(&self.inner.classify(inner_key)?);
+            if faces == 0 {
+                return Ok(source);
+            }
+            if let Some(&range) = self.memo().get(&(inner_key, faces)) {
+                return Ok(range);
+            }
+            let range = join(source, self.shell_range(key)?);
+            self.memo().insert((inner_key, faces), range);
+            return Ok(range);
+        }
+        // Above the source's root: keyed by the node itself (a face pattern no face node has).
+        if let Some(&range) = self.memo().get(&(key, u8::MAX)) {
+            return Ok(range);
+        }
         let layout = BrickLayout::new(self.info.tree.brick_size);
         let mut brick = vec![0; layout.voxels()];
-        self.produce_fine(key, &mut brick)?;
-        if brick.iter().any(|&v| v != c) {
-            return Ok(false);
-        }
-        if key.level + 1 >= self.info.tree.depth {
-            return Ok(true);
-        }
+        self.produce_coarse(key, &mut brick)?;
+        let mut range = brick.iter().fold((Voxel::MAX, Voxel::MIN), |(lo, hi), &v| {
+            (lo.min(v), hi.max(v))
+        });
         let n = self.info.tree.n;
         let dims = level_dims(&self.info, key.level + 1);
         for child in 0..n * n * n {
             let child = key.child(n, child);
-            if beyond_dims(child, self.info.tree.brick_size, dims) {
-                continue;
-            }
-            let (_, _, faces) = self.locate(child);
-            if faces != 0 && !self.face_is_constant(child, c)? {
-                return Ok(false);
+            if !beyond_dims(child, self.info.tree.brick_size, dims) {
+                range = join(range, self.subtree_range(child)?);
             }
         }
-        Ok(true)
+        self.memo().insert((key, u8::MAX), range);
+        Ok(range)
     }
+
+    fn memo(&self) -> std::sync::MutexGuard<'_, HashMap<(NodeKey, u8), (Voxel, Voxel)>> {
+        self.ranges.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// The range of what the bricks of face node `key`'s subtree read outside its copy: at each level
+    /// from its own to the finest, the voxels of the one-voxel shell around its region that lie in
+    /// another copy or the padding. `(MAX, MIN)` when there are none.
+    fn shell_range(&self, key: NodeKey) -> Result<(Voxel, Voxel), ProduceError> {
+        let (copy, _, _) = self.locate(key);
+        let n = self.info.tree.n as u64;
+        let m = self.info.tree.brick_size as u64;
+        let mut cache = HashMap::new();
+        let mut range = (Voxel::MAX, Voxel::MIN);
+        for level in key.level..self.info.tree.depth {
+            let li = level - self.j;
+            let r = self.source().tree.level_resolution(li);
+            let dims = level_dims(&self.info, level);
+            let source_dims = level_dims(self.source(), li);
+            let span = n.pow(level - key.level) * m;
+            let lo: [u64; 3] = std::array::from_fn(|a| key.coords()[a] as u64 * span);
+            // The grown box, clamped to the volume (clamp-to-edge at its outer faces).
+            let g_lo: [u64; 3] = std::array::from_fn(|a| lo[a].saturating_sub(1));
+            let g_hi: [u64; 3] = std::array::from_fn(|a| (lo[a] + span + 1).min(dims[a]));
+            let own = |g: [u64; 3]| (0..3).all(|a| g[a] / r == copy[a] as u64);
+            // A region reaching past the source's dims before another copy holds padding (zero).
+            if (0..3).any(|a| {
+                copy[a] + 1 < self.grid[a] && lo[a] - copy[a] as u64 * r + span > source_dims[a]
+            }) {
+                range = join(range, (0, 0));
+            }
+            // Only the shell can leave the copy: walk the grown box's faces, 1 voxel thick.
+            for a in 0..3 {
+                for side in [g_lo[a], g_hi[a] - 1] {
+                    let (b, c) = ((a + 1) % 3, (a + 2) % 3);
+                    for u in g_lo[b]..g_hi[b] {
+                        for v in g_lo[c]..g_hi[c] {
+                            let mut g = [0u64; 3];
+                            g[a] = side;
+                            g[b] = u;
+                            g[c] = v;
+                            if own(g) {
+                                continue;
+                            }
+                            let s: [u64; 3] = g.map(|x| x % r);
+                            let voxel = if (0..3).any(|k| s[k] >= source_dims[k]) {
+                                0
+                            } else {
+                                self.source_voxel(li, s, &mut cache)?
+                            };
+                            range = (range.0.min(voxel), range.1.max(voxel));
+                        }
+                    }
+                }
+            }
+        }
+        Ok(range)
+    }
+}
+
+/// A class's bounds as stored voxels (`Empty` is `[0, 0]`).
+fn voxel_range(class: &NodeClass) -> (Voxel, Voxel) {
+    let (lo, hi) = bounds(class);
+    (quantize(lo), quantize(hi))
+}
+
+fn join(a: (Voxel, Voxel), b: (Voxel, Voxel)) -> (Voxel, Voxel) {
+    (a.0.min(b.0), a.1.max(b.1))
 }
 
 /// One box-filter step of stored voxels in the sample type `T` they were normalised from over
@@ -370,35 +453,18 @@ impl Producer for InstanceProducer {
         {
             return Ok(NodeClass::EMPTY);
         }
-        let padding = if self.padding { 0.0 } else { f32::INFINITY };
-        if key.level < self.j {
-            if let Some(c) = self.root.constant_value()
-                && !self.padding
-            {
-                return Ok(NodeClass::constant(c));
+        if key.level >= self.j {
+            let (_, inner_key, faces) = self.locate(key);
+            if faces == 0 {
+                return self.inner.classify(inner_key);
             }
-            let (lo, hi) = bounds(&self.root);
-            return Ok(NodeClass::data(lo.min(padding), hi, false));
         }
-        let (_, inner_key, faces) = self.locate(key);
-        let class = self.inner.classify(inner_key)?;
-        if faces == 0 {
-            return Ok(class);
+        let (lo, hi) = self.subtree_range(key)?;
+        if lo == hi {
+            return Ok(NodeClass::constant(dequantize(lo)));
         }
-        if let Some(c) = class.constant_value()
-            && self.face_is_constant(key, quantize(c))?
-        {
-            return Ok(class);
-        }
-        // The border reaches another copy or the padding: widen by what those can hold.
-        let (lo, hi) = bounds(&class);
-        let (rlo, rhi) = bounds(&self.root);
         let terminal = key.level + 1 == self.info.tree.depth;
-        Ok(NodeClass::data(
-            lo.min(rlo).min(padding),
-            hi.max(rhi),
-            terminal,
-        ))
+        Ok(NodeClass::data(dequantize(lo), dequantize(hi), terminal))
     }
 
     fn produce_brick(&self, key: NodeKey, brick: &mut [Voxel]) -> Result<(), ProduceError> {
