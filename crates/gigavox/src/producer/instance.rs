@@ -38,10 +38,10 @@
 //! read from the source (the tiled volume is periodic, clamped at its outer faces). The levels above
 //! the source's root join their own bricks' ranges with their children's. So a source that fills its
 //! tree cube, tiled and materialised as one dense volume (`np.tile`), has the same voxels in every
-//! brick and the same classes — which
-//! matters to the image, not only to speed: the renderer integrates constant nodes as leaves, and skips
-//! a transparent data node whole, which places the samples after it differently from a march through
-//! it. Ranges are computed once per source node and face pattern (the same key as the shared bricks').
+//! brick and the same classes. That matters to the image, not only to speed: the renderer integrates
+//! constant nodes as leaves, and skips a transparent data node whole, which places the samples after
+//! it differently from a march through it. Ranges are computed once per source node and face pattern
+//! (the key of the shared bricks).
 
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
@@ -311,7 +311,22 @@ impl InstanceProducer {
             if let Some(&range) = self.memo().get(&(inner_key, faces)) {
                 return Ok(range);
             }
-            let range = join(source, self.shell_range(key)?);
+            // What lies across the faces is bounded by the classes of the source nodes there; where
+            // those add nothing to the node's own range (a copy's root, most nodes inside the data),
+            // nothing needs reading. Otherwise: this level's shell, read, and each face child's range.
+            let across = self.shell(key, |li, lo, hi| self.source_bound(li, lo, hi))?;
+            let range = if join(source, across) == source {
+                source
+            } else {
+                let mut range = join(
+                    source,
+                    self.shell(key, |li, lo, hi| self.source_voxels(li, lo, hi))?,
+                );
+                if key.level + 1 < self.info.tree.depth {
+                    range = join(range, self.children_range(key)?);
+                }
+                range
+            };
             self.memo().insert((inner_key, faces), range);
             return Ok(range);
         }
@@ -322,18 +337,25 @@ impl InstanceProducer {
         let layout = BrickLayout::new(self.info.tree.brick_size);
         let mut brick = vec![0; layout.voxels()];
         self.produce_coarse(key, &mut brick)?;
-        let mut range = brick.iter().fold((Voxel::MAX, Voxel::MIN), |(lo, hi), &v| {
-            (lo.min(v), hi.max(v))
-        });
+        let own = brick
+            .iter()
+            .fold(EMPTY_RANGE, |(lo, hi), &v| (lo.min(v), hi.max(v)));
+        let range = join(own, self.children_range(key)?);
+        self.memo().insert((key, u8::MAX), range);
+        Ok(range)
+    }
+
+    /// The union of the subtree ranges of `key`'s children inside the volume.
+    fn children_range(&self, key: NodeKey) -> Result<(Voxel, Voxel), ProduceError> {
         let n = self.info.tree.n;
         let dims = level_dims(&self.info, key.level + 1);
+        let mut range = EMPTY_RANGE;
         for child in 0..n * n * n {
             let child = key.child(n, child);
             if !beyond_dims(child, self.info.tree.brick_size, dims) {
                 range = join(range, self.subtree_range(child)?);
             }
         }
-        self.memo().insert((key, u8::MAX), range);
         Ok(range)
     }
 
@@ -341,60 +363,141 @@ impl InstanceProducer {
         self.ranges.lock().unwrap_or_else(|e| e.into_inner())
     }
 
-    /// The range of what the bricks of face node `key`'s subtree read outside its copy: at each level
-    /// from its own to the finest, the voxels of the one-voxel shell around its region that lie in
-    /// another copy or the padding. `(MAX, MIN)` when there are none.
-    fn shell_range(&self, key: NodeKey) -> Result<(Voxel, Voxel), ProduceError> {
+    /// The range of what face node `key`'s brick reads outside its copy, at its own level: the
+    /// one-voxel shell around its region that lies in another copy or in the padding. `range_of(li,
+    /// lo, hi)` gives the range of the source's level-`li` voxels in the box `[lo, hi)` (source
+    /// coordinates: the tiled volume is periodic, clamped at its outer faces); padding adds 0.
+    fn shell(
+        &self,
+        key: NodeKey,
+        range_of: impl Fn(u32, [u64; 3], [u64; 3]) -> Result<(Voxel, Voxel), ProduceError>,
+    ) -> Result<(Voxel, Voxel), ProduceError> {
         let (copy, _, _) = self.locate(key);
-        let n = self.info.tree.n as u64;
         let m = self.info.tree.brick_size as u64;
-        let mut cache = HashMap::new();
-        let mut range = (Voxel::MAX, Voxel::MIN);
-        for level in key.level..self.info.tree.depth {
-            let li = level - self.j;
-            let r = self.source().tree.level_resolution(li);
-            let dims = level_dims(&self.info, level);
-            let source_dims = level_dims(self.source(), li);
-            let span = n.pow(level - key.level) * m;
-            let lo: [u64; 3] = std::array::from_fn(|a| key.coords()[a] as u64 * span);
-            // The grown box, clamped to the volume (clamp-to-edge at its outer faces).
-            let g_lo: [u64; 3] = std::array::from_fn(|a| lo[a].saturating_sub(1));
-            let g_hi: [u64; 3] = std::array::from_fn(|a| (lo[a] + span + 1).min(dims[a]));
-            let own = |g: [u64; 3]| (0..3).all(|a| g[a] / r == copy[a] as u64);
-            // A region reaching past the source's dims before another copy holds padding (zero).
-            if (0..3).any(|a| {
-                copy[a] + 1 < self.grid[a] && lo[a] - copy[a] as u64 * r + span > source_dims[a]
-            }) {
-                range = join(range, (0, 0));
+        let li = key.level - self.j;
+        let r = self.source().tree.level_resolution(li);
+        let dims = level_dims(&self.info, key.level);
+        let source_dims = level_dims(self.source(), li);
+        let lo: [u64; 3] = key.coords().map(|c| c as u64 * m);
+        // The grown box, clamped to the volume (clamp-to-edge at its outer faces).
+        let g_lo: [u64; 3] = std::array::from_fn(|a| lo[a].saturating_sub(1));
+        let g_hi: [u64; 3] = std::array::from_fn(|a| (lo[a] + m + 1).min(dims[a]));
+        let mut range = EMPTY_RANGE;
+        // A region reaching past the source's dims before another copy holds padding (zero).
+        if (0..3)
+            .any(|a| copy[a] + 1 < self.grid[a] && lo[a] - copy[a] as u64 * r + m > source_dims[a])
+        {
+            range = join(range, (0, 0));
+        }
+        // Only the faces of the grown box can leave the copy: a slab one voxel thick per side, split
+        // where it crosses into another copy so each piece maps to one box of the source.
+        for a in 0..3 {
+            for side in [g_lo[a], g_hi[a] - 1] {
+                if side / r == copy[a] as u64 {
+                    // This side stays in the copy; its other axes' overhang is another side's slab.
+                    continue;
+                }
+                let mut box_lo = g_lo;
+                let mut box_hi = g_hi;
+                box_lo[a] = side;
+                box_hi[a] = side + 1;
+                range = join(
+                    range,
+                    self.periodic_range(li, box_lo, box_hi, r, source_dims, &range_of)?,
+                );
             }
-            // Only the shell can leave the copy: walk the grown box's faces, 1 voxel thick.
-            for a in 0..3 {
-                for side in [g_lo[a], g_hi[a] - 1] {
-                    let (b, c) = ((a + 1) % 3, (a + 2) % 3);
-                    for u in g_lo[b]..g_hi[b] {
-                        for v in g_lo[c]..g_hi[c] {
-                            let mut g = [0u64; 3];
-                            g[a] = side;
-                            g[b] = u;
-                            g[c] = v;
-                            if own(g) {
-                                continue;
-                            }
-                            let s: [u64; 3] = g.map(|x| x % r);
-                            let voxel = if (0..3).any(|k| s[k] >= source_dims[k]) {
-                                0
-                            } else {
-                                self.source_voxel(li, s, &mut cache)?
-                            };
-                            range = (range.0.min(voxel), range.1.max(voxel));
-                        }
+        }
+        // Slabs of the sides that stay in the copy can still overhang into a neighbouring copy on
+        // another axis (the grown box's edges and corners): those overhangs lie on that axis's side
+        // slab, which is walked above when it leaves the copy.
+        Ok(range)
+    }
+
+    /// The range over the box `[lo, hi)` of the instanced level whose source level is `li`, split at
+    /// copy boundaries (period `r`) into boxes of the source; parts beyond the source's dims are
+    /// padding (0).
+    fn periodic_range(
+        &self,
+        li: u32,
+        lo: [u64; 3],
+        hi: [u64; 3],
+        r: u64,
+        source_dims: [u64; 3],
+        range_of: &impl Fn(u32, [u64; 3], [u64; 3]) -> Result<(Voxel, Voxel), ProduceError>,
+    ) -> Result<(Voxel, Voxel), ProduceError> {
+        let pieces = |a: usize| {
+            let mut out = Vec::new();
+            let mut v = lo[a];
+            while v < hi[a] {
+                let end = ((v / r + 1) * r).min(hi[a]);
+                out.push((v % r, end - (v / r) * r));
+                v = end;
+            }
+            out
+        };
+        let (px, py, pz) = (pieces(0), pieces(1), pieces(2));
+        let mut range = EMPTY_RANGE;
+        for &(z0, z1) in &pz {
+            for &(y0, y1) in &py {
+                for &(x0, x1) in &px {
+                    let (l, h) = ([x0, y0, z0], [x1, y1, z1]);
+                    if (0..3).any(|a| h[a] > source_dims[a]) {
+                        range = join(range, (0, 0));
+                    }
+                    let h: [u64; 3] = std::array::from_fn(|a| h[a].min(source_dims[a]));
+                    if (0..3).all(|a| l[a] < h[a]) {
+                        range = join(range, range_of(li, l, h)?);
                     }
                 }
             }
         }
         Ok(range)
     }
+
+    /// A bound on the source's level-`li` voxels in `[lo, hi)`, and on every finer level's below it:
+    /// the union of the classes of the source nodes that cover the box.
+    fn source_bound(
+        &self,
+        li: u32,
+        lo: [u64; 3],
+        hi: [u64; 3],
+    ) -> Result<(Voxel, Voxel), ProduceError> {
+        let m = self.info.tree.brick_size as u64;
+        let mut range = EMPTY_RANGE;
+        for z in lo[2] / m..=(hi[2] - 1) / m {
+            for y in lo[1] / m..=(hi[1] - 1) / m {
+                for x in lo[0] / m..=(hi[0] - 1) / m {
+                    let key = NodeKey::new(li, x as u32, y as u32, z as u32);
+                    range = join(range, voxel_range(&self.inner.classify(key)?));
+                }
+            }
+        }
+        Ok(range)
+    }
+
+    /// The range of the source's level-`li` voxels in `[lo, hi)`, read from its bricks.
+    fn source_voxels(
+        &self,
+        li: u32,
+        lo: [u64; 3],
+        hi: [u64; 3],
+    ) -> Result<(Voxel, Voxel), ProduceError> {
+        let mut cache = HashMap::new();
+        let mut range = EMPTY_RANGE;
+        for z in lo[2]..hi[2] {
+            for y in lo[1]..hi[1] {
+                for x in lo[0]..hi[0] {
+                    let v = self.source_voxel(li, [x, y, z], &mut cache)?;
+                    range = (range.0.min(v), range.1.max(v));
+                }
+            }
+        }
+        Ok(range)
+    }
 }
+
+/// The range of nothing: joining it changes nothing.
+const EMPTY_RANGE: (Voxel, Voxel) = (Voxel::MAX, Voxel::MIN);
 
 /// A class's bounds as stored voxels (`Empty` is `[0, 0]`).
 fn voxel_range(class: &NodeClass) -> (Voxel, Voxel) {
