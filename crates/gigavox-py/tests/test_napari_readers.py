@@ -70,3 +70,32 @@ def test_napari_ome_zarr_reads_scale_units_and_contrast(store):
     # napari-ome-zarr 0.10 drops OME's translation (the voxel-centre offset, docs/napari.md): either
     # none or the store's own, never anything else.
     assert np.allclose(layer.translate, 0) or np.allclose(layer.translate, translate)
+
+
+def test_the_plugin_reads_a_store_over_http_as_from_its_folder(store):
+    """gigavox's own reader (no display needed): a store served over HTTP opens as the same multiscale
+    layer as its folder — levels, placement, unit and contrast from the remote metadata."""
+    import functools
+    import http.server
+    import threading
+
+    _napari()
+    from gigavox.napari import napari_get_reader
+
+    path, data = store
+    handler = functools.partial(http.server.SimpleHTTPRequestHandler, directory=str(path.parent))
+    handler.log_message = lambda *a, **k: None
+    server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), handler)
+    threading.Thread(target=server.serve_forever, daemon=True).start()
+    try:
+        url = f"http://127.0.0.1:{server.server_address[1]}/{path.name}"
+        (local,) = napari_get_reader(str(path))(str(path))
+        (remote,) = napari_get_reader(url)(url)
+        for key in ("scale", "translate", "contrast_limits", "units", "multiscale"):
+            assert local[1][key] == remote[1][key], key
+        assert remote[1]["units"] == ("millimeter",) * 3
+        assert [lv.shape for lv in remote[0]] == [lv.shape for lv in local[0]]
+        np.testing.assert_array_equal(remote[0][0][3:9, ::5, 7], data[3:9, ::5, 7].astype(np.float32))
+        np.testing.assert_array_equal(np.asarray(remote[0][-1]), np.asarray(local[0][-1]))
+    finally:
+        server.shutdown()
