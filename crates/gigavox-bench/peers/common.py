@@ -71,7 +71,9 @@ def load_volume(spec):
     return data.reshape(dz, dy, dx)
 
 
-def report(spec, name, renderer, settings, first_ms, warm_ms, image, notes=""):
+def report(spec, name, renderer, settings, first_ms, warm_ms, image, notes="", reference=None):
+    """Writes <name>.json. `reference`: the same view rendered at SUPERSAMPLE× the size (4×4 samples
+    per pixel), which the suite filters down and compares `image` with."""
     with open(os.path.join(spec["dir"], name + ".json"), "w") as f:
         json.dump(
             {
@@ -80,11 +82,16 @@ def report(spec, name, renderer, settings, first_ms, warm_ms, image, notes=""):
                 "first_frame_ms": first_ms,
                 "warm_ms": warm_ms,
                 "image": image,
+                "reference": reference,
                 "notes": notes,
             },
             f,
             indent=1,
         )
+
+
+#: The reference's samples per pixel along each axis (crates/gigavox-bench/src/quality.rs).
+SUPERSAMPLE = 4
 
 
 def absent(what):

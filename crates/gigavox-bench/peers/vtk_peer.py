@@ -112,16 +112,21 @@ def main():
         keep = (win, ren, cam, objects)
     win, ren, cam, _ = keep
 
-    image = a.name + ".png"
-    grab = vtk.vtkWindowToImageFilter()
-    grab.SetInput(win)
-    grab.SetInputBufferTypeToRGBA()
-    grab.ReadFrontBufferOff()
-    grab.Update()
-    writer = vtk.vtkPNGWriter()
-    writer.SetFileName(os.path.join(spec["dir"], image))
-    writer.SetInputConnection(grab.GetOutputPort())
-    writer.Write()
+    def save(name):
+        grab = vtk.vtkWindowToImageFilter()
+        grab.SetInput(win)
+        grab.SetInputBufferTypeToRGBA()
+        grab.ReadFrontBufferOff()
+        grab.Update()
+        writer = vtk.vtkPNGWriter()
+        writer.SetFileName(os.path.join(spec["dir"], name))
+        writer.SetInputConnection(grab.GetOutputPort())
+        writer.Write()
+        return name
+
+    image = save(a.name + ".png")
+    first_camera = vtk.vtkCamera()
+    first_camera.DeepCopy(cam)
 
     warm = []
     for _ in range(spec["runs"]):
@@ -129,6 +134,13 @@ def main():
         t0 = time.perf_counter()
         render(win, ren)
         warm.append((time.perf_counter() - t0) * 1e3)
+
+    # The first view again with 4×4 samples per pixel: the same pipeline at 4× the size.
+    cam.DeepCopy(first_camera)
+    f = common.SUPERSAMPLE
+    win.SetSize(spec["width"] * f, spec["height"] * f)
+    render(win, ren)
+    reference = save(a.name + "_reference.png")
 
     mapper_name = type(keep[3][1]).__name__
     gl = ""
@@ -142,7 +154,8 @@ def main():
         f"{spec['specular']}, power {spec['shininess']}, VTK headlight); differs: VTK's own early "
         f"termination and gradient estimator, no level of detail, no empty-space skipping beyond VTK's own"
     )
-    common.report(spec, a.name, "VTK " + vtk.vtkVersion.GetVTKVersion(), settings, first, warm, image)
+    common.report(spec, a.name, "VTK " + vtk.vtkVersion.GetVTKVersion(), settings, first, warm, image,
+                  reference=reference)
 
 
 if __name__ == "__main__":

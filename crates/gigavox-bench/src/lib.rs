@@ -18,6 +18,7 @@
 mod grid;
 mod measure;
 mod peers;
+mod quality;
 mod report;
 mod suite;
 
@@ -155,6 +156,11 @@ pub struct Case {
     /// Dense baseline's median ms for the same scene, size and shading, and gigavox's speed-up over it.
     pub dense_ms: Option<f64>,
     pub speedup_vs_dense: Option<f64>,
+    /// For cold stills and the dense baseline at the peers' size: mean |difference| (8-bit RGB over
+    /// black) from the same view rendered with 4×4 samples per pixel by the same renderer
+    /// ([`quality`]; the GPU's reference is the CPU's, the same algorithm).
+    #[serde(default)]
+    pub error_vs_reference: Option<f64>,
 }
 
 /// The oracle check: dense and gigavox images of one small case with the level of detail forced finest.
@@ -304,13 +310,27 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
                 view.height,
                 shading_name(*shading)
             ));
+            // The reference of the peers' view: gigavox's still of it with 4×4 samples per pixel.
+            let at_peer_size =
+                (view.width, view.height) == mode.peer_size() && *shading == Shading::Phong;
+            let reference = if at_peer_size && !args.gpu_only {
+                bar.set_message(format!(
+                    "{} {}x{} cpu reference (4×4 samples per pixel)",
+                    scene.name, view.width, view.height
+                ));
+                Some(reference_still(scene, &info, view)?)
+            } else {
+                None
+            };
             if !args.gpu_only {
                 let (cold, warm, image) =
                     gigavox_cases(scene, &info, view, runs, |info, layout| {
                         Ok(CpuBackend::new(info, layout))
                     })?;
                 output::write_png(&image_path(&args.out, scene, view, "cpu", *shading), &image)?;
-                cases.push(cold.with("cpu"));
+                let mut cold = cold.with("cpu");
+                cold.error_vs_reference = reference.as_ref().and_then(|r| image_error(&image, r));
+                cases.push(cold);
                 cases.push(warm.with("cpu"));
             }
             if let Some(device) = gpu.as_ref().filter(|_| {
@@ -326,7 +346,9 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
                         Ok(gigavox_gpu::GpuBackend::new(info, layout, device)?)
                     })?;
                 output::write_png(&image_path(&args.out, scene, view, "gpu", *shading), &image)?;
-                cases.push(cold.with("gpu"));
+                let mut cold = cold.with("gpu");
+                cold.error_vs_reference = reference.as_ref().and_then(|r| image_error(&image, r));
+                cases.push(cold);
                 cases.push(warm.with("gpu"));
                 if args.gpu_only && scene.name == "sponge" {
                     bar.set_message(format!(
@@ -364,11 +386,19 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
                 window: scene_window(scene, &dense_info)?,
                 ..view.clone()
             };
-            let (case, image) = dense_case(scene, &grid, &dense_view, runs);
+            let (mut case, image) = dense_case(scene, &grid, &dense_view, runs);
             output::write_png(
                 &image_path(&args.out, scene, view, "dense", *shading),
                 &image,
             )?;
+            if (view.width, view.height) == mode.peer_size() && *shading == Shading::Phong {
+                bar.set_message(format!(
+                    "{} {}x{} dense reference (4×4 samples per pixel)",
+                    scene.name, view.width, view.height
+                ));
+                let (reference, _) = render_dense(&grid, &supersampled(&dense_view));
+                case.error_vs_reference = image_error(&image, &reference);
+            }
             for c in cases.iter_mut().filter(|c| {
                 c.scene == scene.name
                     && (c.width, c.height) == (view.width, view.height)
@@ -606,6 +636,7 @@ impl RunCounters {
             ms_per_frame: Timing::of(self.ms),
             dense_ms: None,
             speedup_vs_dense: None,
+            error_vs_reference: None,
         }
     }
 }
@@ -696,6 +727,39 @@ fn dive_case<B: Backend>(
         view,
         "dive",
     )))
+}
+
+/// `view` with [`quality::SUPERSAMPLE`]² times the pixels: its reference.
+fn supersampled(view: &View) -> View {
+    View {
+        width: view.width * quality::SUPERSAMPLE,
+        height: view.height * quality::SUPERSAMPLE,
+        ..view.clone()
+    }
+}
+
+/// gigavox's converged CPU still of `view` with 4×4 samples per pixel ([`supersampled`]).
+fn reference_still(scene: &SceneSpec, info: &VolumeInfo, view: &View) -> anyhow::Result<Image> {
+    let layout = suite::layout(info)?;
+    let producer: Arc<dyn Producer> = scene.source.producer()?;
+    let mut session = Session::new(
+        producer,
+        CpuBackend::new(info.clone(), layout),
+        CacheConfig::default(),
+    )?;
+    Ok(session
+        .render_still(&supersampled(view), MAX_PASSES, |_| {})?
+        .image)
+}
+
+/// [`quality::error_vs_reference`] of two rendered images.
+fn image_error(image: &Image, reference: &Image) -> Option<f64> {
+    quality::error_vs_reference(
+        &image.to_rgba8(),
+        image.width,
+        image.height,
+        &reference.to_rgba8(),
+    )
 }
 
 /// The dense baseline: `runs` renders of the same view over the prebuilt grid.

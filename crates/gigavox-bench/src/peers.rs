@@ -185,6 +185,9 @@ struct ScriptReport {
     #[serde(default)]
     warm_ms: Vec<f64>,
     image: String,
+    /// The same view with 4×4 samples per pixel (4× the size), beside `image`.
+    #[serde(default)]
+    reference: Option<String>,
     #[serde(default)]
     notes: String,
 }
@@ -214,6 +217,10 @@ pub struct PeerResult {
     /// Peer ms ÷ gigavox ms (> 1: gigavox is faster).
     pub speedup_first: Option<f64>,
     pub speedup_warm: Option<f64>,
+    /// Mean |difference| (8-bit RGB over black) of `image` from the peer's own render of the view with
+    /// 4×4 samples per pixel ([`crate::quality`]), when the script made one.
+    #[serde(default)]
+    pub error_vs_reference: Option<f64>,
     pub notes: String,
 }
 
@@ -266,6 +273,7 @@ pub fn run(peer: &Peer, spec: &Spec, dir: &Path) -> PeerResult {
         gigavox_warm_ms: None,
         speedup_first: None,
         speedup_warm: None,
+        error_vs_reference: None,
         notes: String::new(),
     };
     let report_path = dir.join(format!("{}.json", peer.name));
@@ -296,9 +304,26 @@ pub fn run(peer: &Peer, spec: &Spec, dir: &Path) -> PeerResult {
                 result.first_frame = Some(Timing::of(r.first_frame_ms));
                 result.warm = (!r.warm_ms.is_empty()).then(|| Timing::of(r.warm_ms));
                 result.image = Some(format!("peers/{}/{}", spec.scene, r.image));
+                result.error_vs_reference = r
+                    .reference
+                    .as_ref()
+                    .and_then(|reference| png_error(&dir.join(&r.image), &dir.join(reference)));
                 result.notes = r.notes;
             }
         },
     }
     result
+}
+
+/// [`crate::quality::error_vs_reference`] of two PNG files; `None` when either is unreadable or their
+/// sizes do not match.
+fn png_error(image: &Path, reference: &Path) -> Option<f64> {
+    let image = image::open(image).ok()?.to_rgba8();
+    let reference = image::open(reference).ok()?.to_rgba8();
+    crate::quality::error_vs_reference(
+        image.as_raw(),
+        image.width(),
+        image.height(),
+        reference.as_raw(),
+    )
 }

@@ -120,6 +120,7 @@ pub fn markdown(file: &BenchFile) -> String {
             ));
         }
     }
+    s.push_str(&quality_table(file));
     let a = &file.agreement;
     s.push_str(&format!(
         "\nImage agreement, dense vs gigavox with lod bias {} ({}, {}×{}): {:.2} % of channels within \
@@ -138,6 +139,72 @@ pub fn markdown(file: &BenchFile) -> String {
         for n in &file.notes {
             s.push_str(&format!("- {n}\n"));
         }
+    }
+    s
+}
+
+/// The equal-quality table: each renderer's cold (first) and warm time beside its image's difference
+/// from its own render of the view with 4×4 samples per pixel ([`crate::quality`]); empty when no case
+/// measured one.
+fn quality_table(file: &BenchFile) -> String {
+    let mut rows = Vec::new();
+    for c in file.cases.iter().filter(|c| c.error_vs_reference.is_some()) {
+        let warm = file
+            .cases
+            .iter()
+            .find(|w| {
+                w.scene == c.scene
+                    && w.backend == c.backend
+                    && w.cache == "warm"
+                    && w.shading == c.shading
+                    && (w.width, w.height) == (c.width, c.height)
+            })
+            .map_or("–".into(), |w| ms(w.ms_per_frame.median_ms));
+        let who = match c.backend.as_str() {
+            "dense" => "dense baseline".to_owned(),
+            backend => format!("gigavox {backend}"),
+        };
+        rows.push((
+            c.scene.clone(),
+            c.volume.clone(),
+            c.width,
+            c.height,
+            who,
+            ms(c.ms_per_frame.median_ms),
+            warm,
+            c.error_vs_reference,
+        ));
+    }
+    for p in file.peers.iter().filter(|p| p.error_vs_reference.is_some()) {
+        let t = |t: &Option<super::measure::Timing>| {
+            t.as_ref().map_or("–".into(), |t| ms(t.median_ms))
+        };
+        rows.push((
+            p.scene.clone(),
+            p.volume.clone(),
+            p.width,
+            p.height,
+            p.peer.clone(),
+            t(&p.first_frame),
+            t(&p.warm),
+            p.error_vs_reference,
+        ));
+    }
+    if rows.is_empty() {
+        return String::new();
+    }
+    let mut s = String::from(
+        "\nEqual quality (each image against the same renderer's render of the view with 4×4 samples per \
+         pixel, box-filtered: mean |difference| of RGB over black in 8-bit units; lower is better; \
+         gigavox's GPU image against the CPU's reference, the same algorithm):\n\n\
+         | scene | volume | size | renderer | cold / first ms | warm ms | error vs its 4×4 reference |\n\
+         |---|---|---|---|---|---|---|\n",
+    );
+    for (scene, volume, w, h, who, cold, warm, error) in rows {
+        let error = error.map_or("–".into(), |e| format!("{e:.2}"));
+        s.push_str(&format!(
+            "| {scene} | {volume} | {w}×{h} | {who} | {cold} | {warm} | {error} |\n"
+        ));
     }
     s
 }

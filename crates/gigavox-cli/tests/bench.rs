@@ -121,6 +121,22 @@ fn tiny_suite_writes_every_field_and_agrees_with_dense() {
             other => panic!("unknown backend {other}"),
         }
     }
+    // The equal-quality column: the CPU's cold still and the dense baseline at the peers' size carry
+    // their difference from their own 4×4-supersampled render of the view, a few 8-bit units at most.
+    for scene in ["sponge", "noise"] {
+        for (backend, cache) in [("cpu", "cold"), ("dense", "none")] {
+            let errors: Vec<f64> = cases
+                .iter()
+                .filter(|c| c["scene"] == scene && c["backend"] == backend && c["cache"] == cache)
+                .filter_map(|c| c["error_vs_reference"].as_f64())
+                .collect();
+            assert!(
+                errors.len() == 1 && errors[0] > 0.0 && errors[0] < 40.0,
+                "{scene} {backend}: {errors:?}"
+            );
+        }
+    }
+    assert!(table.contains("Equal quality"), "{table}");
     // Cold and warm on the CPU, and the dense baseline, for every scene.
     for scene in ["sponge", "noise"] {
         for (backend, cache) in [("cpu", "cold"), ("cpu", "warm"), ("dense", "none")] {
