@@ -286,6 +286,10 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     };
     let mut cases = Vec::new();
     let mut peer_results = Vec::new();
+    // The view the peers render: the GPU backend and the equal-quality column are measured there too.
+    let beside_peers = |view: &View, shading: Shading| {
+        (view.width, view.height) == mode.peer_size() && shading == Shading::Phong
+    };
     for scene in &scenes {
         let producer = scene.source.producer()?;
         let info = producer.info().clone();
@@ -311,8 +315,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
                 shading_name(*shading)
             ));
             // The reference of the peers' view: gigavox's still of it with 4×4 samples per pixel.
-            let at_peer_size =
-                (view.width, view.height) == mode.peer_size() && *shading == Shading::Phong;
+            let at_peer_size = beside_peers(view, *shading);
             let reference = if at_peer_size && !args.gpu_only {
                 bar.set_message(format!(
                     "{} {}x{} cpu reference (4×4 samples per pixel)",
@@ -333,10 +336,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
                 cases.push(cold);
                 cases.push(warm.with("cpu"));
             }
-            if let Some(device) = gpu.as_ref().filter(|_| {
-                args.gpu_only
-                    || ((view.width, view.height) == mode.peer_size() && *shading == Shading::Phong)
-            }) {
+            if let Some(device) = gpu.as_ref().filter(|_| args.gpu_only || at_peer_size) {
                 bar.set_message(format!(
                     "{} {}x{} gpu cold+warm",
                     scene.name, view.width, view.height
@@ -391,7 +391,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
                 &image_path(&args.out, scene, view, "dense", *shading),
                 &image,
             )?;
-            if (view.width, view.height) == mode.peer_size() && *shading == Shading::Phong {
+            if beside_peers(view, *shading) {
                 bar.set_message(format!(
                     "{} {}x{} dense reference (4×4 samples per pixel)",
                     scene.name, view.width, view.height

@@ -281,19 +281,21 @@ impl InstanceProducer {
         }
         let n = self.info.tree.n as usize;
         let value_range = self.info.value_range;
-        let mut levels = vec![Vec::new(); self.j as usize];
-        let (mut finer, mut finer_dims) = (grid, dims_j);
-        for level in (0..self.j as usize).rev() {
+        // Finest first while reducing (each from the one before), then coarsest first.
+        let mut levels: Vec<Vec<Voxel>> = Vec::with_capacity(self.j as usize);
+        let mut finer_dims = dims_j;
+        for _ in 0..self.j {
+            let finer = levels.last().unwrap_or(&grid);
             let reduced = match self.inner.sample_type().unwrap_or(DType::U16) {
-                DType::U8 => reduce_as::<u8>(&finer, finer_dims, n, value_range),
-                DType::U16 => reduce_as::<u16>(&finer, finer_dims, n, value_range),
-                DType::I16 => reduce_as::<i16>(&finer, finer_dims, n, value_range),
-                DType::F32 => reduce_as::<f32>(&finer, finer_dims, n, value_range),
+                DType::U8 => reduce_as::<u8>(finer, finer_dims, n, value_range),
+                DType::U16 => reduce_as::<u16>(finer, finer_dims, n, value_range),
+                DType::I16 => reduce_as::<i16>(finer, finer_dims, n, value_range),
+                DType::F32 => reduce_as::<f32>(finer, finer_dims, n, value_range),
             };
             finer_dims = mip::reduced_dims(finer_dims, n);
-            levels[level] = reduced.clone();
-            finer = reduced;
+            levels.push(reduced);
         }
+        levels.reverse();
         let levels = Arc::new(levels);
         *cached = Some(levels.clone());
         Ok(levels)
@@ -394,7 +396,9 @@ impl InstanceProducer {
         for a in 0..3 {
             for side in [g_lo[a], g_hi[a] - 1] {
                 if side / r == copy[a] as u64 {
-                    // This side stays in the copy; its other axes' overhang is another side's slab.
+                    // This side stays in the copy. Where its slab overhangs into another copy on a
+                    // second axis (the grown box's edges and corners), that part lies on the second
+                    // axis's side slab, walked when that side leaves the copy.
                     continue;
                 }
                 let mut box_lo = g_lo;
@@ -407,9 +411,6 @@ impl InstanceProducer {
                 );
             }
         }
-        // Slabs of the sides that stay in the copy can still overhang into a neighbouring copy on
-        // another axis (the grown box's edges and corners): those overhangs lie on that axis's side
-        // slab, which is walked above when it leaves the copy.
         Ok(range)
     }
 

@@ -87,25 +87,23 @@ pub fn read_region(
         let node_lo = key.coords().map(|c| c as u64 * m);
         let lo = [0, 1, 2].map(|a| node_lo[a].max(region.lo[a]));
         let hi = [0, 1, 2].map(|a| (node_lo[a] + m).min(region.hi[a]));
+        // In a brick of `from`'s level, voxel (x, y, z) of `level` is its voxel x / span − origin, +1
+        // for the border.
+        let voxel_at = |x: u64, y: u64, z: u64| match source {
+            Source::Constant(v) => *v,
+            Source::Brick { key: from, voxels } => {
+                let span = (tree.n as u64).pow(level - from.level);
+                let origin = from.coords().map(|c| c as u64 * m);
+                let [bx, by, bz] =
+                    [0, 1, 2].map(|a| ([x, y, z][a] / span - origin[a]) as usize + 1);
+                voxels[layout.index(bx, by, bz)]
+            }
+        };
         for z in lo[2]..hi[2] {
             for y in lo[1]..hi[1] {
                 let row = ((z - region.lo[2]) as usize * ry + (y - region.lo[1]) as usize) * rx;
                 for x in lo[0]..hi[0] {
-                    out[row + (x - region.lo[0]) as usize] = match source {
-                        Source::Constant(v) => *v,
-                        Source::Brick { key: from, voxels } => {
-                            // The voxel of `from`'s level that covers (x, y, z) of `level`, inside its
-                            // brick (+1: the border).
-                            let span = (tree.n as u64).pow(level - from.level);
-                            let origin = from.coords().map(|c| c as u64 * m);
-                            let local = [x, y, z]
-                                .iter()
-                                .zip(origin)
-                                .map(|(&v, o)| (v / span - o) as usize + 1)
-                                .collect::<Vec<_>>();
-                            voxels[layout.index(local[0], local[1], local[2])]
-                        }
-                    };
+                    out[row + (x - region.lo[0]) as usize] = voxel_at(x, y, z);
                 }
             }
         }
@@ -183,14 +181,7 @@ mod tests {
             for z in 0..rz {
                 for y in 0..ry {
                     for x in 0..rx {
-                        let [gx, gy, gz] = [x, y, z]
-                            .iter()
-                            .zip(region.lo)
-                            .map(|(&c, l)| c + l as usize)
-                            .collect::<Vec<_>>()[..]
-                        else {
-                            unreachable!()
-                        };
+                        let [gx, gy, gz] = [0, 1, 2].map(|a| [x, y, z][a] + region.lo[a] as usize);
                         let want = v[(gz * dims[1] + gy) * dims[0] + gx];
                         let got = got[(z * ry + y) * rx + x];
                         // The dense producer stores u16 data as it is.
